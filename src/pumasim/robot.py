@@ -1,0 +1,289 @@
+"""The user-facing robot: kinematics and dynamics of one model, batch-first.
+
+Every method taking ``q``-like arguments accepts any leading batch dimensions: ``q`` of shape
+``(..., n)`` gives results of shape ``(..., <result shape>)``. Units are SI, angles radians.
+
+Frames: ``fk`` and every other pose are in the robot's base (world) frame, the frame in which
+``gravity_vector`` is given and in which the exported URDF's root link lies.
+"""
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from . import _kernels as kn
+from .model import Model, available_models, compile_mode, load_chain
+
+__all__ = ["Robot", "robot", "InputError"]
+
+
+class InputError(ValueError):
+    """A bad argument (shape, NaN, range); the message names the value and what is accepted."""
+
+
+def _as_float(name, value):
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be numeric, got {value!r}") from None
+    return a
+
+
+def check_vec(name, value, n, *, batch=True, finite=True):
+    """Validate an array whose last axis has length n; returns (flat (N, n), batch shape)."""
+    a = _as_float(name, value)
+    if a.ndim == 0 or a.shape[-1] != n or (not batch and a.ndim != 1):
+        want = f"(..., {n})" if batch else f"({n},)"
+        raise InputError(f"{name} must have shape {want}, got shape {a.shape}")
+    if finite and not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a.reshape(-1, n)))[0]
+        raise InputError(f"{name} must be finite; entry {tuple(bad)} is "
+                         f"{a.reshape(-1, n)[tuple(bad)]}")
+    return np.ascontiguousarray(a.reshape(-1, n)), a.shape[:-1]
+
+
+class Robot:
+    """Kinematics and dynamics of one robot model (see :func:`robot`).
+
+    >>> r = robot("rrr")
+    >>> r.dof, r.m
+    (3, 3)
+    >>> np.round(r.x([0.0, 0.0, 0.0]), 4).tolist()   # x = L1, y = L2 + L3, alpha = 0
+    [0.4115, 0.4881, 0.0]
+    """
+
+    def __init__(self, model: Model):
+        self.model = model
+        self._K = kn.pack(model)
+
+    # -- description -------------------------------------------------------------------------
+    name = property(lambda self: self.model.name)
+    dof = property(lambda self: self.model.dof, doc="number of moving joints n")
+    m = property(lambda self: self.model.m, doc="length of the op-space vector x")
+    m_task = property(lambda self: self.model.m_task,
+                      doc="rows of the task Jacobian used for control (6 for quaternion x)")
+    gravity_vector = property(lambda self: self.model.gravity.copy(),
+                              doc="gravity in the base frame of fk and of the URDF (m/s^2)")
+    frame_names = property(lambda self: self.model.frame_names)
+    q_min = property(lambda self: self.model.q_min.copy())
+    q_max = property(lambda self: self.model.q_max.copy())
+    tau_max = property(lambda self: self.model.tau_max.copy())
+    dq_max = property(lambda self: self.model.dq_max.copy())
+    ddq_max = property(lambda self: self.model.ddq_max.copy())
+    armature = property(lambda self: self.model.armature.copy(), doc="motor inertia (kg m^2)")
+
+    @property
+    def x_names(self):
+        names = list(self.model.position_axes)
+        if self.model.opspace == "position_quaternion":
+            names += ["qw", "qx", "qy", "qz"]
+        else:
+            names.append("alpha")
+        if self.name in ("puma3", "rrr"):
+            names = ["x", "y", "alpha"]   # planar convention: y is world Z for puma3
+        return names
+
+    def __repr__(self):
+        return f"<pumasim.Robot {self.name!r}: {self.dof} joints, x = ({', '.join(self.x_names)})>"
+
+    # -- helpers -----------------------------------------------------------------------------
+    def _q(self, q, name="q"):
+        return check_vec(name, q, self.dof)
+
+    def _q_pair(self, q, dq):
+        Q, bs = self._q(q)
+        DQ, bs2 = check_vec("dq", dq, self.dof)
+        try:
+            shape = np.broadcast_shapes(bs, bs2)
+        except ValueError:
+            raise InputError(f"q batch shape {bs} and dq batch shape {bs2} do not broadcast") \
+                from None
+        n = self.dof
+        Q = np.ascontiguousarray(np.broadcast_to(Q.reshape(bs + (n,)), shape + (n,)).reshape(-1, n))
+        DQ = np.ascontiguousarray(np.broadcast_to(DQ.reshape(bs2 + (n,)), shape + (n,)).reshape(-1, n))
+        return Q, DQ, shape
+
+    # -- kinematics --------------------------------------------------------------------------
+    def frames(self, q):
+        """Pose of every frame (..., K, 4, 4), named by ``frame_names``: the DH frames 0..N of
+        the full chain (frozen joints included), the end-effector body "ee" (if any) and the
+        tool tip "E"."""
+        Q, bs = self._q(q)
+        T = np.empty((Q.shape[0], self.dof + 1, 4, 4))
+        kn.b_frames(self._K, Q, T)
+        par, off = self.model.frame_parent, self.model.frame_offset
+        base = np.where(par[None, :, None, None] >= 0, T[:, np.maximum(par, 0)], np.eye(4))
+        out = base @ off
+        return out.reshape(bs + out.shape[1:])
+
+    def joint_frames(self, q):
+        """Poses of the moving joints' frames and the tip (..., n + 1, 4, 4)."""
+        Q, bs = self._q(q)
+        T = np.empty((Q.shape[0], self.dof + 1, 4, 4))
+        kn.b_frames(self._K, Q, T)
+        return T.reshape(bs + T.shape[1:])
+
+    def fk(self, q):
+        """T_0E: pose of the tool tip frame E in the base frame (..., 4, 4)."""
+        return self.joint_frames(q)[..., -1, :, :]
+
+    def _xj(self, q, want_x, want_j, geometric=False):
+        Q, bs = self._q(q)
+        N, n = Q.shape
+        X = np.empty((N, self.m)) if want_x else np.empty((1, self.m))
+        rows = 6 if geometric else self.m
+        J = np.empty((N, rows, n)) if want_j else np.empty((1, rows, n))
+        kn.b_xj(self._K, Q, X, J, want_x, want_j, geometric)
+        return X.reshape(bs + X.shape[1:]) if want_x else None, \
+            J.reshape(bs + J.shape[1:]) if want_j else None
+
+    def x(self, q):
+        """Operational-space coordinates (..., m): see ``x_names``."""
+        return self._xj(q, True, False)[0]
+
+    def jacobian(self, q):
+        """dx/dq (..., m, n), exactly the derivative of :meth:`x`."""
+        return self._xj(q, False, True)[1]
+
+    def x_and_jacobian(self, q):
+        """x and dx/dq in one pass."""
+        return self._xj(q, True, True)
+
+    def jacobian_geometric(self, q):
+        """Geometric Jacobian of the tip (..., 6, n): rows (v_x, v_y, v_z, w_x, w_y, w_z) in the
+        base frame (Pinocchio's LOCAL_WORLD_ALIGNED)."""
+        return self._xj(q, False, True, geometric=True)[1]
+
+    def task_jacobian(self, q):
+        """The Jacobian the op-space controllers use (..., m_task, n): dx/dq for planar and
+        angle coordinates; (J_v; J_w) for quaternion coordinates."""
+        Q, bs = self._q(q)
+        J = np.empty((Q.shape[0], self.m_task, self.dof))
+        kn.b_task_jac(self._K, Q, J)
+        return J.reshape(bs + J.shape[1:])
+
+    def dx(self, q, dq):
+        """Op-space velocity dx/dt = J(q) dq."""
+        return np.einsum("...ij,...j->...i", self.jacobian(q), np.asarray(dq, float))
+
+    # -- dynamics ----------------------------------------------------------------------------
+    def _rnea(self, q, dq, ddq, gscale):
+        Q, DQ, shape = self._q_pair(q, dq)
+        if ddq is None:
+            DDQ = np.zeros_like(Q)
+        else:
+            _, DDQ, shape3 = self._q_pair(q, ddq)
+            if shape3 != shape:
+                raise InputError(f"ddq batch shape {shape3} does not match {shape}")
+        out = np.empty_like(Q)
+        kn.b_rnea(self._K, Q, DQ, DDQ, gscale, out)
+        return out.reshape(shape + (self.dof,))
+
+    def mass_matrix(self, q):
+        """Joint-space mass matrix A(q) (..., n, n), motor inertia included."""
+        Q, bs = self._q(q)
+        out = np.empty((Q.shape[0], self.dof, self.dof))
+        kn.b_crba(self._K, Q, out)
+        return out.reshape(bs + out.shape[1:])
+
+    def bias(self, q, dq):
+        """Coriolis and centrifugal torques B(q, dq) (..., n) (PumaSim's B)."""
+        return self._rnea(q, dq, None, 0.0)
+
+    def gravity(self, q):
+        """Gravity torques G(q) (..., n): the torque that holds the arm still (float: tau = G)."""
+        Q, bs = self._q(q)
+        return self._rnea(Q, np.zeros_like(Q), None, 1.0).reshape(bs + (self.dof,))
+
+    def coriolis_matrix(self, q, dq):
+        """C(q, dq) (..., n, n) with C dq = B and dA/dt - 2C skew-symmetric."""
+        Q, DQ, shape = self._q_pair(q, dq)
+        out = np.empty((Q.shape[0], self.dof, self.dof))
+        kn.b_coriolis(self._K, Q, DQ, out)
+        return out.reshape(shape + out.shape[1:])
+
+    def inverse_dynamics(self, q, dq, ddq):
+        """tau = A ddq + B + G (no friction; the simulator adds it)."""
+        check_vec("ddq", ddq, self.dof)
+        return self._rnea(q, dq, ddq, 1.0)
+
+    def forward_dynamics(self, q, dq, tau):
+        """ddq = A^-1 (tau - B - G)."""
+        Q, DQ, shape = self._q_pair(q, dq)
+        TAU, bt = check_vec("tau", tau, self.dof)
+        TAU = np.ascontiguousarray(np.broadcast_to(TAU.reshape(bt + (self.dof,)),
+                                                   shape + (self.dof,)).reshape(-1, self.dof))
+        out = np.empty_like(Q)
+        kn.b_forward(self._K, Q, DQ, TAU, out)
+        return out.reshape(shape + (self.dof,))
+
+    def energy(self, q, dq):
+        """(kinetic, potential) in J, each (...). Kinetic includes the motors' rotors;
+        potential is -sum m g . c_com, zero with every COM at the base origin."""
+        Q, DQ, shape = self._q_pair(q, dq)
+        out = np.empty((Q.shape[0], 2))
+        kn.b_energy(self._K, Q, DQ, out)
+        out = out.reshape(shape + (2,))
+        return out[..., 0], out[..., 1]
+
+    def opspace(self, q, dq, damping=None):
+        """Operational-space dynamics (Lambda (..., m_task, m_task), mu (..., m_task),
+        p (..., m_task)) for the task Jacobian, so that the tip obeys
+        Lambda (d/dt)(J dq) + mu + p = F with tau = J^T F. Near a singularity Lambda is damped
+        (see docs/conventions.md); ``damping`` defaults to the model's sbound."""
+        Q, DQ, shape = self._q_pair(q, dq)
+        N, m = Q.shape[0], self.m_task
+        L = np.empty((N, m, m))
+        mu = np.empty((N, m))
+        p = np.empty((N, m))
+        smin = np.empty(N)
+        d = self.model.limits["sbound"] if damping is None else float(damping)
+        kn.b_opspace(self._K, Q, DQ, d, L, mu, p, smin)
+        return L.reshape(shape + (m, m)), mu.reshape(shape + (m,)), p.reshape(shape + (m,))
+
+    # -- analysis ----------------------------------------------------------------------------
+    def singularity(self, q, tol=None):
+        """Singularity measures of the task Jacobian at q: a dict of arrays with
+        ``det`` (square J only, else NaN), ``manipulability`` sqrt(det(J J^T)),
+        ``sigma_min``, ``condition`` (sigma_max / sigma_min, inf when singular), ``rank`` and
+        ``singular`` (sigma_min < tol; tol defaults to the model's sbound)."""
+        J = self.task_jacobian(q)
+        tol = self.model.limits["sbound"] if tol is None else float(tol)
+        s = np.linalg.svd(J, compute_uv=False)
+        smin, smax = s[..., -1], s[..., 0]
+        det = np.linalg.det(J) if J.shape[-1] == J.shape[-2] else np.full(s.shape[:-1], np.nan)
+        with np.errstate(divide="ignore"):
+            cond = np.where(smin > 1e-15 * np.maximum(smax, 1), smax / smin, np.inf)
+        return {"det": det, "manipulability": np.prod(s, axis=-1), "sigma_min": smin,
+                "sigma_max": smax, "condition": cond, "rank": np.sum(s > tol, axis=-1),
+                "singular": smin < tol}
+
+    def ik(self, x, elbow=None, *, within_limits=False):
+        """Analytic inverse kinematics; see :func:`pumasim.ik.solve`."""
+        from .ik import solve
+        return solve(self, x, elbow=elbow, within_limits=within_limits)
+
+    def to_urdf(self, **kw):
+        """URDF text of this model (see :func:`pumasim.urdf.to_urdf`)."""
+        from .urdf import to_urdf
+        return to_urdf(self, **kw)
+
+
+@functools.lru_cache(maxsize=None)
+def _robot_cached(name):
+    models = available_models()
+    if name not in models:
+        raise InputError(f"unknown robot {name!r}; accepted: {', '.join(sorted(models))}")
+    return Robot(compile_mode(load_chain(models[name]), name))
+
+
+def robot(name: str = "puma3") -> Robot:
+    """The robot model ``name``: one of ``puma560``, ``puma1``, ``puma3``, ``puma4``, ``rrr``
+    (or any mode of a model file; a path to a ``.toml`` file loads its first mode)."""
+    if not isinstance(name, str):
+        raise InputError(f"robot name must be a string, got {name!r}")
+    if name.endswith(".toml"):
+        chain = load_chain(name)
+        return Robot(compile_mode(chain, next(iter(chain.modes))))
+    return _robot_cached(name)
