@@ -1,0 +1,216 @@
+"""Analytic inverse kinematics.
+
+* planar arms (``puma3``, ``rrr``): x = (x, y, alpha). The wrist point is the tip minus the last
+  link turned by alpha; the two links before it are a 2R arm with two elbow branches.
+* ``puma560``: x = (p, quaternion). The wrist centre is the tip minus the tool offset; joint 1
+  from the shoulder offset (two shoulder branches), joints 2, 3 as the planar 2R arm in the
+  turned arm plane (two elbow branches), joints 4, 5, 6 as Z-Y-Z Euler angles of the wrist
+  rotation (two wrist branches): eight solutions.
+* ``puma1``: q = alpha.
+
+The link geometry is read from the model itself (joint frames at q = 0), so the same code
+serves the exact Puma geometry and the course's simplified arm.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .robot import InputError, check_vec
+
+__all__ = ["UnreachableError", "solve", "branch_names"]
+
+
+class UnreachableError(InputError):
+    """The goal is outside the workspace (the message gives the reachable range)."""
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _rot2(phi, v):
+    c, s = np.cos(phi), np.sin(phi)
+    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
+
+
+class _Planar:
+    """Geometry of a chain of parallel joints, in plane coordinates (u, v)."""
+
+    def __init__(self, T0, joints, end_point, u, v):
+        z = T0[joints[0], :3, 2]
+        sig = np.array([T0[j, :3, 2] @ np.cross(u, v) for j in joints])
+        if not np.allclose(np.abs(sig), 1, atol=1e-9) or not np.allclose(sig, sig[0]):
+            raise NotImplementedError("joints are not parallel to the plane normal")
+        del z
+        self.sigma = float(sig[0])
+        pts = [T0[j, :3, 3] for j in joints] + [end_point]
+        P = np.array([[p @ u, p @ v] for p in pts])
+        self.p0 = P[0]
+        self.r = np.diff(P, axis=0)            # link vectors at q = 0
+
+    def solve2(self, w, branch):
+        """Joint angles (q_a, q_b) of the first two links reaching point w (..., 2)."""
+        r0, r1 = self.r[0], self.r[1]
+        l0, l1 = np.hypot(*r0), np.hypot(*r1)
+        d = w - self.p0
+        dd = np.einsum("...i,...i->...", d, d)
+        D = (dd - l0 ** 2 - l1 ** 2) / (2 * l0 * l1)
+        reach = (abs(l0 - l1), l0 + l1)
+        th0, th1 = math.atan2(r0[1], r0[0]), math.atan2(r1[1], r1[0])
+        beta = branch * np.arccos(np.clip(D, -1, 1)) - (th1 - th0)
+        vv = r0 + _rot2(beta, np.broadcast_to(r1, beta.shape + (2,)))
+        a = np.arctan2(d[..., 1], d[..., 0]) - np.arctan2(vv[..., 1], vv[..., 0])
+        elbow = self.p0 + _rot2(a, np.broadcast_to(r0, a.shape + (2,)))
+        ok = np.abs(D) <= 1 + 1e-12
+        return self.sigma * a, self.sigma * beta, elbow, ok, reach, np.sqrt(dd)
+
+
+def _planar_geometry(robot):
+    md = robot.model
+    T0 = robot.joint_frames(np.zeros(robot.dof))
+    u, v = md.selection[0], md.selection[1]
+    return _Planar(T0, list(range(robot.dof)), T0[-1, :3, 3], u, v)
+
+
+def branch_names(robot):
+    """Labels of the solutions that ``ik(x)`` returns, in order."""
+    if robot.name == "puma560":
+        return [f"{s}-{e}-{w}" for s in ("right", "left") for e in ("up", "down")
+                for w in ("noflip", "flip")]
+    if robot.name == "puma1":
+        return ["only"]
+    return ["up", "down"]
+
+
+def _raise_unreachable(ok, x, what, reach, dist):
+    bad = int(np.argmin(ok.reshape(-1)))
+    raise UnreachableError(
+        f"goal x = {np.round(x.reshape(-1, x.shape[-1])[bad], 6).tolist()} (batch entry {bad}) "
+        f"is unreachable: {what} distance {float(dist.reshape(-1)[bad]):.6g} m is outside the "
+        f"reachable range [{reach[0]:.6g}, {reach[1]:.6g}] m")
+
+
+def _planar_solutions(robot, X, nan_unreachable):
+    geo = _planar_geometry(robot)
+    md = robot.model
+    if not np.allclose(md.angle_weights, 1):
+        raise NotImplementedError("planar IK needs alpha = sum of the joint angles")
+    alpha = X[:, 2]
+    w = X[:, :2] - _rot2(geo.sigma * alpha, np.broadcast_to(geo.r[2], (len(X), 2)))
+    sols, elbows = [], []
+    for br in (1.0, -1.0):
+        a, b, e, ok, reach, dist = geo.solve2(w, br)
+        a, b = _wrap(a), _wrap(b)
+        q = np.stack([a, b, alpha - a - b], axis=-1)   # exact: sum(q) = alpha
+        sols.append(q)
+        elbows.append(e[:, 1])
+    if not np.all(ok):
+        if not nan_unreachable:
+            _raise_unreachable(ok, X, "wrist", reach, dist)
+        for s in sols:
+            s[~ok] = np.nan
+    S = np.stack(sols, axis=1)
+    # order the branches as (up, down): the elbow with the larger v coordinate first
+    swap = elbows[1] > elbows[0]
+    S[swap] = S[swap][:, ::-1]
+    return S
+
+
+def _puma560_solutions(robot, X, nan_unreachable):
+    from ._kernels import rot_to_quat  # noqa: F401  (kept for symmetry with fk)
+    md = robot.model
+    alphas = [md.chain.links[k - 1].alpha for k in md.active]
+    if not np.allclose(alphas[3:], [np.pi / 2, -np.pi / 2, np.pi / 2]) or \
+            not np.allclose(md.tool[:3, :3], np.eye(3)):
+        raise NotImplementedError("the analytic IK needs the Puma's spherical wrist")
+    N = len(X)
+    p = X[:, :3]
+    Qn = X[:, 3:] / np.linalg.norm(X[:, 3:], axis=1, keepdims=True)
+    w_, x_, y_, z_ = Qn.T
+    R = np.stack([np.stack([1 - 2 * (y_ * y_ + z_ * z_), 2 * (x_ * y_ - w_ * z_), 2 * (x_ * z_ + w_ * y_)], -1),
+                  np.stack([2 * (x_ * y_ + w_ * z_), 1 - 2 * (x_ * x_ + z_ * z_), 2 * (y_ * z_ - w_ * x_)], -1),
+                  np.stack([2 * (x_ * z_ - w_ * y_), 2 * (y_ * z_ + w_ * x_), 1 - 2 * (x_ * x_ + y_ * y_)], -1)],
+                 axis=1)
+    pw = p - R @ md.tool[:3, 3]
+    T0 = robot.joint_frames(np.zeros(6))
+    wrist0 = T0[5, :3, 3]
+    ex, ey, ez = np.eye(3)
+    geo = _Planar(T0, [1, 2], wrist0, ex, ez)
+    d = float(wrist0 @ ey)
+    rho2 = pw[:, 0] ** 2 + pw[:, 1] ** 2
+    ok_s = rho2 >= d * d - 1e-12
+    sols = np.full((N, 8, 6), np.nan)
+    k = 0
+    all_ok = ok_s.copy()
+    for shoulder in (1.0, -1.0):
+        Xs = shoulder * np.sqrt(np.maximum(rho2 - d * d, 0))
+        q1 = np.arctan2(pw[:, 1], pw[:, 0]) - np.arctan2(d, Xs)
+        wpl = np.stack([Xs, pw[:, 2]], axis=-1)
+        for br in (1.0, -1.0):
+            a, b, _, ok, reach, dist = geo.solve2(wpl, br)
+            all_ok &= ok
+            q123 = np.stack([q1, a, b], -1)
+            T3 = robot.frames(np.concatenate([q123, np.zeros((N, 3))], axis=1))
+            R03 = T3[:, robot.frame_names.index("3"), :3, :3]
+            M = np.swapaxes(R03, -1, -2) @ R
+            Rx = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0.0]])   # Rx(-pi/2)
+            Mp = Rx @ M                                           # = Rz(q4) Ry(q5) Rz(q6)
+            for wflip in (1.0, -1.0):
+                s5 = wflip * np.hypot(Mp[:, 0, 2], Mp[:, 1, 2])
+                q5 = np.arctan2(s5, Mp[:, 2, 2])
+                deg = np.abs(s5) < 1e-10
+                q4 = np.where(deg, 0.0, np.arctan2(Mp[:, 1, 2] * np.sign(s5 + deg),
+                                                   Mp[:, 0, 2] * np.sign(s5 + deg)))
+                q6 = np.where(deg, np.arctan2(Mp[:, 1, 0], Mp[:, 0, 0]) - q4,
+                              np.arctan2(Mp[:, 2, 1] * np.sign(s5 + deg),
+                                         -Mp[:, 2, 0] * np.sign(s5 + deg)))
+                sols[:, k] = _wrap(np.stack([q1, a, b, q4, q5, q6], -1))
+                k += 1
+    if not np.all(all_ok):
+        if not nan_unreachable:
+            if not np.all(ok_s):
+                _raise_unreachable(ok_s, X, "wrist-centre distance from the base axis",
+                                   (d, math.inf), np.sqrt(rho2))
+            _raise_unreachable(all_ok, X, "wrist-centre", reach, dist)
+        sols[~all_ok] = np.nan
+    return sols
+
+
+def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
+    """All analytic IK solutions of x: shape (..., k, n), ordered as ``branch_names(robot)``;
+    with ``elbow`` (a branch name, or +1 / -1 for "up" / "down") only that branch (..., n).
+
+    Unreachable goals raise :class:`UnreachableError` naming the goal and the reachable range
+    (or give NaN rows with ``nan_unreachable=True``). ``within_limits=True`` replaces
+    solutions outside [q_min, q_max] by NaN.
+
+    >>> import pumasim
+    >>> r = pumasim.robot("rrr")
+    >>> q = r.ik(r.x([0.3, -0.5, 0.2]))
+    >>> bool(np.allclose(r.x(q), r.x([0.3, -0.5, 0.2])))
+    True
+    """
+    X, bs = check_vec("x", x, robot.m)
+    if robot.model.opspace == "planar":
+        S = _planar_solutions(robot, X, nan_unreachable)
+    elif robot.name == "puma560" or robot.model.opspace == "position_quaternion":
+        S = _puma560_solutions(robot, X, nan_unreachable)
+    elif robot.model.opspace == "angle" and robot.dof == 1:
+        S = X[:, None, :] / robot.model.angle_weights
+    else:
+        raise NotImplementedError(f"no analytic IK for {robot.name!r}; pumasim solves puma1, "
+                                  f"puma3, rrr and puma560")
+    if within_limits:
+        bad = np.any((S < robot.model.q_min) | (S > robot.model.q_max), axis=-1)
+        S = np.where(bad[..., None], np.nan, S)
+    names = branch_names(robot)
+    if elbow is not None:
+        key = {1: "up", -1: "down"}.get(elbow, elbow) if not isinstance(elbow, str) else elbow
+        matches = [i for i, nm in enumerate(names) if nm == key or key in nm.split("-")]
+        if not matches:
+            raise InputError(f"elbow must be one of {names} (or +1 / -1), got {elbow!r}")
+        S = S[:, matches[0]] if len(matches) == 1 or robot.name != "puma560" else S[:, matches]
+        return S.reshape(bs + S.shape[1:])
+    return S.reshape(bs + S.shape[1:])

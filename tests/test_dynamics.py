@@ -1,0 +1,145 @@
+"""Dynamics against Pinocchio on the exported URDF, and physical invariants."""
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import pumasim
+
+from helpers import ROBOTS, random_q
+
+pin = pytest.importorskip("pinocchio")
+
+
+def pin_model(r):
+    model = pin.buildModelFromXML(r.to_urdf())
+    model.gravity.linear = r.gravity_vector
+    model.armature = r.armature
+    return model, model.createData()
+
+
+def rel(a, b):
+    return np.max(np.abs(a - b)) / max(1.0, np.max(np.abs(b)))
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_dynamics_match_pinocchio(name, rng):
+    r = pumasim.robot(name)
+    model, data = pin_model(r)
+    N = 120
+    Q = random_q(r, rng, N)
+    DQ = rng.uniform(-2, 2, (N, r.dof))
+    DDQ = rng.uniform(-5, 5, (N, r.dof))
+    TAU = rng.uniform(-50, 50, (N, r.dof))
+    A, B, G = r.mass_matrix(Q), r.bias(Q, DQ), r.gravity(Q)
+    ID = r.inverse_dynamics(Q, DQ, DDQ)
+    FD = r.forward_dynamics(Q, DQ, TAU)
+    fid = model.getFrameId("E")
+    for k in range(N):
+        q, dq = Q[k], DQ[k]
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        assert rel(A[k], M) < 1e-9
+        nle = pin.nonLinearEffects(model, data, q, dq)
+        g = pin.computeGeneralizedGravity(model, data, q)
+        assert rel(G[k], g) < 1e-9
+        assert rel(B[k], nle - g) < 1e-9
+        assert rel(ID[k], pin.rnea(model, data, q, dq, DDQ[k])) < 1e-9
+        assert rel(FD[k], pin.aba(model, data, q, dq, TAU[k])) < 1e-9
+        pin.framesForwardKinematics(model, data, q)
+        assert rel(r.fk(q), data.oMf[fid].homogeneous) < 1e-12
+        Jp = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+        assert rel(r.jacobian_geometric(q), np.reshape(Jp, (6, r.dof))) < 1e-12
+
+
+def test_gravity_of_puma3_at_zero():
+    """Hand derivation from the .prm: joint 2 holds sum(m x_com) g, all masses to the +x side."""
+    r = pumasim.robot("puma3")
+    g = 9.81
+    outer = 0.82 + 0.34 + 0.09 + 0.20            # links 4, 5, 6 and the tool, at the wrist
+    G2 = -g * (17.40 * 0.068 + 6.04 * 0.4318 + outer * 0.4115)
+    G3 = -g * outer * (0.4115 - 0.4318)
+    np.testing.assert_allclose(r.gravity([0, 0, 0]), [G2, G3, 0.0], atol=1e-12)
+    # PUMASIM.md's logged state: about (-43.1, 0.22, 0)
+    np.testing.assert_allclose(r.gravity([-0.001773, 0.006223, -0.006984]), [-43.1, 0.22, 0.0],
+                               atol=0.02)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_invariants(name, rng):
+    r = pumasim.robot(name)
+    Q = random_q(r, rng, 50)
+    DQ = rng.uniform(-2, 2, Q.shape)
+    DDQ = rng.uniform(-3, 3, Q.shape)
+    A = r.mass_matrix(Q)
+    np.testing.assert_allclose(A, np.swapaxes(A, -1, -2), atol=1e-14)
+    assert np.all(np.linalg.eigvalsh(A) > 0)
+    C = r.coriolis_matrix(Q, DQ)
+    np.testing.assert_allclose(np.einsum("kij,kj->ki", C, DQ), r.bias(Q, DQ), atol=1e-11)
+    # dA/dt by central differences along dq
+    h = 1e-6
+    Adot = (r.mass_matrix(Q + h * DQ) - r.mass_matrix(Q - h * DQ)) / (2 * h)
+    S = Adot - 2 * C
+    np.testing.assert_allclose(S, -np.swapaxes(S, -1, -2), atol=1e-7)
+    np.testing.assert_allclose(r.inverse_dynamics(Q, DQ, DDQ),
+                               np.einsum("kij,kj->ki", A, DDQ) + r.bias(Q, DQ) + r.gravity(Q),
+                               atol=1e-10)
+    # G is the gradient of the potential energy
+    for j in range(r.dof):
+        e = np.zeros(r.dof)
+        e[j] = h
+        dU = (r.energy(Q + e, 0 * DQ)[1] - r.energy(Q - e, 0 * DQ)[1]) / (2 * h)
+        np.testing.assert_allclose(r.gravity(Q)[:, j], dU, atol=1e-7)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-3, 3), min_size=3, max_size=3),
+       st.lists(st.floats(-3, 3), min_size=3, max_size=3))
+def test_hypothesis_puma3_mass_matrix_and_skew(q, dq):
+    r = pumasim.robot("puma3")
+    A = r.mass_matrix(q)
+    assert np.allclose(A, A.T, atol=1e-14)
+    assert np.linalg.eigvalsh(A).min() > 0.1        # motor inertia bounds it from below
+    h = 1e-6
+    Adot = (r.mass_matrix(np.add(q, h * np.array(dq))) -
+            r.mass_matrix(np.subtract(q, h * np.array(dq)))) / (2 * h)
+    S = Adot - 2 * r.coriolis_matrix(q, dq)
+    assert np.allclose(S, -S.T, atol=1e-7)
+
+
+@pytest.mark.parametrize("name", ["puma3", "rrr", "puma560"])
+def test_opspace_terms(name, rng):
+    """Lambda = (J A^-1 J^T)^-1; mu and p reproduce the joint dynamics in task space:
+    with tau = J^T F and the arm unconstrained, Lambda (J ddq + dJ dq) + mu + p = F."""
+    r = pumasim.robot(name)
+    Q = random_q(r, rng, 20)
+    DQ = rng.uniform(-1, 1, Q.shape)
+    L, mu, p = r.opspace(Q, DQ, damping=0.0)
+    J = r.task_jacobian(Q)
+    A = r.mass_matrix(Q)
+    for k in range(len(Q)):
+        if r.singularity(Q[k])["sigma_min"] < 0.05 or r.dof != r.m_task:
+            continue
+        Linv = J[k] @ np.linalg.solve(A[k], J[k].T)
+        np.testing.assert_allclose(L[k], np.linalg.inv(Linv), rtol=1e-8, atol=1e-8)
+        F = rng.uniform(-10, 10, r.m_task)
+        ddq = r.forward_dynamics(Q[k], DQ[k], J[k].T @ F)
+        h = 1e-6
+        Jdot_dq = (r.task_jacobian(Q[k] + h * DQ[k]) - r.task_jacobian(Q[k] - h * DQ[k])) \
+            / (2 * h) @ DQ[k]
+        lhs = L[k] @ (J[k] @ ddq + Jdot_dq) + mu[k] + p[k]
+        np.testing.assert_allclose(lhs, F, rtol=1e-6, atol=1e-6)
+
+
+def test_opspace_damped_at_singularity():
+    r = pumasim.robot("rrr")
+    L, mu, p = r.opspace([-np.pi / 2, np.pi / 2, 0.1], [0.1, 0.1, 0.1])
+    assert np.all(np.isfinite(L)) and np.all(np.isfinite(mu)) and np.all(np.isfinite(p))
+    assert np.abs(L).max() < 1e6
+
+
+def test_energy_kinetic_is_quadratic_form(rng):
+    r = pumasim.robot("puma560")
+    Q = random_q(r, rng, 10)
+    DQ = rng.uniform(-1, 1, Q.shape)
+    ke, _ = r.energy(Q, DQ)
+    np.testing.assert_allclose(ke, 0.5 * np.einsum("ki,kij,kj->k", DQ, r.mass_matrix(Q), DQ))

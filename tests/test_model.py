@@ -1,0 +1,60 @@
+"""Model files: shipped data equals the original .prm; validation names field and rule."""
+import importlib.resources as res
+
+import numpy as np
+import pytest
+
+import pumasim
+from pumasim.model import ModelError, load_chain, read_prm
+
+
+def test_toml_matches_original_prm():
+    prm = read_prm(res.files("pumasim.data") / "puma560.prm")
+    chain = load_chain("puma560")
+    assert list(chain.gravity) == prm["gravity"]
+    for k, (L, row) in enumerate(zip(chain.links, prm["links"]), start=1):
+        alpha, a, d, theta, m, cx, cy, cz, ixx, iyy, izz, im, vf, cf, sf, qmin, qmax = row
+        assert (L.alpha, L.a, L.d, L.theta, L.mass) == pytest.approx((alpha, a, d, theta, m))
+        assert L.com == pytest.approx((cx, cy, cz))
+        assert (L.motor_inertia, L.viscous, L.coulomb, L.static) == pytest.approx((im, vf, cf, sf))
+        assert (L.q_min, L.q_max) == pytest.approx((qmin, qmax), abs=1e-5)
+        if k == 1:      # documented: Ixx, Iyy never act (link 1 turns about z only)
+            assert L.inertia[2] == izz
+        elif k == 3:    # documented: Ixx raised to Izz - Iyy (triangle inequality)
+            assert L.inertia[1:] == (iyy, izz) and L.inertia[0] == pytest.approx(izz - iyy)
+        else:
+            assert L.inertia == pytest.approx((ixx, iyy, izz))
+    ee = prm["end_effector"]
+    assert chain.end_effector.d == ee[2] and chain.end_effector.mass == ee[4]
+    assert chain.tip == tuple(ee[-3:])
+    assert [L.tau_max for L in chain.links] == [97.6, 156.4, 89.4, 24.2, 20.1, 21.2]
+
+
+def test_tip_is_016_beyond_wrist():
+    r = pumasim.robot("puma560")
+    F = r.frames(np.zeros(6))
+    wrist = F[r.frame_names.index("6"), :3, 3]
+    np.testing.assert_allclose(r.fk(np.zeros(6))[:3, 3] - wrist, [0, 0, 0.16], atol=1e-15)
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "bad.toml"
+    base = (res.files("pumasim.data") / "rrr.toml").read_text()
+    p.write_text(text(base))
+    return p
+
+
+@pytest.mark.parametrize("edit,match", [
+    (lambda s: s.replace("mass = 17.40", "mass = -1.0", 1), r"link 1\.mass: must be > 0, got -1.0"),
+    (lambda s: s.replace("inertia = [0.2695, 0.2695, 0.539]", "inertia = [0.1, 0.1, 0.539]"),
+     r"link 1.inertia: .*triangle inequality Ixx \+ Iyy >= Izz"),
+    (lambda s: s.replace("q_min = -3.8920809444", "q_min = 1.0", 1),
+     r"link 1: q_min = 1.0 must be < q_max"),
+    (lambda s: s.replace("com = [0.068, 0.0, 0.0]", "com = [0.068, 0.0]"),
+     r"link 1.com: must be a list of 3"),
+    (lambda s: s.replace("static = 5.0", "static = 1.0", 1), r"static Coulomb friction"),
+    (lambda s: s.replace('opspace = "planar"', 'opspace = "euler"'), r"opspace: must be one of"),
+])
+def test_bad_model_file_names_field_and_rule(tmp_path, edit, match):
+    with pytest.raises(ModelError, match=match):
+        pumasim.robot(str(_write(tmp_path, edit)))
