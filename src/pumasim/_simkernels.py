@@ -1,0 +1,490 @@
+"""Compiled servo loop: servo state, the built-in control laws, and the physics of one tick.
+
+One implementation serves every caller: ``Simulator.run`` (built-in laws), the Python
+controller loop (which calls :func:`physics_tick` per tick) and ``simulate_batch`` (which runs
+:func:`run_ticks` for many runs).
+
+Physics of a tick (torque held constant over the tick, ``nsub`` RK4 sub-steps):
+  A(q) ddq = tau + tau_ext - B(q, dq) - G(q) + f(dq)
+with friction f = -viscous dq - coulomb sign(dq) for moving joints. Static friction: at the
+start of a tick every joint slower than ``V_STICK`` is a candidate to stick; it is locked
+(ddq = 0) while the torque needed to hold it stays within its static friction, otherwise it
+is released in the direction it is pushed. A joint whose speed changes sign inside a tick is
+stopped at the end of it (the next tick decides whether it sticks). Joint stops clamp q to
+[q_min, q_max] after every sub-step and remove the velocity into the stop.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ._kernels import (OP_POSITION_QUATERNION, chain, chol_solve, crba, jac_geo, opspace,
+                       opspace_jac, opspace_x, quat_rate_matrix, rnea, spatial, task_jac,
+                       tip_bias)
+
+_OPT = dict(cache=True, nogil=True)
+
+V_STICK = 1e-3          # rad/s: below this a joint may stick
+OK, DIVERGED = 0, 1
+
+# mode ids and their law families (the order is the public MODES list in sim.py)
+MODE_NAMES = ("nocontrol", "float", "open", "njhold", "jhold", "njmove", "jmove", "njgoto",
+              "jgoto", "njtrack", "jtrack", "nxtrack", "xtrack", "nhold", "hold", "ngoto",
+              "goto", "ntrack", "track", "pfmove", "line", "proj1", "proj2", "proj3")
+M = {name: i for i, name in enumerate(MODE_NAMES)}
+
+
+@njit(**_OPT)
+def _dyn(K, q, dq, n, T, S6, Iw, A, h, vel, acc, zero):
+    chain(K, q, T)
+    spatial(K, T, n, S6, Iw)
+    crba(K, S6, Iw, A)
+    rnea(K, S6, Iw, dq, zero, 1.0, h, vel, acc)
+
+
+@njit(**_OPT)
+def _accel(K, q, dq, tau, fr, friction, locked, pushdir, n, T, S6, Iw, A, h, vel, acc, zero,
+           rhs, out):
+    """ddq for the tick's dynamics, with locked joints held at ddq = 0."""
+    _dyn(K, q, dq, n, T, S6, Iw, A, h, vel, acc, zero)
+    visc, coul = fr[0], fr[1]
+    for j in range(n):
+        f = 0.0
+        if friction:
+            f = -visc[j] * dq[j]
+            if pushdir[j] != 0.0 and abs(dq[j]) < V_STICK:
+                f -= coul[j] * pushdir[j]
+            elif dq[j] > 0.0:
+                f -= coul[j]
+            elif dq[j] < 0.0:
+                f += coul[j]
+        rhs[j] = tau[j] - h[j] + f
+    for j in range(n):
+        if locked[j]:
+            for i in range(n):
+                A[i, j] = 0.0
+                A[j, i] = 0.0
+            A[j, j] = 1.0
+            rhs[j] = 0.0
+    chol_solve(A, rhs, out)
+
+
+@njit(**_OPT)
+def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound):
+    """Advance (q, dq) in place by one tick of length dt. fr = (viscous, coulomb, static,
+    q_min, q_max). Returns OK or DIVERGED."""
+    n = q.shape[0]
+    T = np.empty((n + 1, 4, 4))
+    S6 = np.empty((n, 6))
+    Iw = np.empty((n, 6, 6))
+    A = np.empty((n, n))
+    h = np.empty(n)
+    vel = np.empty((n, 6))
+    acc = np.empty((n, 6))
+    zero = np.zeros(n)
+    rhs = np.empty(n)
+    locked = np.zeros(n, np.bool_)
+    pushdir = np.zeros(n)
+    fs, qmin, qmax = fr[2], fr[3], fr[4]
+    # --- static friction: decide which slow joints stick during this tick
+    if friction:
+        for j in range(n):
+            if abs(dq[j]) < V_STICK:
+                locked[j] = True
+        for _ in range(n + 1):
+            anyl = False
+            for j in range(n):
+                anyl = anyl or locked[j]
+            if not anyl:
+                break
+            dql = dq.copy()
+            for j in range(n):
+                if locked[j]:
+                    dql[j] = 0.0
+            dd = np.empty(n)
+            _accel(K, q, dql, tau, fr, True, locked, pushdir, n, T, S6, Iw, A, h, vel, acc,
+                   zero, rhs, dd)
+            # _accel overwrote A's locked rows: rebuild A and h for the holding torques
+            _dyn(K, q, dql, n, T, S6, Iw, A, h, vel, acc, zero)
+            worst = -1
+            wval = 1.0
+            for j in range(n):
+                if locked[j]:
+                    need = h[j] - tau[j]          # friction torque that holds joint j
+                    for i in range(n):
+                        if not locked[i]:
+                            need += A[j, i] * dd[i]
+                    ratio = abs(need) / fs[j] if fs[j] > 0.0 else math.inf
+                    if ratio > wval:
+                        wval = ratio
+                        worst = j
+                        pushdir[j] = 1.0 if need < 0.0 else -1.0
+            if worst < 0:
+                break
+            locked[worst] = False
+        for j in range(n):
+            if locked[j]:
+                dq[j] = 0.0
+    # --- RK4 sub-steps
+    h_ = dt / nsub
+    sgn0 = np.sign(dq)
+    k1q = np.empty(n)
+    k1v = np.empty(n)
+    k2q = np.empty(n)
+    k2v = np.empty(n)
+    k3q = np.empty(n)
+    k3v = np.empty(n)
+    k4q = np.empty(n)
+    k4v = np.empty(n)
+    qt = np.empty(n)
+    vt = np.empty(n)
+    for _ in range(nsub):
+        k1q[:] = dq
+        _accel(K, q, dq, tau, fr, friction, locked, pushdir, n, T, S6, Iw, A, h, vel, acc,
+               zero, rhs, k1v)
+        for j in range(n):
+            qt[j] = q[j] + 0.5 * h_ * k1q[j]
+            vt[j] = dq[j] + 0.5 * h_ * k1v[j]
+        k2q[:] = vt
+        _accel(K, qt, vt, tau, fr, friction, locked, pushdir, n, T, S6, Iw, A, h, vel, acc,
+               zero, rhs, k2v)
+        for j in range(n):
+            qt[j] = q[j] + 0.5 * h_ * k2q[j]
+            vt[j] = dq[j] + 0.5 * h_ * k2v[j]
+        k3q[:] = vt
+        _accel(K, qt, vt, tau, fr, friction, locked, pushdir, n, T, S6, Iw, A, h, vel, acc,
+               zero, rhs, k3v)
+        for j in range(n):
+            qt[j] = q[j] + h_ * k3q[j]
+            vt[j] = dq[j] + h_ * k3v[j]
+        k4q[:] = vt
+        _accel(K, qt, vt, tau, fr, friction, locked, pushdir, n, T, S6, Iw, A, h, vel, acc,
+               zero, rhs, k4v)
+        for j in range(n):
+            q[j] += h_ / 6.0 * (k1q[j] + 2 * k2q[j] + 2 * k3q[j] + k4q[j])
+            dq[j] += h_ / 6.0 * (k1v[j] + 2 * k2v[j] + 2 * k3v[j] + k4v[j])
+            if locked[j]:
+                dq[j] = 0.0
+            if stops:
+                if q[j] < qmin[j]:
+                    q[j] = qmin[j]
+                    if dq[j] < 0.0:
+                        dq[j] = 0.0
+                elif q[j] > qmax[j]:
+                    q[j] = qmax[j]
+                    if dq[j] > 0.0:
+                        dq[j] = 0.0
+    if friction:
+        for j in range(n):
+            if sgn0[j] != 0.0 and np.sign(dq[j]) == -sgn0[j]:
+                dq[j] = 0.0          # zero crossing: stop here, next tick decides
+    for j in range(n):
+        if not (math.isfinite(q[j]) and math.isfinite(dq[j])) or abs(dq[j]) > dq_bound:
+            return DIVERGED
+    return OK
+
+
+@njit(**_OPT)
+def task_error(K, x, xd, e):
+    """x - xd in task coordinates (E^-1 (x - xd)): position difference, then the angle
+    difference, or for quaternions the rotation error -2 E(Q)^T Qd (Qd sign-aligned)."""
+    S, optype = K[7], K[9]
+    k = S.shape[0]
+    for i in range(k):
+        e[i] = x[i] - xd[i]
+    if optype == OP_POSITION_QUATERNION:
+        Q = x[k:k + 4]
+        Qd = xd[k:k + 4].copy()
+        if Q[0] * Qd[0] + Q[1] * Qd[1] + Q[2] * Qd[2] + Q[3] * Qd[3] < 0.0:
+            Qd = -Qd
+        E = np.empty((4, 3))
+        quat_rate_matrix(Q, E)
+        for r in range(3):
+            e[k + r] = -2.0 * (E[0, r] * Qd[0] + E[1, r] * Qd[1] + E[2, r] * Qd[2] +
+                               E[3, r] * Qd[3])
+    elif e.shape[0] > k:
+        e[k] = x[k] - xd[k]
+
+
+@njit(**_OPT)
+def _saturate(v, k, dxmax, wmax):
+    """Scale a task velocity so that its linear part (first k rows) is <= dxmax and the rest
+    (angular) <= wmax."""
+    ln = 0.0
+    for i in range(k):
+        ln += v[i] * v[i]
+    an = 0.0
+    for i in range(k, v.shape[0]):
+        an += v[i] * v[i]
+    ln, an = math.sqrt(ln), math.sqrt(an)
+    s = 1.0
+    if ln > dxmax:
+        s = min(s, dxmax / ln)
+    if an > wmax:
+        s = min(s, wmax / an)
+    for i in range(v.shape[0]):
+        v[i] *= s
+
+
+@njit(**_OPT)
+def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, obst, line,
+            after_end, tau, xout, dxout, smin_out):
+    """Built-in control law of ``mode`` at state (q, dq). Writes tau, and x, dx (J_x dq) of
+    the tip. lim = (dxmax, wmax, sbound, rho0, eta). obst (k, 4) spheres (centre, radius);
+    line (6,) = point, direction."""
+    n = q.shape[0]
+    m = xout.shape[0]
+    mt = dxd.shape[0]
+    S = K[7]
+    kpos = S.shape[0]
+    T = np.empty((n + 1, 4, 4))
+    S6 = np.empty((n, 6))
+    Iw = np.empty((n, 6, 6))
+    vel = np.empty((n, 6))
+    acc = np.empty((n, 6))
+    zero = np.zeros(n)
+    G = np.empty(n)
+    chain(K, q, T)
+    spatial(K, T, n, S6, Iw)
+    rnea(K, S6, Iw, zero, zero, 1.0, G, vel, acc)
+    Jg = np.empty((6, n))
+    jac_geo(T, n, Jg)
+    Jx = np.empty((m, n))
+    opspace_jac(K, T, Jg, Jx)
+    opspace_x(K, T, q, xout)
+    for i in range(m):
+        s = 0.0
+        for j in range(n):
+            s += Jx[i, j] * dq[j]
+        dxout[i] = s
+    smin_out[0] = -1.0
+    if after_end and mode == 21:          # proj1: float after the end of the spline
+        mode = 1
+    if mode == 0:
+        tau[:] = 0.0
+        return
+    if mode == 1 or mode == 2:
+        tau[:] = G
+        return
+    needAB = mode in (4, 6, 8, 10, 12)
+    A = np.empty((n, n))
+    B = np.empty(n)
+    if needAB or mode in (14, 16, 18, 19, 20):
+        crba(K, S6, Iw, A)
+        rnea(K, S6, Iw, dq, zero, 0.0, B, vel, acc)
+    if mode <= 12:
+        u = np.empty(n)
+        for j in range(n):
+            e = q[j] - qd[j]
+            if mode == 7 or mode == 8:
+                v = dqd[j] - kp[j] / max(kv[j], 1e-4) * e
+                v = min(max(v, -dqmax[j]), dqmax[j])
+                u[j] = -kv[j] * (dq[j] - v)
+            else:
+                u[j] = -kp[j] * e - kv[j] * (dq[j] - dqd[j])
+                if mode >= 9:
+                    u[j] += ddqd[j]
+        if needAB:
+            for i in range(n):
+                s = B[i] + G[i]
+                for j in range(n):
+                    s += A[i, j] * u[j]
+                tau[i] = s
+        elif mode == 3:
+            tau[:] = u
+        else:
+            for j in range(n):
+                tau[j] = u[j] + G[j]
+        return
+    if mode == 21:                          # proj1: joint spline, PD + G
+        for j in range(n):
+            tau[j] = -kp[j] * (q[j] - qd[j]) - kv[j] * (dq[j] - dqd[j]) + G[j]
+        return
+    # ---- operational-space modes
+    J = np.empty((mt, n))
+    task_jac(K, Jg, J)
+    dxt = np.empty(mt)
+    for i in range(mt):
+        s = 0.0
+        for j in range(n):
+            s += J[i, j] * dq[j]
+        dxt[i] = s
+    e = np.empty(mt)
+    F = np.empty(mt)
+    if mode == 20:                          # line: goal = nearest point of the line
+        xl = xd.copy()
+        p0 = line[:3]
+        d = line[3:6]
+        dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+        pt = T[n, :3, 3]
+        s = ((pt[0] - p0[0]) * d[0] + (pt[1] - p0[1]) * d[1] + (pt[2] - p0[2]) * d[2]) / \
+            max(dd, 1e-300)
+        for i in range(kpos):
+            v = 0.0
+            for r in range(3):
+                v += S[i, r] * (p0[r] + s * d[r])
+            xl[i] = v
+        task_error(K, xout, xl, e)
+        for i in range(mt):
+            F[i] = -kp[i] * e[i] - kv[i] * dxt[i]
+    else:
+        task_error(K, xout, xd, e)
+        if mode in (13, 14, 15, 16, 19):    # saturated goto family
+            vs = np.empty(mt)
+            for i in range(mt):
+                vs[i] = dxd[i] - kp[i] / max(kv[i], 1e-4) * e[i]
+            _saturate(vs, kpos, lim[0], lim[1])
+            for i in range(mt):
+                F[i] = -kv[i] * (dxt[i] - vs[i])
+        else:                               # ntrack, track, proj2, proj3
+            for i in range(mt):
+                F[i] = -kp[i] * e[i] - kv[i] * (dxt[i] - dxd[i])
+            if mode == 18:
+                for i in range(mt):
+                    F[i] += ddxd[i]
+    if mode == 19:                          # potential-field obstacles
+        pt = T[n, :3, 3]
+        rho0, eta = lim[3], lim[4]
+        for o in range(obst.shape[0]):
+            dvec = np.empty(3)
+            for r in range(3):
+                dvec[r] = pt[r] - obst[o, r]
+            dist = math.sqrt(dvec[0] ** 2 + dvec[1] ** 2 + dvec[2] ** 2)
+            rho = max(dist - obst[o, 3], 1e-6)
+            if rho < rho0:
+                mag = eta * (1.0 / rho - 1.0 / rho0) / (rho * rho)
+                for i in range(kpos):
+                    F[i] += mag * (S[i, 0] * dvec[0] + S[i, 1] * dvec[1] + S[i, 2] * dvec[2]) \
+                        / max(dist, 1e-12)
+    if mode in (14, 16, 18, 19, 20):        # dynamically decoupled: Lambda F + mu + p
+        Lam = np.empty((mt, mt))
+        mu = np.empty(mt)
+        pp = np.empty(mt)
+        Jd = np.empty(mt)
+        rnea(K, S6, Iw, dq, zero, 0.0, B, vel, acc)
+        tip_bias(K, T, n, vel, acc, Jd)
+        smin_out[0] = opspace(J, A, B, G, Jd, lim[2], Lam, mu, pp)
+        Fs = Lam @ F
+        for i in range(mt):
+            Fs[i] += mu[i] + pp[i]
+        for j in range(n):
+            s = 0.0
+            for i in range(mt):
+                s += J[i, j] * Fs[i]
+            tau[j] = s
+    else:                                   # J^T F + G
+        for j in range(n):
+            s = G[j]
+            for i in range(mt):
+                s += J[i, j] * F[i]
+            tau[j] = s
+
+
+@njit(**_OPT)
+def joint_limit_torque(q, qmin, qmax, q0, kj, tau):
+    """Joint-limit potential: near q_min (closer than q0) tau += kj (1/rho - 1/q0) / rho^2,
+    rho = max(q - q_min, 1e-5); mirrored near q_max."""
+    for j in range(q.shape[0]):
+        rho = max(q[j] - qmin[j], 1e-5)
+        if rho < q0:
+            tau[j] += kj * (1.0 / rho - 1.0 / q0) / (rho * rho)
+        rho = max(qmax[j] - q[j], 1e-5)
+        if rho < q0:
+            tau[j] -= kj * (1.0 / rho - 1.0 / q0) / (rho * rho)
+
+
+@njit(**_OPT)
+def spring_torque(K, q, body, point, dest, springk, tau):
+    """tau += J_p^T springk (dest - p): a spring dragging a point (body frame) of moving body
+    ``body`` (n = the tip frame E) towards dest (world)."""
+    n = q.shape[0]
+    T = np.empty((n + 1, 4, 4))
+    chain(K, q, T)
+    p = np.empty(3)
+    for r in range(3):
+        p[r] = T[body, r, 0] * point[0] + T[body, r, 1] * point[1] + T[body, r, 2] * point[2] \
+            + T[body, r, 3]
+    f = np.empty(3)
+    for r in range(3):
+        f[r] = springk * (dest[r] - p[r])
+    last = min(body, n - 1)
+    for j in range(last + 1):
+        z = T[j, :3, 2]
+        rr = p - T[j, :3, 3]
+        c0 = z[1] * rr[2] - z[2] * rr[1]
+        c1 = z[2] * rr[0] - z[0] * rr[2]
+        c2 = z[0] * rr[1] - z[1] * rr[0]
+        tau[j] += c0 * f[0] + c1 * f[1] + c2 * f[2]
+
+
+@njit(**_OPT)
+def finish_torque(q, tau, fr, taumax, jl, jlp, tlim):
+    """Joint-limit potential (if on), then torque limits (if on). False if tau is not finite."""
+    if jlp:
+        joint_limit_torque(q, fr[3], fr[4], jl[0], jl[1], tau)
+    for j in range(q.shape[0]):
+        if not math.isfinite(tau[j]):
+            return False
+        if tlim:
+            tau[j] = min(max(tau[j], -taumax[j]), taumax[j])
+    return True
+
+
+@njit(**_OPT)
+def run_ticks(K, fr, taumax, mode, kp, kv, SPq, SPdq, SPddq, SPx, SPdx, SPddx, sp_end, lim,
+              dqmax, obst, line, jl, spring, q, dq, t0, dt, nsub, flags, dq_bound, every,
+              R_t, R_q, R_dq, R_tau, R_qd, R_x, R_dx, R_xd):
+    """Run len(SPq) ticks of a built-in mode; flags = (friction, torque_limits, stops,
+    joint_limit_potential, spring_on). Records every ``every``-th tick into R_*.
+    Returns (status, ticks done, records written)."""
+    n = q.shape[0]
+    nt = SPq.shape[0]
+    m = R_x.shape[1]
+    tau = np.empty(n)
+    x = np.empty(m)
+    dx = np.empty(m)
+    sm = np.empty(1)
+    rec = 0
+    friction, tlim, stops, jlp, spr = flags[0], flags[1], flags[2], flags[3], flags[4]
+    for k in range(nt):
+        t = t0 + k * dt
+        control(K, mode, q, dq, kp, kv, SPq[k], SPdq[k], SPddq[k], SPx[k], SPdx[k], SPddx[k],
+                lim, dqmax, obst, line, k >= sp_end, tau, x, dx, sm)
+        if not finish_torque(q, tau, fr, taumax, jl, jlp, tlim):
+            return DIVERGED, k, rec
+        if k % every == 0 and rec < R_t.shape[0]:
+            R_t[rec] = t
+            R_q[rec] = q
+            R_dq[rec] = dq
+            R_tau[rec] = tau
+            R_qd[rec] = SPq[k]
+            R_x[rec] = x
+            R_dx[rec] = dx
+            R_xd[rec] = SPx[k]
+            rec += 1
+        ext = tau.copy()
+        if spr:
+            spring_torque(K, q, int(spring[0]), spring[1:4], spring[4:7], spring[7], ext)
+        st = physics_tick(K, fr, q, dq, ext, dt, nsub, friction, stops, dq_bound)
+        if st != OK:
+            return DIVERGED, k + 1, rec
+    return OK, nt, rec
+
+
+@njit(parallel=True, cache=True)
+def run_batch(K, fr, taumax, mode, KP, KV, SPq, SPdq, SPddq, SPx, SPdx, SPddx, sp_end, lim,
+              dqmax, obst, line, jl, spring, Q0, DQ0, dt, nsub, flags, dq_bound, every,
+              R_t, R_q, R_dq, R_tau, R_qd, R_x, R_dx, R_xd, status, done):
+    """run_ticks for N runs (different gains / initial states) in parallel."""
+    N = Q0.shape[0]
+    for r in prange(N):
+        q = Q0[r].copy()
+        dq = DQ0[r].copy()
+        s, d, _ = run_ticks(K, fr, taumax, mode, KP[r], KV[r], SPq, SPdq, SPddq, SPx, SPdx,
+                            SPddx, sp_end, lim, dqmax, obst, line, jl, spring, q, dq, 0.0, dt,
+                            nsub, flags, dq_bound, every, R_t[r], R_q[r], R_dq[r], R_tau[r],
+                            R_qd[r], R_x[r], R_dx[r], R_xd[r])
+        status[r] = s
+        done[r] = d

@@ -1,0 +1,654 @@
+"""The simulator: the servo loop of the original PumaSim with every control mode.
+
+>>> import pumasim
+>>> sim = pumasim.Simulator("puma3")
+>>> sim.set_mode("njmove", 0.1, 0.2, 0.3)
+>>> rec = sim.run(2.0)
+>>> bool(abs(rec.q[-1] - [0.1, 0.2, 0.3]).max() < 0.05)
+True
+
+Goals are SI / radians here (degrees only at the shell and CLI). See docs/simulator.md for
+the laws, the physics and the behaviour near singularities.
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+import traceback
+import warnings
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from . import _simkernels as sk
+from .recording import Recording
+from .robot import InputError, Robot, check_vec, robot as get_robot
+from .trajectory import LSPB, Circle, ConstantRate, Cubic, min_duration
+
+__all__ = ["Simulator", "SimulationError", "MODES", "simulate_batch", "ServoState",
+           "default_gains", "CIRCLE"]
+
+MODES = sk.MODE_NAMES
+JOINT_MODES = {"njhold", "jhold", "njmove", "jmove", "njgoto", "jgoto", "njtrack", "jtrack",
+               "nxtrack", "xtrack", "proj1"}
+OP_MODES = {"nhold", "hold", "ngoto", "goto", "ntrack", "track", "pfmove", "line", "proj2",
+            "proj3"}
+# number of goal values each mode takes (n = joints, m = op-space coordinates)
+_GOAL_ARGS = {"njmove": "n", "jmove": "n", "njgoto": "n", "jgoto": "n", "njtrack": "n",
+              "jtrack": "n", "nxtrack": "m", "xtrack": "m", "ngoto": "m", "goto": "m",
+              "ntrack": "m", "track": "m", "pfmove": "m", "proj1": "n?"}
+
+# the course's circle (PUMASIM.md, seed report): centre, radius, start angle, alpha
+CIRCLE = {"centre": (0.6, 0.35), "radius": 0.2, "start_angle": 0.0, "alpha": 0.0,
+          "rate": 2 * math.pi / 5, "revolutions_proj3": 3, "amax_proj3": 2 * math.pi / 25,
+          "tf_proj3": 20.0}
+
+
+class SimulationError(RuntimeError):
+    """The run stopped (divergence); ``.recording`` holds everything up to that tick."""
+
+    def __init__(self, msg, recording=None, tick=None):
+        super().__init__(msg)
+        self.recording = recording
+        self.tick = tick
+
+
+def default_gains(robot_name):
+    """Per-mode default gains of a robot, from ``data/gains.json`` (kp 400 / kv 40 on every
+    axis, the proj2/proj3 gains of the course)."""
+    data = json.loads((resources.files("pumasim.data") / "gains.json").read_text())
+    r = get_robot(robot_name)
+    out = {}
+    spec = data.get(robot_name, {})
+    for mode in MODES:
+        size = r.m_task if mode in OP_MODES else r.dof
+        g = spec.get(mode, data["default"])
+        kp = np.broadcast_to(np.asarray(g["kp"], float), (size,)).copy()
+        kv = np.broadcast_to(np.asarray(g["kv"], float), (size,)).copy()
+        out[mode] = (kp, kv)
+    return out
+
+
+class _Plan:
+    """Setpoints of a mode as functions of the time since the mode started."""
+
+    def __init__(self, robot, q=None, x=None, joint=None, op=None, end=math.inf, info=None):
+        self.robot, self.q, self.x = robot, q, x
+        self.joint, self.op, self.end = joint, op, end
+        self.info = info or {}
+
+    def setpoints(self, trel):
+        r = self.robot
+        N = len(trel)
+        n, m, mt = r.dof, r.m, r.m_task
+        if self.joint is not None:
+            qd, dqd, ddqd = self.joint.sample(trel)
+            xd = r.x(qd)
+            dxd = np.zeros((N, mt))
+            ddxd = np.zeros((N, mt))
+        elif self.op is not None:
+            xd, dxd, ddxd = self.op(trel)
+            qd = np.full((N, n), np.nan)
+            dqd = np.zeros((N, n))
+            ddqd = np.zeros((N, n))
+        else:
+            qd = np.broadcast_to(self.q, (N, n)).copy() if self.q is not None else \
+                np.full((N, n), np.nan)
+            dqd = np.zeros((N, n))
+            ddqd = np.zeros((N, n))
+            xd = np.broadcast_to(self.x, (N, m)).copy() if self.x is not None else \
+                (r.x(qd) if self.q is not None else np.full((N, m), np.nan))
+            dxd = np.zeros((N, mt))
+            ddxd = np.zeros((N, mt))
+        return tuple(np.ascontiguousarray(a) for a in (qd, dqd, ddqd, xd, dxd, ddxd))
+
+
+def _op_cubic(robot, x0, xf, dxmax, wmax, ddxmax):
+    """Op-space cubic from x0 to xf (quaternion: slerp driven by a cubic)."""
+    k = len(robot.model.position_axes)
+    if robot.model.opspace == "position_quaternion":
+        p = Cubic(x0[:k], xf[:k], 1.0)
+        Q0, Qf = x0[k:], xf[k:] * (1 if x0[k:] @ xf[k:] >= 0 else -1)
+        ang = 2 * math.acos(min(1.0, abs(float(Q0 @ Qf))))
+        D = np.concatenate([np.abs(xf[:k] - x0[:k]), [ang]])
+        vm = np.r_[np.full(k, dxmax), wmax]
+        T = max(min_duration(np.zeros(k + 1), D, vm, np.r_[np.full(k, ddxmax), wmax]), 1e-3)
+        p = Cubic(x0[:k], xf[:k], T)
+        s = Cubic(0.0, 1.0, T)
+        # axis of the rotation Qf Q0^-1 in the world frame
+        w0, v0 = Q0[0], Q0[1:]
+        wf, vf = Qf[0], Qf[1:]
+        rel_v = w0 * vf - wf * v0 - np.cross(vf, v0)
+        nv = np.linalg.norm(rel_v)
+        axis = rel_v / nv if nv > 1e-12 else np.zeros(3)
+
+        def op(t):
+            P, dP, ddP = p.sample(t)
+            S, dS, ddS = (a[:, 0] for a in s.sample(t))
+            th = ang * S
+            sin_full = math.sin(ang) if ang > 1e-9 else 1.0
+            if ang > 1e-9:
+                a_ = np.sin((1 - S) * ang) / sin_full
+                b_ = np.sin(S * ang) / sin_full
+            else:
+                a_, b_ = 1 - S, S
+            Q = a_[:, None] * Q0 + b_[:, None] * Qf
+            Q /= np.linalg.norm(Q, axis=1, keepdims=True)
+            del th
+            w = ang * dS[:, None] * axis
+            dw = ang * ddS[:, None] * axis
+            return np.hstack([P, Q]), np.hstack([dP, w]), np.hstack([ddP, dw])
+        return op, T
+    lin = np.r_[np.full(k, dxmax), np.full(robot.m - k, wmax)]
+    acc = np.r_[np.full(k, ddxmax), np.full(robot.m - k, wmax)]
+    T = max(min_duration(x0, xf, lin, acc), 1e-3)
+    c = Cubic(x0, xf, T)
+    return c.sample, T
+
+
+class ServoState:
+    """What a control law sees each tick (PumaSim's "global variables"). Members that cost
+    something (A, B, G, J, Lambda, mu, p, singularity) are computed on first use and cached."""
+
+    def __init__(self, sim, qd, dqd, ddqd, xd, dxd, ddxd, kp, kv):
+        self._sim = sim
+        self._r = sim.robot
+        self.t = sim.t
+        self.q = sim.q.copy()
+        self.dq = sim.dq.copy()
+        self.qd, self.dqd, self.ddqd = qd, dqd, ddqd
+        self.xd, self.dxd, self.ddxd = xd, dxd, ddxd
+        self.kp, self.kv = kp, kv
+        self.mode = sim.mode
+        r = self._r
+        self.qmin, self.qmax = r.q_min, r.q_max
+        self.dqmax, self.ddqmax, self.taumax = sim.dq_max, sim.ddq_max, r.tau_max
+        lim = r.model.limits
+        self.dxmax, self.ddxmax, self.wmax = sim.dx_max, sim.ddx_max, sim.w_max
+        self.sbound = lim["sbound"]
+        self.obstacles = list(sim.obstacles)
+        self.line = sim.line
+        self.mode_time = sim.t - sim._mode_t0
+        self.data = sim._user_data
+        self._cache = {}
+
+    def _get(self, key, fn):
+        if key not in self._cache:
+            self._cache[key] = fn()
+        return self._cache[key]
+
+    x = property(lambda s: s._get("x", lambda: s._r.x(s.q)))
+    J = property(lambda s: s._get("J", lambda: s._r.task_jacobian(s.q)),
+                 doc="task Jacobian (m_task x n), consistent with x")
+    Jx = property(lambda s: s._get("Jx", lambda: s._r.jacobian(s.q)))
+    dx = property(lambda s: s._get("dx", lambda: s.Jx @ s.dq))
+    A = property(lambda s: s._get("A", lambda: s._r.mass_matrix(s.q)))
+    B = property(lambda s: s._get("B", lambda: s._r.bias(s.q, s.dq)))
+    G = property(lambda s: s._get("G", lambda: s._r.gravity(s.q)))
+    T = property(lambda s: s._get("T", lambda: s._r.fk(s.q)))
+
+    def _ops(self):
+        return self._get("ops", lambda: self._r.opspace(self.q, self.dq))
+
+    Lambda = property(lambda s: s._ops()[0])
+    mu = property(lambda s: s._ops()[1])
+    p = property(lambda s: s._ops()[2])
+    singularity = property(lambda s: s._get("sing", lambda: s._r.singularity(s.q)))
+
+    def x_error(self, x=None, xd=None):
+        """E^-1 (x - xd) in task coordinates (quaternion -> rotation vector)."""
+        from . import _kernels as kn  # noqa: F401
+        e = np.empty(self._r.m_task)
+        sk.task_error(self._r._K, np.asarray(self.x if x is None else x, float),
+                      np.asarray(self.xd if xd is None else xd, float), e)
+        return e
+
+
+class Simulator:
+    """The simulated arm and its servo loop.
+
+    Parameters: robot name or :class:`Robot`; ``dt`` servo period (s, default 2 ms as the
+    original); ``substeps`` RK4 sub-steps per tick; ``friction``, ``torque_limits``,
+    ``joint_stops`` switches; ``record_every`` k-th tick recorded; ``dq_bound`` joint speed
+    (rad/s) beyond which the run counts as diverged.
+    """
+
+    def __init__(self, robot="puma3", dt=0.002, friction=True, torque_limits=True,
+                 joint_stops=False, substeps=2, record_every=1, dq_bound=100.0, gains=None):
+        self.robot = robot if isinstance(robot, Robot) else get_robot(robot)
+        if not (isinstance(dt, (int, float)) and 1e-5 <= dt <= 0.1):
+            raise InputError(f"dt must be a servo period in [1e-5, 0.1] s, got {dt!r}")
+        if not (isinstance(substeps, int) and 1 <= substeps <= 1000):
+            raise InputError(f"substeps must be an integer in 1..1000, got {substeps!r}")
+        if not (isinstance(record_every, int) and record_every >= 1):
+            raise InputError(f"record_every must be an integer >= 1, got {record_every!r}")
+        self.dt, self.substeps, self.record_every = float(dt), substeps, record_every
+        self.friction, self.torque_limits, self.joint_stops = friction, torque_limits, joint_stops
+        self.dq_bound = float(dq_bound)
+        r = self.robot
+        self.dq_max, self.ddq_max = r.dq_max, r.ddq_max
+        lim = r.model.limits
+        self.dx_max, self.ddx_max, self.w_max = lim["dx_max"], lim["ddx_max"], lim["w_max"]
+        self.rho0, self.eta = 0.1, 0.01
+        self.joint_limit_potential = False
+        self.jl_q0, self.jl_kj = 0.1, 0.01
+        self.spring = None            # (body, point(3), dest(3), springk)
+        self.obstacles = []           # spheres (centre(3), radius)
+        self.line = None              # (point(3), direction(3))
+        self.gains = default_gains(r.name) if gains is None else gains
+        self.user_laws, self.user_inits = {}, {}
+        self.events = []              # (t, message) of reported problems
+        self._user_data = {}
+        self.recording = None
+        self.reset()
+
+    # -- state ------------------------------------------------------------------------------
+    def reset(self, q=None, dq=None, t=0.0):
+        """Put the arm at rest at q (default zeros) and switch to float."""
+        n = self.robot.dof
+        self.q = np.zeros(n) if q is None else check_vec("q", q, n, batch=False)[0][0].copy()
+        self.dq = np.zeros(n) if dq is None else check_vec("dq", dq, n, batch=False)[0][0].copy()
+        self.t = float(t)
+        self.recording = None
+        self._chunks = []
+        self.set_mode("float")
+
+    @property
+    def x(self):
+        return self.robot.x(self.q)
+
+    # -- modes ------------------------------------------------------------------------------
+    @property
+    def modes(self):
+        return list(MODES) + [m for m in self.user_laws if m not in MODES]
+
+    def set_mode(self, name, *goal, kp=None, kv=None, duration=None, elbow=None):
+        """Switch to mode ``name`` with its goal values (radians / metres)."""
+        if name not in self.modes:
+            raise InputError(f"unknown mode {name!r}; modes: {', '.join(self.modes)}")
+        r = self.robot
+        goal = [float(g) for g in np.ravel(np.asarray(goal, dtype=float))] if goal else []
+        if kp is not None or kv is not None:
+            size = r.m_task if name in OP_MODES else r.dof
+            okp, okv = self.gains.get(name, (np.full(size, 400.0), np.full(size, 40.0)))
+            self.gains[name] = (
+                okp if kp is None else check_vec("kp", np.broadcast_to(kp, (size,)), size,
+                                                 batch=False)[0][0].copy(),
+                okv if kv is None else check_vec("kv", np.broadcast_to(kv, (size,)), size,
+                                                 batch=False)[0][0].copy())
+        self._plan = self._make_plan(name, goal, duration, elbow)
+        self.mode = name
+        self._mode_t0 = self.t
+        if name in self.user_inits:
+            self._call_user(self.user_inits[name], init=True)
+
+    def _want(self, name, goal, size):
+        if len(goal) != size:
+            raise InputError(f"mode {name} takes {size} goal values, got {len(goal)}: {goal}")
+        return np.array(goal)
+
+    def _make_plan(self, name, goal, duration, elbow):
+        r = self.robot
+        q0, x0 = self.q.copy(), r.x(self.q)
+        n, m = r.dof, r.m
+        if name in ("nocontrol", "float", "open", "njhold", "jhold") or name in self.user_laws \
+                and name not in MODES:
+            if name not in self.user_laws and goal:
+                raise InputError(f"mode {name} takes no goal values, got {goal}")
+            if name in self.user_laws and name not in MODES and goal:
+                g = np.array(goal)
+                return _Plan(r, q=g if len(g) == n else q0, x=g if len(g) == m else x0)
+            return _Plan(r, q=q0, x=x0)
+        if name in ("njmove", "jmove", "njgoto", "jgoto"):
+            qd = self._want(name, goal, n)
+            if name.endswith("goto"):
+                qd = np.clip(qd, r.q_min, r.q_max)
+            return _Plan(r, q=qd)
+        if name in ("njtrack", "jtrack", "nxtrack", "xtrack", "proj1"):
+            if name in ("nxtrack", "xtrack"):
+                xg = self._want(name, goal, m)
+                sols = r.ik(xg, nan_unreachable=True) if elbow is None else \
+                    r.ik(xg, elbow=elbow)[None]
+                ok = np.all(np.isfinite(sols), axis=-1)
+                if not np.any(ok):
+                    self.events.append((self.t, f"{name}: goal {xg.tolist()} is unreachable; "
+                                                f"staying put"))
+                    return _Plan(r, q=q0)
+                sols = sols[ok]
+                qd = sols[np.argmin(np.abs(np.angle(np.exp(1j * (sols - q0)))).sum(1))]
+            elif name == "proj1" and not goal:
+                qd = proj1_goal(r)
+            else:
+                qd = self._want(name, goal, n)
+            D = np.abs(qd - q0)
+            T = float(np.max(np.maximum(1.5 * D / self.dq_max, np.sqrt(6 * D / self.ddq_max))))
+            if duration is not None:
+                T = float(duration)
+            if T <= 0:
+                return _Plan(r, q=qd)
+            return _Plan(r, joint=Cubic(q0, qd, T), end=T, info={"tf": T, "qd": qd})
+        if name in ("nhold", "hold", "line"):
+            return _Plan(r, x=x0)
+        if name in ("ngoto", "goto", "pfmove"):
+            return _Plan(r, x=self._want(name, goal, m))
+        if name in ("ntrack", "track"):
+            xg = self._want(name, goal, m)
+            op, T = _op_cubic(r, x0, xg, self.dx_max, self.w_max, self.ddx_max)
+            return _Plan(r, op=op, end=T, info={"tf": T})
+        if name in ("proj2", "proj3"):
+            if r.model.opspace != "planar":
+                raise InputError(f"{name} is the course's planar circle: use robot puma3 or "
+                                 f"rrr (this is {r.name})")
+            path = course_circle(name)
+            return _Plan(r, op=path.sample, end=path.tf, info={"path": path})
+        raise InputError(f"mode {name} is not set up")  # pragma: no cover
+
+    # -- user controllers -------------------------------------------------------------------
+    def load_controller(self, path):
+        """Load control laws from a Python file: functions named after modes (``def
+        proj2(state): return tau``) replace or add modes; ``init_<mode>(state)`` runs when the
+        mode is entered. Returns the names of the laws loaded."""
+        path = Path(path)
+        if not path.exists():
+            raise InputError(f"no controller file {str(path)!r}")
+        spec = importlib.util.spec_from_file_location(f"pumasim_user_{path.stem}", path)
+        mod = importlib.util.module_from_spec(spec)
+        try:
+            spec.loader.exec_module(mod)
+        except Exception as e:
+            raise InputError(f"controller file {path} failed to import: "
+                             f"{type(e).__name__}: {e}") from e
+        laws = {}
+        for nm in dir(mod):
+            fn = getattr(mod, nm)
+            if not callable(fn) or nm.startswith("_") or getattr(fn, "__module__", "") != \
+                    mod.__name__:
+                continue
+            if nm.startswith("init_"):
+                self.user_inits[nm[5:]] = fn
+            else:
+                laws[nm] = fn
+        self.user_laws.update(laws)
+        return sorted(laws) + sorted(f"init_{k}" for k in self.user_inits)
+
+    def _report(self, msg):
+        self.events.append((self.t, msg))
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+
+    def _call_user(self, fn, init=False, sp=None):
+        r = self.robot
+        if sp is None:
+            sp = self._plan.setpoints(np.array([self.t - self._mode_t0]))
+            sp = tuple(a[0] for a in sp)
+        kp, kv = self.gains.get(self.mode, (np.full(r.dof, 400.0), np.full(r.dof, 40.0)))
+        st = ServoState(self, *sp, kp, kv)
+        try:
+            out = fn(st)
+            if init:
+                return None
+            tau = np.asarray(out, dtype=float)
+            if tau.shape != (r.dof,):
+                raise ValueError(f"returned shape {tau.shape}, expected ({r.dof},)")
+            if not np.all(np.isfinite(tau)):
+                raise ValueError(f"returned non-finite torque {tau.tolist()}")
+            return tau
+        except Exception as e:
+            tick = int(round(self.t / self.dt))
+            tb = traceback.format_exc(limit=-3)
+            self._report(f"user law {getattr(fn, '__name__', fn)} of mode {self.mode} failed "
+                         f"at tick {tick} (t = {self.t:.3f} s): {type(e).__name__}: {e}; "
+                         f"switching to float\n{tb}")
+            self.set_mode("float")
+            return None
+
+    # -- running ----------------------------------------------------------------------------
+    def _arrays(self):
+        r = self.robot
+        md = r.model
+        fr = (md.viscous, md.coulomb, md.static, md.q_min, md.q_max)
+        obst = np.array([list(c) + [rad] for c, rad in self.obstacles], float).reshape(-1, 4)
+        line = np.zeros(6) if self.line is None else np.r_[self.line[0], self.line[1]].astype(float)
+        lim = np.array([self.dx_max, self.w_max, md.limits["sbound"], self.rho0, self.eta])
+        jl = np.array([self.jl_q0, self.jl_kj])
+        spring = np.zeros(8)
+        if self.spring is not None:
+            b, pt, dest, k = self.spring
+            spring = np.r_[b, pt, dest, k].astype(float)
+        flags = np.array([self.friction, self.torque_limits, self.joint_stops,
+                          self.joint_limit_potential, self.spring is not None], np.bool_)
+        return fr, obst, line, lim, jl, spring, flags
+
+    def step(self):
+        """Advance one servo tick; returns the recording of that tick."""
+        return self.run(self.dt, _ticks=1)
+
+    def run(self, duration, progress=False, out=None, _ticks=None):
+        """Run for ``duration`` seconds of simulated time; returns the Recording of this run
+        (also kept, appended, in ``sim.recording``). ``out``: also save it there.
+        Raises SimulationError (with the recording so far) when the simulation diverges."""
+        if _ticks is None:
+            if not (isinstance(duration, (int, float)) and math.isfinite(duration) and
+                    duration >= 0):
+                raise InputError(f"duration must be a finite number of seconds >= 0, got "
+                                 f"{duration!r}")
+            _ticks = int(round(duration / self.dt))
+        chunks, err = [], None
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=_ticks, unit="tick", desc=f"sim {self.mode}", leave=False)
+        done = 0
+        try:
+            while done < _ticks:
+                nt = min(4096, _ticks - done)
+                rec, status, k = self._run_chunk(nt)
+                chunks.append(rec)
+                done += k if status != sk.OK else nt
+                if bar is not None:
+                    bar.update(nt)
+                if status != sk.OK:
+                    err = (status, k)
+                    break
+        finally:
+            if bar is not None:
+                bar.close()
+        rec = Recording.concatenate(chunks) if any(len(c) for c in chunks) else chunks[0]
+        rec.meta.update({"dt": self.dt, "substeps": self.substeps,
+                         "friction": int(self.friction), "torque_limits": int(self.torque_limits)})
+        self.recording = rec if self.recording is None else \
+            Recording.concatenate([self.recording, rec])
+        if err is not None:
+            tick = int(round(self.t / self.dt))
+            msg = (f"simulation diverged at tick {tick} (t = {self.t:.4f} s) in mode "
+                   f"{self.mode}: q = {np.round(self.q, 4).tolist()}, dq = "
+                   f"{np.round(self.dq, 3).tolist()} (bound {self.dq_bound} rad/s); the "
+                   f"recording up to here is kept; the arm is reset to rest in float")
+            rec.meta["status"] = "diverged"
+            rec.meta["error"] = msg
+            self.events.append((self.t, msg))
+            if out is not None:
+                rec.save(out)
+            q = np.where(np.isfinite(self.q), self.q, 0.0)
+            self.q, self.dq = np.clip(q, self.robot.q_min, self.robot.q_max), np.zeros_like(q)
+            self.set_mode("float")
+            raise SimulationError(msg, recording=rec, tick=tick)
+        if out is not None:
+            rec.save(out)
+        return rec
+
+    def _empty_rec(self, N):
+        r = self.robot
+        n, m = r.dof, r.m
+        return dict(t=np.empty(N), q=np.empty((N, n)), dq=np.empty((N, n)),
+                    tau=np.empty((N, n)), qd=np.empty((N, n)), x=np.empty((N, m)),
+                    dx=np.empty((N, m)), xd=np.empty((N, m)))
+
+    def _rec(self, R, count, mode):
+        code = self.modes.index(mode)
+        return Recording(**{k: v[:count] for k, v in R.items()}, mode=np.full(count, code),
+                         robot=self.robot.name, mode_names=tuple(self.modes),
+                         x_names=tuple(self.robot.x_names))
+
+    def _run_chunk(self, nt):
+        r = self.robot
+        every = self.record_every
+        k0 = int(round(self.t / self.dt))
+        trel = self.t - self._mode_t0 + self.dt * np.arange(nt)
+        sp = self._plan.setpoints(trel)
+        sp_end = int(np.searchsorted(trel, self._plan.end, side="right")) \
+            if math.isfinite(self._plan.end) else nt + 1
+        first = (-k0) % every
+        R = None
+        fr, obst, line, lim, jl, spring, flags = self._arrays()
+        mode = self.mode
+        if mode in self.user_laws:
+            return self._run_python(nt, sp, R, every, k0, fr, flags, jl, spring)
+        kp, kv = self.gains[mode]
+        q, dq = self.q.copy(), self.dq.copy()
+        # record indexes are aligned to the global tick count
+        status, done, count = sk.run_ticks(
+            r._K, fr, r.model.tau_max, sk.M[mode], kp, kv, *sp, sp_end, lim, self.dq_max,
+            obst, line, jl, spring, q, dq, self.t, self.dt, self.substeps, flags,
+            self.dq_bound, 1, *self._offset_rec(R, first, every, nt))
+        R2 = self._gather(first, every, done)
+        self.q, self.dq = q, dq
+        self.t = self.t + done * self.dt
+        return self._rec(R2, len(R2["t"]), mode), status, done
+
+    # the compiled loop records every tick into a scratch buffer; we keep every k-th
+    def _offset_rec(self, R, first, every, nt):
+        self._scratch = self._empty_rec(nt)
+        s = self._scratch
+        return s["t"], s["q"], s["dq"], s["tau"], s["qd"], s["x"], s["dx"], s["xd"]
+
+    def _gather(self, first, every, done):
+        s = self._scratch
+        return {k: v[first:done:every] for k, v in s.items()}
+
+    def _run_python(self, nt, sp, R, every, k0, fr, flags, jl, spring):
+        r = self.robot
+        fn = self.user_laws[self.mode]
+        mode = self.mode
+        S = self._empty_rec(nt)
+        K = r._K
+        taumax = r.model.tau_max
+        x = np.empty(r.m)
+        dx = np.empty(r.m)
+        for k in range(nt):
+            if self.mode != mode:           # the law failed and we fell back to float
+                rec = self._rec({a: v[:k] for a, v in S.items()}, k, mode)
+                more, status, kk = self._run_chunk(nt - k) if nt - k > 0 else (None, 0, 0)
+                return (Recording.concatenate([rec, more]) if more is not None else rec), \
+                    status, k + kk
+            spk = tuple(a[k] for a in sp)
+            tau = self._call_user(fn, sp=spk)
+            if tau is None:
+                continue
+            tau = tau.copy()
+            ok = sk.finish_torque(self.q, tau, fr, taumax, jl, flags[3], flags[1])
+            xq = r.x(self.q)
+            x[:] = xq
+            dx[:] = r.jacobian(self.q) @ self.dq
+            for a, v in (("t", self.t), ("q", self.q), ("dq", self.dq), ("tau", tau),
+                         ("qd", spk[0]), ("x", x), ("dx", dx), ("xd", spk[3])):
+                S[a][k] = v
+            if not ok:
+                return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode), \
+                    sk.DIVERGED, k
+            if flags[4]:
+                sk.spring_torque(K, self.q, int(spring[0]), spring[1:4], spring[4:7],
+                                 spring[7], tau)
+            st = sk.physics_tick(K, fr, self.q, self.dq, tau, self.dt, self.substeps,
+                                 flags[0], flags[2], self.dq_bound)
+            self.t += self.dt
+            if st != sk.OK:
+                return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode), st, k + 1
+        sel = slice((-k0) % every, nt, every)
+        return self._rec({a: v[sel] for a, v in S.items()}, len(S["t"][sel]), mode), sk.OK, nt
+
+
+def course_circle(mode="proj2"):
+    """The course's circle path: proj2 at a constant angle rate (one revolution in 5 s, and
+    on), proj3 three revolutions with parabolic blends (tf = 20 s, tb = 5 s)."""
+    c = CIRCLE
+    if mode == "proj2":
+        prof = ConstantRate(c["rate"])
+    else:
+        prof = LSPB(0.0, 2 * math.pi * c["revolutions_proj3"], tf=c["tf_proj3"],
+                    amax=c["amax_proj3"])
+    return Circle(c["centre"], c["radius"], c["start_angle"], "ccw", prof, alpha=c["alpha"])
+
+
+def proj1_goal(robot):
+    """proj1's goal: the joint angles that put the tip exactly at the circle's start
+    (0.8, 0.35, alpha 0), elbow down (the course's qd = (0.096, 0.967, -1.061) rad is this
+    branch rounded; it puts the tip 3.4 mm away)."""
+    c = CIRCLE
+    start = np.array([c["centre"][0] + c["radius"] * math.cos(c["start_angle"]),
+                      c["centre"][1] + c["radius"] * math.sin(c["start_angle"]), c["alpha"]])
+    return robot.ik(start, elbow="down")
+
+
+def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, dq0=None,
+                   dt=0.002, substeps=2, friction=True, torque_limits=True, joint_stops=False,
+                   record_every=5, dq_bound=100.0):
+    """Run N simulations of one built-in mode at once (different gains and/or initial states),
+    with the same physics and laws as :class:`Simulator` (the same compiled loop).
+
+    ``kp``, ``kv``: (N, size) or (size,); ``q0``, ``dq0``: (n,) or (N, n). Returns a dict of
+    arrays with a leading run axis: t (T,), q, dq, tau, qd (N, T, n), x, dx, xd (N, T, m),
+    status (N,) (0 ok, 1 diverged) and ticks (N,) completed.
+    """
+    sim = Simulator(robot, dt=dt, friction=friction, torque_limits=torque_limits,
+                    joint_stops=joint_stops, substeps=substeps, dq_bound=dq_bound)
+    r = sim.robot
+    if mode not in MODES:
+        raise InputError(f"simulate_batch runs built-in modes; unknown {mode!r}")
+    size = r.m_task if mode in OP_MODES else r.dof
+    Q0 = np.zeros((1, r.dof)) if q0 is None else np.atleast_2d(np.asarray(q0, float))
+    sizes = [len(Q0)]
+    for a in (kp, kv, dq0):
+        if a is not None and np.ndim(a) == 2:
+            sizes.append(np.shape(a)[0])
+    N = max(sizes)
+    if any(s not in (1, N) for s in sizes):
+        raise InputError(f"batch sizes disagree: {sizes}")
+    if len(Q0) > 1 and mode in ("njhold", "jhold", "nhold", "hold", "njtrack", "jtrack",
+                                "nxtrack", "xtrack", "ntrack", "track", "proj1", "line"):
+        raise InputError(f"mode {mode} plans from the initial state: give one q0 for the "
+                         f"whole batch")
+    sim.reset(Q0[0])
+    sim.set_mode(mode, *goal)
+    dkp, dkv = sim.gains[mode]
+
+    def rows(a, default, width, name):
+        A = np.broadcast_to(default if a is None else np.asarray(a, float), (N, width))
+        return np.ascontiguousarray(check_vec(name, A, width)[0])
+
+    KP, KV = rows(kp, dkp, size, "kp"), rows(kv, dkv, size, "kv")
+    Q0 = rows(Q0, None, r.dof, "q0") if True else None
+    DQ0 = rows(dq0, np.zeros(r.dof), r.dof, "dq0")
+    nt = int(round(duration / dt))
+    trel = dt * np.arange(nt)
+    sp = sim._plan.setpoints(trel)
+    sp_end = int(np.searchsorted(trel, sim._plan.end, side="right")) \
+        if math.isfinite(sim._plan.end) else nt + 1
+    fr, obst, line, lim, jl, spring, flags = sim._arrays()
+    nrec = len(range(0, nt, record_every))
+    n, m = r.dof, r.m
+    out = {"t": np.empty((N, nrec)), "q": np.empty((N, nrec, n)), "dq": np.empty((N, nrec, n)),
+           "tau": np.empty((N, nrec, n)), "qd": np.empty((N, nrec, n)),
+           "x": np.empty((N, nrec, m)), "dx": np.empty((N, nrec, m)),
+           "xd": np.empty((N, nrec, m))}
+    status = np.zeros(N, np.int64)
+    done = np.zeros(N, np.int64)
+    sk.run_batch(r._K, fr, r.model.tau_max, sk.M[mode], KP, KV, *sp, sp_end, lim, sim.dq_max,
+                 obst, line, jl, spring, Q0, DQ0, dt, substeps, flags, dq_bound, record_every,
+                 out["t"], out["q"], out["dq"], out["tau"], out["qd"], out["x"], out["dx"],
+                 out["xd"], status, done)
+    out["t"] = out["t"][0]
+    out["status"], out["ticks"] = status, done
+    return out

@@ -1,0 +1,398 @@
+r"""Trajectories: small value objects with ``sample(t) -> (position, velocity, acceleration)``.
+
+Every profile is vector-valued (one column per joint or coordinate), accepts scalar or array
+``t`` (result shape ``t.shape + (n,)``) and is clamped to its ends: before the start it holds the
+start, after the end it holds the goal with zero velocity and acceleration.
+
+Formulas (derived in docs/trajectories.md):
+
+* cubic from q0 to qf in T with end velocities v0, vf:
+  a0 = q0, a1 = v0, a2 = 3 D / T^2 - (2 v0 + vf) / T, a3 = -2 D / T^3 + (v0 + vf) / T^2,
+  D = qf - q0. With v0 = vf = 0 the peak speed is 1.5 |D| / T (at T/2) and the peak
+  acceleration 6 |D| / T^2 (at the ends), so the shortest duration under dqmax, ddqmax is
+  T = max(1.5 |D| / dqmax, sqrt(6 |D| / ddqmax)).
+* LSPB (linear segment with parabolic blends) with acceleration a, duration T:
+  tb = T / 2 - sqrt(a^2 T^2 - 4 a |D|) / (2 a), which needs T >= sqrt(4 |D| / a); cruise
+  speed v = a tb. Minimum time under vmax, amax: T = |D| / vmax + vmax / amax when
+  |D| >= vmax^2 / amax, else the triangular profile T = 2 sqrt(|D| / amax).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["TrajectoryError", "Cubic", "Quintic", "CubicVia", "LSPB", "ConstantRate",
+           "Circle", "Line", "min_duration", "via_velocities"]
+
+
+class TrajectoryError(ValueError):
+    """Bad trajectory parameters (the message names the value and the accepted range)."""
+
+
+def _vec(name, v, n=None):
+    a = np.atleast_1d(np.asarray(v, dtype=float))
+    if a.ndim != 1:
+        raise TrajectoryError(f"{name} must be a scalar or a 1-D vector, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise TrajectoryError(f"{name} must be finite, got {a.tolist()}")
+    if n is not None and a.shape[0] not in (1, n):
+        raise TrajectoryError(f"{name} must have {n} entries (one per joint), got {a.shape[0]}")
+    return a if n is None else np.broadcast_to(a, (n,)).copy()
+
+
+def _positive(name, v, n):
+    a = _vec(name, v, n)
+    if np.any(a <= 0):
+        raise TrajectoryError(f"{name} must be > 0, got {a.tolist()}")
+    return a
+
+
+def _time(t):
+    t = np.asarray(t, dtype=float)
+    if not np.all(np.isfinite(t)):
+        raise TrajectoryError("sample times must be finite")
+    return t
+
+
+class _Profile:
+    t0: float
+    tf: float
+
+    @property
+    def duration(self):
+        return self.tf - self.t0
+
+    def __call__(self, t):
+        return self.sample(t)
+
+
+class _Poly(_Profile):
+    """A polynomial in (t - t0) with coefficients (k+1, n), clamped outside [t0, tf]."""
+
+    def __init__(self, coeffs, t0, tf):
+        self.coeffs = coeffs
+        self.t0, self.tf = float(t0), float(tf)
+
+    def sample(self, t):
+        t = _time(t)
+        c = self.coeffs
+        tau = np.clip(t - self.t0, 0.0, self.tf - self.t0)[..., None]
+        k = c.shape[0]
+        pos = np.zeros(tau.shape[:-1] + (c.shape[1],))
+        vel = np.zeros_like(pos)
+        acc = np.zeros_like(pos)
+        for i in range(k):
+            pos = pos + c[i] * tau ** i
+            if i >= 1:
+                vel = vel + i * c[i] * tau ** (i - 1)
+            if i >= 2:
+                acc = acc + i * (i - 1) * c[i] * tau ** (i - 2)
+        inside = ((t >= self.t0) & (t <= self.tf))[..., None]
+        before = (t < self.t0)[..., None]
+        # before the start: hold the start position, with the start velocity kept out
+        vel = np.where(inside, vel, 0.0)
+        acc = np.where(inside, acc, 0.0)
+        pos = np.where(before, c[0], pos)
+        return pos, vel, acc
+
+
+class Cubic(_Poly):
+    """Cubic from q0 to qf over [t0, t0 + tf] with end velocities dq0, dqf.
+
+    >>> c = Cubic(0.0, 1.0, 2.0)
+    >>> c.coeffs[:, 0].tolist()          # a0..a3 = 0, 0, 3/4, -1/4
+    [0.0, 0.0, 0.75, -0.25]
+    >>> [float(v[0]) for v in c.sample(1.0)]
+    [0.5, 0.75, 0.0]
+    """
+
+    def __init__(self, q0, qf, tf, dq0=0.0, dqf=0.0, t0=0.0):
+        q0 = _vec("q0", q0)
+        n = max(q0.shape[0], _vec("qf", qf).shape[0])
+        q0, qf = _vec("q0", q0, n), _vec("qf", qf, n)
+        v0, vf = _vec("dq0", dq0, n), _vec("dqf", dqf, n)
+        T = float(tf)
+        if not T > 0 or not math.isfinite(T):
+            raise TrajectoryError(f"tf must be a finite duration > 0, got {tf!r}")
+        D = qf - q0
+        coeffs = np.array([q0, v0, 3 * D / T ** 2 - (2 * v0 + vf) / T,
+                           -2 * D / T ** 3 + (v0 + vf) / T ** 2])
+        super().__init__(coeffs, t0, float(t0) + T)
+        self.q0, self.qf = q0, qf
+
+
+class Quintic(_Poly):
+    """Quintic from q0 to qf over [t0, t0 + tf] with end velocities and accelerations."""
+
+    def __init__(self, q0, qf, tf, dq0=0.0, dqf=0.0, ddq0=0.0, ddqf=0.0, t0=0.0):
+        n = max(_vec("q0", q0).shape[0], _vec("qf", qf).shape[0])
+        q0, qf = _vec("q0", q0, n), _vec("qf", qf, n)
+        v0, vf, a0, af = (_vec(nm, v, n) for nm, v in
+                          (("dq0", dq0), ("dqf", dqf), ("ddq0", ddq0), ("ddqf", ddqf)))
+        T = float(tf)
+        if not T > 0 or not math.isfinite(T):
+            raise TrajectoryError(f"tf must be a finite duration > 0, got {tf!r}")
+        D = qf - q0
+        c3 = (20 * D - (8 * vf + 12 * v0) * T - (3 * a0 - af) * T ** 2) / (2 * T ** 3)
+        c4 = (-30 * D + (14 * vf + 16 * v0) * T + (3 * a0 - 2 * af) * T ** 2) / (2 * T ** 4)
+        c5 = (12 * D - 6 * (vf + v0) * T + (af - a0) * T ** 2) / (2 * T ** 5)
+        super().__init__(np.array([q0, v0, a0 / 2, c3, c4, c5]), t0, float(t0) + T)
+        self.q0, self.qf = q0, qf
+
+
+def via_velocities(points, times, rule="heuristic"):
+    """Velocities at the points of a via path: "zero", "heuristic" (the course rule: 0 at the
+    ends and where a joint reverses direction, else the average of the two segment slopes) or
+    "continuous" (clamped cubic spline: continuous acceleration, zero end velocities)."""
+    P, T = np.asarray(points, float), np.asarray(times, float)
+    V = np.zeros_like(P)
+    if rule == "zero":
+        return V
+    if rule == "heuristic":
+        slope = np.diff(P, axis=0) / np.diff(T)[:, None]
+        a, b = slope[:-1], slope[1:]
+        V[1:-1] = np.where(np.sign(a) * np.sign(b) > 0, 0.5 * (a + b), 0.0)
+        return V
+    if rule == "continuous":
+        from scipy.interpolate import CubicSpline
+        return CubicSpline(T, P, bc_type="clamped", axis=0)(T, 1)
+    raise TrajectoryError(f"velocities must be an array, 'zero', 'heuristic' or 'continuous', "
+                          f"got {rule!r}")
+
+
+class CubicVia(_Profile):
+    """Piecewise cubic through ``points`` (k, n) at ``times`` (k,), strictly increasing.
+
+    ``velocities``: an array (k, n), or "heuristic" (default; the course rule), "zero"
+    (the seed report's choice) or "continuous" (continuous acceleration). ``segments`` holds
+    each segment's :class:`Cubic`.
+    """
+
+    def __init__(self, points, times, velocities="heuristic"):
+        P = np.asarray(points, float)
+        if P.ndim == 1:
+            P = P[:, None]
+        T = np.asarray(times, float).reshape(-1)
+        if P.ndim != 2 or P.shape[0] < 2:
+            raise TrajectoryError(f"points must be (k >= 2, n), got shape {P.shape}")
+        if T.shape[0] != P.shape[0]:
+            raise TrajectoryError(f"times has {T.shape[0]} entries for {P.shape[0]} points")
+        if not np.all(np.isfinite(P)) or not np.all(np.isfinite(T)):
+            raise TrajectoryError("points and times must be finite")
+        if np.any(np.diff(T) <= 0):
+            raise TrajectoryError(f"times must be strictly increasing, got {T.tolist()}")
+        if velocities is None:
+            velocities = "heuristic"
+        V = via_velocities(P, T, velocities) if isinstance(velocities, str) else \
+            np.asarray(velocities, float)
+        if V.shape != P.shape:
+            raise TrajectoryError(f"velocities must have shape {P.shape}, got {V.shape}")
+        self.points, self.times, self.velocities = P, T, V
+        self.segments = [Cubic(P[i], P[i + 1], T[i + 1] - T[i], V[i], V[i + 1], t0=T[i])
+                         for i in range(len(T) - 1)]
+        self.t0, self.tf = float(T[0]), float(T[-1])
+
+    @property
+    def coeffs(self):
+        """(segments, 4, n): a0..a3 of each segment in powers of (t - t_i)."""
+        return np.array([s.coeffs for s in self.segments])
+
+    def sample(self, t):
+        t = _time(t)
+        idx = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.segments) - 1)
+        out = [np.empty(t.shape + (self.points.shape[1],)) for _ in range(3)]
+        for i, seg in enumerate(self.segments):
+            m = idx == i
+            if np.any(m):
+                for o, v in zip(out, seg.sample(t[m])):
+                    o[m] = v
+        after = t > self.tf
+        out[1][after] = 0.0
+        out[2][after] = 0.0
+        return tuple(out)
+
+
+class LSPB(_Profile):
+    """Linear segment with parabolic blends from q0 to qf (per joint, synchronised).
+
+    Give ``tf`` and ``amax`` (blend time from the formula above; an error states the minimum
+    tf when tf is too short), ``tf`` and ``vmax``, or ``vmax`` and ``amax`` (minimum time;
+    triangular when vmax is never reached). Attributes ``tb``, ``tf``, ``v`` (cruise speed,
+    signed), ``a`` (blend acceleration, signed), per joint.
+
+    >>> p = LSPB(0.0, 6 * np.pi, tf=20.0, amax=2 * np.pi / 25)   # the course's proj3
+    >>> round(float(p.tb[0]), 12), round(float(p.v[0]), 12)
+    (5.0, 1.256637061436)
+    """
+
+    def __init__(self, q0, qf, tf=None, vmax=None, amax=None, t0=0.0):
+        n = max(_vec("q0", q0).shape[0], _vec("qf", qf).shape[0])
+        q0, qf = _vec("q0", q0, n), _vec("qf", qf, n)
+        D = qf - q0
+        dist = np.abs(D)
+        sgn = np.where(D >= 0, 1.0, -1.0)
+        given = (tf is not None, vmax is not None, amax is not None)
+        if given == (True, False, True) or given == (True, True, True):
+            T = float(tf)
+            if not T > 0:
+                raise TrajectoryError(f"tf must be > 0, got {tf!r}")
+            a = _positive("amax", amax, n)
+            need = np.sqrt(4 * dist / a)
+            if np.any(T < need - 1e-12):
+                i = int(np.argmax(need))
+                raise TrajectoryError(f"tf = {T:g} s is too short for amax = {a[i]:g}: the "
+                                      f"blend needs tf >= sqrt(4 |D| / amax) = {need.max():.6g} s")
+            disc = np.maximum(a * a * T * T - 4 * a * dist, 0.0)
+            tb = T / 2 - np.sqrt(disc) / (2 * a)
+            v = a * tb
+            if vmax is not None:
+                vm = _positive("vmax", vmax, n)
+                if np.any(v > vm * (1 + 1e-12)):
+                    raise TrajectoryError(f"with tf = {T:g} and amax the cruise speed "
+                                          f"{v.max():.6g} exceeds vmax = {vm.min():.6g}")
+            tfs = np.full(n, T)
+        elif given == (True, True, False):
+            T = float(tf)
+            if not T > 0:
+                raise TrajectoryError(f"tf must be > 0, got {tf!r}")
+            vm = _positive("vmax", vmax, n)
+            if np.any(dist > vm * T):
+                raise TrajectoryError(f"tf = {T:g} s is too short for vmax: needs tf >= "
+                                      f"|D| / vmax = {(dist / vm).max():.6g} s")
+            v = np.where(dist > 0, np.maximum(dist / T, np.minimum(vm, 2 * dist / T)), 0.0)
+            tb = np.where(v > 0, T - dist / np.where(v > 0, v, 1), 0.0)
+            a = np.where(tb > 0, v / np.where(tb > 0, tb, 1), 0.0)
+            tfs = np.full(n, T)
+        elif given == (False, True, True):
+            vm, a = _positive("vmax", vmax, n), _positive("amax", amax, n)
+            full = dist >= vm * vm / a
+            tb = np.where(full, vm / a, np.sqrt(dist / a))
+            v = a * tb
+            tfs = np.where(full, dist / np.where(vm > 0, vm, 1) + vm / a, 2 * tb)
+            T = float(tfs.max())
+        else:
+            raise TrajectoryError("LSPB needs (tf, amax), (tf, vmax) or (vmax, amax)")
+        self.q0, self.qf = q0, qf
+        self.t0 = float(t0)
+        self.tb, self.v, self.a = tb, sgn * v, sgn * np.where(tb > 0, v / np.where(tb > 0, tb, 1), 0)
+        self.tf_joint = tfs
+        self.tf = self.t0 + float(T)
+
+    @property
+    def tf_min(self):
+        return self.tf_joint
+
+    def sample(self, t):
+        t = _time(t)
+        tau = np.clip(t - self.t0, 0, None)[..., None]
+        T, tb, v, a = self.tf_joint, self.tb, self.v, self.a
+        tau = np.minimum(tau, T)
+        q0, qf = self.q0, self.qf
+        acc_ph = tau < tb
+        dec_ph = tau > T - tb
+        pos = np.where(acc_ph, q0 + 0.5 * a * tau ** 2,
+                       np.where(dec_ph, qf - 0.5 * a * (T - tau) ** 2,
+                                q0 + v * (tau - 0.5 * tb)))
+        vel = np.where(acc_ph, a * tau, np.where(dec_ph, a * (T - tau), v))
+        acc = np.where(acc_ph, a, np.where(dec_ph, -a, 0.0))
+        done = (t[..., None] - self.t0) >= T
+        before = (t < self.t0)[..., None]
+        vel = np.where(done | before, 0.0, vel)
+        acc = np.where(done | before, 0.0, acc)
+        pos = np.where(done, qf, pos)
+        return pos, vel, acc
+
+
+class ConstantRate(_Profile):
+    """theta(t) = rate (t - t0) (scalar), optionally ending at t0 + duration."""
+
+    def __init__(self, rate, duration=None, t0=0.0):
+        self.rate = float(rate)
+        self.t0 = float(t0)
+        if duration is not None and not float(duration) > 0:
+            raise TrajectoryError(f"duration must be > 0, got {duration!r}")
+        self.tf = math.inf if duration is None else self.t0 + float(duration)
+
+    def sample(self, t):
+        t = _time(t)
+        tau = np.clip(t - self.t0, 0, self.tf - self.t0)[..., None]
+        moving = ((t >= self.t0) & (t < self.tf))[..., None]
+        return self.rate * tau, np.where(moving, self.rate, 0.0), np.zeros_like(tau)
+
+
+class Circle(_Profile):
+    """A circle in the plane of the first two op-space coordinates, angle driven by a scalar
+    profile theta(t) (e.g. :class:`ConstantRate` for proj2, :class:`LSPB` for proj3).
+
+    x(t) = centre + radius (cos(phi0 + s theta), sin(phi0 + s theta)), alpha held; s = +1
+    for counter-clockwise (direction="ccw"), -1 for clockwise. ``sample`` returns
+    (xd, dxd, ddxd), each (..., 3) = (x, y, alpha).
+    """
+
+    def __init__(self, centre, radius, start_angle=0.0, direction="ccw", profile=None,
+                 alpha=0.0):
+        self.centre = _vec("centre", centre, 2)
+        self.radius = float(radius)
+        if not self.radius > 0:
+            raise TrajectoryError(f"radius must be > 0, got {radius!r}")
+        if direction not in ("ccw", "cw"):
+            raise TrajectoryError(f"direction must be 'ccw' or 'cw', got {direction!r}")
+        self.sgn = 1.0 if direction == "ccw" else -1.0
+        self.phi0 = float(start_angle)
+        self.alpha = float(alpha)
+        self.profile = profile if profile is not None else ConstantRate(2 * np.pi / 5)
+        self.t0, self.tf = self.profile.t0, self.profile.tf
+
+    def sample(self, t):
+        th, dth, ddth = (v[..., 0] for v in self.profile.sample(t))
+        phi = self.phi0 + self.sgn * th
+        c, s = np.cos(phi), np.sin(phi)
+        r, sg = self.radius, self.sgn
+        x = np.stack([self.centre[0] + r * c, self.centre[1] + r * s,
+                      np.full_like(c, self.alpha)], -1)
+        dx = np.stack([-r * s * sg * dth, r * c * sg * dth, np.zeros_like(c)], -1)
+        ddx = np.stack([-r * s * sg * ddth - r * c * dth ** 2, r * c * sg * ddth - r * s * dth ** 2,
+                        np.zeros_like(c)], -1)
+        return x, dx, ddx
+
+
+class Line(_Profile):
+    """A straight line from p0 to p1 (any dimension), driven by a scalar profile s(t) in
+    [0, 1] (default: a cubic over ``duration``)."""
+
+    def __init__(self, p0, p1, duration=None, profile=None):
+        self.p0 = _vec("p0", p0)
+        self.p1 = _vec("p1", p1, self.p0.shape[0])
+        if profile is None:
+            if duration is None:
+                raise TrajectoryError("Line needs a duration or a profile")
+            profile = Cubic(0.0, 1.0, duration)
+        self.profile = profile
+        self.t0, self.tf = profile.t0, profile.tf
+
+    def sample(self, t):
+        s, ds, dds = self.profile.sample(t)
+        d = self.p1 - self.p0
+        return self.p0 + s * d, ds * d, dds * d
+
+
+def min_duration(q0, qf, dqmax, ddqmax, profile="cubic"):
+    """Shortest duration for which every joint respects |dq| <= dqmax and |ddq| <= ddqmax with
+    the given profile ("cubic" with zero end velocities, or "lspb"), all joints synchronised
+    to the slowest (see the module docstring for the formulas).
+
+    >>> round(min_duration(0.0, 1.0, 1.0, 6.0), 12)      # max(1.5 * 1 / 1, sqrt(6 / 6))
+    1.5
+    """
+    n = max(_vec("q0", q0).shape[0], _vec("qf", qf).shape[0])
+    D = np.abs(_vec("qf", qf, n) - _vec("q0", q0, n))
+    vm, am = _positive("dqmax", dqmax, n), _positive("ddqmax", ddqmax, n)
+    if profile == "cubic":
+        T = np.maximum(1.5 * D / vm, np.sqrt(6 * D / am))
+    elif profile == "lspb":
+        full = D >= vm * vm / am
+        T = np.where(full, D / vm + vm / am, 2 * np.sqrt(D / am))
+    else:
+        raise TrajectoryError(f"profile must be 'cubic' or 'lspb', got {profile!r}")
+    return float(T.max())
