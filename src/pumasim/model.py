@@ -65,17 +65,23 @@ _AXES = {"x": 0, "y": 1, "z": 2}
 _OPSPACE = ("planar", "angle", "position_angle", "position_quaternion")
 
 
-def dh_transform(alpha, a, d, theta):
-    """4x4 modified-DH transform Rx(alpha) Tx(a) Rz(theta) Tz(d) (Craig's eq. 3.6).
+def dh_transform(alpha, a, d, theta, symbolic=False):
+    """4x4 modified-DH transform Rx(alpha) Tx(a) Rz(theta) Tz(d) (Craig's eq. 3.6); with
+    ``symbolic=True`` the same matrix as a sympy Matrix of sympy expressions.
 
     >>> np.round(dh_transform(0.0, 1.0, 0.0, np.pi / 2), 12).tolist()[0]
     [0.0, -1.0, 0.0, 1.0]
     """
-    ca, sa, ct, st = math.cos(alpha), math.sin(alpha), math.cos(theta), math.sin(theta)
-    return np.array([[ct, -st, 0.0, a],
-                     [st * ca, ct * ca, -sa, -sa * d],
-                     [st * sa, ct * sa, ca, ca * d],
-                     [0.0, 0.0, 0.0, 1.0]])
+    if symbolic:
+        import sympy as lib
+        mat = lib.Matrix
+    else:
+        lib, mat = math, np.array
+    ca, sa, ct, st = lib.cos(alpha), lib.sin(alpha), lib.cos(theta), lib.sin(theta)
+    return mat([[ct, -st, 0, a],
+                [st * ca, ct * ca, -sa, -sa * d],
+                [st * sa, ct * sa, ca, ca * d],
+                [0, 0, 0, 1]]) * (1 if symbolic else 1.0)
 
 
 def _err(where, msg):

@@ -1,0 +1,210 @@
+"""The ``pumasim`` command line. Heavy modules are imported per sub-command (fast start-up)."""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+__all__ = ["main"]
+
+
+def _floats(vals, deg):
+    out = [float(v) for v in vals]
+    return [math.radians(v) for v in out] if deg else out
+
+
+def _cmd_report(a):
+    from .report import generate
+    res = generate(a.out, progress=not a.quiet)
+    print(f"report written to {a.out}/index.html ({res['elapsed_s']:.1f} s)")
+
+
+def _cmd_export(a):
+    from .robot import robot
+    text = robot(a.name).to_urdf()
+    if a.out:
+        open(a.out, "w").write(text)
+        print(f"wrote {a.out}")
+    else:
+        sys.stdout.write(text)
+
+
+def _cmd_run(a):
+    import numpy as np
+    from .sim import Simulator, SimulationError
+    sim = Simulator(a.robot, dt=a.dt, friction=not a.no_friction,
+                    torque_limits=not a.no_torque_limits, joint_stops=a.joint_stops)
+    if a.controller:
+        sim.load_controller(a.controller)
+    if a.q0:
+        sim.reset(_floats(a.q0.replace(",", " ").split(), a.deg))
+    r = sim.robot
+    goal = [float(v) for v in a.args]
+    if a.deg and goal:
+        # joint goals are all angles; op-space goals: position in m, angles in degrees
+        from .sim import OP_MODES
+        if a.mode in OP_MODES or a.mode in ("nxtrack", "xtrack"):
+            k = len(r.model.position_axes)
+            goal = goal[:k] + [math.radians(v) for v in goal[k:]] \
+                if r.model.opspace != "position_quaternion" else goal
+        else:
+            goal = [math.radians(v) for v in goal]
+    kw = {}
+    if a.kp:
+        kw["kp"] = [float(v) for v in a.kp.split(",")]
+    if a.kv:
+        kw["kv"] = [float(v) for v in a.kv.split(",")]
+    sim.set_mode(a.mode, *goal, **kw)
+    try:
+        rec = sim.run(a.duration, progress=not a.quiet, out=a.out)
+    except SimulationError as e:
+        print(f"error: {e}", file=sys.stderr)
+        if a.out:
+            print(f"partial recording saved to {a.out}", file=sys.stderr)
+        return 1
+    for t, msg in sim.events:
+        print(f"[t = {t:.3f} s] {msg}", file=sys.stderr)
+    print(f"{a.mode} on {r.name}: {len(rec)} ticks, final q = "
+          f"{np.round(rec.q[-1], 5).tolist()} rad, x = {np.round(rec.x[-1], 5).tolist()}")
+    if a.out:
+        print(f"recording saved to {a.out}")
+    return 0
+
+
+def _cmd_plot(a):
+    from .plots import plot_recording
+    from .recording import load_recording
+    rec = load_recording(a.recording, robot=a.robot)
+    out = a.out or str(a.recording).rsplit(".", 1)[0] + ".png"
+    plot_recording(rec, a.what, out)
+    print(f"wrote {out}")
+
+
+def _cmd_traj(a):
+    import numpy as np
+    from . import trajectory as tr
+    pts = [_floats(p.replace(",", " ").split(), a.deg) for p in a.points]
+    if a.kind == "cubic-via":
+        times = [float(v) for v in a.times.split(",")]
+        prof = tr.CubicVia(pts, times, velocities=a.velocities)
+        print(f"via velocities (rad/s):\n{np.array2string(prof.velocities, precision=6)}")
+        for i, c in enumerate(prof.coeffs):
+            print(f"segment {i + 1} [{times[i]:g}, {times[i + 1]:g}] s, a0..a3 per joint:")
+            print(np.array2string(c, precision=6))
+    elif a.kind == "cubic":
+        prof = tr.Cubic(pts[0], pts[1], a.tf)
+        print("a0..a3 per joint:\n" + np.array2string(prof.coeffs, precision=6))
+    else:
+        kw = {"tf": a.tf, "amax": a.amax, "vmax": a.vmax}
+        if a.deg:
+            kw["amax"] = None if a.amax is None else math.radians(a.amax)
+            kw["vmax"] = None if a.vmax is None else math.radians(a.vmax)
+        prof = tr.LSPB(pts[0], pts[1], **{k: v for k, v in kw.items() if v is not None})
+        print(f"tf = {prof.tf:.6g} s, tb = {np.round(prof.tb, 6).tolist()} s, cruise v = "
+              f"{np.round(prof.v, 6).tolist()} rad/s, a = {np.round(prof.a, 6).tolist()}")
+    if a.plot:
+        from .plots import figure, save
+        t = np.linspace(prof.t0, prof.tf, 600)
+        vals = prof.sample(t)
+        fig, ax = figure(3, 1, f"{a.kind} profile", size=(8, 7))
+        unit = "deg" if a.deg else "rad"
+        for axk, v, lab in zip(ax[:, 0], vals, ("position", "velocity", "acceleration")):
+            axk.plot(t, np.degrees(v) if a.deg else v)
+            axk.set_ylabel(f"{lab} ({unit}{'' if lab == 'position' else '/s' if lab == 'velocity' else '/s^2'})")
+            axk.set_xlabel("time (s)")
+            axk.grid(alpha=0.3)
+        save(fig, a.plot)
+        print(f"wrote {a.plot}")
+
+
+def _cmd_shell(a):
+    from .shell import main as shell_main
+    return shell_main(a)
+
+
+def _cmd_bench(a):
+    import runpy
+    sys.argv = ["benchmarks"] + (["--quick"] if a.quick else []) + \
+        (["--json", a.json] if a.json else [])
+    runpy.run_module("benchmarks", run_name="__main__")
+
+
+def build_parser():
+    from . import __version__
+    p = argparse.ArgumentParser(prog="pumasim", description="The Stanford Puma Simulator, in "
+                                "Python. Angles in radians unless --deg is given.")
+    p.add_argument("--version", action="version", version=f"pumasim {__version__}")
+    sub = p.add_subparsers(dest="cmd")
+    s = sub.add_parser("report", help="reproduce the course assignment (HTML + results.json)")
+    s.add_argument("--out", default="pumasim-report")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(fn=_cmd_report)
+    s = sub.add_parser("export-urdf", help="write a model as URDF")
+    s.add_argument("name")
+    s.add_argument("--out")
+    s.set_defaults(fn=_cmd_export)
+    s = sub.add_parser("run", help="run one control mode and save the recording")
+    s.add_argument("mode")
+    s.add_argument("args", nargs="*", help="the mode's goal values")
+    s.add_argument("--robot", default="puma3")
+    s.add_argument("--duration", type=float, default=5.0)
+    s.add_argument("--dt", type=float, default=0.002)
+    s.add_argument("--q0", help="initial joint angles, comma separated")
+    s.add_argument("--deg", action="store_true", help="angles in degrees")
+    s.add_argument("--kp")
+    s.add_argument("--kv")
+    s.add_argument("--out", help="recording file (.npz, .csv, .mat, .txt)")
+    s.add_argument("--controller", help="Python file with user control laws")
+    s.add_argument("--no-friction", action="store_true")
+    s.add_argument("--no-torque-limits", action="store_true")
+    s.add_argument("--joint-stops", action="store_true", help="hard stops at q_min / q_max")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(fn=_cmd_run)
+    s = sub.add_parser("plot", help="plot a recording")
+    s.add_argument("recording")
+    s.add_argument("--what", default="q,tau,x,error,xy")
+    s.add_argument("--out")
+    s.add_argument("--robot", help="robot of an original gather file (default: by columns)")
+    s.set_defaults(fn=_cmd_plot)
+    for name in ("traj", "trajectory"):
+        s = sub.add_parser(name, help="print (and plot) a trajectory profile")
+        s.add_argument("kind", choices=["cubic", "cubic-via", "lspb"])
+        s.add_argument("points", nargs="+", help="points, each 'v1,v2,...'")
+        s.add_argument("--times", help="cubic-via: times, comma separated")
+        s.add_argument("--velocities", default="heuristic",
+                       choices=["heuristic", "zero", "continuous"])
+        s.add_argument("--tf", type=float)
+        s.add_argument("--vmax", type=float)
+        s.add_argument("--amax", type=float)
+        s.add_argument("--deg", action="store_true")
+        s.add_argument("--plot", help="write a PNG of the profile")
+        s.set_defaults(fn=_cmd_traj)
+    s = sub.add_parser("shell", help="the interactive PumaSim prompt")
+    s.add_argument("-c", dest="commands", help="commands separated by ';'")
+    s.add_argument("--robot", default="puma3")
+    s.add_argument("--view", action="store_true", help="also serve the 3D view")
+    s.add_argument("--port", type=int, default=8080)
+    s.set_defaults(fn=_cmd_shell)
+    s = sub.add_parser("bench", help="run the benchmark suite")
+    s.add_argument("--quick", action="store_true")
+    s.add_argument("--json")
+    s.set_defaults(fn=_cmd_bench)
+    return p
+
+
+def main(argv=None):
+    p = build_parser()
+    a = p.parse_args(argv)
+    if not getattr(a, "fn", None):
+        p.print_help()
+        return 0
+    try:
+        rc = a.fn(a)
+    except (ValueError, FileNotFoundError, NotImplementedError) as e:
+        print(f"pumasim {a.cmd}: error: {e}", file=sys.stderr)
+        return 2
+    return rc or 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
