@@ -160,8 +160,15 @@ def load_recording(path, robot=None) -> Recording:
     if kind == "mat":
         from scipy.io import loadmat
         d = loadmat(path, squeeze_me=False)
-        names = [str(s).strip() for s in np.atleast_1d(d["mode_names"].squeeze()) if str(s)]
-        xn = [str(s).strip() for s in np.atleast_1d(d["x_names"].squeeze()) if str(s)]
+        def strings(a):
+            out = []
+            for s in np.asarray(a, dtype=object).ravel():
+                while isinstance(s, np.ndarray):
+                    s = s.ravel()[0] if s.size else ""
+                if str(s).strip():
+                    out.append(str(s).strip())
+            return out
+        names, xn = strings(d["mode_names"]), strings(d["x_names"])
         return Recording(t=d["t"].reshape(-1), q=d["q"], dq=d["dq"], tau=d["tau"], qd=d["qd"],
                          x=d["x"], dx=d["dx"], xd=d["xd"], mode=d["mode"].reshape(-1),
                          robot=str(d["robot"][0]), mode_names=tuple(names), x_names=tuple(xn))

@@ -130,6 +130,8 @@ def generate(out="pumasim-report", progress=True):
         for j in range(3):
             axk.annotate("", x[:2] + 0.5 * J[:2, j], x[:2],
                          arrowprops=dict(arrowstyle="->", color=f"C{j + 1}", lw=2))
+            end = x[:2] + 0.5 * J[:2, j]
+            axk.plot([end[0]], [end[1]], ".", color=f"C{j + 1}", ms=1)   # keeps it in view
             axk.plot([], [], color=f"C{j + 1}", label=f"column {j + 1} (x 0.5 s)")
         axk.set_aspect("equal", adjustable="datalim")
         verdict = "SINGULAR" if s["singular"] else "regular"

@@ -259,10 +259,11 @@ class Robot:
                 "sigma_max": smax, "condition": cond, "rank": np.sum(s > tol, axis=-1),
                 "singular": smin < tol}
 
-    def ik(self, x, elbow=None, *, within_limits=False):
+    def ik(self, x, elbow=None, *, within_limits=False, nan_unreachable=False):
         """Analytic inverse kinematics; see :func:`pumasim.ik.solve`."""
         from .ik import solve
-        return solve(self, x, elbow=elbow, within_limits=within_limits)
+        return solve(self, x, elbow=elbow, within_limits=within_limits,
+                     nan_unreachable=nan_unreachable)
 
     def to_urdf(self, **kw):
         """URDF text of this model (see :func:`pumasim.urdf.to_urdf`)."""

@@ -1,0 +1,247 @@
+"""The simulator: physics invariants, modes, stiction, user controllers, recordings, batch."""
+import math
+
+import numpy as np
+import pytest
+
+import pumasim
+from pumasim.sim import MODES, proj1_goal
+
+
+def test_energy_conserved_without_control_and_friction():
+    sim = pumasim.Simulator("puma3", friction=False, torque_limits=False)
+    r = sim.robot
+    sim.reset(q=[0.3, -0.5, 0.4], dq=[0.5, -0.3, 1.0])
+    sim.set_mode("nocontrol")
+    rec = sim.run(10.0)
+    ke, pe = r.energy(rec.q, rec.dq)
+    E = ke + pe
+    assert np.abs(E - E[0]).max() < 1e-6 * max(1, abs(E[0]))
+
+
+def test_float_kinetic_energy_drift_is_first_order_in_dt():
+    """float holds tau = G(q_k) over each tick while gravity changes along the motion: the
+    kinetic energy (conserved by the continuous law) drifts by O(dt)."""
+    drift = {}
+    for dt in (0.002, 0.001):
+        sim = pumasim.Simulator("puma3", dt=dt, friction=False, torque_limits=False)
+        sim.reset(q=[0.2, 0.3, -0.2], dq=[0.4, -0.4, 0.8])
+        sim.set_mode("float")
+        rec = sim.run(10.0)
+        ke, _ = sim.robot.energy(rec.q, rec.dq)
+        drift[dt] = abs(ke[-1] - ke[0]) / ke[0]
+    assert drift[0.002] < 0.1
+    assert 1.6 < drift[0.002] / drift[0.001] < 2.4
+
+
+def test_passive_swing_matches_reference_integration():
+    from scipy.integrate import solve_ivp
+    sim = pumasim.Simulator("puma3", friction=False, torque_limits=False)
+    q0 = np.array([0.4, -0.6, 0.3])
+    sim.reset(q=q0)
+    sim.set_mode("nocontrol")
+    rec = sim.run(2.0)
+    r = sim.robot
+
+    def f(t, y):
+        return np.r_[y[3:], r.forward_dynamics(y[:3], y[3:], np.zeros(3))]
+    sol = solve_ivp(f, (0, 2.0), np.r_[q0, 0, 0, 0], method="DOP853", rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(sim.q, sol.y[:3, -1], atol=1e-6)
+
+
+def test_njmove_10_degrees_like_the_original():
+    sim = pumasim.Simulator("puma3")          # kp 400, kv 40, friction and torque limits on
+    goal = np.radians([10, 10, 10])
+    sim.set_mode("njmove", *goal)
+    rec = sim.run(4.0)
+    assert rec.tau[0, 2] == pytest.approx(20.1)        # joint 3 saturates at first
+    assert np.abs(rec.tau[:, 2]).max() == pytest.approx(20.1)
+    err = np.abs(rec.q[-1] - goal)
+    assert err.max() < 5e-3 and err.max() > 0          # rests a few mrad off, with stiction
+    np.testing.assert_array_equal(rec.dq[-1], 0.0)     # stuck by static friction
+
+
+@pytest.mark.parametrize("robot", ["puma3", "puma560"])
+@pytest.mark.parametrize("friction", [True, False])
+@pytest.mark.parametrize("mode", ["njmove", "jmove", "njgoto", "jgoto", "njtrack", "jtrack"])
+def test_joint_modes_reach_goal(robot, friction, mode):
+    sim = pumasim.Simulator(robot, friction=friction)
+    n = sim.robot.dof
+    goal = np.linspace(0.1, 0.3, n)
+    sim.set_mode(mode, *goal)
+    sim.run(6.0)
+    tol = 0.03 if friction else 2e-3
+    assert np.abs(sim.q - goal).max() < tol, (sim.q, goal)
+
+
+@pytest.mark.parametrize("robot", ["puma3", "puma560"])
+@pytest.mark.parametrize("mode", ["ngoto", "goto", "ntrack", "track", "xtrack", "nxtrack"])
+def test_op_modes_reach_goal(robot, mode):
+    sim = pumasim.Simulator(robot, friction=False)
+    r = sim.robot
+    q_start = np.full(r.dof, 0.2)
+    q_goal = q_start + 0.15
+    sim.reset(q_start)
+    xg = r.x(q_goal)
+    sim.set_mode(mode, *xg)
+    sim.run(8.0)
+    e = np.empty(r.m_task)
+    pumasim._simkernels.task_error(r._K, r.x(sim.q), xg, e)
+    assert np.abs(e).max() < 5e-3, (mode, e)
+
+
+def test_hold_modes_keep_position():
+    sim = pumasim.Simulator("puma3", friction=False)
+    sim.reset([0.2, 0.3, -0.4])
+    for mode, tol in (("jhold", 1e-3), ("hold", 2e-3), ("nhold", 5e-3)):
+        sim.reset([0.2, 0.3, -0.4])
+        x0 = sim.x
+        sim.set_mode(mode)
+        sim.run(2.0)
+        assert np.abs(sim.x - x0).max() < tol, mode
+
+
+def test_goto_near_singularity_stays_bounded():
+    sim = pumasim.Simulator("rrr", friction=False)
+    sim.reset([-math.pi / 2, math.pi / 2 - 0.01, 0.1])   # nearly stretched: singular
+    sim.set_mode("goto", 0.1, 0.7, 0.0)
+    rec = sim.run(3.0)
+    assert np.all(np.isfinite(rec.tau)) and np.abs(rec.dq).max() < 20
+
+
+def test_proj1_reaches_circle_start_and_floats():
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("proj1")
+    tf = sim._plan.info["tf"]
+    rec = sim.run(tf + 1.0)
+    np.testing.assert_allclose(rec.x[np.searchsorted(rec.t, tf), :2], [0.8, 0.35], atol=5e-3)
+    after = rec.t > tf + 0.01
+    np.testing.assert_allclose(rec.tau[after], sim.robot.gravity(rec.q[after]), atol=1e-9)
+    # the course's rounded goal is this branch
+    np.testing.assert_allclose(proj1_goal(sim.robot), [0.096, 0.967, -1.061], atol=0.02)
+
+
+def test_proj2_tracks_and_lower_kp_is_worse():
+    sim = pumasim.Simulator("puma3")
+    sim.reset(proj1_goal(sim.robot))
+    B = pumasim.simulate_batch("puma3", "proj2", duration=5.0, q0=sim.q,
+                               kp=[[5000, 4500, 180], [500, 450, 18]], kv=[150, 40, 11],
+                               record_every=1)
+    sel = B["t"] >= 1.0
+    err = np.linalg.norm((B["x"] - B["xd"])[:, sel, :2], axis=-1).max(1)
+    assert err[0] < 0.03
+    assert err[1] > 3 * err[0]
+    # the batch and the single run are the same code and agree
+    sim.set_mode("proj2")
+    rec = sim.run(5.0)
+    np.testing.assert_allclose(rec.q, B["q"][0], atol=1e-12)
+
+
+def test_batch_gain_sweep_shapes():
+    B = pumasim.simulate_batch("puma3", "njmove", 0.1, 0.1, 0.1, duration=1.0,
+                               kp=np.linspace(100, 800, 8)[:, None] * np.ones(3), record_every=10)
+    assert B["q"].shape == (8, 50, 3) and np.all(B["status"] == 0)
+    e = np.abs(B["q"][:, -1] - 0.1).max(1)
+    assert e[-1] < e[0]
+
+
+def test_divergence_stops_cleanly_and_keeps_recording(tmp_path):
+    sim = pumasim.Simulator("puma3", friction=False, torque_limits=False, dq_bound=50)
+    sim.set_mode("njmove", 0.5, 0.5, 0.5, kp=[1e7] * 3, kv=[0, 0, 0])
+    out = tmp_path / "div.npz"
+    with pytest.raises(pumasim.SimulationError, match=r"diverged at tick \d+ .* mode njmove") as ei:
+        sim.run(2.0, out=out)
+    rec = ei.value.recording
+    assert len(rec) > 0 and np.all(np.isfinite(rec.q))
+    assert pumasim.load_recording(out).status == "diverged"
+    assert sim.mode == "float"
+
+
+def test_user_controller_and_failure(tmp_path):
+    f = tmp_path / "laws.py"
+    f.write_text(
+        "import numpy as np\n"
+        "def proj2(state):\n"
+        "    e = state.x - state.xd\n"
+        "    F = -state.kp * e - state.kv * (state.dx - state.dxd)\n"
+        "    return state.J.T @ F + state.G\n"
+        "def init_mypd(state):\n"
+        "    state.data['q0'] = state.q.copy()\n"
+        "def mypd(state):\n"
+        "    return -100 * (state.q - state.data['q0'] - 0.1) - 10 * state.dq + state.G\n"
+        "def broken(state):\n"
+        "    raise RuntimeError('boom')\n"
+        "def wrongshape(state):\n"
+        "    return np.zeros(2)\n")
+    sim = pumasim.Simulator("puma3")
+    sim.reset(proj1_goal(sim.robot))
+    names = sim.load_controller(f)
+    assert "proj2" in names and "mypd" in sim.modes
+    sim.set_mode("proj2")
+    rec_user = sim.run(2.0)
+    sim2 = pumasim.Simulator("puma3")
+    sim2.reset(proj1_goal(sim2.robot))
+    sim2.set_mode("proj2")
+    rec_builtin = sim2.run(2.0)
+    np.testing.assert_allclose(rec_user.q, rec_builtin.q, atol=1e-9)
+    sim.set_mode("mypd")
+    q0 = sim.q.copy()
+    sim.run(3.0)
+    assert np.abs(sim.q - q0 - 0.1).max() < 0.05
+    for bad, msg in (("broken", "RuntimeError: boom"), ("wrongshape", r"shape \(2,\)")):
+        sim.set_mode(bad)
+        with pytest.warns(RuntimeWarning, match=msg):
+            rec = sim.run(0.5)
+        assert sim.mode == "float" and len(rec) > 0
+        assert "mode " + bad in sim.events[-1][1]
+
+
+@pytest.mark.parametrize("ext", [".csv", ".npz", ".mat", ".txt"])
+def test_recording_round_trip(tmp_path, ext):
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("njmove", 0.1, 0.2, 0.3)
+    rec = sim.run(0.5)
+    p = rec.save(tmp_path / f"r{ext}")
+    back = pumasim.load_recording(p)
+    tol = 1e-6 if ext == ".txt" else 1e-9
+    for a in ("t", "q", "dq", "tau", "qd", "x", "dx", "xd"):
+        np.testing.assert_allclose(getattr(back, a), getattr(rec, a), atol=tol, rtol=tol)
+    if ext == ".txt":
+        assert len(open(p).readline().split("\t")) == 23      # 22 columns + trailing tab
+    else:
+        assert back.mode_name(0) == "njmove"
+
+
+def test_reads_original_gather_file():
+    import pathlib
+    rec = pumasim.load_recording(pathlib.Path(__file__).with_name("gather_sample.txt"))
+    assert rec.q.shape == (300, 3) and rec.robot == "puma3"
+    assert np.median(np.diff(rec.t)) == pytest.approx(0.002014, abs=1e-5)
+
+
+def test_every_mode_runs():
+    sim = pumasim.Simulator("puma3")
+    sim.obstacles.append(((0.5, 0.0, 0.5), 0.05))
+    sim.line = ((0.5, 0.15, 0.3), (0.0, 0.0, 1.0))
+    for mode in MODES:
+        sim.reset([0.1, 0.2, -0.3])
+        goal = []
+        if mode in ("njmove", "jmove", "njgoto", "jgoto", "njtrack", "jtrack"):
+            goal = [0.2, 0.3, -0.2]
+        elif mode in ("ngoto", "goto", "ntrack", "track", "pfmove", "nxtrack", "xtrack"):
+            goal = list(sim.robot.x([0.2, 0.3, -0.2]))
+        sim.set_mode(mode, *goal)
+        rec = sim.run(0.3)
+        assert np.all(np.isfinite(rec.q)), mode
+
+
+def test_bad_input_is_clear():
+    sim = pumasim.Simulator("puma3")
+    with pytest.raises(pumasim.InputError, match="unknown mode 'fly'"):
+        sim.set_mode("fly")
+    with pytest.raises(pumasim.InputError, match="takes 3 goal values, got 2"):
+        sim.set_mode("njmove", 1, 2)
+    with pytest.raises(pumasim.InputError, match=r"dt must be .* \[1e-5, 0.1\] s, got 1.0"):
+        pumasim.Simulator("puma3", dt=1.0)
+    with pytest.raises(pumasim.InputError, match="proj2 is the course's planar circle"):
+        pumasim.Simulator("puma560").set_mode("proj2")
