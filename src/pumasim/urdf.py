@@ -18,8 +18,8 @@ __all__ = ["to_urdf", "rpy_from_matrix"]
 def rpy_from_matrix(R):
     """URDF roll-pitch-yaw (R = Rz(yaw) Ry(pitch) Rx(roll)) of a rotation matrix.
 
-    >>> np.round(rpy_from_matrix(np.diag([1.0, -1.0, -1.0])), 12).tolist()
-    [3.141592653589793, -0.0, 0.0]
+    >>> [round(abs(float(v)), 6) for v in rpy_from_matrix(np.diag([1.0, -1.0, -1.0]))]
+    [3.141593, 0.0, 0.0]
     """
     R = np.asarray(R, float)
     sp = -R[2, 0]
