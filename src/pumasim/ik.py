@@ -39,11 +39,9 @@ class _Planar:
     """Geometry of a chain of parallel joints, in plane coordinates (u, v)."""
 
     def __init__(self, T0, joints, end_point, u, v):
-        z = T0[joints[0], :3, 2]
         sig = np.array([T0[j, :3, 2] @ np.cross(u, v) for j in joints])
         if not np.allclose(np.abs(sig), 1, atol=1e-9) or not np.allclose(sig, sig[0]):
             raise NotImplementedError("joints are not parallel to the plane normal")
-        del z
         self.sigma = float(sig[0])
         pts = [T0[j, :3, 3] for j in joints] + [end_point]
         P = np.array([[p @ u, p @ v] for p in pts])
@@ -119,7 +117,6 @@ def _planar_solutions(robot, X, nan_unreachable):
 
 
 def _puma560_solutions(robot, X, nan_unreachable):
-    from ._kernels import rot_to_quat  # noqa: F401  (kept for symmetry with fk)
     md = robot.model
     alphas = [md.chain.links[k - 1].alpha for k in md.active]
     if not np.allclose(alphas[3:], [np.pi / 2, -np.pi / 2, np.pi / 2]) or \

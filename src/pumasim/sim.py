@@ -110,7 +110,6 @@ def _op_cubic(robot, x0, xf, dxmax, wmax, ddxmax):
     """Op-space cubic from x0 to xf (quaternion: slerp driven by a cubic)."""
     k = len(robot.model.position_axes)
     if robot.model.opspace == "position_quaternion":
-        p = Cubic(x0[:k], xf[:k], 1.0)
         Q0, Qf = x0[k:], xf[k:] * (1 if x0[k:] @ xf[k:] >= 0 else -1)
         ang = 2 * math.acos(min(1.0, abs(float(Q0 @ Qf))))
         D = np.concatenate([np.abs(xf[:k] - x0[:k]), [ang]])
@@ -128,7 +127,6 @@ def _op_cubic(robot, x0, xf, dxmax, wmax, ddxmax):
         def op(t):
             P, dP, ddP = p.sample(t)
             S, dS, ddS = (a[:, 0] for a in s.sample(t))
-            th = ang * S
             sin_full = math.sin(ang) if ang > 1e-9 else 1.0
             if ang > 1e-9:
                 a_ = np.sin((1 - S) * ang) / sin_full
@@ -137,7 +135,6 @@ def _op_cubic(robot, x0, xf, dxmax, wmax, ddxmax):
                 a_, b_ = 1 - S, S
             Q = a_[:, None] * Q0 + b_[:, None] * Qf
             Q /= np.linalg.norm(Q, axis=1, keepdims=True)
-            del th
             w = ang * dS[:, None] * axis
             dw = ang * ddS[:, None] * axis
             return np.hstack([P, Q]), np.hstack([dP, w]), np.hstack([ddP, dw])
@@ -200,7 +197,6 @@ class ServoState:
 
     def x_error(self, x=None, xd=None):
         """E^-1 (x - xd) in task coordinates (quaternion -> rotation vector)."""
-        from . import _kernels as kn  # noqa: F401
         e = np.empty(self._r.m_task)
         sk.task_error(self._r._K, np.asarray(self.x if x is None else x, float),
                       np.asarray(self.xd if xd is None else xd, float), e)
@@ -629,7 +625,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
         return np.ascontiguousarray(check_vec(name, A, width)[0])
 
     KP, KV = rows(kp, dkp, size, "kp"), rows(kv, dkv, size, "kv")
-    Q0 = rows(Q0, None, r.dof, "q0") if True else None
+    Q0 = rows(Q0, None, r.dof, "q0")
     DQ0 = rows(dq0, np.zeros(r.dof), r.dof, "dq0")
     nt = int(round(duration / dt))
     trel = dt * np.arange(nt)
