@@ -31,7 +31,7 @@ def _cmd_export(a):
 
 def _cmd_run(a):
     import numpy as np
-    from .sim import Simulator, SimulationError
+    from .sim import SimulationError, Simulator, goal_from_user
     sim = Simulator(a.robot, dt=a.dt, friction=not a.no_friction,
                     torque_limits=not a.no_torque_limits, joint_stops=a.joint_stops)
     if a.controller:
@@ -39,16 +39,7 @@ def _cmd_run(a):
     if a.q0:
         sim.reset(_floats(a.q0.replace(",", " ").split(), a.deg))
     r = sim.robot
-    goal = [float(v) for v in a.args]
-    if a.deg and goal:
-        # joint goals are all angles; op-space goals: position in m, angles in degrees
-        from .sim import OP_MODES
-        if a.mode in OP_MODES or a.mode in ("nxtrack", "xtrack"):
-            k = len(r.model.position_axes)
-            goal = goal[:k] + [math.radians(v) for v in goal[k:]] \
-                if r.model.opspace != "position_quaternion" else goal
-        else:
-            goal = [math.radians(v) for v in goal]
+    goal = goal_from_user(r, a.mode, a.args, a.deg)
     kw = {}
     if a.kp:
         kw["kp"] = [float(v) for v in a.kp.split(",")]
@@ -122,6 +113,18 @@ def _cmd_shell(a):
     return shell_main(a)
 
 
+def _view_args(s):
+    s.add_argument("--port", type=int, default=8080)
+    s.add_argument("--host", default="127.0.0.1",
+                   help="interface to serve on (default: this machine only)")
+    s.add_argument("--no-browser", action="store_true", help="do not open a browser")
+
+
+def _cmd_view(a):
+    from .viewer import main as view_main
+    return view_main(a)
+
+
 def _cmd_bench(a):
     import runpy
     sys.argv = ["benchmarks"] + (["--quick"] if a.quick else []) + \
@@ -179,12 +182,22 @@ def build_parser():
         s.add_argument("--deg", action="store_true")
         s.add_argument("--plot", help="write a PNG of the profile")
         s.set_defaults(fn=_cmd_traj)
-    s = sub.add_parser("shell", help="the interactive PumaSim prompt")
-    s.add_argument("-c", dest="commands", help="commands separated by ';'")
+    s = sub.add_parser("shell", help="the interactive PumaSim prompt (with --view: and the 3D view)")
+    s.add_argument("-c", dest="commands", help="commands separated by ';', then exit")
     s.add_argument("--robot", default="puma3")
+    s.add_argument("--speed", help="sim speed: 0.1 .. max (default 1 at a terminal or with "
+                   "--view; scripts: max, time passing only in 'wait')")
+    s.add_argument("--realtime", action="store_true",
+                   help="scripts: let time run between commands, as at a terminal")
+    s.add_argument("--rad", action="store_true", help="angles in radians at the prompt")
+    _view_args(s)
     s.add_argument("--view", action="store_true", help="also serve the 3D view")
-    s.add_argument("--port", type=int, default=8080)
     s.set_defaults(fn=_cmd_shell)
+    s = sub.add_parser("view", help="the live 3D view of the arm in the browser")
+    s.add_argument("--robot", default="puma3")
+    s.add_argument("--speed", default="1", help="sim speed: 0.1 .. max")
+    _view_args(s)
+    s.set_defaults(fn=_cmd_view)
     s = sub.add_parser("bench", help="run the benchmark suite")
     s.add_argument("--quick", action="store_true")
     s.add_argument("--json")

@@ -47,6 +47,27 @@ CIRCLE = {"centre": (0.6, 0.35), "radius": 0.2, "start_angle": 0.0, "alpha": 0.0
           "tf_proj3": 20.0}
 
 
+def goal_angles(robot, mode):
+    """Which goal values of ``mode`` are angles (converted when a user types degrees): all of
+    a joint-space goal; the orientation angles of an op-space goal (none for a quaternion)."""
+    r = robot if isinstance(robot, Robot) else get_robot(robot)
+    if mode in OP_MODES or mode in ("nxtrack", "xtrack"):
+        if r.model.opspace == "position_quaternion":
+            return np.zeros(r.m, bool)
+        return np.arange(r.m) >= len(r.model.position_axes)
+    return np.ones(r.dof, bool)
+
+
+def goal_from_user(robot, mode, values, deg):
+    """Goal values as typed (degrees for angles when ``deg``) -> SI / radians."""
+    g = np.array([float(v) for v in values], float)
+    if deg and len(g):
+        mask = goal_angles(robot, mode)
+        if len(mask) == len(g):
+            g[mask] = np.radians(g[mask])
+    return g
+
+
 class SimulationError(RuntimeError):
     """The run stopped (divergence); ``.recording`` holds everything up to that tick."""
 
@@ -69,6 +90,57 @@ def default_gains(robot_name):
         kp = np.broadcast_to(np.asarray(g["kp"], float), (size,)).copy()
         kv = np.broadcast_to(np.asarray(g["kv"], float), (size,)).copy()
         out[mode] = (kp, kv)
+    return out
+
+
+def save_gains(gains, path):
+    """Write per-mode gains: ``.json`` (pumasim's readable format, as ``data/gains.json``) or
+    ``.txt`` (the original's ``gains_<robot>.txt`` layout: the number of modes, then per mode
+    its size, the kp row and the kv row, modes in :data:`MODES` order)."""
+    path = Path(path)
+    if path.suffix.lower() == ".txt":
+        lines = [str(len(MODES))]
+        for mode in MODES:
+            kp, kv = gains[mode]
+            lines += [str(len(kp)), " ".join(f"{v:g}" for v in kp), " ".join(f"{v:g}" for v in kv)]
+        path.write_text("\n".join(lines) + "\n")
+    else:
+        path.write_text(json.dumps({m: {"kp": list(map(float, gains[m][0])),
+                                        "kv": list(map(float, gains[m][1]))} for m in gains},
+                                   indent=1) + "\n")
+
+
+def load_gains(path, robot_name):
+    """Read gains written by :func:`save_gains` (or the original's text file) for a robot;
+    modes not in the file keep their defaults. Sizes are checked against the robot."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"no gains file {str(path)!r}")
+    out = default_gains(robot_name)
+    if path.suffix.lower() == ".txt":
+        rows = [ln.split() for ln in path.read_text().splitlines() if ln.strip()]
+        try:
+            count = int(rows[0][0])
+            spec, i = {}, 1
+            for mode in MODES[:count]:
+                size = int(rows[i][0])
+                spec[mode] = {"kp": [float(v) for v in rows[i + 1][:size]],
+                              "kv": [float(v) for v in rows[i + 2][:size]]}
+                i += 3
+        except (IndexError, ValueError) as e:
+            raise InputError(f"{path}: not a gains file (count, then size / kp / kv rows per "
+                             f"mode): {e}") from None
+    else:
+        spec = json.loads(path.read_text())
+    for mode, g in spec.items():
+        if mode not in out:
+            continue
+        size = len(out[mode][0])
+        kp, kv = np.asarray(g["kp"], float).ravel(), np.asarray(g["kv"], float).ravel()
+        if kp.size not in (1, size) or kv.size not in (1, size):
+            raise InputError(f"{path}: gains of mode {mode} must have {size} values for "
+                             f"{robot_name}, got kp {kp.size}, kv {kv.size}")
+        out[mode] = (np.broadcast_to(kp, (size,)).copy(), np.broadcast_to(kv, (size,)).copy())
     return out
 
 
@@ -237,6 +309,7 @@ class Simulator:
         self.gains = default_gains(r.name) if gains is None else gains
         self.user_laws, self.user_inits = {}, {}
         self.events = []              # (t, message) of reported problems
+        self.warn = True              # also issue reported problems as RuntimeWarnings
         self._user_data = {}
         self.recording = None
         self.reset()
@@ -326,6 +399,8 @@ class Simulator:
             if T <= 0:
                 return _Plan(r, q=qd)
             return _Plan(r, joint=Cubic(q0, qd, T), end=T, info={"tf": T, "qd": qd})
+        if name in ("nhold", "hold", "line", "proj2", "proj3") and goal:
+            raise InputError(f"mode {name} takes no goal values, got {goal}")
         if name in ("nhold", "hold", "line"):
             return _Plan(r, x=x0)
         if name in ("ngoto", "goto", "pfmove"):
@@ -372,7 +447,8 @@ class Simulator:
 
     def _report(self, msg):
         self.events.append((self.t, msg))
-        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+        if self.warn:
+            warnings.warn(msg, RuntimeWarning, stacklevel=3)
 
     def _call_user(self, fn, init=False, sp=None):
         r = self.robot
@@ -417,13 +493,20 @@ class Simulator:
                           self.joint_limit_potential, self.spring is not None], np.bool_)
         return fr, obst, line, lim, jl, spring, flags
 
-    def step(self):
+    def step(self, keep=True):
         """Advance one servo tick; returns the recording of that tick."""
-        return self.run(self.dt, _ticks=1)
+        return self.run(self.dt, keep=keep, _ticks=1)
 
-    def run(self, duration, progress=False, out=None, _ticks=None):
+    def run_ticks(self, ticks, keep=True):
+        """Advance ``ticks`` servo ticks (as :meth:`run`)."""
+        if not (isinstance(ticks, (int, np.integer)) and ticks >= 0):
+            raise InputError(f"ticks must be an integer >= 0, got {ticks!r}")
+        return self.run(ticks * self.dt, keep=keep, _ticks=int(ticks))
+
+    def run(self, duration, progress=False, out=None, keep=True, _ticks=None):
         """Run for ``duration`` seconds of simulated time; returns the Recording of this run
-        (also kept, appended, in ``sim.recording``). ``out``: also save it there.
+        (also kept, appended, in ``sim.recording`` unless ``keep=False``, which long live
+        sessions use to bound memory). ``out``: also save it there.
         Raises SimulationError (with the recording so far) when the simulation diverges."""
         if _ticks is None:
             if not (isinstance(duration, (int, float)) and math.isfinite(duration) and
@@ -454,8 +537,9 @@ class Simulator:
         rec = Recording.concatenate(chunks) if any(len(c) for c in chunks) else chunks[0]
         rec.meta.update({"dt": self.dt, "substeps": self.substeps,
                          "friction": int(self.friction), "torque_limits": int(self.torque_limits)})
-        self.recording = rec if self.recording is None else \
-            Recording.concatenate([self.recording, rec])
+        if keep:
+            self.recording = rec if self.recording is None else \
+                Recording.concatenate([self.recording, rec])
         if err is not None:
             tick = int(round(self.t / self.dt))
             msg = (f"simulation diverged at tick {tick} (t = {self.t:.4f} s) in mode "

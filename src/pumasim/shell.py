@@ -1,0 +1,544 @@
+"""``pumasim shell``: the PumaSim prompt.
+
+The original's text commands over a live simulation (:class:`~pumasim.live.LiveSim`):
+every mode name with its goal (``njmove 10 20 30``, ``goto 0.6 0.4 0``, ``proj2``), gains,
+switches, obstacles, data gathering, status, plots, user controllers. Angles are typed in
+degrees, as in the original's GUI (``units rad`` switches), positions in metres.
+
+Interactive (a terminal): the arm runs in real time (``speed``) while you type; history and
+tab completion come from prompt_toolkit. Ctrl-C stops the current mode (float); a second
+Ctrl-C in a row exits. Scripted (``pumasim shell < cmds.txt`` or ``-c "proj1; wait 4"``):
+simulated time passes only in ``wait SECONDS`` (deterministic, as fast as the machine goes)
+unless ``--realtime`` or ``--view`` is given. A wrong command prints a one-line reason and its
+usage and never stops the simulation or the script; ``quit`` exits 0. A gather in progress is
+saved on exit.
+"""
+from __future__ import annotations
+
+import math
+import shlex
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .live import LiveSim
+from .model import available_models
+from .robot import InputError
+from .sim import MODES, OP_MODES, goal_angles, goal_from_user, load_gains, save_gains
+
+__all__ = ["Shell", "main"]
+
+PROMPT = "pumasim> "
+
+
+class CommandError(ValueError):
+    """A wrong command or argument: the message and the command's usage are shown."""
+
+
+def _onoff(args, what):
+    if len(args) != 1 or args[0].lower() not in ("on", "off", "1", "0", "true", "false"):
+        raise CommandError(f"{what} takes on or off")
+    return args[0].lower() in ("on", "1", "true")
+
+
+def _nums(args, what):
+    try:
+        return [float(a) for a in args]
+    except ValueError:
+        bad = next(a for a in args if not _isnum(a))
+        raise CommandError(f"{what}: {bad!r} is not a number") from None
+
+
+def _isnum(s):
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
+
+
+class Shell:
+    """Executes PumaSim commands on a :class:`LiveSim`; ``out`` receives every line of output."""
+
+    def __init__(self, live: LiveSim, deg=True, out=print):
+        self.live = live
+        self.deg = deg
+        self.out = out
+        self.done = False
+        self.last_plot_source = None
+        c = self._commands = {}
+        # name: (handler, usage, help)
+        c["help"] = (self.c_help, "help [COMMAND]", "list the commands, or explain one")
+        c["kp"] = (self.c_gain, "kp [MODE] [VALUES...]",
+                   "show or set kp of the current mode (one value sets every axis)")
+        c["kv"] = (self.c_gain, "kv [MODE] [VALUES...]", "show or set kv, as kp")
+        c["gains"] = (self.c_gains, "gains save|load [FILE]",
+                      "save / load every mode's gains (.json, or .txt as the original's "
+                      "gains_<robot>.txt); default file gains_<robot>.json")
+        c["robot"] = (self.c_robot, "robot [NAME]", "show or switch the robot: " +
+                      ", ".join(available_models()))
+        c["friction"] = (self.c_switch, "friction on|off", "joint friction")
+        c["torque-limits"] = (self.c_switch, "torque-limits on|off", "torque saturation")
+        c["jlimit"] = (self.c_switch, "jlimit on|off", "joint-limit potential (q0, kj)")
+        c["stops"] = (self.c_switch, "stops on|off", "hard joint stops at qmin / qmax")
+        c["obstacle"] = (self.c_obstacle, "obstacle add X Y [Z] RADIUS | del [INDEX|all] | list",
+                         "sphere obstacles for pfmove; centre in op-space position "
+                         "coordinates (m), completed by the arm's plane for a planar arm")
+        c["line"] = (self.c_line, "line [POINT... DIRECTION...] | show | off",
+                     "mode line (the tip goes to the nearest point of a line and may slide "
+                     "along it); the line: a point and a direction in op-space position "
+                     "coordinates (2 + 2 values for a planar arm, 3 + 3 otherwise)")
+        c["gather"] = (self.c_gather, "gather start FILE | stop",
+                       "record every servo tick to FILE (.csv, .npz, .mat, or .txt = the "
+                       "original's data.mat text format)")
+        c["q"] = (self.c_show, "q", "joint angles")
+        c["dq"] = (self.c_show, "dq", "joint rates")
+        c["x"] = (self.c_show, "x", "op-space coordinates")
+        c["tau"] = (self.c_show, "tau", "the last torque command (N m)")
+        c["status"] = (self.c_status, "status", "time, mode, q, x, tau, gains, switches")
+        c["plot"] = (self.c_plot, "plot [FILE] [--what q,tau,x,error,xy] [--out PNG]",
+                     "plot a recording file (default: the last gather) to a PNG")
+        c["controller"] = (self.c_controller, "controller load FILE",
+                           "load user control laws from a Python file")
+        c["wait"] = (self.c_wait, "wait SECONDS", "let simulated time pass")
+        c["speed"] = (self.c_speed, "speed [FACTOR|max]",
+                      "simulated seconds per wall-clock second (0.1 .. max)")
+        c["units"] = (self.c_units, "units [deg|rad]", "angle units at this prompt")
+        c["reset"] = (self.c_reset, "reset [Q...]", "put the arm at rest (at Q) in float")
+        c["pause"] = (self.c_pause, "pause", "stop simulated time (the servo thread idles)")
+        c["resume"] = (self.c_pause, "resume", "let simulated time run again")
+        c["quit"] = (self.c_quit, "quit", "leave (a gather in progress is saved)")
+        c["exit"] = c["quit"]
+
+    # -- entry points -----------------------------------------------------------------------
+    @property
+    def sim(self):
+        return self.live.sim
+
+    def words(self):
+        """Every word the completer offers."""
+        return sorted(set(self._commands) | set(self.sim.modes) | set(available_models()) |
+                      {"on", "off", "start", "stop", "save", "load", "add", "del", "list",
+                       "deg", "rad", "max"})
+
+    def execute(self, line):
+        """Run one line (commands separated by ';', '#' starts a comment). Returns False
+        once ``quit`` was given. Errors are printed, never raised."""
+        for part in line.split(";"):
+            part = part.split("#", 1)[0].strip()
+            if not part or self.done:
+                continue
+            self.one(part)
+        return not self.done
+
+    def one(self, text):
+        try:
+            words = shlex.split(text)
+        except ValueError as e:
+            self.out(f"error: {e}")
+            return
+        name, args = words[0], words[1:]
+        try:
+            if name in self._commands:
+                self._commands[name][0](name, args)
+            elif name in self.sim.modes:
+                self.c_mode(name, args)
+            else:
+                near = [w for w in self.words() if w.startswith(name[:2])][:6]
+                raise CommandError(f"unknown command {name!r}" +
+                                   (f" (did you mean {', '.join(near)}?)" if near else "") +
+                                   "; 'help' lists the commands")
+        except CommandError as e:
+            self.out(f"error: {e}")
+            usage = self.usage(name)
+            if usage:
+                self.out(f"usage: {usage}")
+        except (InputError, ValueError, FileNotFoundError, NotImplementedError,
+                TimeoutError) as e:
+            self.out(f"error: {e}")
+            usage = self.usage(name)
+            if usage:
+                self.out(f"usage: {usage}")
+
+    def usage(self, name):
+        if name in self._commands:
+            return self._commands[name][1]
+        if name in self.sim.modes:
+            return self._mode_usage(name)
+        return None
+
+    # -- formatting -------------------------------------------------------------------------
+    def _ang(self, v):
+        return np.degrees(v) if self.deg else np.asarray(v)
+
+    @property
+    def _au(self):
+        return "deg" if self.deg else "rad"
+
+    def _fmt(self, v, digits=4):
+        return "[" + ", ".join(f"{x:.{digits}f}" for x in np.ravel(v)) + "]"
+
+    def _xfmt(self, x, mode="goto"):
+        mask = goal_angles(self.sim.robot, mode)
+        shown = np.where(mask, self._ang(x), x) if self.deg else np.asarray(x)
+        names = self.sim.robot.x_names
+        return ", ".join(f"{n} {v:.4f}{' ' + self._au if a else ' m' if n in 'xyz' else ''}"
+                         for n, v, a in zip(names, shown, mask))
+
+    def _mode_usage(self, name):
+        r = self.sim.robot
+        if name in ("nocontrol", "float", "open", "njhold", "jhold", "nhold", "hold", "line",
+                    "proj2", "proj3") or (name in self.sim.user_laws and name not in MODES):
+            return name
+        if name == "proj1":
+            return "proj1 [Q1 .. Qn]   (default: the start of the course circle)"
+        if name in OP_MODES or name in ("nxtrack", "xtrack"):
+            names = r.x_names
+            mask = goal_angles(r, name)
+            return f"{name} " + " ".join(f"{n.upper()}{'(' + self._au + ')' if a else ''}"
+                                         for n, a in zip(names, mask))
+        return f"{name} " + " ".join(f"Q{i + 1}" for i in range(r.dof)) + f"   ({self._au})"
+
+    # -- commands ---------------------------------------------------------------------------
+    def c_help(self, _, args):
+        if args:
+            u = self.usage(args[0])
+            if u is None:
+                raise CommandError(f"no command {args[0]!r}")
+            h = self._commands[args[0]][2] if args[0] in self._commands else \
+                "control mode (see docs/simulator.md for its law)"
+            self.out(f"{u}\n  {h}")
+            return
+        self.out("modes: " + " ".join(self.sim.modes))
+        self.out("commands:")
+        for name, (_, usage, h) in self._commands.items():
+            if name != "exit":
+                self.out(f"  {usage:<44} {h}")
+        self.out(f"angles in {self._au}; positions in m; commands may be joined with ';'")
+
+    def c_mode(self, name, args):
+        goal = goal_from_user(self.sim.robot, name, _nums(args, name), self.deg)
+        with self.live.lock:
+            self.sim.set_mode(name, *goal)
+            info = self.sim._plan.info or {}
+        extra = f" (spline {info['tf']:.3f} s)" if "tf" in info else ""
+        self.out(f"mode {name}{extra}")
+
+    def c_gain(self, which, args):
+        sim = self.sim
+        mode = sim.mode
+        if args and not _isnum(args[0]):
+            mode, args = args[0], args[1:]
+            if mode not in sim.gains:
+                raise CommandError(f"no gains for mode {mode!r}")
+        with self.live.lock:
+            kp, kv = sim.gains[mode]
+            if args:
+                vals = np.asarray(_nums(args, which))
+                if vals.size not in (1, kp.size):
+                    raise CommandError(f"{which} of {mode} takes 1 or {kp.size} values, got "
+                                       f"{vals.size}")
+                if np.any(vals < 0):
+                    raise CommandError(f"gains must be >= 0, got {vals.tolist()}")
+                new = np.broadcast_to(vals, kp.shape).astype(float).copy()
+                sim.gains[mode] = (new, kv) if which == "kp" else (kp, new)
+            kp, kv = sim.gains[mode]
+        self.out(f"{mode}: {which} = {self._fmt(kp if which == 'kp' else kv, 2)}")
+
+    def _gains_file(self, args):
+        return Path(args[1]) if len(args) > 1 else Path(f"gains_{self.sim.robot.name}.json")
+
+    def c_gains(self, _, args):
+        if not args or args[0] not in ("save", "load"):
+            raise CommandError("gains takes save or load")
+        path = self._gains_file(args)
+        with self.live.lock:
+            if args[0] == "save":
+                save_gains(self.sim.gains, path)
+                self.out(f"gains saved to {path}")
+            else:
+                self.sim.gains = load_gains(path, self.sim.robot.name)
+                self.out(f"gains loaded from {path}")
+
+    def c_robot(self, _, args):
+        if not args:
+            self.out(f"robot {self.sim.robot.name} ({self.sim.robot.dof} joints)")
+            return
+        if args[0] not in available_models():
+            raise CommandError(f"unknown robot {args[0]!r}; robots: "
+                               f"{', '.join(available_models())}")
+        was = self.live.gathering
+        self.live.set_robot(args[0])
+        if was:
+            self.out(f"gather saved to {was} (a new robot starts a new recording)")
+        self.out(f"robot {args[0]} ({self.sim.robot.dof} joints), float")
+
+    def c_switch(self, name, args):
+        v = _onoff(args, name)
+        attr = {"friction": "friction", "torque-limits": "torque_limits",
+                "jlimit": "joint_limit_potential", "stops": "joint_stops"}[name]
+        with self.live.lock:
+            setattr(self.sim, attr, v)
+        self.out(f"{name} {'on' if v else 'off'}")
+
+    def _pos(self, vals):
+        """Op-space position coordinates -> a world point (in the arm's plane if planar)."""
+        k = len(self.sim.robot.model.position_axes)
+        if len(vals) != k:
+            raise CommandError(f"a position takes {k} values for {self.sim.robot.name}")
+        tip = self.sim.robot.fk(self.sim.q)[:3, 3]
+        return self.live.world_point(tip, np.asarray(vals))
+
+    def c_obstacle(self, _, args):
+        sim = self.sim
+        if not args or args[0] == "list":
+            for i, (c, rad) in enumerate(sim.obstacles):
+                self.out(f"  {i}: centre {self._fmt(c, 3)} m, radius {rad:.3f} m")
+            if not sim.obstacles:
+                self.out("no obstacles")
+            return
+        if args[0] == "add":
+            vals = _nums(args[1:], "obstacle add")
+            if len(vals) < 2:
+                raise CommandError("obstacle add takes a centre and a radius")
+            if vals[-1] <= 0:
+                raise CommandError(f"radius must be > 0, got {vals[-1]}")
+            c = self._pos(vals[:-1])
+            with self.live.lock:
+                sim.obstacles.append((c, float(vals[-1])))
+            self.out(f"obstacle {len(sim.obstacles) - 1}: centre {self._fmt(c, 3)} m, "
+                     f"radius {vals[-1]:.3f} m")
+        elif args[0] == "del":
+            with self.live.lock:
+                if len(args) < 2 or args[1] == "all":
+                    sim.obstacles.clear()
+                    self.out("obstacles deleted")
+                    return
+                try:
+                    i = int(args[1])
+                    sim.obstacles.pop(i)
+                except (ValueError, IndexError):
+                    raise CommandError(f"no obstacle {args[1]!r} (0..{len(sim.obstacles) - 1})")
+            self.out(f"obstacle {i} deleted")
+        else:
+            raise CommandError(f"obstacle takes add, del or list, got {args[0]!r}")
+
+    def c_line(self, _, args):
+        """The mode 'line' and its line: 'line P D' sets the line and starts the mode, 'line'
+        restarts it, 'line show' / 'line off' show / clear the line."""
+        sim = self.sim
+        if args == ["off"]:
+            with self.live.lock:
+                sim.line = None
+                if sim.mode == "line":
+                    sim.set_mode("float")
+            self.out("line off")
+            return
+        if args == ["show"]:
+            self.out("no line" if sim.line is None else
+                     f"line through {self._fmt(sim.line[0], 3)} along {self._fmt(sim.line[1], 3)}"
+                     " (world)")
+            return
+        if args:
+            k = len(sim.robot.model.position_axes)
+            vals = _nums(args, "line")
+            if len(vals) != 2 * k:
+                raise CommandError(f"line takes {k} point and {k} direction values")
+            d = np.asarray(vals[k:]) @ np.asarray(sim.robot.model.selection, float)
+            if np.linalg.norm(d) == 0:
+                raise CommandError("the line's direction must not be zero")
+            with self.live.lock:
+                sim.line = (self._pos(vals[:k]), d)
+        elif sim.line is None:
+            raise CommandError("no line set yet: give a point and a direction")
+        with self.live.lock:
+            sim.set_mode("line")
+        self.out(f"mode line: through {self._fmt(sim.line[0], 3)} along "
+                 f"{self._fmt(sim.line[1], 3)} (world)")
+
+    def c_gather(self, _, args):
+        if args[:1] == ["start"] and len(args) == 2:
+            self.live.gather_start(args[1])
+            self.out(f"gathering to {args[1]}")
+        elif args == ["stop"]:
+            res = self.live.gather_stop()
+            if res is None:
+                raise CommandError("not gathering")
+            self.last_plot_source = res[0]
+            self.out(f"gathered {res[1]} ticks to {res[0]}")
+        else:
+            raise CommandError("gather takes 'start FILE' or 'stop'")
+
+    def c_show(self, name, args):
+        with self.live.lock:
+            sim = self.sim
+            if name == "q":
+                self.out(f"q = {self._fmt(self._ang(sim.q))} {self._au}")
+            elif name == "dq":
+                self.out(f"dq = {self._fmt(self._ang(sim.dq))} {self._au}/s")
+            elif name == "x":
+                self.out(f"x = {self._xfmt(sim.x)}")
+            else:
+                self.out(f"tau = {self._fmt(self.live.last_tau, 3)} N m")
+
+    def c_status(self, _, args):
+        with self.live.lock:
+            sim = self.sim
+            kp, kv = sim.gains.get(sim.mode, (np.array([]), np.array([])))
+            sp = "max" if math.isinf(self.live.speed) else f"{self.live.speed:g}x"
+            self.out(f"t = {sim.t:.3f} s  robot {sim.robot.name}  mode {sim.mode}  speed {sp}"
+                     f"{'  paused' if self.live.paused else ''}")
+            self.out(f"q = {self._fmt(self._ang(sim.q))} {self._au}   dq = "
+                     f"{self._fmt(self._ang(sim.dq))} {self._au}/s")
+            self.out(f"x: {self._xfmt(sim.x)}")
+            self.out(f"tau = {self._fmt(self.live.last_tau, 3)} N m   kp = {self._fmt(kp, 1)}  "
+                     f"kv = {self._fmt(kv, 1)}")
+            self.out(f"friction {'on' if sim.friction else 'off'}, torque limits "
+                     f"{'on' if sim.torque_limits else 'off'}, joint-limit potential "
+                     f"{'on' if sim.joint_limit_potential else 'off'}, stops "
+                     f"{'on' if sim.joint_stops else 'off'}, obstacles {len(sim.obstacles)}"
+                     + (f", gathering to {self.live.gathering}" if self.live.gathering else ""))
+
+    def c_plot(self, _, args):
+        from .plots import plot_recording
+        from .recording import load_recording
+        what, out, files = "q,tau,x,error,xy", None, []
+        it = iter(args)
+        for a in it:
+            if a == "--what":
+                what = next(it, what)
+            elif a == "--out":
+                out = next(it, None)
+            else:
+                files.append(a)
+        src = files[0] if files else self.last_plot_source
+        if src is None:
+            raise CommandError("nothing to plot: give a recording file or gather one first")
+        rec = load_recording(src)
+        out = out or str(Path(src).with_suffix(".png"))
+        plot_recording(rec, what, out)
+        self.out(f"wrote {out}")
+
+    def c_controller(self, _, args):
+        if len(args) != 2 or args[0] != "load":
+            raise CommandError("controller takes 'load FILE'")
+        with self.live.lock:
+            names = self.sim.load_controller(args[1])
+        self.out(f"loaded {', '.join(names) if names else 'no laws'} from {args[1]}")
+
+    def c_wait(self, _, args):
+        vals = _nums(args, "wait")
+        if len(vals) != 1 or not (vals[0] >= 0 and math.isfinite(vals[0])):
+            raise CommandError("wait takes one number of seconds >= 0")
+        self.live.wait(vals[0])
+
+    def c_speed(self, _, args):
+        if args:
+            if len(args) != 1:
+                raise CommandError("speed takes one value")
+            self.live.set_speed(args[0])
+        s = self.live.speed
+        self.out(f"speed {'max' if math.isinf(s) else f'{s:g}x'}")
+
+    def c_units(self, _, args):
+        if args:
+            if args[0] not in ("deg", "rad"):
+                raise CommandError(f"units are deg or rad, got {args[0]!r}")
+            self.deg = args[0] == "deg"
+        self.out(f"angles in {self._au}")
+
+    def c_reset(self, _, args):
+        r = self.sim.robot
+        q = None
+        if args:
+            vals = _nums(args, "reset")
+            if len(vals) != r.dof:
+                raise CommandError(f"reset takes {r.dof} joint angles")
+            q = np.radians(vals) if self.deg else np.asarray(vals)
+        with self.live.lock:
+            self.sim.reset(q=q, t=self.sim.t)
+        self.out(f"at rest, float, q = {self._fmt(self._ang(self.sim.q))} {self._au}")
+
+    def c_pause(self, name, args):
+        self.live.paused = name == "pause"
+        self.out("paused" if self.live.paused else "running")
+
+    def c_quit(self, _, args):
+        self.done = True
+
+
+# -- the program ------------------------------------------------------------------------------
+def _interactive(shell, live, pt_input=None, pt_output=None):
+    from prompt_toolkit import PromptSession
+    from prompt_toolkit.completion import WordCompleter
+    from prompt_toolkit.history import FileHistory, InMemoryHistory
+    from prompt_toolkit.patch_stdout import patch_stdout
+    try:
+        hist = FileHistory(str(Path.home() / ".pumasim_history"))
+    except OSError:
+        hist = InMemoryHistory()
+    session = PromptSession(history=hist, input=pt_input, output=pt_output)
+    shell.out("pumasim shell: 'help' lists the commands; Ctrl-C floats the arm, twice exits")
+    interrupts = 0
+    with patch_stdout(raw=True):
+        while not shell.done:
+            try:
+                line = session.prompt(PROMPT, completer=WordCompleter(shell.words()))
+                interrupts = 0
+            except KeyboardInterrupt:
+                interrupts += 1
+                if interrupts >= 2:
+                    break
+                with live.lock:
+                    live.sim.set_mode("float")
+                shell.out("float (Ctrl-C again to exit)")
+                continue
+            except EOFError:
+                break
+            shell.execute(line)
+
+
+def _scripted(shell, lines):
+    for line in lines:
+        if not shell.execute(line):
+            break
+
+
+def main(a=None):
+    """Entry point of ``pumasim shell`` (``a``: the parsed CLI arguments)."""
+    if a is None or isinstance(a, list):
+        from .cli import build_parser
+        a = build_parser().parse_args(["shell"] + (a or []))
+    interactive = a.commands is None and sys.stdin.isatty()
+    speed = a.speed if a.speed is not None else ("1" if interactive or a.view else "max")
+    try:
+        live = LiveSim(a.robot, speed=speed)
+    except (InputError, ValueError) as e:
+        print(f"pumasim shell: error: {e}", file=sys.stderr)
+        return 2
+    shell = Shell(live, deg=not a.rad)
+    live.listeners.append(lambda msg: print(msg, flush=True))
+    viewer = None
+    if a.view:
+        from .viewer import Viewer
+        viewer = Viewer(live, port=a.port, host=a.host, open_browser=not a.no_browser)
+        print(f"3D view on {viewer.url}", flush=True)
+    if interactive or a.view or a.realtime:
+        live.start()
+    try:
+        if a.commands is not None:
+            _scripted(shell, [a.commands])
+        elif interactive:
+            _interactive(shell, live)
+        else:
+            _scripted(shell, sys.stdin)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        res = live.stop()           # saves a gather in progress
+        if res:
+            print(f"gathered {res[1]} ticks to {res[0]}", flush=True)
+        if viewer is not None:
+            viewer.close()
+    return 0

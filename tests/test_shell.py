@@ -1,0 +1,201 @@
+"""pumasim shell: commands, units, scripts, gathers, robustness."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pumasim.live import LiveSim
+from pumasim.recording import load_recording
+from pumasim.shell import Shell
+
+
+@pytest.fixture
+def sh():
+    out = []
+    s = Shell(LiveSim("puma3", speed="max"), out=out.append)
+    s.lines = out
+    yield s
+    s.live.stop()
+
+
+def _said(sh):
+    text = "\n".join(sh.lines)
+    sh.lines.clear()
+    return text
+
+
+def test_mode_goal_in_degrees_and_wait_lets_exact_time_pass(sh):
+    sh.execute("njmove 10 20 30")
+    assert sh.sim.mode == "njmove"
+    assert np.allclose(sh.sim._plan.q, np.radians([10, 20, 30]))
+    sh.execute("wait 1.5")
+    assert sh.sim.t == pytest.approx(1.5, abs=1e-9)
+    sh.execute("wait 2.5; q")
+    assert sh.sim.t == pytest.approx(4.0, abs=1e-9)
+    shown = [float(v) for v in _said(sh).split("[")[-1].split("]")[0].split(",")]
+    assert np.allclose(shown, np.degrees(sh.sim.q), atol=1e-4)
+    assert np.allclose(shown, [10, 20, 30], atol=1.0)     # settled near the goal (stiction)
+    sh.execute("units rad; njmove 0.1 0.2 0.3")
+    assert np.allclose(sh.sim._plan.q, [0.1, 0.2, 0.3])
+
+
+def test_op_space_goal_alpha_in_degrees(sh):
+    sh.execute("goto 0.6 0.4 10")
+    assert np.allclose(sh.sim._plan.x, [0.6, 0.4, np.radians(10)])
+    sh.execute("wait 3; x")
+    x = sh.sim.x
+    assert np.allclose(x[:2], [0.6, 0.4], atol=5e-3)
+    assert f"{np.degrees(x[2]):.4f} deg" in _said(sh)
+
+
+def test_wrong_commands_explain_and_never_stop_the_simulation(sh):
+    sh.execute("njmove 10 20 30; wait 0.2")
+    _said(sh)
+    for bad, why in (("bogus 1", "unknown command 'bogus'"),
+                     ("njmove 1 2", "takes 3 goal values"),
+                     ("njmove a b c", "'a' is not a number"),
+                     ("kp 1 2", "takes 1 or 3 values"),
+                     ("kp -5", ">= 0"),
+                     ("friction maybe", "on or off"),
+                     ("robot nope", "unknown robot"),
+                     ("speed 0.01", ">= 0.1"),
+                     ("gather start out.xyz", "unknown recording format"),
+                     ("gather stop", "not gathering"),
+                     ("wait -1", "wait takes"),
+                     ("controller load /nonexistent.py", "no controller file"),
+                     ("proj2 1", "takes no goal values")):
+        sh.execute(bad)
+        text = _said(sh)
+        assert why in text, (bad, text)
+        assert text.startswith("error:") and "usage:" in text or "unknown command" in text
+        assert len(text.splitlines()) <= 2
+    assert sh.sim.mode == "njmove"
+    t = sh.sim.t
+    sh.execute("wait 0.1")
+    assert sh.sim.t == pytest.approx(t + 0.1)
+
+
+def test_gains_show_set_save_load(sh, tmp_path):
+    sh.execute("njmove 0 0 0; kp 100 200 300; kv 7")
+    kp, kv = sh.sim.gains["njmove"]
+    assert kp.tolist() == [100, 200, 300] and kv.tolist() == [7, 7, 7]
+    assert "kp = [100.00, 200.00, 300.00]" in _said(sh)
+    sh.execute("kp proj2")
+    assert "proj2: kp = [5000.00, 4500.00, 180.00]" in _said(sh)
+    for name in ("g.json", "gains_puma3.txt"):
+        sh.execute(f"gains save {tmp_path / name}")
+        sh.sim.gains["njmove"] = (np.ones(3), np.ones(3))
+        sh.execute(f"gains load {tmp_path / name}")
+        assert sh.sim.gains["njmove"][0].tolist() == [100, 200, 300]
+        assert sh.sim.gains["proj2"][1].tolist() == [150, 40, 11]
+    txt = (tmp_path / "gains_puma3.txt").read_text().split("\n")
+    assert int(txt[0]) == len(sh.sim.modes) and txt[1] == "3"      # the original's layout
+
+
+def test_gather_to_every_format_and_plot(sh, tmp_path):
+    for ext in ("csv", "npz", "mat", "txt"):
+        f = tmp_path / f"run.{ext}"
+        sh.execute(f"gather start {f}; njmove 5 5 5; wait 0.5; gather stop")
+        assert "gathered 250 ticks" in _said(sh)
+        rec = load_recording(f, robot="puma3")
+        assert len(rec) == 250
+        assert np.allclose(np.diff(rec.t), 0.002)
+    sh.execute(f"plot {tmp_path / 'run.csv'}")
+    assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_switches_obstacles_line_robot(sh):
+    sh.execute("friction off; torque-limits off; jlimit on; stops on")
+    s = sh.sim
+    assert (s.friction, s.torque_limits, s.joint_limit_potential, s.joint_stops) == \
+        (False, False, True, True)
+    sh.execute("obstacle add 0.5 0.3 0.05")
+    c, rad = s.obstacles[0]
+    assert rad == 0.05 and np.allclose(s.robot.model.selection @ c, [0.5, 0.3])
+    assert np.isclose(c[1], s.robot.fk(s.q)[1, 3])          # in the arm's plane
+    sh.execute("line")
+    assert "no line set yet" in _said(sh)
+    sh.execute("jlimit off")
+    sh.execute("obstacle del 0; line 0.5 0.3 1 0")
+    assert not s.obstacles and np.allclose(s.line[1], [1, 0, 0]) and s.mode == "line"
+    sh.execute("wait 2")
+    assert abs(s.x[1] - 0.3) < 0.01                         # the tip went to the line
+    sh.execute("line off")
+    assert s.mode == "float" and s.line is None
+    sh.execute("robot puma560")
+    assert sh.sim.robot.dof == 6 and sh.sim.mode == "float"
+    assert sh.sim.friction is False                          # switches are kept
+    sh.execute("jgoto 10 10 10 10 10 10; wait 2")
+    assert np.allclose(sh.sim.q, np.radians(10), atol=np.radians(1))
+
+
+def test_failing_user_law_and_divergence_are_reported_then_float(sh, tmp_path):
+    f = tmp_path / "laws.py"
+    f.write_text("def mine(state):\n    raise RuntimeError('oops')\n"
+                 "def wild(state):\n    return 1e9 * (state.q + 1)\n")
+    msgs = []
+    sh.live.listeners.append(msgs.append)
+    sh.execute(f"controller load {f}; mine; wait 0.1")
+    assert sh.sim.mode == "float"
+    assert any("oops" in m and "mine" in m for m in msgs)
+    sh.execute(f"torque-limits off; gather start {tmp_path / 'd.npz'}; wild; wait 0.5")
+    assert sh.sim.mode == "float"
+    assert any("diverged" in m for m in msgs)
+    sh.execute("gather stop")
+    rec = load_recording(tmp_path / "d.npz")
+    assert len(rec) > 0                                      # kept up to the divergence
+    assert np.all(np.isfinite(sh.sim.q))
+
+
+def _run(args, stdin=None, cwd=None):
+    return subprocess.run([sys.executable, "-m", "pumasim.cli", "shell", *args], input=stdin,
+                          capture_output=True, text=True, timeout=300, cwd=cwd)
+
+
+def test_script_from_c_and_from_stdin(tmp_path):
+    p = _run(["-c", "proj1; wait 2; bogus; q; gather start g.csv; proj2; wait 1; quit; q"],
+             cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    assert "error: unknown command 'bogus'" in p.stdout
+    qline = next(ln for ln in lines if ln.startswith("q = "))
+    q = np.radians([float(v) for v in qline[5:].split("]")[0].split(",")])
+    import pumasim
+    from pumasim.sim import proj1_goal
+    assert np.allclose(q, proj1_goal(pumasim.robot("puma3")), atol=0.02)
+    assert "gathered 500 ticks to g.csv" in p.stdout                # saved on quit
+    assert len(load_recording(tmp_path / "g.csv")) == 500
+    assert sum(ln.startswith("q = ") for ln in lines) == 1          # nothing after quit
+    p = _run([], stdin="njmove 10 0 0\nwait 1\nstatus\n", cwd=tmp_path)
+    assert p.returncode == 0 and "mode njmove" in p.stdout and "t = 1.000 s" in p.stdout
+
+
+def test_interactive_prompt_ctrl_c_floats_then_exits():
+    from prompt_toolkit.input import create_pipe_input
+    from prompt_toolkit.output import DummyOutput
+    from pumasim.shell import _interactive
+    out = []
+    live = LiveSim("puma3", speed="max")
+    sh = Shell(live, out=out.append)
+    with create_pipe_input() as inp:
+        inp.send_text("njmove 10 0 0\r")
+        inp.send_text("\x03")           # Ctrl-C: float
+        inp.send_text("q\r")
+        inp.send_text("\x03\x03")       # twice: exit
+        _interactive(sh, live, pt_input=inp, pt_output=DummyOutput())
+    assert "mode njmove" in out and "float (Ctrl-C again to exit)" in out
+    assert any(o.startswith("q = ") for o in out)
+    assert live.sim.mode == "float"
+    live.stop()
+
+
+def test_completion_words(sh):
+    w = sh.words()
+    for x in ("njmove", "proj2", "gather", "puma560", "torque-limits", "help"):
+        assert x in w
+    sh.execute("help")
+    text = _said(sh)
+    assert "gather start FILE | stop" in text and "proj3" in text
+    sh.execute("help njmove")
+    assert "njmove Q1 Q2 Q3" in _said(sh)

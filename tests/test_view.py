@@ -1,0 +1,128 @@
+"""The live view in a real browser (headless Chromium through Selenium) and the live engine."""
+import os
+import shutil
+import time
+
+import numpy as np
+import pytest
+
+from pumasim.live import LiveSim
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMEDRIVER = shutil.which("chromedriver")
+FLAGS = ("--headless --no-sandbox --disable-gpu --disable-background-networking "
+         "--disable-component-update --disable-sync --no-first-run --window-size=1200,800 "
+         "--enable-unsafe-swiftshader").split()
+
+
+def _free_port():
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def browser():
+    if not (CHROMIUM and CHROMEDRIVER):
+        if os.environ.get("PUMASIM_REQUIRE_BROWSER"):
+            pytest.fail("headless Chromium is required here (PUMASIM_REQUIRE_BROWSER) but "
+                        "chromium / chromedriver are not on PATH")
+        pytest.skip("headless Chromium not installed (Debian: chromium chromium-driver); "
+                    ".ci/run installs it")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    opts = webdriver.ChromeOptions()
+    for f in FLAGS:
+        opts.add_argument(f)
+    opts.binary_location = CHROMIUM
+    d = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    yield d
+    d.quit()
+
+
+@pytest.fixture
+def viewer():
+    from pumasim.viewer import Viewer
+    live = LiveSim("puma3", speed=1.0)
+    live.sim.set_mode("jhold")
+    v = Viewer(live, port=_free_port(), open_browser=False)
+    live.start()
+    yield v
+    v.close()
+    live.stop()
+
+
+def _wait(cond, timeout=20.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if cond():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def _arm_pixels(png):
+    """Pixels of the arm's link colour in a screenshot (RGB within 40 of LINK_COLOR)."""
+    import io
+    from matplotlib import image
+    from pumasim.viewer import LINK_COLOR
+    img = image.imread(io.BytesIO(png), format="png")[..., :3] * 255.0
+    return np.argwhere(np.all(np.abs(img - np.array(LINK_COLOR)) < 40, axis=-1))
+
+
+def test_browser_draws_the_arm_and_a_mode_change_moves_it(viewer, browser, tmp_path):
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.common.keys import Keys
+    live = viewer.live
+    browser.get(viewer.url)
+    assert _wait(lambda: browser.find_elements(By.TAG_NAME, "canvas")), "no 3D canvas"
+    assert _wait(lambda: len(_arm_pixels(browser.get_screenshot_as_png())) > 150), \
+        "the arm (link colour) is not drawn"
+    before = _arm_pixels(browser.get_screenshot_as_png())
+    q0 = live.snapshot()["q"]
+    assert live.sim.mode == "jhold"
+    # type a goal into the page and press Start: the arm must go there in njgoto
+    goal = next(i for i in browser.find_elements(By.TAG_NAME, "input")
+                if i.get_attribute("value") == "0 0 0")
+    goal.send_keys(Keys.CONTROL, "a")
+    goal.send_keys("40 30 -20")
+    goal.send_keys(Keys.TAB)
+    time.sleep(0.5)
+    next(b for b in browser.find_elements(By.TAG_NAME, "button") if b.text == "Start").click()
+    assert _wait(lambda: live.sim.mode == "njgoto", 10), "the page did not change the mode"
+    target = np.radians([40, 30, -20])
+    assert _wait(lambda: np.max(np.abs(live.snapshot()["q"] - target)) < np.radians(3), 20), \
+        f"arm did not move to the goal: q = {live.snapshot()['q']}"
+    assert np.max(np.abs(live.snapshot()["q"] - q0)) > 0.5
+    # the picture follows the arm
+    after = _arm_pixels(browser.get_screenshot_as_png())
+    assert len(after) > 150
+    assert abs(after.mean(0) - before.mean(0)).max() > 5, "the drawn arm did not move"
+    browser.save_screenshot(str(tmp_path / "view.png"))
+    # FLOAT from the page
+    next(b for b in browser.find_elements(By.TAG_NAME, "button") if b.text == "FLOAT").click()
+    assert _wait(lambda: live.sim.mode == "float", 10)
+    # a disconnect and reconnect: the view keeps drawing
+    n = viewer.frames_drawn
+    browser.get("about:blank")
+    browser.get(viewer.url)
+    assert _wait(lambda: len(_arm_pixels(browser.get_screenshot_as_png())) > 150)
+    assert viewer.frames_drawn > n
+
+
+def test_skeleton_follows_dh_frames():
+    import pumasim
+    from pumasim.viewer import skeleton
+    r = pumasim.robot("puma560")
+    q = np.array([0.3, -0.5, 0.4, 0.2, -0.7, 0.1])
+    F = r.frames(q)
+    segs = skeleton(F)
+    # the skeleton is connected, starts at the base and ends at the tool tip
+    assert np.allclose(segs[0, 0], F[0, :3, 3])
+    assert np.allclose(segs[-1, 1], r.fk(q)[:3, 3])
+    assert np.allclose(segs[1:, 0], segs[:-1, 1])
+    # every DH frame origin is on it
+    pts = np.r_[segs[:, 0], segs[-1:, 1]]
+    for T in F:
+        assert np.min(np.linalg.norm(pts - T[:3, 3], axis=1)) < 1e-12
