@@ -126,3 +126,19 @@ def test_skeleton_follows_dh_frames():
     pts = np.r_[segs[:, 0], segs[-1:, 1]]
     for T in F:
         assert np.min(np.linalg.norm(pts - T[:3, 3], axis=1)) < 1e-12
+
+
+def test_dragging_the_tip_pulls_the_arm_with_the_spring_force():
+    live = LiveSim("puma3", speed="max")
+    live.sim.set_mode("float")
+    tip0 = live.robot.fk(live.sim.q)[:3, 3]
+    dest = tip0 + np.array([0.15, 0.0, -0.1])
+    live.springk = 300.0
+    live.drag(dest)
+    live.wait(3.0)
+    tip = live.robot.fk(live.sim.q)[:3, 3]
+    # float holds gravity; friction and the spring's stiffness leave a small offset
+    assert np.linalg.norm(tip - dest) < 0.3 * np.linalg.norm(tip0 - dest)
+    live.drag(None)
+    assert live.sim.spring is None
+    live.stop()

@@ -92,10 +92,11 @@ class Viewer:
 
     # -- messages ---------------------------------------------------------------------------
     def _on_message(self, msg):
-        self.messages = (self.messages + [msg])[-5:]
+        first = msg.strip().splitlines()[0] if msg.strip() else msg
+        self.messages = (self.messages + [first])[-5:]
         self.g_msg.content = "\n\n".join(f"`{m}`" for m in self.messages)
         for client in self.server.get_clients().values():
-            client.add_notification("pumasim", msg, color="red", auto_close_seconds=8.0)
+            client.add_notification("pumasim", first, color="red", auto_close_seconds=8.0)
 
     # -- GUI --------------------------------------------------------------------------------
     def _build_gui(self):
@@ -379,8 +380,9 @@ class Viewer:
                     uplot.Series(label=lab, stroke=PLOT_COLORS[j % 6], width=1.5)
                     for j, lab in enumerate(labels))
                 with self._plots_folder:
-                    handle = self.server.gui.add_uplot(data=data, series=series, title=title,
-                                                       aspect=2.0)
+                    handle = self.server.gui.add_uplot(
+                        data=data, series=series, title=title, aspect=2.0,
+                        scales={"x": uplot.Scale(time=False, auto=True)})
                 self._plots[key] = handle, title
             else:
                 handle.data = data
@@ -390,7 +392,8 @@ class Viewer:
         while not self._stop.is_set():
             t0 = time.perf_counter()
             try:
-                self._draw()
+                with self.server.atomic():       # one consistent picture per frame
+                    self._draw()
             except Exception as e:                 # a drawing glitch must not stop the view
                 self._on_message(f"view error: {type(e).__name__}: {e}")
                 time.sleep(0.5)
