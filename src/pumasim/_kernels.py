@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 _OPT = dict(cache=True, fastmath=False, nogil=True)
+_INL = dict(_OPT, inline="always")      # tiny helpers: inlined into their callers
 
 OP_POSITION_ANGLE = 0      # rows: selected position axes, then (optionally) w . q
 OP_POSITION_QUATERNION = 1  # rows: selected position axes, then quaternion w, x, y, z
@@ -39,30 +40,42 @@ def pack(model):
 # --------------------------------------------------------------------------------------------
 # kinematics
 
-@njit(**_OPT)
+@njit(**_INL)
 def chain(K, q, T):
     """T[j] = pose of moving joint j's frame (j < n), T[n] = tip frame E. T: (n+1, 4, 4)."""
-    P, tool = K[0], K[1]
+    _chain(K[0], K[1], q, T)
+
+
+@njit(**_OPT)
+def _chain(P, tool, q, T):
     n = q.shape[0]
     for j in range(n):
         c = math.cos(q[j])
         s = math.sin(q[j])
-        Pj = P[j]
-        # L = Pj @ Rz(q_j), built in T[j] (first joint) or in T[n] used as scratch
-        L = T[0] if j == 0 else T[n]
-        for r in range(4):
-            p0 = Pj[r, 0]
-            p1 = Pj[r, 1]
-            L[r, 0] = c * p0 + s * p1
-            L[r, 1] = -s * p0 + c * p1
-            L[r, 2] = Pj[r, 2]
-            L[r, 3] = Pj[r, 3]
-        if j > 0:
-            _mul4(T[j - 1], L, T[j])
-    _mul4(T[n - 1], tool, T[n])
+        # T[j] = T[j-1] @ P[j] @ Rz(q_j): rows of T[j-1] @ P[j], then the rotation about z
+        for r in range(3):
+            if j == 0:
+                m0, m1, m2, m3 = P[0, r, 0], P[0, r, 1], P[0, r, 2], P[0, r, 3]
+            else:
+                a0, a1, a2 = T[j - 1, r, 0], T[j - 1, r, 1], T[j - 1, r, 2]
+                m0 = a0 * P[j, 0, 0] + a1 * P[j, 1, 0] + a2 * P[j, 2, 0]
+                m1 = a0 * P[j, 0, 1] + a1 * P[j, 1, 1] + a2 * P[j, 2, 1]
+                m2 = a0 * P[j, 0, 2] + a1 * P[j, 1, 2] + a2 * P[j, 2, 2]
+                m3 = a0 * P[j, 0, 3] + a1 * P[j, 1, 3] + a2 * P[j, 2, 3] + T[j - 1, r, 3]
+            T[j, r, 0] = c * m0 + s * m1
+            T[j, r, 1] = -s * m0 + c * m1
+            T[j, r, 2] = m2
+            T[j, r, 3] = m3
+        T[j, 3, 0], T[j, 3, 1], T[j, 3, 2], T[j, 3, 3] = 0.0, 0.0, 0.0, 1.0
+    for r in range(3):
+        a0, a1, a2 = T[n - 1, r, 0], T[n - 1, r, 1], T[n - 1, r, 2]
+        for cc in range(4):
+            T[n, r, cc] = a0 * tool[0, cc] + a1 * tool[1, cc] + a2 * tool[2, cc]
+        T[n, r, 3] += T[n - 1, r, 3]
+    T[n, 3, 0], T[n, 3, 1], T[n, 3, 2], T[n, 3, 3] = 0.0, 0.0, 0.0, 1.0
 
 
-@njit(**_OPT)
+@njit(**_INL)
 def _mul4(A, B, out):
     for r in range(3):
         for c in range(4):
@@ -185,10 +198,18 @@ def opspace_jac(K, T, Jg, J):
 # --------------------------------------------------------------------------------------------
 # spatial quantities
 
-@njit(**_OPT)
+@njit(**_INL)
 def spatial(K, T, n, S6, Iw):
-    """Joint axes S6[j] = (z_j, o_j x z_j) and body inertias Iw[j] (6x6) in the world frame."""
-    mass, com, Ic = K[2], K[3], K[4]
+    """Joint axes and compact body inertias in the world frame (see :func:`_spatial`)."""
+    _spatial(K[2], K[3], K[4], T, n, S6, Iw)
+
+
+@njit(**_OPT)
+def _spatial(mass, com, Ic, T, n, S6, Iw):
+    """Joint axes S6[j] = (z_j, o_j x z_j) and body inertias Iw[j] in the world frame, in the
+    compact form Iw[j] = (m, h = m c, Ixx, Iyy, Izz, Ixy, Ixz, Iyz) of the 6x6 spatial inertia
+    [[Ibar, [h]x], [[h]x^T, m 1]] about the world origin, Ibar = R Ic R^T + m (|c|^2 1 - c c^T).
+    Iw: (n, 10)."""
     for j in range(n):
         zx, zy, zz = T[j, 0, 2], T[j, 1, 2], T[j, 2, 2]
         ox, oy, oz = T[j, 0, 3], T[j, 1, 3], T[j, 2, 3]
@@ -196,36 +217,47 @@ def spatial(K, T, n, S6, Iw):
         S6[j, 3] = oy * zz - oz * zy
         S6[j, 4] = oz * zx - ox * zz
         S6[j, 5] = ox * zy - oy * zx
-        R = T[j, :3, :3]
         m = mass[j]
-        c = np.empty(3)
-        for r in range(3):
-            c[r] = R[r, 0] * com[j, 0] + R[r, 1] * com[j, 1] + R[r, 2] * com[j, 2] + T[j, r, 3]
-        # R Ic R^T
-        RI = np.empty((3, 3))
-        for r in range(3):
-            for s in range(3):
-                RI[r, s] = R[r, 0] * Ic[j, 0, s] + R[r, 1] * Ic[j, 1, s] + R[r, 2] * Ic[j, 2, s]
-        cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
-        I = Iw[j]
-        for r in range(3):
-            for s in range(3):
-                v = RI[r, 0] * R[s, 0] + RI[r, 1] * R[s, 1] + RI[r, 2] * R[s, 2]
-                v -= m * c[r] * c[s]
-                if r == s:
-                    v += m * cc
-                I[r, s] = v
-                I[3 + r, 3 + s] = m if r == s else 0.0
-        # top-right m [c]x, bottom-left its transpose
-        I[0, 3], I[0, 4], I[0, 5] = 0.0, -m * c[2], m * c[1]
-        I[1, 3], I[1, 4], I[1, 5] = m * c[2], 0.0, -m * c[0]
-        I[2, 3], I[2, 4], I[2, 5] = -m * c[1], m * c[0], 0.0
-        for r in range(3):
-            for s in range(3):
-                I[3 + r, s] = I[s, 3 + r]
+        c0 = T[j, 0, 0] * com[j, 0] + T[j, 0, 1] * com[j, 1] + T[j, 0, 2] * com[j, 2] + ox
+        c1 = T[j, 1, 0] * com[j, 0] + T[j, 1, 1] * com[j, 1] + T[j, 1, 2] * com[j, 2] + oy
+        c2 = T[j, 2, 0] * com[j, 0] + T[j, 2, 1] * com[j, 1] + T[j, 2, 2] * com[j, 2] + oz
+        # B = R Ic (rows), then Ibar = B R^T - m c c^T + m |c|^2 1
+        b00 = T[j, 0, 0] * Ic[j, 0, 0] + T[j, 0, 1] * Ic[j, 1, 0] + T[j, 0, 2] * Ic[j, 2, 0]
+        b01 = T[j, 0, 0] * Ic[j, 0, 1] + T[j, 0, 1] * Ic[j, 1, 1] + T[j, 0, 2] * Ic[j, 2, 1]
+        b02 = T[j, 0, 0] * Ic[j, 0, 2] + T[j, 0, 1] * Ic[j, 1, 2] + T[j, 0, 2] * Ic[j, 2, 2]
+        b10 = T[j, 1, 0] * Ic[j, 0, 0] + T[j, 1, 1] * Ic[j, 1, 0] + T[j, 1, 2] * Ic[j, 2, 0]
+        b11 = T[j, 1, 0] * Ic[j, 0, 1] + T[j, 1, 1] * Ic[j, 1, 1] + T[j, 1, 2] * Ic[j, 2, 1]
+        b12 = T[j, 1, 0] * Ic[j, 0, 2] + T[j, 1, 1] * Ic[j, 1, 2] + T[j, 1, 2] * Ic[j, 2, 2]
+        b20 = T[j, 2, 0] * Ic[j, 0, 0] + T[j, 2, 1] * Ic[j, 1, 0] + T[j, 2, 2] * Ic[j, 2, 0]
+        b21 = T[j, 2, 0] * Ic[j, 0, 1] + T[j, 2, 1] * Ic[j, 1, 1] + T[j, 2, 2] * Ic[j, 2, 1]
+        b22 = T[j, 2, 0] * Ic[j, 0, 2] + T[j, 2, 1] * Ic[j, 1, 2] + T[j, 2, 2] * Ic[j, 2, 2]
+        cc = c0 * c0 + c1 * c1 + c2 * c2
+        Iw[j, 0] = m
+        Iw[j, 1], Iw[j, 2], Iw[j, 3] = m * c0, m * c1, m * c2
+        Iw[j, 4] = b00 * T[j, 0, 0] + b01 * T[j, 0, 1] + b02 * T[j, 0, 2] + m * (cc - c0 * c0)
+        Iw[j, 5] = b10 * T[j, 1, 0] + b11 * T[j, 1, 1] + b12 * T[j, 1, 2] + m * (cc - c1 * c1)
+        Iw[j, 6] = b20 * T[j, 2, 0] + b21 * T[j, 2, 1] + b22 * T[j, 2, 2] + m * (cc - c2 * c2)
+        Iw[j, 7] = b00 * T[j, 1, 0] + b01 * T[j, 1, 1] + b02 * T[j, 1, 2] - m * c0 * c1
+        Iw[j, 8] = b00 * T[j, 2, 0] + b01 * T[j, 2, 1] + b02 * T[j, 2, 2] - m * c0 * c2
+        Iw[j, 9] = b10 * T[j, 2, 0] + b11 * T[j, 2, 1] + b12 * T[j, 2, 2] - m * c1 * c2
 
 
-@njit(**_OPT)
+@njit(**_INL)
+def _imv(Iw, j, v, out):
+    """out = I_j v for the compact inertia Iw[j] and a motion v = (w, v_O):
+    (Ibar w + h x v_O, m v_O - h x w)."""
+    m, hx, hy, hz = Iw[j, 0], Iw[j, 1], Iw[j, 2], Iw[j, 3]
+    ixx, iyy, izz, ixy, ixz, iyz = Iw[j, 4], Iw[j, 5], Iw[j, 6], Iw[j, 7], Iw[j, 8], Iw[j, 9]
+    w0, w1, w2, u0, u1, u2 = v[0], v[1], v[2], v[3], v[4], v[5]
+    out[0] = ixx * w0 + ixy * w1 + ixz * w2 + hy * u2 - hz * u1
+    out[1] = ixy * w0 + iyy * w1 + iyz * w2 + hz * u0 - hx * u2
+    out[2] = ixz * w0 + iyz * w1 + izz * w2 + hx * u1 - hy * u0
+    out[3] = m * u0 - (hy * w2 - hz * w1)
+    out[4] = m * u1 - (hz * w0 - hx * w2)
+    out[5] = m * u2 - (hx * w1 - hy * w0)
+
+
+@njit(**_INL)
 def _crm(v, m, out):
     """Motion cross product v x m."""
     out[0] = v[1] * m[2] - v[2] * m[1]
@@ -236,7 +268,7 @@ def _crm(v, m, out):
     out[5] = v[0] * m[4] - v[1] * m[3] + v[3] * m[1] - v[4] * m[0]
 
 
-@njit(**_OPT)
+@njit(**_INL)
 def _crf(v, f, out):
     """Force cross product v x* f."""
     out[0] = v[1] * f[2] - v[2] * f[1] + v[4] * f[5] - v[5] * f[4]
@@ -247,14 +279,7 @@ def _crf(v, f, out):
     out[5] = v[0] * f[4] - v[1] * f[3]
 
 
-@njit(**_OPT)
-def _mv6(I, v, out):
-    for r in range(6):
-        out[r] = (I[r, 0] * v[0] + I[r, 1] * v[1] + I[r, 2] * v[2] + I[r, 3] * v[3] +
-                  I[r, 4] * v[4] + I[r, 5] * v[5])
-
-
-@njit(**_OPT)
+@njit(**_INL)
 def _dot6(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5]
 
@@ -262,16 +287,20 @@ def _dot6(a, b):
 # --------------------------------------------------------------------------------------------
 # dynamics
 
+@njit(**_INL)
+def rnea(K, S6, Iw, dq, ddq, gscale, tau, vel, acc, f):
+    """Recursive Newton-Euler (see :func:`_rnea`)."""
+    _rnea(K[5], K[6], S6, Iw, dq, ddq, gscale, tau, vel, acc, f)
+
+
 @njit(**_OPT)
-def rnea(K, S6, Iw, dq, ddq, gscale, tau, vel, acc):
+def _rnea(arm, g, S6, Iw, dq, ddq, gscale, tau, vel, acc, f):
     """Recursive Newton-Euler: tau = A(q) ddq + B(q, dq) + gscale * G(q), motor inertia
     included. vel / acc (n, 6) receive each body's spatial velocity and acceleration (the
-    acceleration with gravity removed when gscale = 0)."""
-    arm, g = K[5], K[6]
+    acceleration with gravity removed when gscale = 0). f: (n + 2, 6) scratch."""
     n = dq.shape[0]
-    f = np.empty((n, 6))
-    tmp = np.empty(6)
-    h = np.empty(6)
+    tmp = f[n]
+    h = f[n + 1]
     for j in range(n):
         if j == 0:
             for r in range(6):
@@ -285,8 +314,8 @@ def rnea(K, S6, Iw, dq, ddq, gscale, tau, vel, acc):
         _crm(vel[j], S6[j], tmp)
         for r in range(6):
             acc[j, r] += S6[j, r] * ddq[j] + tmp[r] * dq[j]
-        _mv6(Iw[j], acc[j], f[j])
-        _mv6(Iw[j], vel[j], h)
+        _imv(Iw, j, acc[j], f[j])
+        _imv(Iw, j, vel[j], h)
         _crf(vel[j], h, tmp)
         for r in range(6):
             f[j, r] += tmp[r]
@@ -297,23 +326,30 @@ def rnea(K, S6, Iw, dq, ddq, gscale, tau, vel, acc):
                 f[j - 1, r] += f[j, r]
 
 
+@njit(**_INL)
+def crba(K, S6, Iw, A, Ic):
+    """Composite-rigid-body mass matrix (see :func:`_crba`)."""
+    _crba(K[5], S6, Iw, A, Ic)
+
+
 @njit(**_OPT)
-def crba(K, S6, Iw, A):
-    """Composite-rigid-body mass matrix (motor inertia on the diagonal)."""
-    arm = K[5]
+def _crba(arm, S6, Iw, A, Ic):
+    """Composite-rigid-body mass matrix (motor inertia on the diagonal). Ic: (n + 1, 10)
+    scratch (composite inertias, compact form; row n holds the force S_j -> F)."""
     n = A.shape[0]
-    Ic = Iw.copy()
-    F = np.empty(6)
+    for j in range(n):
+        for r in range(10):
+            Ic[j, r] = Iw[j, r]
+    F = Ic[n, :6]
     for j in range(n - 1, -1, -1):
-        _mv6(Ic[j], S6[j], F)
+        _imv(Ic, j, S6[j], F)
         A[j, j] = _dot6(S6[j], F) + arm[j]
         for i in range(j):
             A[i, j] = _dot6(S6[i], F)
             A[j, i] = A[i, j]
         if j > 0:
-            for r in range(6):
-                for s in range(6):
-                    Ic[j - 1, r, s] += Ic[j, r, s]
+            for r in range(10):
+                Ic[j - 1, r] += Ic[j, r]
 
 
 @njit(**_OPT)
@@ -335,8 +371,8 @@ def coriolis(S6, Iw, dq, C):
     t2 = np.empty(6)
     for b in range(n):
         for j in range(b + 1):
-            _mv6(Iw[b], Sd[j], X)
-            _mv6(Iw[b], S6[j], t1)
+            _imv(Iw, b, Sd[j], X)
+            _imv(Iw, b, S6[j], t1)
             _crf(v[b], t1, t2)
             for r in range(6):
                 X[r] += t2[r]
@@ -371,10 +407,10 @@ def tip_bias(K, T, n, vel, acc, out):
 
 
 @njit(**_OPT)
-def chol_solve(A, b, out):
-    """Solve A out = b for a symmetric positive-definite A (small, in place of a LAPACK call)."""
+def chol_solve(A, b, out, L):
+    """Solve A out = b for a symmetric positive-definite A (small, in place of a LAPACK call).
+    L: (n, n + 1) scratch (the factor, then y in its last column)."""
     n = A.shape[0]
-    L = np.zeros((n, n))
     for i in range(n):
         for j in range(i + 1):
             s = A[i, j]
@@ -386,14 +422,13 @@ def chol_solve(A, b, out):
                 L[i, i] = math.sqrt(s)
             else:
                 L[i, j] = s / L[j, j]
-    y = np.empty(n)
     for i in range(n):
         s = b[i]
         for k in range(i):
-            s -= L[i, k] * y[k]
-        y[i] = s / L[i, i]
+            s -= L[i, k] * L[k, n]
+        L[i, n] = s / L[i, i]
     for i in range(n - 1, -1, -1):
-        s = y[i]
+        s = L[i, n]
         for k in range(i + 1, n):
             s -= L[k, i] * out[k]
         out[i] = s / L[i, i]
@@ -404,10 +439,11 @@ def spd_inverse(A, out):
     n = A.shape[0]
     e = np.zeros(n)
     col = np.empty(n)
+    L = np.empty((n, n + 1))
     for j in range(n):
         e[:] = 0.0
         e[j] = 1.0
-        chol_solve(A, e, col)
+        chol_solve(A, e, col, L)
         out[:, j] = col
 
 
@@ -415,17 +451,26 @@ def spd_inverse(A, out):
 def opspace(J, A, B, G, Jdqd, damping, Lam, mu, p):
     """Operational-space terms (Khatib): Lambda = (J A^-1 J^T)^-1, mu = Jbar^T B - Lambda
     dJ dq, p = Jbar^T G with Jbar = A^-1 J^T Lambda. Near a singularity (smallest eigenvalue
-    of Lambda^-1 below damping^2) Lambda is the damped inverse V diag(e / (e^2 + d^2)) V^T,
-    d^2 = damping^2 - e_min^2 ... (see docs/conventions.md). Returns the smallest singular
-    value of J A^-1/2 (sqrt of Lambda^-1's smallest eigenvalue)."""
+    of Lambda^-1 = V diag(e) V^T below damping^2) Lambda is the damped inverse
+    V diag(e / (e^2 + d^2)) V^T with d^2 = damping^4 - e_min^2, so that no eigenvalue of
+    Lambda exceeds 1 / (2 damping^2) (docs/simulator.md). Returns the smallest singular value
+    of J A^-1/2 (the square root of Lambda^-1's smallest eigenvalue)."""
     m, n = J.shape
     Ainv = np.empty((n, n))
     spd_inverse(A, Ainv)
-    JAi = J @ Ainv
-    Li = JAi @ J.T
+    JAi = np.empty((m, n))
     for i in range(m):
-        for j in range(i):
-            s = 0.5 * (Li[i, j] + Li[j, i])
+        for j in range(n):
+            s = 0.0
+            for k in range(n):
+                s += J[i, k] * Ainv[k, j]
+            JAi[i, j] = s
+    Li = np.empty((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(n):
+                s += JAi[i, k] * J[j, k]
             Li[i, j] = s
             Li[j, i] = s
     e, V = np.linalg.eigh(Li)
@@ -442,15 +487,19 @@ def opspace(J, A, B, G, Jdqd, damping, Lam, mu, p):
                 s += V[i, k] * V[j, k] * ek / (ek * ek + d2) if (ek > 0.0 or d2 > 0.0) else 0.0
             Lam[i, j] = s
     # Jbar^T = Lambda J A^-1
-    JbT = Lam @ JAi
-    LJ = Lam @ Jdqd
     for i in range(m):
         sb = 0.0
         sg = 0.0
+        sj = 0.0
+        for k in range(m):
+            sj += Lam[i, k] * Jdqd[k]
         for j in range(n):
-            sb += JbT[i, j] * B[j]
-            sg += JbT[i, j] * G[j]
-        mu[i] = sb - LJ[i]
+            jb = 0.0
+            for k in range(m):
+                jb += Lam[i, k] * JAi[k, j]
+            sb += jb * B[j]
+            sg += jb * G[j]
+        mu[i] = sb - sj
         p[i] = sg
     return math.sqrt(emin)
 
@@ -498,13 +547,15 @@ def b_rnea(K, Q, DQ, DDQ, gscale, out):
     N, n = Q.shape
     T = np.empty((n + 1, 4, 4))
     S6 = np.empty((n, 6))
-    Iw = np.empty((n, 6, 6))
+    Iw = np.empty((n, 10))
+    Ic = np.empty((n + 1, 10))
     vel = np.empty((n, 6))
     acc = np.empty((n, 6))
+    f = np.empty((n + 2, 6))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
-        rnea(K, S6, Iw, DQ[k], DDQ[k], gscale, out[k], vel, acc)
+        rnea(K, S6, Iw, DQ[k], DDQ[k], gscale, out[k], vel, acc, f)
 
 
 @njit(**_OPT)
@@ -512,11 +563,12 @@ def b_crba(K, Q, out):
     N, n = Q.shape
     T = np.empty((n + 1, 4, 4))
     S6 = np.empty((n, 6))
-    Iw = np.empty((n, 6, 6))
+    Iw = np.empty((n, 10))
+    Ic = np.empty((n + 1, 10))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
-        crba(K, S6, Iw, out[k])
+        crba(K, S6, Iw, out[k], Ic)
 
 
 @njit(**_OPT)
@@ -524,7 +576,8 @@ def b_coriolis(K, Q, DQ, out):
     N, n = Q.shape
     T = np.empty((n + 1, 4, 4))
     S6 = np.empty((n, 6))
-    Iw = np.empty((n, 6, 6))
+    Iw = np.empty((n, 10))
+    Ic = np.empty((n + 1, 10))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
@@ -536,21 +589,24 @@ def b_forward(K, Q, DQ, TAU, out):
     N, n = Q.shape
     T = np.empty((n + 1, 4, 4))
     S6 = np.empty((n, 6))
-    Iw = np.empty((n, 6, 6))
+    Iw = np.empty((n, 10))
+    Ic = np.empty((n + 1, 10))
     A = np.empty((n, n))
     h = np.empty(n)
     rhs = np.empty(n)
+    L = np.empty((n, n + 1))
     zero = np.zeros(n)
     vel = np.empty((n, 6))
     acc = np.empty((n, 6))
+    f = np.empty((n + 2, 6))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
-        crba(K, S6, Iw, A)
-        rnea(K, S6, Iw, DQ[k], zero, 1.0, h, vel, acc)
+        crba(K, S6, Iw, A, Ic)
+        rnea(K, S6, Iw, DQ[k], zero, 1.0, h, vel, acc, f)
         for i in range(n):
             rhs[i] = TAU[k, i] - h[i]
-        chol_solve(A, rhs, out[k])
+        chol_solve(A, rhs, out[k], L)
 
 
 @njit(**_OPT)
@@ -560,12 +616,13 @@ def b_energy(K, Q, DQ, out):
     mass, com, g = K[2], K[3], K[6]
     T = np.empty((n + 1, 4, 4))
     S6 = np.empty((n, 6))
-    Iw = np.empty((n, 6, 6))
+    Iw = np.empty((n, 10))
+    Ic = np.empty((n + 1, 10))
     A = np.empty((n, n))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
-        crba(K, S6, Iw, A)
+        crba(K, S6, Iw, A, Ic)
         ke = 0.0
         for i in range(n):
             for j in range(n):
@@ -586,22 +643,24 @@ def b_opspace(K, Q, DQ, damping, LAM, MU, PP, SMIN):
     m = LAM.shape[1]
     T = np.empty((n + 1, 4, 4))
     S6 = np.empty((n, 6))
-    Iw = np.empty((n, 6, 6))
+    Iw = np.empty((n, 10))
+    Ic = np.empty((n + 1, 10))
     A = np.empty((n, n))
     B = np.empty(n)
     G = np.empty(n)
     zero = np.zeros(n)
     vel = np.empty((n, 6))
     acc = np.empty((n, 6))
+    f = np.empty((n + 2, 6))
     Jg = np.empty((6, n))
     J = np.empty((m, n))
     Jd = np.empty(m)
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
-        crba(K, S6, Iw, A)
-        rnea(K, S6, Iw, zero, zero, 1.0, G, vel, acc)
-        rnea(K, S6, Iw, DQ[k], zero, 0.0, B, vel, acc)
+        crba(K, S6, Iw, A, Ic)
+        rnea(K, S6, Iw, zero, zero, 1.0, G, vel, acc, f)
+        rnea(K, S6, Iw, DQ[k], zero, 0.0, B, vel, acc, f)
         jac_geo(T, n, Jg)
         task_jac(K, Jg, J)
         tip_bias(K, T, n, vel, acc, Jd)

@@ -25,6 +25,7 @@ from ._kernels import (OP_POSITION_QUATERNION, chain, chol_solve, crba, jac_geo,
                        tip_bias)
 
 _OPT = dict(cache=True, nogil=True)
+_INL = dict(_OPT, inline="always")
 
 V_STICK = 1e-3          # rad/s: below this a joint may stick
 OK, DIVERGED = 0, 1
@@ -37,18 +38,35 @@ M = {name: i for i, name in enumerate(MODE_NAMES)}
 
 
 @njit(**_OPT)
-def _dyn(K, q, dq, n, T, S6, Iw, A, h, vel, acc, zero):
+def work(n, m):
+    """Scratch arrays of one servo loop (n joints, m op-space coordinates), allocated once so
+    that the per-tick kernels allocate nothing: see the unpacking in each kernel."""
+    return (np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10)),
+            np.empty((n + 1, 10)), np.empty((n, n)), np.empty(n), np.empty((n, 6)),
+            np.empty((n, 6)), np.empty((n + 2, 6)), np.zeros(n), np.empty(n),
+            np.empty((n, n + 1)), np.zeros(n, np.bool_), np.zeros(n), np.empty((12, n)),
+            np.empty((6, n)), np.empty((m + 1, n)), np.empty((10, m + 4)), np.empty((4, n)),
+            np.empty((m + 1, m + 1)))
+
+
+@njit(**_INL)
+def _dyn(K, q, dq, W):
+    """A and h = B + G at (q, dq) into W's A and h."""
+    T, S6, Iw, Ic, A, h, vel, acc, f, zero = W[0], W[1], W[2], W[3], W[4], W[5], W[6], W[7], \
+        W[8], W[9]
+    n = q.shape[0]
     chain(K, q, T)
     spatial(K, T, n, S6, Iw)
-    crba(K, S6, Iw, A)
-    rnea(K, S6, Iw, dq, zero, 1.0, h, vel, acc)
+    crba(K, S6, Iw, A, Ic)
+    rnea(K, S6, Iw, dq, zero, 1.0, h, vel, acc, f)
 
 
-@njit(**_OPT)
-def _accel(K, q, dq, tau, fr, friction, locked, pushdir, n, T, S6, Iw, A, h, vel, acc, zero,
-           rhs, out):
+@njit(**_INL)
+def _accel(K, q, dq, tau, fr, friction, locked, pushdir, W, out):
     """ddq for the tick's dynamics, with locked joints held at ddq = 0."""
-    _dyn(K, q, dq, n, T, S6, Iw, A, h, vel, acc, zero)
+    A, h, rhs, L = W[4], W[5], W[10], W[11]
+    n = q.shape[0]
+    _dyn(K, q, dq, W)
     visc, coul = fr[0], fr[1]
     for j in range(n):
         f = 0.0
@@ -68,25 +86,20 @@ def _accel(K, q, dq, tau, fr, friction, locked, pushdir, n, T, S6, Iw, A, h, vel
                 A[j, i] = 0.0
             A[j, j] = 1.0
             rhs[j] = 0.0
-    chol_solve(A, rhs, out)
+    chol_solve(A, rhs, out, L)
 
 
 @njit(**_OPT)
-def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound):
+def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound, W):
     """Advance (q, dq) in place by one tick of length dt. fr = (viscous, coulomb, static,
-    q_min, q_max). Returns OK or DIVERGED."""
+    q_min, q_max); W = work(n, m). Returns OK or DIVERGED."""
     n = q.shape[0]
-    T = np.empty((n + 1, 4, 4))
-    S6 = np.empty((n, 6))
-    Iw = np.empty((n, 6, 6))
-    A = np.empty((n, n))
-    h = np.empty(n)
-    vel = np.empty((n, 6))
-    acc = np.empty((n, 6))
-    zero = np.zeros(n)
-    rhs = np.empty(n)
-    locked = np.zeros(n, np.bool_)
-    pushdir = np.zeros(n)
+    A, h = W[4], W[5]
+    locked, pushdir, V = W[12], W[13], W[14]
+    dql, dd, sgn0, qt = V[0], V[1], V[2], V[11]
+    for j in range(n):
+        locked[j] = False
+        pushdir[j] = 0.0
     fs, qmin, qmax = fr[2], fr[3], fr[4]
     # --- static friction: decide which slow joints stick during this tick
     if friction:
@@ -99,15 +112,11 @@ def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound):
                 anyl = anyl or locked[j]
             if not anyl:
                 break
-            dql = dq.copy()
             for j in range(n):
-                if locked[j]:
-                    dql[j] = 0.0
-            dd = np.empty(n)
-            _accel(K, q, dql, tau, fr, True, locked, pushdir, n, T, S6, Iw, A, h, vel, acc,
-                   zero, rhs, dd)
+                dql[j] = 0.0 if locked[j] else dq[j]
+            _accel(K, q, dql, tau, fr, True, locked, pushdir, W, dd)
             # _accel overwrote A's locked rows: rebuild A and h for the holding torques
-            _dyn(K, q, dql, n, T, S6, Iw, A, h, vel, acc, zero)
+            _dyn(K, q, dql, W)
             worst = -1
             wval = 1.0
             for j in range(n):
@@ -129,42 +138,27 @@ def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound):
                 dq[j] = 0.0
     # --- RK4 sub-steps
     h_ = dt / nsub
-    sgn0 = np.sign(dq)
-    k1q = np.empty(n)
-    k1v = np.empty(n)
-    k2q = np.empty(n)
-    k2v = np.empty(n)
-    k3q = np.empty(n)
-    k3v = np.empty(n)
-    k4q = np.empty(n)
-    k4v = np.empty(n)
-    qt = np.empty(n)
-    vt = np.empty(n)
+    for j in range(n):
+        sgn0[j] = np.sign(dq[j])
+    vt = dql
+    kq, kv = V[3:7], V[7:11]                 # RK4 stage slopes of q and dq
     for _ in range(nsub):
-        k1q[:] = dq
-        _accel(K, q, dq, tau, fr, friction, locked, pushdir, n, T, S6, Iw, A, h, vel, acc,
-               zero, rhs, k1v)
+        for st in range(4):
+            if st == 0:
+                for j in range(n):
+                    qt[j] = q[j]
+                    vt[j] = dq[j]
+            else:
+                c = h_ if st == 3 else 0.5 * h_
+                for j in range(n):
+                    qt[j] = q[j] + c * kq[st - 1, j]
+                    vt[j] = dq[j] + c * kv[st - 1, j]
+            for j in range(n):
+                kq[st, j] = vt[j]
+            _accel(K, qt, vt, tau, fr, friction, locked, pushdir, W, kv[st])
         for j in range(n):
-            qt[j] = q[j] + 0.5 * h_ * k1q[j]
-            vt[j] = dq[j] + 0.5 * h_ * k1v[j]
-        k2q[:] = vt
-        _accel(K, qt, vt, tau, fr, friction, locked, pushdir, n, T, S6, Iw, A, h, vel, acc,
-               zero, rhs, k2v)
-        for j in range(n):
-            qt[j] = q[j] + 0.5 * h_ * k2q[j]
-            vt[j] = dq[j] + 0.5 * h_ * k2v[j]
-        k3q[:] = vt
-        _accel(K, qt, vt, tau, fr, friction, locked, pushdir, n, T, S6, Iw, A, h, vel, acc,
-               zero, rhs, k3v)
-        for j in range(n):
-            qt[j] = q[j] + h_ * k3q[j]
-            vt[j] = dq[j] + h_ * k3v[j]
-        k4q[:] = vt
-        _accel(K, qt, vt, tau, fr, friction, locked, pushdir, n, T, S6, Iw, A, h, vel, acc,
-               zero, rhs, k4v)
-        for j in range(n):
-            q[j] += h_ / 6.0 * (k1q[j] + 2 * k2q[j] + 2 * k3q[j] + k4q[j])
-            dq[j] += h_ / 6.0 * (k1v[j] + 2 * k2v[j] + 2 * k3v[j] + k4v[j])
+            q[j] += h_ / 6.0 * (kq[0, j] + 2 * kq[1, j] + 2 * kq[2, j] + kq[3, j])
+            dq[j] += h_ / 6.0 * (kv[0, j] + 2 * kv[1, j] + 2 * kv[2, j] + kv[3, j])
             if locked[j]:
                 dq[j] = 0.0
             if stops:
@@ -230,29 +224,23 @@ def _saturate(v, k, dxmax, wmax):
 
 @njit(**_OPT)
 def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, obst, line,
-            after_end, tau, xout, dxout, smin_out):
+            after_end, tau, xout, dxout, smin_out, W):
     """Built-in control law of ``mode`` at state (q, dq). Writes tau, and x, dx (J_x dq) of
     the tip. lim = (dxmax, wmax, sbound, rho0, eta). obst (k, 4) spheres (centre, radius);
-    line (6,) = point, direction."""
+    line (6,) = point, direction. W = work(n, m)."""
     n = q.shape[0]
     m = xout.shape[0]
     mt = dxd.shape[0]
     S = K[7]
     kpos = S.shape[0]
-    T = np.empty((n + 1, 4, 4))
-    S6 = np.empty((n, 6))
-    Iw = np.empty((n, 6, 6))
-    vel = np.empty((n, 6))
-    acc = np.empty((n, 6))
-    zero = np.zeros(n)
-    G = np.empty(n)
+    T, S6, Iw, Ic, A, vel, acc, f, zero = W[0], W[1], W[2], W[3], W[4], W[6], W[7], W[8], W[9]
+    Jg, Jx, X, N3 = W[15], W[16], W[17], W[18]
+    G, B, u = N3[0], N3[1], N3[2]
     chain(K, q, T)
     spatial(K, T, n, S6, Iw)
-    rnea(K, S6, Iw, zero, zero, 1.0, G, vel, acc)
-    Jg = np.empty((6, n))
+    rnea(K, S6, Iw, zero, zero, 1.0, G, vel, acc, f)
     jac_geo(T, n, Jg)
-    Jx = np.empty((m, n))
-    opspace_jac(K, T, Jg, Jx)
+    opspace_jac(K, T, Jg, Jx[:m])
     opspace_x(K, T, q, xout)
     for i in range(m):
         s = 0.0
@@ -269,13 +257,10 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
         tau[:] = G
         return
     needAB = mode in (4, 6, 8, 10, 12)
-    A = np.empty((n, n))
-    B = np.empty(n)
     if needAB or mode in (14, 16, 18, 19, 20):
-        crba(K, S6, Iw, A)
-        rnea(K, S6, Iw, dq, zero, 0.0, B, vel, acc)
+        crba(K, S6, Iw, A, Ic)
+        rnea(K, S6, Iw, dq, zero, 0.0, B, vel, acc, f)
     if mode <= 12:
-        u = np.empty(n)
         for j in range(n):
             e = q[j] - qd[j]
             if mode == 7 or mode == 8:
@@ -303,18 +288,17 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
             tau[j] = -kp[j] * (q[j] - qd[j]) - kv[j] * (dq[j] - dqd[j]) + G[j]
         return
     # ---- operational-space modes
-    J = np.empty((mt, n))
+    J = Jx[:mt]
     task_jac(K, Jg, J)
-    dxt = np.empty(mt)
+    dxt, e, F, xl, vs, mu, pp, Jd, Fs, dvec = X[0, :mt], X[1, :mt], X[2, :mt], X[3, :m], \
+        X[4, :mt], X[5, :mt], X[6, :mt], X[7, :mt], X[8, :mt], X[9, :3]
     for i in range(mt):
         s = 0.0
         for j in range(n):
             s += J[i, j] * dq[j]
         dxt[i] = s
-    e = np.empty(mt)
-    F = np.empty(mt)
     if mode == 20:                          # line: goal = nearest point of the line
-        xl = xd.copy()
+        xl[:] = xd
         p0 = line[:3]
         d = line[3:6]
         dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
@@ -332,7 +316,6 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
     else:
         task_error(K, xout, xd, e)
         if mode in (13, 14, 15, 16, 19):    # saturated goto family
-            vs = np.empty(mt)
             for i in range(mt):
                 vs[i] = dxd[i] - kp[i] / max(kv[i], 1e-4) * e[i]
             _saturate(vs, kpos, lim[0], lim[1])
@@ -348,7 +331,6 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
         pt = T[n, :3, 3]
         rho0, eta = lim[3], lim[4]
         for o in range(obst.shape[0]):
-            dvec = np.empty(3)
             for r in range(3):
                 dvec[r] = pt[r] - obst[o, r]
             dist = math.sqrt(dvec[0] ** 2 + dvec[1] ** 2 + dvec[2] ** 2)
@@ -359,16 +341,15 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
                     F[i] += mag * (S[i, 0] * dvec[0] + S[i, 1] * dvec[1] + S[i, 2] * dvec[2]) \
                         / max(dist, 1e-12)
     if mode in (14, 16, 18, 19, 20):        # dynamically decoupled: Lambda F + mu + p
-        Lam = np.empty((mt, mt))
-        mu = np.empty(mt)
-        pp = np.empty(mt)
-        Jd = np.empty(mt)
-        rnea(K, S6, Iw, dq, zero, 0.0, B, vel, acc)
+        Lam = W[19][:mt, :mt]
+        rnea(K, S6, Iw, dq, zero, 0.0, B, vel, acc, f)
         tip_bias(K, T, n, vel, acc, Jd)
         smin_out[0] = opspace(J, A, B, G, Jd, lim[2], Lam, mu, pp)
-        Fs = Lam @ F
         for i in range(mt):
-            Fs[i] += mu[i] + pp[i]
+            s = mu[i] + pp[i]
+            for k in range(mt):
+                s += Lam[i, k] * F[k]
+            Fs[i] = s
         for j in range(n):
             s = 0.0
             for i in range(mt):
@@ -443,15 +424,17 @@ def run_ticks(K, fr, taumax, mode, kp, kv, SPq, SPdq, SPddq, SPx, SPdx, SPddx, s
     nt = SPq.shape[0]
     m = R_x.shape[1]
     tau = np.empty(n)
+    ext = np.empty(n)
     x = np.empty(m)
     dx = np.empty(m)
     sm = np.empty(1)
+    W = work(n, m)
     rec = 0
     friction, tlim, stops, jlp, spr = flags[0], flags[1], flags[2], flags[3], flags[4]
     for k in range(nt):
         t = t0 + k * dt
         control(K, mode, q, dq, kp, kv, SPq[k], SPdq[k], SPddq[k], SPx[k], SPdx[k], SPddx[k],
-                lim, dqmax, obst, line, k >= sp_end, tau, x, dx, sm)
+                lim, dqmax, obst, line, k >= sp_end, tau, x, dx, sm, W)
         if not finish_torque(q, tau, fr, taumax, jl, jlp, tlim):
             return DIVERGED, k, rec
         if k % every == 0 and rec < R_t.shape[0]:
@@ -464,10 +447,10 @@ def run_ticks(K, fr, taumax, mode, kp, kv, SPq, SPdq, SPddq, SPx, SPdx, SPddx, s
             R_dx[rec] = dx
             R_xd[rec] = SPx[k]
             rec += 1
-        ext = tau.copy()
+        ext[:] = tau
         if spr:
             spring_torque(K, q, int(spring[0]), spring[1:4], spring[4:7], spring[7], ext)
-        st = physics_tick(K, fr, q, dq, ext, dt, nsub, friction, stops, dq_bound)
+        st = physics_tick(K, fr, q, dq, ext, dt, nsub, friction, stops, dq_bound, W)
         if st != OK:
             return DIVERGED, k + 1, rec
     return OK, nt, rec

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import functools
 
+import math
+
 import numpy as np
 
 from . import _kernels as kn
@@ -88,10 +90,24 @@ class Robot:
         return f"<pumasim.Robot {self.name!r}: {self.dof} joints, x = ({', '.join(self.x_names)})>"
 
     # -- helpers -----------------------------------------------------------------------------
+    def _fast(self, q):
+        """A single finite float64 configuration (n,) as a (1, n) view, else None (the
+        common case of one call per servo tick skips the general validation)."""
+        if type(q) is np.ndarray and q.shape == (self.dof,) and q.dtype == np.float64 and \
+                all(map(math.isfinite, q)):
+            return (q if q.flags.c_contiguous else q.copy())[None]
+        return None
+
     def _q(self, q, name="q"):
+        Q = self._fast(q)
+        if Q is not None:
+            return Q, ()
         return check_vec(name, q, self.dof)
 
     def _q_pair(self, q, dq):
+        Q, DQ = self._fast(q), self._fast(dq)
+        if Q is not None and DQ is not None:
+            return Q, DQ, ()
         Q, bs = self._q(q)
         DQ, bs2 = check_vec("dq", dq, self.dof)
         try:
@@ -172,6 +188,8 @@ class Robot:
         Q, DQ, shape = self._q_pair(q, dq)
         if ddq is None:
             DDQ = np.zeros_like(Q)
+        elif shape == () and self._fast(ddq) is not None:
+            DDQ = self._fast(ddq)
         else:
             _, DDQ, shape3 = self._q_pair(q, ddq)
             if shape3 != shape:
@@ -194,7 +212,10 @@ class Robot:
     def gravity(self, q):
         """Gravity torques G(q) (..., n): the torque that holds the arm still (float: tau = G)."""
         Q, bs = self._q(q)
-        return self._rnea(Q, np.zeros_like(Q), None, 1.0).reshape(bs + (self.dof,))
+        Z = np.zeros_like(Q)
+        out = np.empty_like(Q)
+        kn.b_rnea(self._K, Q, Z, Z, 1.0, out)
+        return out.reshape(bs + (self.dof,))
 
     def coriolis_matrix(self, q, dq):
         """C(q, dq) (..., n, n) with C dq = B and dA/dt - 2C skew-symmetric."""
@@ -205,15 +226,18 @@ class Robot:
 
     def inverse_dynamics(self, q, dq, ddq):
         """tau = A ddq + B + G (no friction; the simulator adds it)."""
-        check_vec("ddq", ddq, self.dof)
+        if self._fast(ddq) is None:
+            check_vec("ddq", ddq, self.dof)
         return self._rnea(q, dq, ddq, 1.0)
 
     def forward_dynamics(self, q, dq, tau):
         """ddq = A^-1 (tau - B - G)."""
         Q, DQ, shape = self._q_pair(q, dq)
-        TAU, bt = check_vec("tau", tau, self.dof)
-        TAU = np.ascontiguousarray(np.broadcast_to(TAU.reshape(bt + (self.dof,)),
-                                                   shape + (self.dof,)).reshape(-1, self.dof))
+        TAU = self._fast(tau) if shape == () else None
+        if TAU is None:
+            TAU, bt = check_vec("tau", tau, self.dof)
+            TAU = np.ascontiguousarray(np.broadcast_to(TAU.reshape(bt + (self.dof,)),
+                                                       shape + (self.dof,)).reshape(-1, self.dof))
         out = np.empty_like(Q)
         kn.b_forward(self._K, Q, DQ, TAU, out)
         return out.reshape(shape + (self.dof,))
@@ -231,7 +255,7 @@ class Robot:
         """Operational-space dynamics (Lambda (..., m_task, m_task), mu (..., m_task),
         p (..., m_task)) for the task Jacobian, so that the tip obeys
         Lambda (d/dt)(J dq) + mu + p = F with tau = J^T F. Near a singularity Lambda is damped
-        (see docs/conventions.md); ``damping`` defaults to the model's sbound."""
+        (see docs/simulator.md, "Singularities"); ``damping`` defaults to the model's sbound."""
         Q, DQ, shape = self._q_pair(q, dq)
         N, m = Q.shape[0], self.m_task
         L = np.empty((N, m, m))

@@ -617,6 +617,7 @@ class Simulator:
         taumax = r.model.tau_max
         x = np.empty(r.m)
         dx = np.empty(r.m)
+        W = sk.work(r.dof, r.m)
         for k in range(nt):
             if self.mode != mode:           # the law failed and we fell back to float
                 rec = self._rec({a: v[:k] for a, v in S.items()}, k, mode)
@@ -642,7 +643,7 @@ class Simulator:
                 sk.spring_torque(K, self.q, int(spring[0]), spring[1:4], spring[4:7],
                                  spring[7], tau)
             st = sk.physics_tick(K, fr, self.q, self.dq, tau, self.dt, self.substeps,
-                                 flags[0], flags[2], self.dq_bound)
+                                 flags[0], flags[2], self.dq_bound, W)
             self.t += self.dt
             if st != sk.OK:
                 return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode), st, k + 1
