@@ -134,7 +134,18 @@ def test_opspace_damped_at_singularity():
     r = pumasim.robot("rrr")
     L, mu, p = r.opspace([-np.pi / 2, np.pi / 2, 0.1], [0.1, 0.1, 0.1])
     assert np.all(np.isfinite(L)) and np.all(np.isfinite(mu)) and np.all(np.isfinite(p))
-    assert np.abs(L).max() < 1e6
+    sb = r.model.limits["sbound"]
+    # the damped inverse is bounded by 1 / sbound^2, for configurations approaching the
+    # singularity (q2 -> pi/2) on both sides and exactly at it
+    for eps in (1e-1, 1e-3, 1e-6, 0.0, -1e-4):
+        Lq = r.opspace([-np.pi / 2, np.pi / 2 + eps, 0.1], [0.1, 0.1, 0.1])[0]
+        ev = np.linalg.eigvalsh(Lq)
+        assert ev.max() <= 1.0 / sb ** 2 * (1 + 1e-9) and ev.min() > 0
+    # away from singularities it is the exact inverse of J A^-1 J^T
+    q = np.array([0.1, 0.9, -1.0])
+    J, A = r.task_jacobian(q), r.mass_matrix(q)
+    np.testing.assert_allclose(r.opspace(q, np.zeros(3))[0],
+                               np.linalg.inv(J @ np.linalg.solve(A, J.T)), rtol=1e-10)
 
 
 def test_energy_kinetic_is_quadratic_form(rng):

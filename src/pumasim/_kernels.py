@@ -453,7 +453,7 @@ def opspace(J, A, B, G, Jdqd, damping, Lam, mu, p):
     dJ dq, p = Jbar^T G with Jbar = A^-1 J^T Lambda. Near a singularity (smallest eigenvalue
     of Lambda^-1 = V diag(e) V^T below damping^2) Lambda is the damped inverse
     V diag(e / (e^2 + d^2)) V^T with d^2 = damping^4 - e_min^2, so that no eigenvalue of
-    Lambda exceeds 1 / (2 damping^2) (docs/simulator.md). Returns the smallest singular value
+    Lambda exceeds 1 / damping^2 (docs/simulator.md). Returns the smallest singular value
     of J A^-1/2 (the square root of Lambda^-1's smallest eigenvalue)."""
     m, n = J.shape
     Ainv = np.empty((n, n))
