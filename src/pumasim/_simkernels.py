@@ -2,7 +2,7 @@
 
 One implementation serves every caller: ``Simulator.run`` (built-in laws), the Python
 controller loop (which calls :func:`physics_tick` per tick) and ``simulate_batch`` (which runs
-:func:`run_ticks` for many runs).
+:func:`run_ticks` for many runs on threads: the compiled loop releases the GIL).
 
 Physics of a tick (torque held constant over the tick, ``nsub`` RK4 sub-steps):
   A(q) ddq = tau + tau_ext - B(q, dq) - G(q) + f(dq)
@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ._kernels import (OP_POSITION_QUATERNION, chain, chol_solve, crba, jac_geo, opspace,
                        opspace_jac, opspace_x, quat_rate_matrix, rnea, spatial, task_jac,
@@ -454,20 +454,3 @@ def run_ticks(K, fr, taumax, mode, kp, kv, SPq, SPdq, SPddq, SPx, SPdx, SPddx, s
         if st != OK:
             return DIVERGED, k + 1, rec
     return OK, nt, rec
-
-
-@njit(parallel=True, cache=True)
-def run_batch(K, fr, taumax, mode, KP, KV, SPq, SPdq, SPddq, SPx, SPdx, SPddx, sp_end, lim,
-              dqmax, obst, line, jl, spring, Q0, DQ0, dt, nsub, flags, dq_bound, every,
-              R_t, R_q, R_dq, R_tau, R_qd, R_x, R_dx, R_xd, status, done):
-    """run_ticks for N runs (different gains / initial states) in parallel."""
-    N = Q0.shape[0]
-    for r in prange(N):
-        q = Q0[r].copy()
-        dq = DQ0[r].copy()
-        s, d, _ = run_ticks(K, fr, taumax, mode, KP[r], KV[r], SPq, SPdq, SPddq, SPx, SPdx,
-                            SPddx, sp_end, lim, dqmax, obst, line, jl, spring, q, dq, 0.0, dt,
-                            nsub, flags, dq_bound, every, R_t[r], R_q[r], R_dq[r], R_tau[r],
-                            R_qd[r], R_x[r], R_dx[r], R_xd[r])
-        status[r] = s
-        done[r] = d

@@ -82,6 +82,8 @@ def generate(out="pumasim-report", progress=True):
             bar.set_postfix_str(name)
             bar.update(1)
 
+    from . import _warm
+    warm = _warm.start()            # the servo loop compiles on the other core meanwhile
     res, sec, checked = {}, {}, []
     rrr, p3 = get_robot("rrr"), get_robot("puma3")
     L = [0.4115, 0.4331, 0.055]
@@ -185,6 +187,7 @@ def generate(out="pumasim-report", progress=True):
     tick("splines")
 
     # 4 -- proj1 ---------------------------------------------------------------------------
+    _warm.finish(warm)              # the servo loop is compiled (in the cache) by now
     q0 = np.zeros(3)
     qd = proj1_goal(p3)
     tf_c = min_duration(q0, qd, p3.dq_max, p3.ddq_max, "cubic")

@@ -15,6 +15,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import os
 import sys
 import traceback
 import warnings
@@ -586,7 +587,7 @@ class Simulator:
         mode = self.mode
         if mode in self.user_laws:
             return self._run_python(nt, sp, R, every, k0, fr, flags, jl, spring)
-        kp, kv = self.gains[mode]
+        kp, kv = (np.array(g, float) for g in self.gains[mode])   # one compiled signature
         q, dq = self.q.copy(), self.dq.copy()
         # record indexes are aligned to the global tick count
         status, done, count = sk.run_ticks(
@@ -707,7 +708,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
 
     def rows(a, default, width, name):
         A = np.broadcast_to(default if a is None else np.asarray(a, float), (N, width))
-        return np.ascontiguousarray(check_vec(name, A, width)[0])
+        return np.array(check_vec(name, A, width)[0])     # a writable copy: one signature
 
     KP, KV = rows(kp, dkp, size, "kp"), rows(kv, dkv, size, "kv")
     Q0 = rows(Q0, None, r.dof, "q0")
@@ -726,10 +727,25 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
            "xd": np.empty((N, nrec, m))}
     status = np.zeros(N, np.int64)
     done = np.zeros(N, np.int64)
-    sk.run_batch(r._K, fr, r.model.tau_max, sk.M[mode], KP, KV, *sp, sp_end, lim, sim.dq_max,
-                 obst, line, jl, spring, Q0, DQ0, dt, substeps, flags, dq_bound, record_every,
-                 out["t"], out["q"], out["dq"], out["tau"], out["qd"], out["x"], out["dx"],
-                 out["xd"], status, done)
+    K, taumax, code = r._K, r.model.tau_max, sk.M[mode]
+
+    def block(lo, hi):
+        # the compiled loop releases the GIL: blocks of runs go in parallel on threads
+        for k in range(lo, hi):
+            q, dq = Q0[k].copy(), DQ0[k].copy()
+            status[k], done[k], _ = sk.run_ticks(
+                K, fr, taumax, code, KP[k], KV[k], *sp, sp_end, lim, sim.dq_max, obst, line,
+                jl, spring, q, dq, 0.0, dt, substeps, flags, dq_bound, record_every,
+                *(out[a][k] for a in ("t", "q", "dq", "tau", "qd", "x", "dx", "xd")))
+    workers = max(1, min(os.cpu_count() or 1, N))
+    edges = np.linspace(0, N, workers + 1).astype(int)
+    if workers == 1:
+        block(0, N)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+        with ThreadPoolExecutor(workers) as ex:
+            for f in [ex.submit(block, a, b) for a, b in zip(edges[:-1], edges[1:])]:
+                f.result()
     out["t"] = out["t"][0]
     out["status"], out["ticks"] = status, done
     return out
