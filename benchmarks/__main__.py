@@ -1,25 +1,40 @@
-"""pumasim benchmarks against Pinocchio (and MuJoCo where installed), same work, one run.
+"""pumasim against Pinocchio, MuJoCo, Robotics Toolbox and Modern Robotics: same robot, same
+work, one run.
 
-    python -m benchmarks [--quick] [--json FILE]
+    python -m benchmarks [--quick] [--json FILE] [--only SUBSTRING]     (or: pumasim bench)
 
-Each case prints the median time of pumasim and of each peer, the ratio (peer / pumasim,
-> 1 means pumasim is faster) and the largest disagreement with Pinocchio. Peers that are not
-installed are skipped with a note (pip install "pumasim[bench]").
+Every case prints the median time of pumasim and of each installed peer, the speed-up of
+pumasim over the fastest peer (> 1: pumasim is faster) and the largest numerical
+disagreement with Pinocchio over the case's sample (pumasim's and every peer's). Peers run
+their own Python API one configuration / one tick at a time, the way a user would drive them;
+slow peers are timed on a subset and scaled (the table says so). Peers that are not installed
+are skipped with a note (pip install "pumasim[bench]").
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import statistics
+import sys
+import tempfile
 import time
+import warnings
+from pathlib import Path
 
 import numpy as np
 
 import pumasim
 
+from . import peers as peer_mod
 
-def timeit(fn, repeat=5):
-    fn()                                    # warm-up (compilation, caches)
+warnings.filterwarnings("ignore", category=DeprecationWarning)
+
+
+def timeit(fn, repeat=5, warm=True):
+    if warm:
+        fn()                                    # warm-up: compilation, caches
     ts = []
     for _ in range(repeat):
         t = time.perf_counter()
@@ -28,226 +43,363 @@ def timeit(fn, repeat=5):
     return statistics.median(ts)
 
 
-def pin_model(r):
-    import pinocchio as pin
-    m = pin.buildModelFromXML(r.to_urdf())
-    m.gravity.linear = r.gravity_vector
-    m.armature = r.armature
-    return pin, m, m.createData()
+class Bench:
+    def __init__(self, quick):
+        self.quick = quick
+        self.rows = []
+        self.notes = []
+        self._peers = {}
+
+    def peers(self, name):
+        if name not in self._peers:
+            ps, notes = peer_mod.build(pumasim.robot(name))
+            self._peers[name] = ps
+            for n in notes:
+                if n not in self.notes:
+                    self.notes.append(n)
+        return self._peers[name]
+
+    def add(self, case, t_ps, peer_times=None, diffs=None, note=None):
+        row = {"case": case, "pumasim_s": t_ps, "peers_s": dict(peer_times or {}),
+               "max_diff_vs_pinocchio": dict(diffs or {})}
+        if row["peers_s"]:
+            fastest = min(row["peers_s"], key=row["peers_s"].get)
+            row["fastest_peer"] = fastest
+            row["speedup_vs_fastest"] = row["peers_s"][fastest] / t_ps
+        if note:
+            row["note"] = note
+        self.rows.append(row)
+        self._print(row)
+
+    @staticmethod
+    def _print(r):
+        def f(v):
+            return f"{v:9.3g}" if v is not None else f"{'-':>9s}"
+        ps = r["peers_s"]
+        cells = " ".join(f(ps.get(p)) for p in ("pinocchio", "mujoco", "rtb", "mr"))
+        sp = f"{r['speedup_vs_fastest']:7.1f}x" if "speedup_vs_fastest" in r else f"{'-':>8s}"
+        d = max(r["max_diff_vs_pinocchio"].values()) if r["max_diff_vs_pinocchio"] else None
+        ds = f"{d:8.1e}" if d is not None else f"{'-':>8s}"
+        print(f"{r['case'][:52]:52s} {f(r['pumasim_s'])} {cells} {sp} {ds}"
+              + (f"  {r['note']}" if r.get("note") else ""), flush=True)
 
 
-def case_xj_batch(N, rows):
-    r = pumasim.robot("puma3")
-    Q = np.random.default_rng(0).uniform(-1, 1, (N, 3))
-    t_ps = timeit(lambda: r.x_and_jacobian(Q), 3)
-    X, J = r.x_and_jacobian(Q)
-    row = {"case": f"x + J, batch {N:g} (puma3)", "pumasim_s": t_ps}
-    try:
-        pin, m, d = pin_model(r)
-        fid = m.getFrameId("E")
-        sel = [0, 2, 4]                     # v_x, v_z, w_y: puma3's (x, y = Z, alpha) rows
-        n_pin = min(N, 100_000)
-
-        def loop():
-            out = np.empty((n_pin, 3, 3))
-            for k in range(n_pin):
-                pin.computeJointJacobians(m, d, Q[k])
-                pin.updateFramePlacements(m, d)
-                out[k] = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[sel]
-            return out
-        t_pin = timeit(loop, 1) * N / n_pin
-        Jp = loop()
-        row.update(pinocchio_s=t_pin, ratio_pinocchio=t_pin / t_ps,
-                   max_diff=float(np.abs(Jp - J[:n_pin]).max()),
-                   note=f"pinocchio timed on {n_pin} configurations, scaled to {N}")
-    except ImportError:
-        row["note"] = "pinocchio not installed"
-    rows.append(row)
+HEADER = (f"{'case':52s} {'pumasim':>9s} {'pinocchio':>9s} {'mujoco':>9s} {'rtb':>9s} "
+          f"{'mr':>9s} {'speedup':>8s} {'maxdiff':>8s}   (seconds; speed-up over the fastest "
+          f"peer; largest |difference| from Pinocchio)")
 
 
-def case_single_dynamics(rows):
-    r = pumasim.robot("puma3")
-    q, dq = np.array([0.1, 0.9, -1.0]), np.array([0.3, -0.2, 0.5])
-    reps = 2000
-    for name, fn in (("mass_matrix", lambda: r.mass_matrix(q)), ("gravity", lambda: r.gravity(q)),
-                     ("bias", lambda: r.bias(q, dq))):
-        t_ps = timeit(lambda: [fn() for _ in range(reps)], 3) / reps
-        row = {"case": f"{name}, one call (puma3)", "pumasim_s": t_ps}
-        try:
-            pin, m, d = pin_model(r)
-            pf = {"mass_matrix": lambda: pin.crba(m, d, q),
-                  "gravity": lambda: pin.computeGeneralizedGravity(m, d, q),
-                  "bias": lambda: pin.rnea(m, d, q, dq, np.zeros(3)) -
-                  pin.computeGeneralizedGravity(m, d, q)}[name]
-            t_pin = timeit(lambda: [pf() for _ in range(reps)], 3) / reps
-            a = fn()
-            b = pf()
-            if name == "mass_matrix":
-                b = np.triu(b) + np.triu(b, 1).T
-            row.update(pinocchio_s=t_pin, ratio_pinocchio=t_pin / t_ps,
-                       max_diff=float(np.abs(a - b).max()))
-        except ImportError:
-            row["note"] = "pinocchio not installed"
-        rows.append(row)
+# -- kinematics and dynamics ----------------------------------------------------------------
+def _per_call(fn, args_list, reps):
+    """Median seconds per call of fn over a list of argument tuples."""
+    def run():
+        for a in args_list[:reps]:
+            fn(*a)
+    return timeit(run, 3) / min(reps, len(args_list))
 
 
-def _pin_closed_loop(r, q0, duration, dt, law):
-    """proj3 / proj2 as a Python loop over Pinocchio: same law, RK4 with 2 sub-steps, no
-    friction (the pumasim run below is timed with friction off too: same work)."""
-    pin, m, d = pin_model(r)
-    fid = m.getFrameId("E")
+def _maxdiff(a, b):
+    return float(np.max(np.abs(np.asarray(a, float) - np.asarray(b, float))))
+
+
+def case_single(B, name):
+    r = pumasim.robot(name)
+    rng = np.random.default_rng(0)
+    n = r.dof
+    S = 200
+    Q, DQ, DDQ = (rng.uniform(-1, 1, (S, n)) for _ in range(3))
+    TAU = rng.uniform(-5, 5, (S, n))
+    ours = {
+        "x + J": (lambda q: r.x_and_jacobian(q), lambda q: np.r_[r.fk(q)[:3, 3],
+                                                                r.jacobian_geometric(q).ravel()],
+                  "kin", lambda k, q: np.r_[k[0], np.asarray(k[1]).ravel()], 1),
+        "mass matrix": (r.mass_matrix, r.mass_matrix, "mass", None, 1),
+        "bias B": (r.bias, r.bias, "bias", None, 2),
+        "gravity G": (r.gravity, r.gravity, "grav", None, 1),
+        "inverse dynamics": (r.inverse_dynamics, r.inverse_dynamics, "invdyn", None, 3),
+        "forward dynamics": (r.forward_dynamics, r.forward_dynamics, "fwddyn", None, 3),
+    }
+    reps = 100 if B.quick else S
+    for label, (fn, val, attr, conv, nargs) in ours.items():
+        def args(k):
+            base = (Q[k], DQ[k], TAU[k] if attr == "fwddyn" else DDQ[k])
+            return base[:nargs]
+        A = [args(k) for k in range(S)]
+        t_ps = _per_call(fn, A, reps)
+        times, diffs = {}, {}
+        pin = None
+        for p in B.peers(name):
+            pf = getattr(p, attr)
+            pr = 20 if p.name in ("rtb", "mr") else reps
+            times[p.name] = _per_call(pf, A, pr)
+            vals = [pf(*A[k]) if conv is None else conv(pf(*A[k]), None) for k in range(20)]
+            if p.name == "pinocchio":
+                pin = vals
+        if pin is not None:
+            mine = [val(*A[k]) for k in range(20)]
+            diffs["pumasim"] = max(_maxdiff(a, b) for a, b in zip(mine, pin))
+            for p in B.peers(name):
+                if p.name != "pinocchio":
+                    pf = getattr(p, attr)
+                    vals = [pf(*A[k]) if conv is None else conv(pf(*A[k]), None)
+                            for k in range(20)]
+                    diffs[p.name] = max(_maxdiff(a, b) for a, b in zip(vals, pin))
+        B.add(f"{label}, one call ({name})", t_ps, times, diffs)
+
+
+def case_batch(B, name, N):
+    """Batch calls: pumasim's leading batch axis against a Python loop over each peer."""
+    r = pumasim.robot(name)
+    rng = np.random.default_rng(1)
+    n = r.dof
+    Q, DQ, DDQ = (rng.uniform(-1, 1, (N, n)) for _ in range(3))
+    TAU = rng.uniform(-5, 5, (N, n))
+    cases = [("x + J", lambda: r.x_and_jacobian(Q), "kin", (Q,)),
+             ("mass matrix", lambda: r.mass_matrix(Q), "mass", (Q,)),
+             ("inverse dynamics", lambda: r.inverse_dynamics(Q, DQ, DDQ), "invdyn", (Q, DQ, DDQ)),
+             ("forward dynamics", lambda: r.forward_dynamics(Q, DQ, TAU), "fwddyn", (Q, DQ, TAU))]
+    if name != "puma3" or B.quick:
+        cases = cases[:1] + cases[3:]
+    for label, fn, attr, arrs in cases:
+        t_ps = timeit(fn, 3)
+        times = {}
+        sub = {}
+        for p in B.peers(name):
+            k = min(N, 2000 if p.name in ("rtb", "mr") else 20000)
+            if B.quick:
+                k = min(k, 300 if p.name in ("rtb", "mr") else 5000)
+            pf = getattr(p, attr)
+
+            def loop(pf=pf, k=k):
+                for i in range(k):
+                    pf(*(a[i] for a in arrs))
+            times[p.name] = timeit(loop, 1, warm=False) * N / k
+            sub[p.name] = k
+        diffs = {}
+        pins = [p for p in B.peers(name) if p.name == "pinocchio"]
+        if pins and attr == "kin":
+            pin = pins[0]
+            J = r.jacobian_geometric(Q[:200])
+            diffs["pumasim"] = max(_maxdiff(J[i], pin.kin(Q[i])[1]) for i in range(200))
+        elif pins:
+            pin = pins[0]
+            mine = fn()[:200] if attr != "kin" else None
+            diffs["pumasim"] = max(_maxdiff(mine[i], getattr(pin, attr)(*(a[i] for a in arrs)))
+                                   for i in range(200))
+        note = ("peers timed on " + ", ".join(f"{p} {k}" for p, k in sub.items()) +
+                f" configurations, scaled to {N:g}") if sub else None
+        B.add(f"{label}, batch of {N:g} ({name})", t_ps, times, diffs, note)
+
+
+# -- closed loops ---------------------------------------------------------------------------
+def _course_law(path, kp, kv):
+    """proj2/proj3's law on a peer's own kinematics: F = -kp (x - xd) - kv (dx - dxd),
+    tau = J^T F + G, x = (X, Z, alpha) of the planar arm."""
     sel = [0, 2, 4]
-    q, dq = q0.copy(), np.zeros(3)
-    nt = int(round(duration / dt))
-    h = dt / 2
-    for k in range(nt):
-        pin.computeJointJacobians(m, d, q)
-        pin.updateFramePlacements(m, d)
-        J = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[sel]
-        p = d.oMf[fid].translation
+
+    def law(t, p, Jg, G, q, dq):
+        xd, dxd, _ = path.sample(np.array([t]))
+        J = Jg[sel]
         x = np.array([p[0], p[2], q.sum()])
-        G = pin.computeGeneralizedGravity(m, d, q)
-        tau = law(k * dt, x, J @ dq, J, G)
-        for _ in range(2):
-            k1q, k1v = dq, pin.aba(m, d, q, dq, tau)
-            k2q = dq + h / 2 * k1v
-            k2v = pin.aba(m, d, q + h / 2 * k1q, k2q, tau)
-            k3q = dq + h / 2 * k2v
-            k3v = pin.aba(m, d, q + h / 2 * k2q, k3q, tau)
-            k4q = dq + h * k3v
-            k4v = pin.aba(m, d, q + h * k3q, k4q, tau)
-            q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
-            dq = dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-    return q
+        F = -kp * (x - xd[0]) - kv * (J @ dq - dxd[0])
+        return J.T @ F + G
+    return law
 
 
-def case_proj3(rows, quick):
+def case_proj3(B):
     from pumasim.sim import course_circle, proj1_goal
     r = pumasim.robot("puma3")
     q0 = proj1_goal(r)
-    dur = 20.0 if not quick else 5.0
-    sim = pumasim.Simulator("puma3", friction=False)
+    dur = 20.0 if not B.quick else 5.0
+    dt = 0.002
+    nt = int(round(dur / dt))
+    sim = pumasim.Simulator("puma3", friction=False, torque_limits=False)
 
     def run():
         sim.reset(q0)
         sim.set_mode("proj3")
         sim.run(dur)
     t_ps = timeit(run, 3)
-    row = {"case": f"proj3 closed loop {dur:g} s, built-in law (puma3)", "pumasim_s": t_ps}
+    ref_q = sim.q.copy()
     path = course_circle("proj3")
     kp, kv = sim.gains["proj3"]
-
-    def law(t, x, dx, J, G):
-        xd, dxd, _ = path.sample(np.array([t]))
-        F = -kp * (x - xd[0]) - kv * (dx - dxd[0])
-        return J.T @ F + G
-    try:
-        t_pin = timeit(lambda: _pin_closed_loop(r, q0, dur, 0.002, law), 1)
-        qp = _pin_closed_loop(r, q0, dur, 0.002, law)
-        run()
-        row.update(pinocchio_s=t_pin, ratio_pinocchio=t_pin / t_ps,
-                   max_diff=float(np.abs(qp - sim.q).max()))
-    except ImportError:
-        row["note"] = "pinocchio not installed"
-    rows.append(row)
-    # the same law written as a Python user controller
-    import tempfile
-    import os
-    src = ("import numpy as np\n"
-           "def proj3(s):\n"
+    law = _course_law(path, kp, kv)
+    times, diffs, notes = {}, {}, []
+    pin_q = None
+    for p in B.peers("puma3"):
+        k = nt if p.name in ("pinocchio", "mujoco") else min(nt, 50 if B.quick else 250)
+        t = timeit(lambda p=p, k=k: p.loop(q0, dt, k, law), 1, warm=False)
+        times[p.name] = t * nt / k
+        if k < nt:
+            notes.append(f"{p.name} timed on {k} ticks, scaled")
+        if p.name == "pinocchio":
+            pin_q = p.loop(q0, dt, nt, law)
+        elif k == nt:
+            diffs[p.name] = _maxdiff(p.loop(q0, dt, nt, law), pin_q) if pin_q is not None \
+                else None
+    if pin_q is not None:
+        diffs["pumasim"] = _maxdiff(ref_q, pin_q)
+    diffs = {k: v for k, v in diffs.items() if v is not None}
+    B.add(f"proj3 closed loop {dur:g} s, built-in law (puma3)", t_ps, times, diffs,
+          "; ".join(notes) + "; final q compared" if notes else "final q compared")
+    # the same law written as a plain Python user controller
+    src = ("def proj3(s):\n"
            "    F = -s.kp * (s.x - s.xd) - s.kv * (s.dx - s.dxd)\n"
            "    return s.J.T @ F + s.G\n")
-    with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as fh:
-        fh.write(src)
-    simu = pumasim.Simulator("puma3", friction=False)
-    simu.load_controller(fh.name)
-    os.unlink(fh.name)
+    with tempfile.TemporaryDirectory() as tmp:
+        f = Path(tmp) / "laws.py"
+        f.write_text(src)
+        simu = pumasim.Simulator("puma3", friction=False, torque_limits=False)
+        simu.load_controller(f)
 
     def runu():
         simu.reset(q0)
         simu.set_mode("proj3")
         simu.run(dur)
     t_u = timeit(runu, 1)
-    row2 = {"case": f"proj3 closed loop {dur:g} s, Python user law (puma3)", "pumasim_s": t_u}
-    if "pinocchio_s" in row:
-        row2.update(pinocchio_s=row["pinocchio_s"], ratio_pinocchio=row["pinocchio_s"] / t_u,
-                    max_diff=float(np.abs(simu.q - sim.q).max()))
-    rows.append(row2)
+    du = {"pumasim": _maxdiff(simu.q, pin_q)} if pin_q is not None else {}
+    B.add(f"proj3 closed loop {dur:g} s, Python user law (puma3)", t_u, times, du,
+          "peers: the same law in Python, as above")
 
 
-def case_gain_sweep(rows, quick):
-    from pumasim.sim import proj1_goal
+def case_sweep(B):
+    from pumasim.sim import course_circle, proj1_goal
     r = pumasim.robot("puma3")
     q0 = proj1_goal(r)
-    N = 1000 if not quick else 200
+    N = 1000 if not B.quick else 100
+    dur, dt = 5.0, 0.002
     rng = np.random.default_rng(1)
     KP = np.array([5000, 4500, 180]) * rng.uniform(0.5, 1.5, (N, 3))
-    KV = np.broadcast_to([150, 40, 11], (N, 3))
-    t_ps = timeit(lambda: pumasim.simulate_batch("puma3", "proj2", duration=5.0, q0=q0, kp=KP,
-                                                 kv=KV, friction=False, record_every=50), 1)
-    row = {"case": f"proj2 gain sweep, {N} runs of 5 s (puma3)", "pumasim_s": t_ps}
-    try:
-        from pumasim.sim import course_circle
-        path = course_circle("proj2")
-        n_pin = 3
+    KV = np.broadcast_to([150.0, 40.0, 11.0], (N, 3))
 
-        def one(k):
-            kp, kv = KP[k], KV[k]
-
-            def law(t, x, dx, J, G):
-                xd, dxd, _ = path.sample(np.array([t]))
-                return J.T @ (-kp * (x - xd[0]) - kv * (dx - dxd[0])) + G
-            return _pin_closed_loop(r, q0, 5.0, 0.002, law)
+    def run():
+        return pumasim.simulate_batch("puma3", "proj2", duration=dur, q0=q0, kp=KP, kv=KV,
+                                      friction=False, torque_limits=False, record_every=25)
+    out = run()
+    t_ps = timeit(run, 1, warm=False)
+    path = course_circle("proj2")
+    times, diffs = {}, {}
+    nt = int(round(dur / dt))
+    for p in B.peers("puma3"):
+        if p.name not in ("pinocchio", "mujoco"):
+            continue                       # minutes per run: the per-tick costs above show it
+        k = 2
         t0 = time.perf_counter()
-        qs = [one(k) for k in range(n_pin)]
-        t_pin = (time.perf_counter() - t0) / n_pin * N
-        B = pumasim.simulate_batch("puma3", "proj2", duration=5.0, q0=q0, kp=KP[:n_pin],
-                                   kv=KV[:n_pin], friction=False, record_every=1)
-        sim = pumasim.Simulator("puma3", friction=False)
-        sim.reset(q0)
-        sim.set_mode("proj2", kp=KP[0], kv=KV[0])
-        sim.run(5.0)
-        row.update(pinocchio_s=t_pin, ratio_pinocchio=t_pin / t_ps,
-                   max_diff=float(np.abs(np.array(qs[0]) - sim.q).max()),
-                   note=f"pinocchio timed on {n_pin} runs, scaled to {N}")
-        del B
-    except ImportError:
-        row["note"] = "pinocchio not installed"
-    rows.append(row)
+        qs = [p.loop(q0, dt, nt, _course_law(path, KP[i], KV[i])) for i in range(k)]
+        times[p.name] = (time.perf_counter() - t0) / k * N
+        diffs[p.name if p.name != "pinocchio" else "pumasim"] = \
+            _maxdiff(out["q"][:k, -1], np.array(qs)) if p.name == "pinocchio" else None
+    diffs = {a: b for a, b in diffs.items() if b is not None}
+    B.add(f"proj2 gain sweep, {N} runs of {dur:g} s (puma3)", t_ps, times, diffs,
+          "peers: one run after another, timed on 2 runs, scaled; rtb / mr not run (minutes "
+          "per run)")
 
 
-def case_trajectory(rows):
+# -- trajectories ---------------------------------------------------------------------------
+def case_trajectories(B):
     from pumasim.trajectory import LSPB, CubicVia
     pts = np.random.default_rng(2).uniform(-1, 1, (5, 6))
-    t = np.linspace(0, 4, 1_000_000)
-    t_ps = timeit(lambda: CubicVia(pts, [0, 1, 2, 3, 4]).sample(t), 3)
-    rows.append({"case": "CubicVia 6 joints, 5 points, sample 1e6 times", "pumasim_s": t_ps})
-    t_ps = timeit(lambda: LSPB(np.zeros(6), np.ones(6), tf=4.0, amax=2.0).sample(t), 3)
-    rows.append({"case": "LSPB 6 joints, sample 1e6 times", "pumasim_s": t_ps})
+    times = [0.0, 1.0, 2.0, 3.0, 4.0]
+    M = 1_000_000 if not B.quick else 200_000
+    t = np.linspace(0, 4, M)
+    t_ps = timeit(lambda: CubicVia(pts, times).sample(t), 3)
+    peer_t, diffs, note = {}, {}, None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import roboticstoolbox as rtb
+        dtm = 4.0 / (M - 1)
+        peer_t["rtb"] = timeit(lambda: rtb.mstraj(pts, dt=dtm, tacc=0.2, tsegment=[1, 1, 1, 1]),
+                               1, warm=False)
+        note = "rtb: mstraj through the same via points (its own blends)"
+    except ImportError:
+        note = "rtb not installed"
+    B.add(f"via-point trajectory, 6 joints, 5 points, {M:g} samples", t_ps, peer_t, diffs, note)
+    # LSPB vs trapezoidal: the same profile (cruise velocity 1.5 D / tf)
+    q0, qf, tf = np.zeros(6), np.linspace(0.5, 2.0, 6), 4.0
+    D = qf - q0
+    amax = 4.5 * np.abs(D).max() / tf ** 2         # tb = tf / 3 for the longest move
+
+    def ours():
+        return LSPB(q0, qf, tf=tf, amax=amax).sample(t)
+    t_ps = timeit(ours, 3)
+    peer_t, diffs = {}, {}
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import roboticstoolbox as rtb
+        V = 1.5 * np.abs(D).max() / tf * D / np.abs(D).max()
+
+        def theirs():
+            return [rtb.trapezoidal(q0[j], qf[j], t, V=V[j]) for j in range(6)]
+        peer_t["rtb"] = timeit(theirs, 1)
+        got = theirs()
+        mine = ours()[0]
+        diffs["rtb (vs pumasim)"] = max(_maxdiff(got[j].q, mine[:, j]) for j in range(6))
+    except ImportError:
+        pass
+    B.add(f"LSPB / trapezoidal, 6 joints, {M:g} samples", t_ps, peer_t, diffs,
+          "max diff: rtb against pumasim (same cruise velocity and blend time)")
 
 
-def main():
+def case_report(B):
+    from pumasim.report import generate
+    with tempfile.TemporaryDirectory() as tmp:
+        t = timeit(lambda: generate(tmp, progress=False), 1)
+    B.add("pumasim report, end to end (cached compile)", t, {}, {}, "no peer does this")
+
+
+# -- the run ----------------------------------------------------------------------------------
+def machine():
+    cpu = platform.processor() or "?"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numba
+    info = {"cpu": cpu, "cores": os.cpu_count(), "os": platform.platform(),
+            "python": platform.python_version(), "numpy": np.__version__,
+            "numba": numba.__version__, "pumasim": pumasim.__version__}
+    for p in peer_mod.build(pumasim.robot("puma3"))[0]:
+        info[p.name] = p.version
+    return info
+
+
+def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m benchmarks")
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--json")
-    a = ap.parse_args()
-    rows = []
-    case_xj_batch(100_000 if a.quick else 1_000_000, rows)
-    case_single_dynamics(rows)
-    case_proj3(rows, a.quick)
-    case_gain_sweep(rows, a.quick)
-    case_trajectory(rows)
-    print(f"{'case':58s} {'pumasim':>11s} {'pinocchio':>11s} {'ratio':>8s} {'max diff':>9s}")
-    for r in rows:
-        pin = f"{r['pinocchio_s']:.3e}" if "pinocchio_s" in r else "-"
-        ratio = f"{r['ratio_pinocchio']:.1f}x" if "ratio_pinocchio" in r else "-"
-        diff = f"{r['max_diff']:.1e}" if "max_diff" in r else "-"
-        print(f"{r['case']:58s} {r['pumasim_s']:11.3e} {pin:>11s} {ratio:>8s} {diff:>9s}"
-              + (f"  ({r['note']})" if "note" in r else ""))
+    ap.add_argument("--quick", action="store_true", help="smaller cases (under 2 minutes)")
+    ap.add_argument("--json", help="write the table (and the machine) to this file")
+    ap.add_argument("--only", help="run only the cases whose group contains this text")
+    a = ap.parse_args(argv)
+    B = Bench(a.quick)
+    t0 = time.perf_counter()
+    info = machine()
+    print("machine: " + ", ".join(f"{k} {v}" for k, v in info.items()))
+    print(HEADER)
+    groups = [("single", lambda: [case_single(B, nm) for nm in ("puma3", "puma560")]),
+              ("batch", lambda: [case_batch(B, "puma3", 1_000_000 if not a.quick else 100_000),
+                                 case_batch(B, "puma560", 100_000 if not a.quick else 20_000)]),
+              ("proj3", lambda: case_proj3(B)),
+              ("sweep", lambda: case_sweep(B)),
+              ("trajectory", lambda: case_trajectories(B)),
+              ("report", lambda: case_report(B))]
+    for name, fn in groups:
+        if a.only and a.only not in name:
+            continue
+        fn()
+    for n in B.notes:
+        print("note:", n)
+    total = time.perf_counter() - t0
+    print(f"total {total:.0f} s")
     if a.json:
-        with open(a.json, "w") as fh:
-            json.dump(rows, fh, indent=2)
+        Path(a.json).write_text(json.dumps({"machine": info, "quick": a.quick,
+                                            "total_s": total, "rows": B.rows,
+                                            "notes": B.notes}, indent=1))
+        print(f"wrote {a.json}")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -46,7 +46,7 @@ def chain(K, q, T):
     _chain(K[0], K[1], q, T)
 
 
-@njit(**_OPT)
+@njit(**_INL)
 def _chain(P, tool, q, T):
     n = q.shape[0]
     for j in range(n):
@@ -87,7 +87,7 @@ def _mul4(A, B, out):
     out[3, 3] = 1.0
 
 
-@njit(**_OPT)
+@njit(**_INL)
 def jac_geo(T, n, Jg):
     """Geometric Jacobian of the tip, rows (v; w) in the world frame. Jg: (6, n)."""
     px, py, pz = T[n, 0, 3], T[n, 1, 3], T[n, 2, 3]
@@ -102,7 +102,7 @@ def jac_geo(T, n, Jg):
         Jg[5, j] = zz
 
 
-@njit(**_OPT)
+@njit(**_INL)
 def rot_to_quat(R, out):
     """Unit quaternion (w, x, y, z) of a rotation matrix, w >= 0 (Shepperd's method)."""
     tr = R[0, 0] + R[1, 1] + R[2, 2]
@@ -128,7 +128,7 @@ def rot_to_quat(R, out):
     out[0], out[1], out[2], out[3] = w / nrm, x / nrm, y / nrm, z / nrm
 
 
-@njit(**_OPT)
+@njit(**_INL)
 def opspace_x(K, T, q, x):
     """Operational-space coordinates of the tip."""
     S, w, optype, has_angle = K[7], K[8], K[9], K[10]
@@ -145,7 +145,7 @@ def opspace_x(K, T, q, x):
         x[k] = a
 
 
-@njit(**_OPT)
+@njit(**_INL)
 def quat_rate_matrix(Q, E):
     """E (4x3) with dQ/dt = E(Q) w / 2 for the world-frame angular velocity w; E^T E = I."""
     qw, qx, qy, qz = Q[0], Q[1], Q[2], Q[3]
@@ -155,7 +155,7 @@ def quat_rate_matrix(Q, E):
     E[3, 0], E[3, 1], E[3, 2] = qy, -qx, qw
 
 
-@njit(**_OPT)
+@njit(**_INL)
 def task_jac(K, Jg, J):
     """Task Jacobian used by the controllers (m_task x n): selected linear rows, then the
     angular velocity (quaternion modes) or the angle-weight row."""
@@ -174,7 +174,7 @@ def task_jac(K, Jg, J):
             J[k, j] = w[j]
 
 
-@njit(**_OPT)
+@njit(**_INL)
 def opspace_jac(K, T, Jg, J):
     """dx/dq (m x n), consistent with opspace_x (quaternion rows = E(Q) Jw / 2)."""
     S, optype = K[7], K[9]
@@ -380,7 +380,7 @@ def coriolis(S6, Iw, dq, C):
                 C[i, j] += _dot6(S6[i], X)
 
 
-@njit(**_OPT)
+@njit(**_INL)
 def tip_bias(K, T, n, vel, acc, out):
     """Task-space bias acceleration dJ/dt dq of the tip (task rows, as task_jac), from the
     last body's spatial velocity and its acceleration at ddq = 0 without gravity."""

@@ -180,7 +180,7 @@ def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound, W):
     return OK
 
 
-@njit(**_OPT)
+@njit(**_INL)
 def task_error(K, x, xd, e):
     """x - xd in task coordinates (E^-1 (x - xd)): position difference, then the angle
     difference, or for quaternions the rotation error -2 E(Q)^T Qd (Qd sign-aligned)."""
@@ -202,7 +202,7 @@ def task_error(K, x, xd, e):
         e[k] = x[k] - xd[k]
 
 
-@njit(**_OPT)
+@njit(**_INL)
 def _saturate(v, k, dxmax, wmax):
     """Scale a task velocity so that its linear part (first k rows) is <= dxmax and the rest
     (angular) <= wmax."""

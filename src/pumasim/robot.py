@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 
 import math
+import os
 
 import numpy as np
 
@@ -18,6 +19,30 @@ from . import _kernels as kn
 from .model import Model, available_models, compile_mode, load_chain
 
 __all__ = ["Robot", "robot", "InputError"]
+
+
+_PAR_MIN = 20_000        # configurations per thread below which a batch runs on one thread
+_pool = None
+
+
+def _batched(kernel, K, N, *args):
+    """Run a batch kernel over N configurations, split across threads for large N (the
+    compiled kernels release the GIL; arrays with a leading axis of N are split)."""
+    global _pool
+    workers = min(os.cpu_count() or 1, N // _PAR_MIN)
+    if workers <= 1:
+        kernel(K, *args)
+        return
+    if _pool is None:
+        from concurrent.futures import ThreadPoolExecutor
+        _pool = ThreadPoolExecutor(os.cpu_count() or 1, thread_name_prefix="pumasim")
+    edges = np.linspace(0, N, workers + 1).astype(int)
+
+    def part(a, b):
+        kernel(K, *[x[a:b] if isinstance(x, np.ndarray) and x.ndim and x.shape[0] == N else x
+                    for x in args])
+    for f in [_pool.submit(part, a, b) for a, b in zip(edges[:-1], edges[1:])]:
+        f.result()
 
 
 class InputError(ValueError):
@@ -127,7 +152,7 @@ class Robot:
         tool tip "E"."""
         Q, bs = self._q(q)
         T = np.empty((Q.shape[0], self.dof + 1, 4, 4))
-        kn.b_frames(self._K, Q, T)
+        _batched(kn.b_frames, self._K, Q.shape[0], Q, T)
         par, off = self.model.frame_parent, self.model.frame_offset
         base = np.where(par[None, :, None, None] >= 0, T[:, np.maximum(par, 0)], np.eye(4))
         out = base @ off
@@ -137,7 +162,7 @@ class Robot:
         """Poses of the moving joints' frames and the tip (..., n + 1, 4, 4)."""
         Q, bs = self._q(q)
         T = np.empty((Q.shape[0], self.dof + 1, 4, 4))
-        kn.b_frames(self._K, Q, T)
+        _batched(kn.b_frames, self._K, Q.shape[0], Q, T)
         return T.reshape(bs + T.shape[1:])
 
     def fk(self, q):
@@ -150,7 +175,7 @@ class Robot:
         X = np.empty((N, self.m)) if want_x else np.empty((1, self.m))
         rows = 6 if geometric else self.m
         J = np.empty((N, rows, n)) if want_j else np.empty((1, rows, n))
-        kn.b_xj(self._K, Q, X, J, want_x, want_j, geometric)
+        _batched(kn.b_xj, self._K, Q.shape[0], Q, X, J, want_x, want_j, geometric)
         return X.reshape(bs + X.shape[1:]) if want_x else None, \
             J.reshape(bs + J.shape[1:]) if want_j else None
 
@@ -176,7 +201,7 @@ class Robot:
         angle coordinates; (J_v; J_w) for quaternion coordinates."""
         Q, bs = self._q(q)
         J = np.empty((Q.shape[0], self.m_task, self.dof))
-        kn.b_task_jac(self._K, Q, J)
+        _batched(kn.b_task_jac, self._K, Q.shape[0], Q, J)
         return J.reshape(bs + J.shape[1:])
 
     def dx(self, q, dq):
@@ -195,14 +220,14 @@ class Robot:
             if shape3 != shape:
                 raise InputError(f"ddq batch shape {shape3} does not match {shape}")
         out = np.empty_like(Q)
-        kn.b_rnea(self._K, Q, DQ, DDQ, gscale, out)
+        _batched(kn.b_rnea, self._K, Q.shape[0], Q, DQ, DDQ, gscale, out)
         return out.reshape(shape + (self.dof,))
 
     def mass_matrix(self, q):
         """Joint-space mass matrix A(q) (..., n, n), motor inertia included."""
         Q, bs = self._q(q)
         out = np.empty((Q.shape[0], self.dof, self.dof))
-        kn.b_crba(self._K, Q, out)
+        _batched(kn.b_crba, self._K, Q.shape[0], Q, out)
         return out.reshape(bs + out.shape[1:])
 
     def bias(self, q, dq):
@@ -214,14 +239,14 @@ class Robot:
         Q, bs = self._q(q)
         Z = np.zeros_like(Q)
         out = np.empty_like(Q)
-        kn.b_rnea(self._K, Q, Z, Z, 1.0, out)
+        _batched(kn.b_rnea, self._K, Q.shape[0], Q, Z, Z, 1.0, out)
         return out.reshape(bs + (self.dof,))
 
     def coriolis_matrix(self, q, dq):
         """C(q, dq) (..., n, n) with C dq = B and dA/dt - 2C skew-symmetric."""
         Q, DQ, shape = self._q_pair(q, dq)
         out = np.empty((Q.shape[0], self.dof, self.dof))
-        kn.b_coriolis(self._K, Q, DQ, out)
+        _batched(kn.b_coriolis, self._K, Q.shape[0], Q, DQ, out)
         return out.reshape(shape + out.shape[1:])
 
     def inverse_dynamics(self, q, dq, ddq):
@@ -239,7 +264,7 @@ class Robot:
             TAU = np.ascontiguousarray(np.broadcast_to(TAU.reshape(bt + (self.dof,)),
                                                        shape + (self.dof,)).reshape(-1, self.dof))
         out = np.empty_like(Q)
-        kn.b_forward(self._K, Q, DQ, TAU, out)
+        _batched(kn.b_forward, self._K, Q.shape[0], Q, DQ, TAU, out)
         return out.reshape(shape + (self.dof,))
 
     def energy(self, q, dq):
@@ -247,7 +272,7 @@ class Robot:
         potential is -sum m g . c_com, zero with every COM at the base origin."""
         Q, DQ, shape = self._q_pair(q, dq)
         out = np.empty((Q.shape[0], 2))
-        kn.b_energy(self._K, Q, DQ, out)
+        _batched(kn.b_energy, self._K, Q.shape[0], Q, DQ, out)
         out = out.reshape(shape + (2,))
         return out[..., 0], out[..., 1]
 
@@ -263,7 +288,7 @@ class Robot:
         p = np.empty((N, m))
         smin = np.empty(N)
         d = self.model.limits["sbound"] if damping is None else float(damping)
-        kn.b_opspace(self._K, Q, DQ, d, L, mu, p, smin)
+        _batched(kn.b_opspace, self._K, Q.shape[0], Q, DQ, d, L, mu, p, smin)
         return L.reshape(shape + (m, m)), mu.reshape(shape + (m,)), p.reshape(shape + (m,))
 
     # -- analysis ----------------------------------------------------------------------------

@@ -286,7 +286,7 @@ class Simulator:
     """
 
     def __init__(self, robot="puma3", dt=0.002, friction=True, torque_limits=True,
-                 joint_stops=False, substeps=2, record_every=1, dq_bound=100.0, gains=None):
+                 joint_stops=False, substeps=1, record_every=1, dq_bound=100.0, gains=None):
         self.robot = robot if isinstance(robot, Robot) else get_robot(robot)
         if not (isinstance(dt, (int, float)) and 1e-5 <= dt <= 0.1):
             raise InputError(f"dt must be a servo period in [1e-5, 0.1] s, got {dt!r}")
@@ -675,7 +675,7 @@ def proj1_goal(robot):
 
 
 def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, dq0=None,
-                   dt=0.002, substeps=2, friction=True, torque_limits=True, joint_stops=False,
+                   dt=0.002, substeps=1, friction=True, torque_limits=True, joint_stops=False,
                    record_every=5, dq_bound=100.0):
     """Run N simulations of one built-in mode at once (different gains and/or initial states),
     with the same physics and laws as :class:`Simulator` (the same compiled loop).
