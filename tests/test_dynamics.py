@@ -154,3 +154,18 @@ def test_energy_kinetic_is_quadratic_form(rng):
     DQ = rng.uniform(-1, 1, Q.shape)
     ke, _ = r.energy(Q, DQ)
     np.testing.assert_allclose(ke, 0.5 * np.einsum("ki,kij,kj->k", DQ, r.mass_matrix(Q), DQ))
+
+
+def test_small_symmetric_eigen_solver_matches_lapack(rng):
+    from pumasim._kernels import sym_eig
+    for m in (1, 2, 3, 6, 7):
+        for _ in range(20):
+            X = rng.normal(size=(m, m))
+            S = X @ X.T if m > 1 else X * X
+            S[0, 0] *= rng.choice([1.0, 1e-12])          # include nearly singular ones
+            e, V, W = np.empty(m), np.empty((m, m)), np.empty((m, m))
+            sym_eig(S, e, V, W)
+            np.testing.assert_allclose(np.sort(e), np.linalg.eigvalsh(S),
+                                       atol=1e-12 * max(1.0, np.abs(S).max()))
+            np.testing.assert_allclose(V @ np.diag(e) @ V.T, S, atol=1e-12 * max(1.0, np.abs(S).max()))
+            np.testing.assert_allclose(V.T @ V, np.eye(m), atol=1e-12)

@@ -19,6 +19,9 @@ from numba import njit
 
 _OPT = dict(cache=True, fastmath=False, nogil=True)
 _INL = dict(_OPT, inline="always")      # tiny helpers: inlined into their callers
+# kernels that allocate nothing run without the runtime's reference counting: in the servo
+# loop the atomic reference-count updates on array views cost more than the arithmetic
+_RAW = dict(_OPT, _nrt=False)
 
 OP_POSITION_ANGLE = 0      # rows: selected position axes, then (optionally) w . q
 OP_POSITION_QUATERNION = 1  # rows: selected position axes, then quaternion w, x, y, z
@@ -103,29 +106,28 @@ def jac_geo(T, n, Jg):
 
 
 @njit(**_INL)
-def rot_to_quat(R, out):
-    """Unit quaternion (w, x, y, z) of a rotation matrix, w >= 0 (Shepperd's method)."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
+def _quat(T, i):
+    """Unit quaternion (w, x, y, z) of the rotation of pose T[i], w >= 0 (Shepperd)."""
+    r00, r01, r02 = T[i, 0, 0], T[i, 0, 1], T[i, 0, 2]
+    r10, r11, r12 = T[i, 1, 0], T[i, 1, 1], T[i, 1, 2]
+    r20, r21, r22 = T[i, 2, 0], T[i, 2, 1], T[i, 2, 2]
+    tr = r00 + r11 + r22
     if tr > 0.0:
         s = math.sqrt(tr + 1.0) * 2.0
-        w, x, y, z = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, \
-            (R[1, 0] - R[0, 1]) / s
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2.0
-        w, x, y, z = (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, \
-            (R[0, 2] + R[2, 0]) / s
-    elif R[1, 1] > R[2, 2]:
-        s = math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2.0
-        w, x, y, z = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, \
-            (R[1, 2] + R[2, 1]) / s
+        w, x, y, z = 0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s
+    elif r00 > r11 and r00 > r22:
+        s = math.sqrt(1.0 + r00 - r11 - r22) * 2.0
+        w, x, y, z = (r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s
+    elif r11 > r22:
+        s = math.sqrt(1.0 + r11 - r00 - r22) * 2.0
+        w, x, y, z = (r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s
     else:
-        s = math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2.0
-        w, x, y, z = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, \
-            (R[1, 2] + R[2, 1]) / s, 0.25 * s
+        s = math.sqrt(1.0 + r22 - r00 - r11) * 2.0
+        w, x, y, z = (r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s
     if w < 0.0:
         w, x, y, z = -w, -x, -y, -z
     nrm = math.sqrt(w * w + x * x + y * y + z * z)
-    out[0], out[1], out[2], out[3] = w / nrm, x / nrm, y / nrm, z / nrm
+    return w / nrm, x / nrm, y / nrm, z / nrm
 
 
 @njit(**_INL)
@@ -137,22 +139,12 @@ def opspace_x(K, T, q, x):
     for i in range(k):
         x[i] = S[i, 0] * T[n, 0, 3] + S[i, 1] * T[n, 1, 3] + S[i, 2] * T[n, 2, 3]
     if optype == OP_POSITION_QUATERNION:
-        rot_to_quat(T[n, :3, :3], x[k:k + 4])
+        x[k], x[k + 1], x[k + 2], x[k + 3] = _quat(T, n)
     elif has_angle:
         a = 0.0
         for j in range(n):
             a += w[j] * q[j]
         x[k] = a
-
-
-@njit(**_INL)
-def quat_rate_matrix(Q, E):
-    """E (4x3) with dQ/dt = E(Q) w / 2 for the world-frame angular velocity w; E^T E = I."""
-    qw, qx, qy, qz = Q[0], Q[1], Q[2], Q[3]
-    E[0, 0], E[0, 1], E[0, 2] = -qx, -qy, -qz
-    E[1, 0], E[1, 1], E[1, 2] = qw, qz, -qy
-    E[2, 0], E[2, 1], E[2, 2] = -qz, qw, qx
-    E[3, 0], E[3, 1], E[3, 2] = qy, -qx, qw
 
 
 @njit(**_INL)
@@ -186,13 +178,13 @@ def opspace_jac(K, T, Jg, J):
     for i in range(k):
         for j in range(n):
             J[i, j] = S[i, 0] * Jg[0, j] + S[i, 1] * Jg[1, j] + S[i, 2] * Jg[2, j]
-    Q = np.empty(4)
-    rot_to_quat(T[n, :3, :3], Q)
-    E = np.empty((4, 3))
-    quat_rate_matrix(Q, E)
-    for r in range(4):
-        for j in range(n):
-            J[k + r, j] = 0.5 * (E[r, 0] * Jg[3, j] + E[r, 1] * Jg[4, j] + E[r, 2] * Jg[5, j])
+    qw, qx, qy, qz = _quat(T, n)
+    for j in range(n):                      # 0.5 E(Q) Jw (E: see task_error)
+        w0, w1, w2 = Jg[3, j], Jg[4, j], Jg[5, j]
+        J[k, j] = 0.5 * (-qx * w0 - qy * w1 - qz * w2)
+        J[k + 1, j] = 0.5 * (qw * w0 + qz * w1 - qy * w2)
+        J[k + 2, j] = 0.5 * (-qz * w0 + qw * w1 + qx * w2)
+        J[k + 3, j] = 0.5 * (qy * w0 - qx * w1 + qw * w2)
 
 
 # --------------------------------------------------------------------------------------------
@@ -204,7 +196,7 @@ def spatial(K, T, n, S6, Iw):
     _spatial(K[2], K[3], K[4], T, n, S6, Iw)
 
 
-@njit(**_OPT)
+@njit(**_RAW)
 def _spatial(mass, com, Ic, T, n, S6, Iw):
     """Joint axes S6[j] = (z_j, o_j x z_j) and body inertias Iw[j] in the world frame, in the
     compact form Iw[j] = (m, h = m c, Ixx, Iyy, Izz, Ixy, Ixz, Iyz) of the 6x6 spatial inertia
@@ -242,46 +234,55 @@ def _spatial(mass, com, Ic, T, n, S6, Iw):
         Iw[j, 9] = b10 * T[j, 2, 0] + b11 * T[j, 2, 1] + b12 * T[j, 2, 2] - m * c1 * c2
 
 
+# Row-indexed helpers: they read and write rows of 2-D arrays instead of taking row views,
+# because every array view costs an atomic reference-count pair in compiled code; in the
+# servo loop those pairs, not the arithmetic, were most of the time.
+
 @njit(**_INL)
-def _imv(Iw, j, v, out):
-    """out = I_j v for the compact inertia Iw[j] and a motion v = (w, v_O):
+def _imv(Iw, j, V, i, O, o):
+    """O[o] = I_j V[i] for the compact inertia Iw[j] and a motion V[i] = (w, v_O):
     (Ibar w + h x v_O, m v_O - h x w)."""
     m, hx, hy, hz = Iw[j, 0], Iw[j, 1], Iw[j, 2], Iw[j, 3]
     ixx, iyy, izz, ixy, ixz, iyz = Iw[j, 4], Iw[j, 5], Iw[j, 6], Iw[j, 7], Iw[j, 8], Iw[j, 9]
-    w0, w1, w2, u0, u1, u2 = v[0], v[1], v[2], v[3], v[4], v[5]
-    out[0] = ixx * w0 + ixy * w1 + ixz * w2 + hy * u2 - hz * u1
-    out[1] = ixy * w0 + iyy * w1 + iyz * w2 + hz * u0 - hx * u2
-    out[2] = ixz * w0 + iyz * w1 + izz * w2 + hx * u1 - hy * u0
-    out[3] = m * u0 - (hy * w2 - hz * w1)
-    out[4] = m * u1 - (hz * w0 - hx * w2)
-    out[5] = m * u2 - (hx * w1 - hy * w0)
+    w0, w1, w2, u0, u1, u2 = V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5]
+    O[o, 0] = ixx * w0 + ixy * w1 + ixz * w2 + hy * u2 - hz * u1
+    O[o, 1] = ixy * w0 + iyy * w1 + iyz * w2 + hz * u0 - hx * u2
+    O[o, 2] = ixz * w0 + iyz * w1 + izz * w2 + hx * u1 - hy * u0
+    O[o, 3] = m * u0 - (hy * w2 - hz * w1)
+    O[o, 4] = m * u1 - (hz * w0 - hx * w2)
+    O[o, 5] = m * u2 - (hx * w1 - hy * w0)
 
 
 @njit(**_INL)
-def _crm(v, m, out):
-    """Motion cross product v x m."""
-    out[0] = v[1] * m[2] - v[2] * m[1]
-    out[1] = v[2] * m[0] - v[0] * m[2]
-    out[2] = v[0] * m[1] - v[1] * m[0]
-    out[3] = v[1] * m[5] - v[2] * m[4] + v[4] * m[2] - v[5] * m[1]
-    out[4] = v[2] * m[3] - v[0] * m[5] + v[5] * m[0] - v[3] * m[2]
-    out[5] = v[0] * m[4] - v[1] * m[3] + v[3] * m[1] - v[4] * m[0]
+def _crm(V, i, M, k, O, o):
+    """Motion cross product O[o] = V[i] x M[k]."""
+    v0, v1, v2, v3, v4, v5 = V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5]
+    m0, m1, m2, m3, m4, m5 = M[k, 0], M[k, 1], M[k, 2], M[k, 3], M[k, 4], M[k, 5]
+    O[o, 0] = v1 * m2 - v2 * m1
+    O[o, 1] = v2 * m0 - v0 * m2
+    O[o, 2] = v0 * m1 - v1 * m0
+    O[o, 3] = v1 * m5 - v2 * m4 + v4 * m2 - v5 * m1
+    O[o, 4] = v2 * m3 - v0 * m5 + v5 * m0 - v3 * m2
+    O[o, 5] = v0 * m4 - v1 * m3 + v3 * m1 - v4 * m0
 
 
 @njit(**_INL)
-def _crf(v, f, out):
-    """Force cross product v x* f."""
-    out[0] = v[1] * f[2] - v[2] * f[1] + v[4] * f[5] - v[5] * f[4]
-    out[1] = v[2] * f[0] - v[0] * f[2] + v[5] * f[3] - v[3] * f[5]
-    out[2] = v[0] * f[1] - v[1] * f[0] + v[3] * f[4] - v[4] * f[3]
-    out[3] = v[1] * f[5] - v[2] * f[4]
-    out[4] = v[2] * f[3] - v[0] * f[5]
-    out[5] = v[0] * f[4] - v[1] * f[3]
+def _crf(V, i, F, k, O, o):
+    """Force cross product O[o] = V[i] x* F[k]."""
+    v0, v1, v2, v3, v4, v5 = V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5]
+    f0, f1, f2, f3, f4, f5 = F[k, 0], F[k, 1], F[k, 2], F[k, 3], F[k, 4], F[k, 5]
+    O[o, 0] = v1 * f2 - v2 * f1 + v4 * f5 - v5 * f4
+    O[o, 1] = v2 * f0 - v0 * f2 + v5 * f3 - v3 * f5
+    O[o, 2] = v0 * f1 - v1 * f0 + v3 * f4 - v4 * f3
+    O[o, 3] = v1 * f5 - v2 * f4
+    O[o, 4] = v2 * f3 - v0 * f5
+    O[o, 5] = v0 * f4 - v1 * f3
 
 
 @njit(**_INL)
-def _dot6(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5]
+def _dot6(A, i, B, k):
+    return (A[i, 0] * B[k, 0] + A[i, 1] * B[k, 1] + A[i, 2] * B[k, 2] + A[i, 3] * B[k, 3] +
+            A[i, 4] * B[k, 4] + A[i, 5] * B[k, 5])
 
 
 # --------------------------------------------------------------------------------------------
@@ -293,14 +294,13 @@ def rnea(K, S6, Iw, dq, ddq, gscale, tau, vel, acc, f):
     _rnea(K[5], K[6], S6, Iw, dq, ddq, gscale, tau, vel, acc, f)
 
 
-@njit(**_OPT)
+@njit(**_RAW)
 def _rnea(arm, g, S6, Iw, dq, ddq, gscale, tau, vel, acc, f):
     """Recursive Newton-Euler: tau = A(q) ddq + B(q, dq) + gscale * G(q), motor inertia
     included. vel / acc (n, 6) receive each body's spatial velocity and acceleration (the
     acceleration with gravity removed when gscale = 0). f: (n + 2, 6) scratch."""
     n = dq.shape[0]
-    tmp = f[n]
-    h = f[n + 1]
+    tmp, h = n, n + 1                       # scratch rows of f
     for j in range(n):
         if j == 0:
             for r in range(6):
@@ -311,16 +311,16 @@ def _rnea(arm, g, S6, Iw, dq, ddq, gscale, tau, vel, acc, f):
             for r in range(6):
                 vel[j, r] = vel[j - 1, r] + S6[j, r] * dq[j]
                 acc[j, r] = acc[j - 1, r]
-        _crm(vel[j], S6[j], tmp)
+        _crm(vel, j, S6, j, f, tmp)
         for r in range(6):
-            acc[j, r] += S6[j, r] * ddq[j] + tmp[r] * dq[j]
-        _imv(Iw, j, acc[j], f[j])
-        _imv(Iw, j, vel[j], h)
-        _crf(vel[j], h, tmp)
+            acc[j, r] += S6[j, r] * ddq[j] + f[tmp, r] * dq[j]
+        _imv(Iw, j, acc, j, f, j)
+        _imv(Iw, j, vel, j, f, h)
+        _crf(vel, j, f, h, f, tmp)
         for r in range(6):
-            f[j, r] += tmp[r]
+            f[j, r] += f[tmp, r]
     for j in range(n - 1, -1, -1):
-        tau[j] = _dot6(S6[j], f[j]) + arm[j] * ddq[j]
+        tau[j] = _dot6(S6, j, f, j) + arm[j] * ddq[j]
         if j > 0:
             for r in range(6):
                 f[j - 1, r] += f[j, r]
@@ -332,7 +332,7 @@ def crba(K, S6, Iw, A, Ic):
     _crba(K[5], S6, Iw, A, Ic)
 
 
-@njit(**_OPT)
+@njit(**_RAW)
 def _crba(arm, S6, Iw, A, Ic):
     """Composite-rigid-body mass matrix (motor inertia on the diagonal). Ic: (n + 1, 10)
     scratch (composite inertias, compact form; row n holds the force S_j -> F)."""
@@ -340,12 +340,11 @@ def _crba(arm, S6, Iw, A, Ic):
     for j in range(n):
         for r in range(10):
             Ic[j, r] = Iw[j, r]
-    F = Ic[n, :6]
     for j in range(n - 1, -1, -1):
-        _imv(Ic, j, S6[j], F)
-        A[j, j] = _dot6(S6[j], F) + arm[j]
+        _imv(Ic, j, S6, j, Ic, n)           # row n (first 6 entries): F = Ic_j S_j
+        A[j, j] = _dot6(S6, j, Ic, n) + arm[j]
         for i in range(j):
-            A[i, j] = _dot6(S6[i], F)
+            A[i, j] = _dot6(S6, i, Ic, n)
             A[j, i] = A[i, j]
         if j > 0:
             for r in range(10):
@@ -362,22 +361,20 @@ def coriolis(S6, Iw, dq, C):
     for j in range(n):
         for r in range(6):
             v[j, r] = (v[j - 1, r] if j > 0 else 0.0) + S6[j, r] * dq[j]
-        _crm(v[j], S6[j], Sd[j])
+        _crm(v, j, S6, j, Sd, j)
     for i in range(n):
         for j in range(n):
             C[i, j] = 0.0
-    X = np.empty(6)
-    t1 = np.empty(6)
-    t2 = np.empty(6)
+    X = np.empty((3, 6))                    # rows: I_b dS_j, I_b S_j, v_b x* I_b S_j
     for b in range(n):
         for j in range(b + 1):
-            _imv(Iw, b, Sd[j], X)
-            _imv(Iw, b, S6[j], t1)
-            _crf(v[b], t1, t2)
+            _imv(Iw, b, Sd, j, X, 0)
+            _imv(Iw, b, S6, j, X, 1)
+            _crf(v, b, X, 1, X, 2)
             for r in range(6):
-                X[r] += t2[r]
+                X[0, r] += X[2, r]
             for i in range(b + 1):
-                C[i, j] += _dot6(S6[i], X)
+                C[i, j] += _dot6(S6, i, X, 0)
 
 
 @njit(**_INL)
@@ -406,7 +403,7 @@ def tip_bias(K, T, n, vel, acc, out):
         out[k] = 0.0
 
 
-@njit(**_OPT)
+@njit(**_RAW)
 def chol_solve(A, b, out, L):
     """Solve A out = b for a symmetric positive-definite A (small, in place of a LAPACK call).
     L: (n, n + 1) scratch (the factor, then y in its last column)."""
@@ -434,38 +431,76 @@ def chol_solve(A, b, out, L):
         out[i] = s / L[i, i]
 
 
-@njit(**_OPT)
-def spd_inverse(A, out):
-    n = A.shape[0]
-    e = np.zeros(n)
-    col = np.empty(n)
-    L = np.empty((n, n + 1))
-    for j in range(n):
-        e[:] = 0.0
-        e[j] = 1.0
-        chol_solve(A, e, col, L)
-        out[:, j] = col
+@njit(**_RAW)
+def sym_eig(S, e, V, Wk):
+    """Eigen-decomposition S = V diag(e) V^T of a small symmetric matrix by cyclic Jacobi
+    rotations (no allocation; exact to rounding for the m <= 7 matrices used here).
+    Wk: (m, m) scratch."""
+    m = S.shape[0]
+    scale = 0.0
+    for i in range(m):
+        for j in range(m):
+            Wk[i, j] = S[i, j]
+            V[i, j] = 1.0 if i == j else 0.0
+            scale += S[i, j] * S[i, j]
+    for _ in range(60):
+        off = 0.0
+        for i in range(m):
+            for j in range(i + 1, m):
+                off += Wk[i, j] * Wk[i, j]
+        if off <= 1e-32 * scale:
+            break
+        for p in range(m):
+            for q in range(p + 1, m):
+                apq = Wk[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (Wk[q, q] - Wk[p, p]) / (2.0 * apq)
+                t = 1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(m):          # columns p, q
+                    akp, akq = Wk[k, p], Wk[k, q]
+                    Wk[k, p] = c * akp - s * akq
+                    Wk[k, q] = s * akp + c * akq
+                for k in range(m):          # rows p, q
+                    apk, aqk = Wk[p, k], Wk[q, k]
+                    Wk[p, k] = c * apk - s * aqk
+                    Wk[q, k] = s * apk + c * aqk
+                for k in range(m):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p] = c * vkp - s * vkq
+                    V[k, q] = s * vkp + c * vkq
+    for i in range(m):
+        e[i] = Wk[i, i]
 
 
-@njit(**_OPT)
-def opspace(J, A, B, G, Jdqd, damping, Lam, mu, p):
+@njit(**_RAW)
+def opspace(J, A, B, G, Jdqd, damping, Lam, mu, p, OM, OV):
     """Operational-space terms (Khatib): Lambda = (J A^-1 J^T)^-1, mu = Jbar^T B - Lambda
     dJ dq, p = Jbar^T G with Jbar = A^-1 J^T Lambda. Near a singularity (smallest eigenvalue
     of Lambda^-1 = V diag(e) V^T below damping^2) Lambda is the damped inverse
     V diag(e / (e^2 + d^2)) V^T with d^2 = damping^4 - e_min^2, so that no eigenvalue of
     Lambda exceeds 1 / damping^2 (docs/simulator.md). Returns the smallest singular value
-    of J A^-1/2 (the square root of Lambda^-1's smallest eigenvalue)."""
+    of J A^-1/2 (the square root of Lambda^-1's smallest eigenvalue).
+    OM (6, P, P), OV (3, P), P = max(n, m) + 1: scratch (nothing is allocated)."""
     m, n = J.shape
-    Ainv = np.empty((n, n))
-    spd_inverse(A, Ainv)
-    JAi = np.empty((m, n))
+    Ainv, JAi, Li, V, Wk, L = OM[0], OM[1], OM[2], OM[3], OM[4], OM[5]
+    e, unit, col = OV[0], OV[1], OV[2]
+    for j in range(n):                      # A^-1, column by column
+        for i in range(n):
+            unit[i] = 1.0 if i == j else 0.0
+        chol_solve(A, unit[:n], col[:n], L[:n, :n + 1])
+        for i in range(n):
+            Ainv[i, j] = col[i]
     for i in range(m):
         for j in range(n):
             s = 0.0
             for k in range(n):
                 s += J[i, k] * Ainv[k, j]
             JAi[i, j] = s
-    Li = np.empty((m, m))
     for i in range(m):
         for j in range(i + 1):
             s = 0.0
@@ -473,8 +508,11 @@ def opspace(J, A, B, G, Jdqd, damping, Lam, mu, p):
                 s += JAi[i, k] * J[j, k]
             Li[i, j] = s
             Li[j, i] = s
-    e, V = np.linalg.eigh(Li)
-    emin = max(e[0], 0.0)
+    sym_eig(Li[:m, :m], e[:m], V[:m, :m], Wk[:m, :m])
+    emin = e[0]
+    for k in range(1, m):
+        emin = min(emin, e[k])
+    emin = max(emin, 0.0)
     d2 = 0.0
     thr = damping * damping
     if emin < thr:
@@ -641,6 +679,9 @@ def b_energy(K, Q, DQ, out):
 def b_opspace(K, Q, DQ, damping, LAM, MU, PP, SMIN):
     N, n = Q.shape
     m = LAM.shape[1]
+    P = max(n, m) + 1
+    OM = np.empty((6, P, P))
+    OV = np.empty((3, P))
     T = np.empty((n + 1, 4, 4))
     S6 = np.empty((n, 6))
     Iw = np.empty((n, 10))
@@ -664,4 +705,4 @@ def b_opspace(K, Q, DQ, damping, LAM, MU, PP, SMIN):
         jac_geo(T, n, Jg)
         task_jac(K, Jg, J)
         tip_bias(K, T, n, vel, acc, Jd)
-        SMIN[k] = opspace(J, A, B, G, Jd, damping, LAM[k], MU[k], PP[k])
+        SMIN[k] = opspace(J, A, B, G, Jd, damping, LAM[k], MU[k], PP[k], OM, OV)

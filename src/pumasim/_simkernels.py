@@ -21,11 +21,12 @@ import numpy as np
 from numba import njit
 
 from ._kernels import (OP_POSITION_QUATERNION, chain, chol_solve, crba, jac_geo, opspace,
-                       opspace_jac, opspace_x, quat_rate_matrix, rnea, spatial, task_jac,
+                       opspace_jac, opspace_x, rnea, spatial, task_jac,
                        tip_bias)
 
 _OPT = dict(cache=True, nogil=True)
 _INL = dict(_OPT, inline="always")
+_RAW = dict(_OPT, _nrt=False)
 
 V_STICK = 1e-3          # rad/s: below this a joint may stick
 OK, DIVERGED = 0, 1
@@ -46,7 +47,8 @@ def work(n, m):
             np.empty((n, 6)), np.empty((n + 2, 6)), np.zeros(n), np.empty(n),
             np.empty((n, n + 1)), np.zeros(n, np.bool_), np.zeros(n), np.empty((12, n)),
             np.empty((6, n)), np.empty((m + 1, n)), np.empty((10, m + 4)), np.empty((4, n)),
-            np.empty((m + 1, m + 1)))
+            np.empty((m + 1, m + 1)), np.empty((6, max(n, m) + 1, max(n, m) + 1)),
+            np.empty((3, max(n, m) + 1)), np.empty((2, n)), np.empty((2, m)), np.empty(1))
 
 
 @njit(**_INL)
@@ -89,7 +91,7 @@ def _accel(K, q, dq, tau, fr, friction, locked, pushdir, W, out):
     chol_solve(A, rhs, out, L)
 
 
-@njit(**_OPT)
+@njit(**_RAW)
 def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound, W):
     """Advance (q, dq) in place by one tick of length dt. fr = (viscous, coulomb, static,
     q_min, q_max); W = work(n, m). Returns OK or DIVERGED."""
@@ -189,15 +191,15 @@ def task_error(K, x, xd, e):
     for i in range(k):
         e[i] = x[i] - xd[i]
     if optype == OP_POSITION_QUATERNION:
-        Q = x[k:k + 4]
-        Qd = xd[k:k + 4].copy()
-        if Q[0] * Qd[0] + Q[1] * Qd[1] + Q[2] * Qd[2] + Q[3] * Qd[3] < 0.0:
-            Qd = -Qd
-        E = np.empty((4, 3))
-        quat_rate_matrix(Q, E)
-        for r in range(3):
-            e[k + r] = -2.0 * (E[0, r] * Qd[0] + E[1, r] * Qd[1] + E[2, r] * Qd[2] +
-                               E[3, r] * Qd[3])
+        # dQ/dt = E(Q) w / 2 with E = [[-qx, -qy, -qz], [qw, qz, -qy], [-qz, qw, qx],
+        # [qy, -qx, qw]] (E^T E = 1); the error is -2 E(Q)^T Qd, Qd sign-aligned with Q
+        qw, qx, qy, qz = x[k], x[k + 1], x[k + 2], x[k + 3]
+        d0, d1, d2, d3 = xd[k], xd[k + 1], xd[k + 2], xd[k + 3]
+        if qw * d0 + qx * d1 + qy * d2 + qz * d3 < 0.0:
+            d0, d1, d2, d3 = -d0, -d1, -d2, -d3
+        e[k] = -2.0 * (-qx * d0 + qw * d1 - qz * d2 + qy * d3)
+        e[k + 1] = -2.0 * (-qy * d0 + qz * d1 + qw * d2 - qx * d3)
+        e[k + 2] = -2.0 * (-qz * d0 - qy * d1 + qx * d2 + qw * d3)
     elif e.shape[0] > k:
         e[k] = x[k] - xd[k]
 
@@ -222,7 +224,7 @@ def _saturate(v, k, dxmax, wmax):
         v[i] *= s
 
 
-@njit(**_OPT)
+@njit(**_RAW)
 def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, obst, line,
             after_end, tau, xout, dxout, smin_out, W):
     """Built-in control law of ``mode`` at state (q, dq). Writes tau, and x, dx (J_x dq) of
@@ -251,10 +253,12 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
     if after_end and mode == 21:          # proj1: float after the end of the spline
         mode = 1
     if mode == 0:
-        tau[:] = 0.0
+        for j in range(n):
+            tau[j] = 0.0
         return
     if mode == 1 or mode == 2:
-        tau[:] = G
+        for j in range(n):
+            tau[j] = G[j]
         return
     needAB = mode in (4, 6, 8, 10, 12)
     if needAB or mode in (14, 16, 18, 19, 20):
@@ -278,7 +282,8 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
                     s += A[i, j] * u[j]
                 tau[i] = s
         elif mode == 3:
-            tau[:] = u
+            for j in range(n):
+                tau[j] = u[j]
         else:
             for j in range(n):
                 tau[j] = u[j] + G[j]
@@ -298,7 +303,8 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
             s += J[i, j] * dq[j]
         dxt[i] = s
     if mode == 20:                          # line: goal = nearest point of the line
-        xl[:] = xd
+        for i in range(m):
+            xl[i] = xd[i]
         p0 = line[:3]
         d = line[3:6]
         dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
@@ -344,7 +350,7 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
         Lam = W[19][:mt, :mt]
         rnea(K, S6, Iw, dq, zero, 0.0, B, vel, acc, f)
         tip_bias(K, T, n, vel, acc, Jd)
-        smin_out[0] = opspace(J, A, B, G, Jd, lim[2], Lam, mu, pp)
+        smin_out[0] = opspace(J, A, B, G, Jd, lim[2], Lam, mu, pp, W[20], W[21])
         for i in range(mt):
             s = mu[i] + pp[i]
             for k in range(mt):
@@ -363,7 +369,7 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
             tau[j] = s
 
 
-@njit(**_OPT)
+@njit(**_RAW)
 def joint_limit_torque(q, qmin, qmax, q0, kj, tau):
     """Joint-limit potential: near q_min (closer than q0) tau += kj (1/rho - 1/q0) / rho^2,
     rho = max(q - q_min, 1e-5); mirrored near q_max."""
@@ -376,31 +382,27 @@ def joint_limit_torque(q, qmin, qmax, q0, kj, tau):
             tau[j] -= kj * (1.0 / rho - 1.0 / q0) / (rho * rho)
 
 
-@njit(**_OPT)
-def spring_torque(K, q, body, point, dest, springk, tau):
+@njit(**_RAW)
+def spring_torque(K, q, body, spring, tau, T):
     """tau += J_p^T springk (dest - p): a spring dragging a point (body frame) of moving body
-    ``body`` (n = the tip frame E) towards dest (world)."""
+    ``body`` (n = the tip frame E) towards dest (world). spring = (body, point(3), dest(3),
+    springk); T: (n + 1, 4, 4) scratch."""
     n = q.shape[0]
-    T = np.empty((n + 1, 4, 4))
     chain(K, q, T)
-    p = np.empty(3)
-    for r in range(3):
-        p[r] = T[body, r, 0] * point[0] + T[body, r, 1] * point[1] + T[body, r, 2] * point[2] \
-            + T[body, r, 3]
-    f = np.empty(3)
-    for r in range(3):
-        f[r] = springk * (dest[r] - p[r])
-    last = min(body, n - 1)
-    for j in range(last + 1):
-        z = T[j, :3, 2]
-        rr = p - T[j, :3, 3]
-        c0 = z[1] * rr[2] - z[2] * rr[1]
-        c1 = z[2] * rr[0] - z[0] * rr[2]
-        c2 = z[0] * rr[1] - z[1] * rr[0]
-        tau[j] += c0 * f[0] + c1 * f[1] + c2 * f[2]
+    px, py, pz = spring[1], spring[2], spring[3]
+    p0 = T[body, 0, 0] * px + T[body, 0, 1] * py + T[body, 0, 2] * pz + T[body, 0, 3]
+    p1 = T[body, 1, 0] * px + T[body, 1, 1] * py + T[body, 1, 2] * pz + T[body, 1, 3]
+    p2 = T[body, 2, 0] * px + T[body, 2, 1] * py + T[body, 2, 2] * pz + T[body, 2, 3]
+    k = spring[7]
+    f0, f1, f2 = k * (spring[4] - p0), k * (spring[5] - p1), k * (spring[6] - p2)
+    for j in range(min(body, n - 1) + 1):
+        z0, z1, z2 = T[j, 0, 2], T[j, 1, 2], T[j, 2, 2]
+        r0, r1, r2 = p0 - T[j, 0, 3], p1 - T[j, 1, 3], p2 - T[j, 2, 3]
+        tau[j] += (z1 * r2 - z2 * r1) * f0 + (z2 * r0 - z0 * r2) * f1 + \
+            (z0 * r1 - z1 * r0) * f2
 
 
-@njit(**_OPT)
+@njit(**_RAW)
 def finish_torque(q, tau, fr, taumax, jl, jlp, tlim):
     """Joint-limit potential (if on), then torque limits (if on). False if tau is not finite."""
     if jlp:
@@ -413,22 +415,18 @@ def finish_torque(q, tau, fr, taumax, jl, jlp, tlim):
     return True
 
 
-@njit(**_OPT)
+@njit(**_RAW)
 def run_ticks(K, fr, taumax, mode, kp, kv, SPq, SPdq, SPddq, SPx, SPdx, SPddx, sp_end, lim,
               dqmax, obst, line, jl, spring, q, dq, t0, dt, nsub, flags, dq_bound, every,
-              R_t, R_q, R_dq, R_tau, R_qd, R_x, R_dx, R_xd):
+              R_t, R_q, R_dq, R_tau, R_qd, R_x, R_dx, R_xd, W):
     """Run len(SPq) ticks of a built-in mode; flags = (friction, torque_limits, stops,
     joint_limit_potential, spring_on). Records every ``every``-th tick into R_*.
-    Returns (status, ticks done, records written)."""
+    W = work(n, m) (nothing is allocated here). Returns (status, ticks done, records written)."""
     n = q.shape[0]
     nt = SPq.shape[0]
     m = R_x.shape[1]
-    tau = np.empty(n)
-    ext = np.empty(n)
-    x = np.empty(m)
-    dx = np.empty(m)
-    sm = np.empty(1)
-    W = work(n, m)
+    TE, XX, sm = W[22], W[23], W[24]
+    tau, ext, x, dx = TE[0], TE[1], XX[0], XX[1]
     rec = 0
     friction, tlim, stops, jlp, spr = flags[0], flags[1], flags[2], flags[3], flags[4]
     for k in range(nt):
@@ -439,17 +437,20 @@ def run_ticks(K, fr, taumax, mode, kp, kv, SPq, SPdq, SPddq, SPx, SPdx, SPddx, s
             return DIVERGED, k, rec
         if k % every == 0 and rec < R_t.shape[0]:
             R_t[rec] = t
-            R_q[rec] = q
-            R_dq[rec] = dq
-            R_tau[rec] = tau
-            R_qd[rec] = SPq[k]
-            R_x[rec] = x
-            R_dx[rec] = dx
-            R_xd[rec] = SPx[k]
+            for j in range(n):
+                R_q[rec, j] = q[j]
+                R_dq[rec, j] = dq[j]
+                R_tau[rec, j] = tau[j]
+                R_qd[rec, j] = SPq[k, j]
+            for i in range(m):
+                R_x[rec, i] = x[i]
+                R_dx[rec, i] = dx[i]
+                R_xd[rec, i] = SPx[k, i]
             rec += 1
-        ext[:] = tau
+        for j in range(n):
+            ext[j] = tau[j]
         if spr:
-            spring_torque(K, q, int(spring[0]), spring[1:4], spring[4:7], spring[7], ext)
+            spring_torque(K, q, int(spring[0]), spring, ext, W[0])
         st = physics_tick(K, fr, q, dq, ext, dt, nsub, friction, stops, dq_bound, W)
         if st != OK:
             return DIVERGED, k + 1, rec

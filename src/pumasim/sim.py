@@ -593,11 +593,17 @@ class Simulator:
         status, done, count = sk.run_ticks(
             r._K, fr, r.model.tau_max, sk.M[mode], kp, kv, *sp, sp_end, lim, self.dq_max,
             obst, line, jl, spring, q, dq, self.t, self.dt, self.substeps, flags,
-            self.dq_bound, 1, *self._offset_rec(R, first, every, nt))
+            self.dq_bound, 1, *self._offset_rec(R, first, every, nt), self._work())
         R2 = self._gather(first, every, done)
         self.q, self.dq = q, dq
         self.t = self.t + done * self.dt
         return self._rec(R2, len(R2["t"]), mode), status, done
+
+    def _work(self):
+        """The compiled loop's scratch arrays (allocated once per simulator)."""
+        if getattr(self, "_W", None) is None:
+            self._W = sk.work(self.robot.dof, self.robot.m)
+        return self._W
 
     # the compiled loop records every tick into a scratch buffer; we keep every k-th
     def _offset_rec(self, R, first, every, nt):
@@ -618,7 +624,7 @@ class Simulator:
         taumax = r.model.tau_max
         x = np.empty(r.m)
         dx = np.empty(r.m)
-        W = sk.work(r.dof, r.m)
+        W = self._work()
         for k in range(nt):
             if self.mode != mode:           # the law failed and we fell back to float
                 rec = self._rec({a: v[:k] for a, v in S.items()}, k, mode)
@@ -641,8 +647,7 @@ class Simulator:
                 return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode), \
                     sk.DIVERGED, k
             if flags[4]:
-                sk.spring_torque(K, self.q, int(spring[0]), spring[1:4], spring[4:7],
-                                 spring[7], tau)
+                sk.spring_torque(K, self.q, int(spring[0]), spring, tau, W[0])
             st = sk.physics_tick(K, fr, self.q, self.dq, tau, self.dt, self.substeps,
                                  flags[0], flags[2], self.dq_bound, W)
             self.t += self.dt
@@ -731,12 +736,13 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
 
     def block(lo, hi):
         # the compiled loop releases the GIL: blocks of runs go in parallel on threads
+        W = sk.work(n, m)
         for k in range(lo, hi):
             q, dq = Q0[k].copy(), DQ0[k].copy()
             status[k], done[k], _ = sk.run_ticks(
                 K, fr, taumax, code, KP[k], KV[k], *sp, sp_end, lim, sim.dq_max, obst, line,
                 jl, spring, q, dq, 0.0, dt, substeps, flags, dq_bound, record_every,
-                *(out[a][k] for a in ("t", "q", "dq", "tau", "qd", "x", "dx", "xd")))
+                *(out[a][k] for a in ("t", "q", "dq", "tau", "qd", "x", "dx", "xd")), W)
     workers = max(1, min(os.cpu_count() or 1, N))
     edges = np.linspace(0, N, workers + 1).astype(int)
     if workers == 1:

@@ -56,12 +56,9 @@ def skeleton(frames, parents=None):
 
 def _quat_wxyz(R):
     """Rotation matrices (..., 3, 3) -> unit quaternions (w, x, y, z)."""
-    from ._kernels import rot_to_quat
-    R = np.asarray(R, float).reshape(-1, 3, 3)
-    out = np.empty((R.shape[0], 4))
-    for i in range(R.shape[0]):
-        rot_to_quat(np.ascontiguousarray(R[i]), out[i])
-    return out
+    from ._kernels import _quat
+    R = np.ascontiguousarray(np.asarray(R, float).reshape(-1, 3, 3))
+    return np.array([_quat(R, i) for i in range(R.shape[0])]).reshape(-1, 4)
 
 
 class Viewer:
