@@ -22,6 +22,7 @@ __all__ = ["Robot", "robot", "InputError"]
 
 
 _PAR_MIN = 20_000        # configurations per thread below which a batch runs on one thread
+_CPUS = os.cpu_count() or 1
 _pool = None
 
 
@@ -29,13 +30,13 @@ def _batched(kernel, K, N, *args):
     """Run a batch kernel over N configurations, split across threads for large N (the
     compiled kernels release the GIL; arrays with a leading axis of N are split)."""
     global _pool
-    workers = min(os.cpu_count() or 1, N // _PAR_MIN)
-    if workers <= 1:
+    if N < 2 * _PAR_MIN or _CPUS == 1:
         kernel(K, *args)
         return
+    workers = min(_CPUS, N // _PAR_MIN)
     if _pool is None:
         from concurrent.futures import ThreadPoolExecutor
-        _pool = ThreadPoolExecutor(os.cpu_count() or 1, thread_name_prefix="pumasim")
+        _pool = ThreadPoolExecutor(_CPUS, thread_name_prefix="pumasim")
     edges = np.linspace(0, N, workers + 1).astype(int)
 
     def part(a, b):

@@ -250,10 +250,14 @@ class ServoState:
             self._cache[key] = fn()
         return self._cache[key]
 
-    x = property(lambda s: s._get("x", lambda: s._r.x(s.q)))
-    J = property(lambda s: s._get("J", lambda: s._r.task_jacobian(s.q)),
+    def _xJ(self):
+        return self._get("xJ", lambda: self._r.x_and_jacobian(self.q))
+
+    x = property(lambda s: s._xJ()[0])
+    J = property(lambda s: s._xJ()[1] if s._r.m == s._r.m_task else
+                 s._get("J", lambda: s._r.task_jacobian(s.q)),
                  doc="task Jacobian (m_task x n), consistent with x")
-    Jx = property(lambda s: s._get("Jx", lambda: s._r.jacobian(s.q)))
+    Jx = property(lambda s: s._xJ()[1], doc="dx/dq (m x n)")
     dx = property(lambda s: s._get("dx", lambda: s.Jx @ s.dq))
     A = property(lambda s: s._get("A", lambda: s._r.mass_matrix(s.q)))
     B = property(lambda s: s._get("B", lambda: s._r.bias(s.q, s.dq)))
@@ -458,6 +462,7 @@ class Simulator:
             sp = tuple(a[0] for a in sp)
         kp, kv = self.gains.get(self.mode, (np.full(r.dof, 400.0), np.full(r.dof, 40.0)))
         st = ServoState(self, *sp, kp, kv)
+        self._last_state = st
         try:
             out = fn(st)
             if init:
@@ -637,9 +642,9 @@ class Simulator:
                 continue
             tau = tau.copy()
             ok = sk.finish_torque(self.q, tau, fr, taumax, jl, flags[3], flags[1])
-            xq = r.x(self.q)
-            x[:] = xq
-            dx[:] = r.jacobian(self.q) @ self.dq
+            st = self._last_state          # the law's state: x and dx at this tick's q
+            x[:] = st.x
+            dx[:] = st.dx
             for a, v in (("t", self.t), ("q", self.q), ("dq", self.dq), ("tau", tau),
                          ("qd", spk[0]), ("x", x), ("dx", dx), ("xd", spk[3])):
                 S[a][k] = v
