@@ -277,6 +277,7 @@ def case_sweep(B):
                                       friction=False, torque_limits=False, record_every=25)
     out = run()
     t_ps = timeit(run, 1, warm=False)
+    last = (out["q"].shape[1] - 1) * 25          # the tick of the last recorded row
     path = course_circle("proj2")
     times, diffs = {}, {}
     nt = int(round(dur / dt))
@@ -285,10 +286,12 @@ def case_sweep(B):
             continue                       # minutes per run: the per-tick costs above show it
         k = 2
         t0 = time.perf_counter()
-        qs = [p.loop(q0, dt, nt, _course_law(path, KP[i], KV[i])) for i in range(k)]
+        for i in range(k):
+            p.loop(q0, dt, nt, _course_law(path, KP[i], KV[i]))
         times[p.name] = (time.perf_counter() - t0) / k * N
-        diffs[p.name if p.name != "pinocchio" else "pumasim"] = \
-            _maxdiff(out["q"][:k, -1], np.array(qs)) if p.name == "pinocchio" else None
+        if p.name == "pinocchio":           # the state at the last recorded tick, runs 0, 1
+            qs = [p.loop(q0, dt, last, _course_law(path, KP[i], KV[i])) for i in range(k)]
+            diffs["pumasim"] = _maxdiff(out["q"][:k, -1], np.array(qs))
     diffs = {a: b for a, b in diffs.items() if b is not None}
     B.add(f"proj2 gain sweep, {N} runs of {dur:g} s (puma3)", t_ps, times, diffs,
           "peers: one run after another, timed on 2 runs, scaled; rtb / mr not run (minutes "
@@ -318,7 +321,7 @@ def case_trajectories(B):
     # LSPB vs trapezoidal: the same profile (cruise velocity 1.5 D / tf)
     q0, qf, tf = np.zeros(6), np.linspace(0.5, 2.0, 6), 4.0
     D = qf - q0
-    amax = 4.5 * np.abs(D).max() / tf ** 2         # tb = tf / 3 for the longest move
+    amax = 4.5 * np.abs(D) / tf ** 2                # tb = tf / 3 for every joint
 
     def ours():
         return LSPB(q0, qf, tf=tf, amax=amax).sample(t)
@@ -328,7 +331,7 @@ def case_trajectories(B):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             import roboticstoolbox as rtb
-        V = 1.5 * np.abs(D).max() / tf * D / np.abs(D).max()
+        V = 1.5 * D / tf                            # rtb's default cruise velocity
 
         def theirs():
             return [rtb.trapezoidal(q0[j], qf[j], t, V=V[j]) for j in range(6)]
@@ -368,12 +371,41 @@ def machine():
     return info
 
 
+def markdown(doc):
+    """The table of a --json file as Markdown (for the README)."""
+    def f(v):
+        if v is None:
+            return "-"
+        return f"{v * 1e6:.3g} us" if v < 1e-3 else f"{v * 1e3:.3g} ms" if v < 1 else \
+            f"{v:.3g} s"
+    out = ["| case | pumasim | Pinocchio | MuJoCo | RTB | MR | speed-up vs fastest peer | "
+           "max diff vs Pinocchio |", "|---|---|---|---|---|---|---|---|"]
+    for r in doc["rows"]:
+        ps = r["peers_s"]
+        d = r["max_diff_vs_pinocchio"].get("pumasim")
+        out.append(f"| {r['case']} | {f(r['pumasim_s'])} | " +
+                   " | ".join(f(ps.get(p)) for p in ("pinocchio", "mujoco", "rtb", "mr")) +
+                   f" | {r['speedup_vs_fastest']:.1f}x |" if "speedup_vs_fastest" in r else
+                   f"| {r['case']} | {f(r['pumasim_s'])} | - | - | - | - | - |")
+        out[-1] += f" {d:.1e} |" if d is not None else " - |"
+    m = doc["machine"]
+    out.append("")
+    out.append("Machine: " + ", ".join(f"{k} {v}" for k, v in m.items()) +
+               f"; {'--quick' if doc['quick'] else 'full'} run, {doc['total_s']:.0f} s.")
+    return "\n".join(out)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m benchmarks")
     ap.add_argument("--quick", action="store_true", help="smaller cases (under 2 minutes)")
     ap.add_argument("--json", help="write the table (and the machine) to this file")
     ap.add_argument("--only", help="run only the cases whose group contains this text")
+    ap.add_argument("--markdown", metavar="JSON", help="print the table of a --json file as "
+                    "Markdown and exit")
     a = ap.parse_args(argv)
+    if a.markdown:
+        print(markdown(json.loads(Path(a.markdown).read_text())))
+        return 0
     B = Bench(a.quick)
     t0 = time.perf_counter()
     info = machine()

@@ -126,9 +126,14 @@ def _cmd_view(a):
 
 
 def _cmd_bench(a):
+    import importlib.util
     import runpy
+    if importlib.util.find_spec("benchmarks") is None:
+        raise FileNotFoundError("the benchmark suite lives in the source tree (benchmarks/): "
+                                "run 'pumasim bench' from a checkout of pumasim, after "
+                                "pip install -e '.[bench]'")
     sys.argv = ["benchmarks"] + (["--quick"] if a.quick else []) + \
-        (["--json", a.json] if a.json else [])
+        (["--json", a.json] if a.json else []) + (["--only", a.only] if a.only else [])
     runpy.run_module("benchmarks", run_name="__main__")
 
 
@@ -199,8 +204,10 @@ def build_parser():
     _view_args(s)
     s.set_defaults(fn=_cmd_view)
     s = sub.add_parser("bench", help="run the benchmark suite")
-    s.add_argument("--quick", action="store_true")
-    s.add_argument("--json")
+    s.add_argument("--quick", action="store_true", help="smaller cases, under 2 minutes")
+    s.add_argument("--json", help="also write the table to this file")
+    s.add_argument("--only", help="only the case groups whose name contains this "
+                   "(single, batch, proj3, sweep, trajectory, report)")
     s.set_defaults(fn=_cmd_bench)
     return p
 
