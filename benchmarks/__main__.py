@@ -156,10 +156,12 @@ def case_batch(B, name, N):
     TAU = rng.uniform(-5, 5, (N, n))
     cases = [("x + J", lambda: r.x_and_jacobian(Q), "kin", (Q,)),
              ("mass matrix", lambda: r.mass_matrix(Q), "mass", (Q,)),
+             ("bias B", lambda: r.bias(Q, DQ), "bias", (Q, DQ)),
+             ("gravity G", lambda: r.gravity(Q), "grav", (Q,)),
              ("inverse dynamics", lambda: r.inverse_dynamics(Q, DQ, DDQ), "invdyn", (Q, DQ, DDQ)),
              ("forward dynamics", lambda: r.forward_dynamics(Q, DQ, TAU), "fwddyn", (Q, DQ, TAU))]
     if name != "puma3" or B.quick:
-        cases = cases[:1] + cases[3:]
+        cases = [c for c in cases if c[2] in ("kin", "fwddyn")]
     for label, fn, attr, arrs in cases:
         t_ps = timeit(fn, 3)
         times = {}
@@ -352,6 +354,33 @@ def case_report(B):
     B.add("pumasim report, end to end (cached compile)", t, {}, {}, "no peer does this")
 
 
+def case_view(B):
+    """The live view's redraw rate while the servo runs proj2 in real time (no browser
+    attached: the server-side cost of a frame)."""
+    import socket
+    from pumasim.live import LiveSim
+    from pumasim.sim import proj1_goal
+    from pumasim.viewer import Viewer
+    live = LiveSim("puma3", speed=1.0)
+    live.sim.reset(proj1_goal(live.robot))
+    live.sim.set_mode("proj2")
+    with socket.socket() as sk:
+        sk.bind(("127.0.0.1", 0))
+        port = sk.getsockname()[1]
+    v = Viewer(live, port=port, open_browser=False)
+    live.start()
+    time.sleep(1.0)
+    n0, t0 = v.frames_drawn, time.perf_counter()
+    time.sleep(3.0)
+    fps = (v.frames_drawn - n0) / (time.perf_counter() - t0)
+    sim_rate = live.sim.t
+    v.close()
+    live.stop()
+    B.add("live view: one frame (server side), proj2 running", 1.0 / fps, {}, {},
+          f"{fps:.1f} frames/s (target >= 30) with the servo in real time "
+          f"(t = {sim_rate:.1f} s simulated)")
+
+
 # -- the run ----------------------------------------------------------------------------------
 def machine():
     cpu = platform.processor() or "?"
@@ -417,7 +446,8 @@ def main(argv=None):
               ("proj3", lambda: case_proj3(B)),
               ("sweep", lambda: case_sweep(B)),
               ("trajectory", lambda: case_trajectories(B)),
-              ("report", lambda: case_report(B))]
+              ("report", lambda: case_report(B)),
+              ("view", lambda: case_view(B))]
     for name, fn in groups:
         if a.only and a.only not in name:
             continue

@@ -554,18 +554,22 @@ def b_frames(K, Q, out):
 
 @njit(**_OPT)
 def b_xj(K, Q, X, J, want_x, want_j, geometric):
+    n = Q.shape[1]
+    _b_xj(K, Q, X, J, want_x, want_j, geometric, np.empty((n + 1, 4, 4)), np.empty((6, n)))
+
+
+@njit(**_RAW)
+def _b_xj(K, Q, X, J, want_x, want_j, geometric, T, Jg):
     N, n = Q.shape
-    T = np.empty((n + 1, 4, 4))
-    Jg = np.empty((6, n))
     for k in range(N):
         chain(K, Q[k], T)
         if want_x:
             opspace_x(K, T, Q[k], X[k])
         if want_j:
-            jac_geo(T, n, Jg)
             if geometric:
-                J[k] = Jg
+                jac_geo(T, n, J[k])
             else:
+                jac_geo(T, n, Jg)
                 opspace_jac(K, T, Jg, J[k])
 
 
