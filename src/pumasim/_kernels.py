@@ -542,6 +542,16 @@ def opspace(J, A, B, G, Jdqd, damping, Lam, mu, p, OM, OV):
     return math.sqrt(emin)
 
 
+@njit(**_OPT)
+def dyn_work(n):
+    """Scratch of the dynamics kernels for n joints: (T, S6, Iw, Ic, A, h, vel, acc, f, zero,
+    rhs, L), allocated once per loop."""
+    return (np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10)),
+            np.empty((n + 1, 10)), np.empty((n, n)), np.empty(n), np.empty((n, 6)),
+            np.empty((n, 6)), np.empty((n + 2, 6)), np.zeros(n), np.empty(n),
+            np.empty((n, n + 1)))
+
+
 # --------------------------------------------------------------------------------------------
 # batch wrappers (leading axis N)
 
@@ -576,7 +586,7 @@ def _b_xj(K, Q, X, J, want_x, want_j, geometric, T, Jg):
 @njit(**_OPT)
 def b_task_jac(K, Q, J):
     N, n = Q.shape
-    T = np.empty((n + 1, 4, 4))
+    T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
     Jg = np.empty((6, n))
     for k in range(N):
         chain(K, Q[k], T)
@@ -587,13 +597,7 @@ def b_task_jac(K, Q, J):
 @njit(**_OPT)
 def b_rnea(K, Q, DQ, DDQ, gscale, out):
     N, n = Q.shape
-    T = np.empty((n + 1, 4, 4))
-    S6 = np.empty((n, 6))
-    Iw = np.empty((n, 10))
-    Ic = np.empty((n + 1, 10))
-    vel = np.empty((n, 6))
-    acc = np.empty((n, 6))
-    f = np.empty((n + 2, 6))
+    T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
@@ -603,10 +607,7 @@ def b_rnea(K, Q, DQ, DDQ, gscale, out):
 @njit(**_OPT)
 def b_crba(K, Q, out):
     N, n = Q.shape
-    T = np.empty((n + 1, 4, 4))
-    S6 = np.empty((n, 6))
-    Iw = np.empty((n, 10))
-    Ic = np.empty((n + 1, 10))
+    T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
@@ -616,10 +617,7 @@ def b_crba(K, Q, out):
 @njit(**_OPT)
 def b_coriolis(K, Q, DQ, out):
     N, n = Q.shape
-    T = np.empty((n + 1, 4, 4))
-    S6 = np.empty((n, 6))
-    Iw = np.empty((n, 10))
-    Ic = np.empty((n + 1, 10))
+    T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
@@ -629,18 +627,7 @@ def b_coriolis(K, Q, DQ, out):
 @njit(**_OPT)
 def b_forward(K, Q, DQ, TAU, out):
     N, n = Q.shape
-    T = np.empty((n + 1, 4, 4))
-    S6 = np.empty((n, 6))
-    Iw = np.empty((n, 10))
-    Ic = np.empty((n + 1, 10))
-    A = np.empty((n, n))
-    h = np.empty(n)
-    rhs = np.empty(n)
-    L = np.empty((n, n + 1))
-    zero = np.zeros(n)
-    vel = np.empty((n, 6))
-    acc = np.empty((n, 6))
-    f = np.empty((n + 2, 6))
+    T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
@@ -656,11 +643,7 @@ def b_energy(K, Q, DQ, out):
     """out[k] = (kinetic, potential); potential = -sum m g . c (zero at the world origin)."""
     N, n = Q.shape
     mass, com, g = K[2], K[3], K[6]
-    T = np.empty((n + 1, 4, 4))
-    S6 = np.empty((n, 6))
-    Iw = np.empty((n, 10))
-    Ic = np.empty((n + 1, 10))
-    A = np.empty((n, n))
+    T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
@@ -686,17 +669,9 @@ def b_opspace(K, Q, DQ, damping, LAM, MU, PP, SMIN):
     P = max(n, m) + 1
     OM = np.empty((6, P, P))
     OV = np.empty((3, P))
-    T = np.empty((n + 1, 4, 4))
-    S6 = np.empty((n, 6))
-    Iw = np.empty((n, 10))
-    Ic = np.empty((n + 1, 10))
-    A = np.empty((n, n))
+    T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
     B = np.empty(n)
     G = np.empty(n)
-    zero = np.zeros(n)
-    vel = np.empty((n, 6))
-    acc = np.empty((n, 6))
-    f = np.empty((n + 2, 6))
     Jg = np.empty((6, n))
     J = np.empty((m, n))
     Jd = np.empty(m)

@@ -20,9 +20,8 @@ import math
 import numpy as np
 from numba import njit
 
-from ._kernels import (OP_POSITION_QUATERNION, chain, chol_solve, crba, jac_geo, opspace,
-                       opspace_jac, opspace_x, rnea, spatial, task_jac,
-                       tip_bias)
+from ._kernels import (OP_POSITION_QUATERNION, chain, chol_solve, crba, dyn_work, jac_geo,
+                       opspace, opspace_jac, opspace_x, rnea, spatial, task_jac, tip_bias)
 
 _OPT = dict(cache=True, nogil=True)
 _INL = dict(_OPT, inline="always")
@@ -42,10 +41,7 @@ M = {name: i for i, name in enumerate(MODE_NAMES)}
 def work(n, m):
     """Scratch arrays of one servo loop (n joints, m op-space coordinates), allocated once so
     that the per-tick kernels allocate nothing: see the unpacking in each kernel."""
-    return (np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10)),
-            np.empty((n + 1, 10)), np.empty((n, n)), np.empty(n), np.empty((n, 6)),
-            np.empty((n, 6)), np.empty((n + 2, 6)), np.zeros(n), np.empty(n),
-            np.empty((n, n + 1)), np.zeros(n, np.bool_), np.zeros(n), np.empty((12, n)),
+    return dyn_work(n) + (np.zeros(n, np.bool_), np.zeros(n), np.empty((12, n)),
             np.empty((6, n)), np.empty((m + 1, n)), np.empty((10, m + 4)), np.empty((4, n)),
             np.empty((m + 1, m + 1)), np.empty((6, max(n, m) + 1, max(n, m) + 1)),
             np.empty((3, max(n, m) + 1)), np.empty((2, n)), np.empty((2, m)), np.empty(1))
