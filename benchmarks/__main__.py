@@ -78,7 +78,7 @@ class Bench:
         ps = r["peers_s"]
         cells = " ".join(f(ps.get(p)) for p in ("pinocchio", "mujoco", "rtb", "mr"))
         sp = f"{r['speedup_vs_fastest']:7.1f}x" if "speedup_vs_fastest" in r else f"{'-':>8s}"
-        d = max(r["max_diff_vs_pinocchio"].values()) if r["max_diff_vs_pinocchio"] else None
+        d = r["max_diff_vs_pinocchio"].get("pumasim")       # peers' own: in the JSON
         ds = f"{d:8.1e}" if d is not None else f"{'-':>8s}"
         print(f"{r['case'][:52]:52s} {f(r['pumasim_s'])} {cells} {sp} {ds}"
               + (f"  {r['note']}" if r.get("note") else ""), flush=True)
@@ -86,7 +86,7 @@ class Bench:
 
 HEADER = (f"{'case':52s} {'pumasim':>9s} {'pinocchio':>9s} {'mujoco':>9s} {'rtb':>9s} "
           f"{'mr':>9s} {'speedup':>8s} {'maxdiff':>8s}   (seconds; speed-up over the fastest "
-          f"peer; largest |difference| from Pinocchio)")
+          f"peer; pumasim's largest |difference| from Pinocchio)")
 
 
 # -- kinematics and dynamics ----------------------------------------------------------------
@@ -343,8 +343,10 @@ def case_trajectories(B):
         diffs["rtb (vs pumasim)"] = max(_maxdiff(got[j].q, mine[:, j]) for j in range(6))
     except ImportError:
         pass
+    d = diffs.get("rtb (vs pumasim)")
     B.add(f"LSPB / trapezoidal, 6 joints, {M:g} samples", t_ps, peer_t, diffs,
-          "max diff: rtb against pumasim (same cruise velocity and blend time)")
+          "rtb.trapezoidal per joint, same cruise velocity and blend time" +
+          (f": the two agree to {d:.1e}" if d is not None else ""))
 
 
 def case_report(B):
@@ -417,6 +419,10 @@ def markdown(doc):
                    f" | {r['speedup_vs_fastest']:.1f}x |" if "speedup_vs_fastest" in r else
                    f"| {r['case']} | {f(r['pumasim_s'])} | - | - | - | - | - |")
         out[-1] += f" {d:.1e} |" if d is not None else " - |"
+    notes = [f"- {r['case']}: {r['note']}" for r in doc["rows"]
+             if r.get("note") and not r["note"].startswith("peers timed on")]
+    if notes:
+        out += ["", "Notes:"] + notes
     m = doc["machine"]
     out.append("")
     out.append("Machine: " + ", ".join(f"{k} {v}" for k, v in m.items()) +

@@ -351,6 +351,8 @@ class Viewer:
 
     def _update_status(self, snap):
         r = self.live.robot
+        if self.frames_drawn % 3:               # text at ~13 Hz is plenty; frames stay cheap
+            return
         self.g_status.content = (
             f"**{snap['robot']}** &nbsp; t = {snap['t']:.2f} s &nbsp; mode **{snap['mode']}**"
             + (f" &nbsp; recording to `{snap['gathering']}`" if snap["gathering"] else "")
