@@ -132,7 +132,8 @@ def case_single(B, name):
             pf = getattr(p, attr)
             pr = 20 if p.name in ("rtb", "mr") else reps
             times[p.name] = _per_call(pf, A, pr)
-            vals = [pf(*A[k]) if conv is None else conv(pf(*A[k]), None) for k in range(20)]
+            vals = [p.value(attr, *A[k]) if conv is None else conv(p.value(attr, *A[k]), None)
+                    for k in range(20)]
             if p.name == "pinocchio":
                 pin = vals
         if pin is not None:
@@ -140,9 +141,8 @@ def case_single(B, name):
             diffs["pumasim"] = max(_maxdiff(a, b) for a, b in zip(mine, pin))
             for p in B.peers(name):
                 if p.name != "pinocchio":
-                    pf = getattr(p, attr)
-                    vals = [pf(*A[k]) if conv is None else conv(pf(*A[k]), None)
-                            for k in range(20)]
+                    vals = [p.value(attr, *A[k]) if conv is None else
+                            conv(p.value(attr, *A[k]), None) for k in range(20)]
                     diffs[p.name] = max(_maxdiff(a, b) for a, b in zip(vals, pin))
         B.add(f"{label}, one call ({name})", t_ps, times, diffs)
 
@@ -186,7 +186,7 @@ def case_batch(B, name, N):
         elif pins:
             pin = pins[0]
             mine = fn()[:200] if attr != "kin" else None
-            diffs["pumasim"] = max(_maxdiff(mine[i], getattr(pin, attr)(*(a[i] for a in arrs)))
+            diffs["pumasim"] = max(_maxdiff(mine[i], pin.value(attr, *(a[i] for a in arrs)))
                                    for i in range(200))
         note = ("peers timed on " + ", ".join(f"{p} {k}" for p, k in sub.items()) +
                 f" configurations, scaled to {N:g}") if sub else None

@@ -34,6 +34,11 @@ class Peer:
     name = "?"
     version = "?"
 
+    def value(self, attr, *args):
+        """The result to compare (``<attr>_full`` where the timed call returns less, e.g.
+        Pinocchio's crba fills only the upper triangle)."""
+        return getattr(self, attr + "_full", getattr(self, attr))(*args)
+
     def loop(self, q0, dt, nt, law):
         """law(t, p, J, G, q, dq) -> tau with the peer's own kinematics and gravity."""
         q, dq = np.array(q0, float), np.zeros(len(q0))
@@ -66,6 +71,9 @@ class Pinocchio(Peer):
                                                                  pin.LOCAL_WORLD_ALIGNED)
 
     def mass(self, q):
+        return self.pin.crba(self.m, self.d, q)          # upper triangle, as Pinocchio gives it
+
+    def mass_full(self, q):
         M = self.pin.crba(self.m, self.d, q)
         return np.triu(M) + np.triu(M, 1).T
 

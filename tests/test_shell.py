@@ -199,3 +199,7 @@ def test_completion_words(sh):
     assert "gather start FILE | stop" in text and "proj3" in text
     sh.execute("help njmove")
     assert "njmove Q1 Q2 Q3" in _said(sh)
+    from pumasim.sim import MODE_HELP, MODES
+    for m in MODES:                      # every built-in mode explains its law
+        sh.execute(f"help {m}")
+        assert MODE_HELP[m] in _said(sh)

@@ -65,9 +65,9 @@ def check_vec(name, value, n, *, batch=True, finite=True):
         want = f"(..., {n})" if batch else f"({n},)"
         raise InputError(f"{name} must have shape {want}, got shape {a.shape}")
     if finite and not np.all(np.isfinite(a)):
-        bad = np.argwhere(~np.isfinite(a.reshape(-1, n)))[0]
-        raise InputError(f"{name} must be finite; entry {tuple(bad)} is "
-                         f"{a.reshape(-1, n)[tuple(bad)]}")
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        raise InputError(f"{name} must be finite; {name}[{', '.join(map(str, bad))}] is "
+                         f"{a[bad]}")
     return np.ascontiguousarray(a.reshape(-1, n)), a.shape[:-1]
 
 
@@ -210,16 +210,22 @@ class Robot:
         return np.einsum("...ij,...j->...i", self.jacobian(q), np.asarray(dq, float))
 
     # -- dynamics ----------------------------------------------------------------------------
+    def _third(self, name, v, shape):
+        """A third per-joint argument (ddq, tau) as (N, n) for the batch shape of q and dq."""
+        V = self._fast(v) if shape == () else None
+        if V is None:
+            n = self.dof
+            V, bv = check_vec(name, v, n)
+            try:
+                V = np.broadcast_to(V.reshape(bv + (n,)), shape + (n,))
+            except ValueError:
+                raise InputError(f"{name} batch shape {bv} does not match {shape}") from None
+            V = np.ascontiguousarray(V.reshape(-1, n))
+        return V
+
     def _rnea(self, q, dq, ddq, gscale):
         Q, DQ, shape = self._q_pair(q, dq)
-        if ddq is None:
-            DDQ = np.zeros_like(Q)
-        elif shape == () and self._fast(ddq) is not None:
-            DDQ = self._fast(ddq)
-        else:
-            _, DDQ, shape3 = self._q_pair(q, ddq)
-            if shape3 != shape:
-                raise InputError(f"ddq batch shape {shape3} does not match {shape}")
+        DDQ = np.zeros_like(Q) if ddq is None else self._third("ddq", ddq, shape)
         out = np.empty_like(Q)
         _batched(kn.b_rnea, self._K, Q.shape[0], Q, DQ, DDQ, gscale, out)
         return out.reshape(shape + (self.dof,))
@@ -252,18 +258,12 @@ class Robot:
 
     def inverse_dynamics(self, q, dq, ddq):
         """tau = A ddq + B + G (no friction; the simulator adds it)."""
-        if self._fast(ddq) is None:
-            check_vec("ddq", ddq, self.dof)
         return self._rnea(q, dq, ddq, 1.0)
 
     def forward_dynamics(self, q, dq, tau):
         """ddq = A^-1 (tau - B - G)."""
         Q, DQ, shape = self._q_pair(q, dq)
-        TAU = self._fast(tau) if shape == () else None
-        if TAU is None:
-            TAU, bt = check_vec("tau", tau, self.dof)
-            TAU = np.ascontiguousarray(np.broadcast_to(TAU.reshape(bt + (self.dof,)),
-                                                       shape + (self.dof,)).reshape(-1, self.dof))
+        TAU = self._third("tau", tau, shape)
         out = np.empty_like(Q)
         _batched(kn.b_forward, self._K, Q.shape[0], Q, DQ, TAU, out)
         return out.reshape(shape + (self.dof,))

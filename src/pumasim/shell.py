@@ -25,7 +25,8 @@ import numpy as np
 from .live import LiveSim
 from .model import available_models
 from .robot import InputError
-from .sim import MODES, OP_MODES, goal_angles, goal_from_user, load_gains, save_gains
+from .sim import (MODE_HELP, MODES, OP_MODES, goal_angles, goal_from_user, load_gains,
+                  save_gains)
 
 __all__ = ["Shell", "main"]
 
@@ -86,9 +87,9 @@ class Shell:
                          "sphere obstacles for pfmove; centre in op-space position "
                          "coordinates (m), completed by the arm's plane for a planar arm")
         c["line"] = (self.c_line, "line [POINT... DIRECTION...] | show | off",
-                     "mode line (the tip goes to the nearest point of a line and may slide "
-                     "along it); the line: a point and a direction in op-space position "
-                     "coordinates (2 + 2 values for a planar arm, 3 + 3 otherwise)")
+                     f"mode line: {MODE_HELP['line']}; the line: a point and a direction in "
+                     "op-space position coordinates (2 + 2 values for a planar arm, 3 + 3 "
+                     "otherwise)")
         c["gather"] = (self.c_gather, "gather start FILE | stop",
                        "record every servo tick to FILE (.csv, .npz, .mat, or .txt = the "
                        "original's data.mat text format)")
@@ -207,7 +208,7 @@ class Shell:
             if u is None:
                 raise CommandError(f"no command {args[0]!r}")
             h = self._commands[args[0]][2] if args[0] in self._commands else \
-                "control mode (see docs/simulator.md for its law)"
+                MODE_HELP.get(args[0], "a user control law")
             self.out(f"{u}\n  {h}")
             return
         self.out("modes: " + " ".join(self.sim.modes))

@@ -43,6 +43,33 @@ _GOAL_ARGS = {"njmove": "n", "jmove": "n", "njgoto": "n", "jgoto": "n", "njtrack
               "ntrack": "m", "track": "m", "pfmove": "m", "proj1": "n?"}
 
 # the course's circle (PUMASIM.md, seed report): centre, radius, start angle, alpha
+MODE_HELP = {
+    "nocontrol": "tau = 0: the arm falls",
+    "float": "tau = G: gravity compensated, the arm floats",
+    "open": "as float (placeholder of the original)",
+    "njhold": "hold q at entry: tau = -kp e - kv dq (no gravity compensation)",
+    "jhold": "hold q at entry, decoupled: tau = A(-kp e - kv dq) + B + G",
+    "njmove": "step to qd: tau = -kp e - kv dq + G",
+    "jmove": "step to qd, decoupled: tau = A(-kp e - kv dq) + B + G",
+    "njgoto": "to qd at velocity <= dqmax: tau = -kv (dq - v) + G",
+    "jgoto": "to qd at velocity <= dqmax, decoupled",
+    "njtrack": "cubic spline to qd (duration from dqmax, ddqmax), PD + feed-forward + G",
+    "jtrack": "cubic spline to qd, decoupled",
+    "nxtrack": "inverse kinematics of the goal pose, then njtrack",
+    "xtrack": "inverse kinematics of the goal pose, then jtrack",
+    "nhold": "hold x at entry: tau = J^T F' + G",
+    "hold": "hold x at entry, op-space decoupled: tau = J^T (Lambda F' + mu + p)",
+    "ngoto": "to xd at op-space speed <= dxmax, wmax: tau = J^T F' + G",
+    "goto": "to xd, op-space decoupled (damped near singularities)",
+    "ntrack": "op-space cubic spline to xd: tau = J^T F + G",
+    "track": "op-space cubic spline to xd, decoupled",
+    "pfmove": "goto with potential-field repulsion from the obstacles",
+    "line": "tip to the nearest point of the line, free along it",
+    "proj1": "course: joint cubic spline to the circle start, PD + G, float after",
+    "proj2": "course: circle at 2 pi / 5 rad/s, tau = J^T F + G (kp 5000 4500 180)",
+    "proj3": "course: three circle revolutions with parabolic blends (tf 20 s, tb 5 s)",
+}
+
 CIRCLE = {"centre": (0.6, 0.35), "radius": 0.2, "start_angle": 0.0, "alpha": 0.0,
           "rate": 2 * math.pi / 5, "revolutions_proj3": 3, "amax_proj3": 2 * math.pi / 25,
           "tf_proj3": 20.0}

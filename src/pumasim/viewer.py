@@ -25,7 +25,7 @@ import numpy as np
 
 from .live import LiveSim
 from .robot import InputError
-from .sim import OP_MODES, goal_angles, goal_from_user
+from .sim import MODE_HELP, OP_MODES, goal_angles, goal_from_user
 
 __all__ = ["Viewer", "main"]
 
@@ -102,6 +102,7 @@ class Viewer:
         self.g_status = gui.add_markdown("")
         with gui.add_folder("Control"):
             self.g_mode = gui.add_dropdown("mode", list(sim.modes), initial_value="njgoto")
+            self.g_law = gui.add_markdown("")
             self.g_goal = gui.add_text("goal", "0 0 0", hint="goal values: degrees for "
                                        "angles, metres for positions")
             self.g_start = gui.add_button("Start")
@@ -164,9 +165,10 @@ class Viewer:
         self._set_mode(self.g_mode.value, vals)
 
     def _mode_picked(self):
-        """Show the picked mode's gains and a goal to start from (the current state)."""
+        """Show the picked mode's law, gains and a goal to start from (the current state)."""
         live = self.live
         name = self.g_mode.value
+        self.g_law.content = f"*{MODE_HELP.get(name, 'a user control law')}*"
         with live.lock:
             sim = live.sim
             if name in sim.gains:
