@@ -142,3 +142,18 @@ def test_dragging_the_tip_pulls_the_arm_with_the_spring_force():
     live.drag(None)
     assert live.sim.spring is None
     live.stop()
+
+
+def test_view_follows_robot_switch_and_mode_changes_made_elsewhere(viewer):
+    live = viewer.live
+    live.set_robot("puma560")
+    assert _wait(lambda: len(viewer.g_joints) == 6, 10), "teach pendant not rebuilt"
+    n = viewer.frames_drawn
+    assert _wait(lambda: viewer.frames_drawn > n + 5, 10)
+    assert not [m for m in viewer.messages if "view error" in m]
+    with live.lock:
+        live.sim.set_mode("jgoto", *np.radians([10, 20, 30, 0, 10, 0]))
+    assert _wait(lambda: viewer.g_mode.value == "jgoto", 5), "mode picker did not follow"
+    with live.lock:
+        live.sim.set_mode("float")
+    assert _wait(lambda: viewer.g_mode.value == "float" and viewer.g_goal.value == "", 5)

@@ -25,7 +25,7 @@ import numpy as np
 from .live import LiveSim
 from .model import available_models
 from .robot import InputError
-from .sim import (MODE_HELP, MODES, OP_MODES, goal_angles, goal_from_user, load_gains,
+from .sim import (MODE_HELP, MODES, NO_GOAL, OP_MODES, goal_angles, goal_from_user, load_gains,
                   save_gains)
 
 __all__ = ["Shell", "main"]
@@ -189,8 +189,7 @@ class Shell:
 
     def _mode_usage(self, name):
         r = self.sim.robot
-        if name in ("nocontrol", "float", "open", "njhold", "jhold", "nhold", "hold", "line",
-                    "proj2", "proj3") or (name in self.sim.user_laws and name not in MODES):
+        if name in NO_GOAL or (name in self.sim.user_laws and name not in MODES):
             return name
         if name == "proj1":
             return "proj1 [Q1 .. Qn]   (default: the start of the course circle)"

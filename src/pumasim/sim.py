@@ -43,6 +43,9 @@ _GOAL_ARGS = {"njmove": "n", "jmove": "n", "njgoto": "n", "jgoto": "n", "njtrack
               "ntrack": "m", "track": "m", "pfmove": "m", "proj1": "n?"}
 
 # the course's circle (PUMASIM.md, seed report): centre, radius, start angle, alpha
+NO_GOAL = frozenset({"nocontrol", "float", "open", "njhold", "jhold", "nhold", "hold", "line",
+                     "proj2", "proj3"})     # modes that take no goal values (proj1's is optional)
+
 MODE_HELP = {
     "nocontrol": "tau = 0: the arm falls",
     "float": "tau = G: gravity compensated, the arm floats",

@@ -25,7 +25,7 @@ import numpy as np
 
 from .live import LiveSim
 from .robot import InputError
-from .sim import MODE_HELP, OP_MODES, goal_angles, goal_from_user
+from .sim import MODE_HELP, MODES, NO_GOAL, OP_MODES, goal_angles, goal_from_user
 
 __all__ = ["Viewer", "main"]
 
@@ -78,6 +78,7 @@ class Viewer:
         self.messages = []
         self._robot_name = None
         self._pendant_touched = -math.inf
+        self._last_mode = live.sim.mode
         self._stop = threading.Event()
         live.listeners.append(self._on_message)
         self._build_gui()
@@ -178,7 +179,8 @@ class Viewer:
             op = name in OP_MODES or name in ("nxtrack", "xtrack")
             cur = sim.x if op else sim.q
             mask = goal_angles(sim.robot, name)
-            shown = np.where(mask, np.degrees(cur), cur)
+            shown = [] if name in NO_GOAL or name not in MODES else \
+                np.where(mask, np.degrees(cur), cur)
         self.g_goal.value = " ".join(f"{v:.4g}" for v in shown)
 
     def _set_gains(self):
@@ -348,6 +350,10 @@ class Viewer:
             self.h_drag.position = tuple(snap["fk"][:3, 3])
         self._update_extras()
         self._sync_pendant(snap)
+        if snap["mode"] != self._last_mode:         # the picker follows mode changes made
+            self._last_mode = snap["mode"]          # elsewhere (shell, a failing law)
+            if self.g_mode.value != snap["mode"] and snap["mode"] in self.g_mode.options:
+                self.g_mode.value = snap["mode"]
         self._update_status(snap)
         self.frames_drawn += 1
 
