@@ -23,7 +23,29 @@ __all__ = ["Robot", "robot", "InputError"]
 
 _PAR_MIN = 20_000        # configurations per thread below which a batch runs on one thread
 _CPUS = os.cpu_count() or 1
+_F64 = np.dtype(np.float64)
 _pool = None
+
+
+_entry = {}
+
+
+def _compiled(kernel, K, args):
+    """The compiled entry point of a batch kernel, skipping numba's per-call type dispatch
+    (half of a single call's cost). Robot always passes the same types (float64 C arrays
+    made here, Python scalars), so the overload compiled on the first call serves them all;
+    if anything about it is unexpected we keep calling through the dispatcher."""
+    ep = _entry.get(kernel)
+    if ep is None:
+        kernel(K, *args)                       # compiles or loads from the cache
+        try:
+            (cres,) = kernel.overloads.values()
+            ep = cres.entry_point
+        except (AttributeError, ValueError):    # several overloads, or another numba
+            ep = kernel
+        _entry[kernel] = ep
+        return None
+    return ep
 
 
 def _batched(kernel, K, N, *args):
@@ -31,7 +53,9 @@ def _batched(kernel, K, N, *args):
     compiled kernels release the GIL; arrays with a leading axis of N are split)."""
     global _pool
     if N < 2 * _PAR_MIN or _CPUS == 1:
-        kernel(K, *args)
+        ep = _compiled(kernel, K, args)
+        if ep is not None:
+            ep(K, *args)
         return
     workers = min(_CPUS, N // _PAR_MIN)
     if _pool is None:
@@ -84,6 +108,7 @@ class Robot:
     def __init__(self, model: Model):
         self.model = model
         self._K = kn.pack(model)
+        self._shape1 = (model.dof,)
 
     # -- description -------------------------------------------------------------------------
     name = property(lambda self: self.model.name)
@@ -119,8 +144,8 @@ class Robot:
     def _fast(self, q):
         """A single finite float64 configuration (n,) as a (1, n) view, else None (the
         common case of one call per servo tick skips the general validation)."""
-        if type(q) is np.ndarray and q.shape == (self.dof,) and q.dtype == np.float64 and \
-                all(map(math.isfinite, q)):
+        if type(q) is np.ndarray and q.shape == self._shape1 and q.dtype is _F64 and \
+                all(map(math.isfinite, q.tolist())):
             return (q if q.flags.c_contiguous else q.copy())[None]
         return None
 
