@@ -169,3 +169,26 @@ def test_small_symmetric_eigen_solver_matches_lapack(rng):
                                        atol=1e-12 * max(1.0, np.abs(S).max()))
             np.testing.assert_allclose(V @ np.diag(e) @ V.T, S, atol=1e-12 * max(1.0, np.abs(S).max()))
             np.testing.assert_allclose(V.T @ V, np.eye(m), atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["puma3", "puma560"])
+def test_single_calls_equal_batch_rows_for_any_array_kind(name, rng):
+    """One configuration (the fast path: compiled entry point, no dispatch) gives exactly the
+    batch result, also for read-only, strided and list inputs."""
+    r = pumasim.robot(name)
+    Q = random_q(r, rng, 4)
+    DQ, DDQ = rng.uniform(-1, 1, Q.shape), rng.uniform(-1, 1, Q.shape)
+    batch = {"A": r.mass_matrix(Q), "G": r.gravity(Q), "B": r.bias(Q, DQ),
+             "ID": r.inverse_dynamics(Q, DQ, DDQ), "FD": r.forward_dynamics(Q, DQ, DDQ),
+             "x": r.x(Q), "J": r.jacobian(Q)}
+    for k in range(4):
+        ro = Q[k].copy()
+        ro.setflags(write=False)
+        strided = np.repeat(Q[k], 2)[::2]
+        for q in (Q[k], ro, strided, Q[k].tolist()):
+            single = {"A": r.mass_matrix(q), "G": r.gravity(q), "B": r.bias(q, DQ[k]),
+                      "ID": r.inverse_dynamics(q, DQ[k], DDQ[k]),
+                      "FD": r.forward_dynamics(q, DQ[k], DDQ[k]), "x": r.x(q),
+                      "J": r.jacobian(q)}
+            for key, v in single.items():
+                np.testing.assert_array_equal(v, batch[key][k], err_msg=key)
