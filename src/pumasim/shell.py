@@ -126,8 +126,8 @@ class Shell:
     def execute(self, line):
         """Run one line (commands separated by ';', '#' starts a comment). Returns False
         once ``quit`` was given. Errors are printed, never raised."""
-        for part in line.split(";"):
-            part = part.split("#", 1)[0].strip()
+        for part in line.split("#", 1)[0].split(";"):    # a comment may hold a ';'
+            part = part.strip()
             if not part or self.done:
                 continue
             self.one(part)
