@@ -64,3 +64,23 @@ def test_cli_run_plot_traj_urdf(tmp_path, capsys):
     assert "<robot" in (tmp_path / "p.urdf").read_text()
     assert main(["run", "fly"]) == 2
     assert "unknown mode 'fly'" in capsys.readouterr().err
+
+
+def test_bench_runs_from_anywhere_in_the_checkout(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "bench.json"
+    p = subprocess.run([sys.executable, "-m", "pumasim.cli", "bench", "--quick", "--only",
+                        "trajectory", "--json", str(out)], cwd=root / "docs",
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(out.read_text())
+    assert [r["case"].split(",")[0] for r in doc["rows"]] == ["via-point trajectory",
+                                                              "LSPB / trapezoidal"]
+    assert all(r["pumasim_s"] > 0 for r in doc["rows"]) and doc["machine"]["cores"] >= 1
+    p = subprocess.run([sys.executable, "-m", "pumasim.cli", "bench", "--quick"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "source tree" in p.stderr

@@ -128,6 +128,11 @@ def _cmd_view(a):
 def _cmd_bench(a):
     import importlib.util
     import runpy
+    from pathlib import Path
+    for d in [Path.cwd(), *Path.cwd().parents]:     # the checkout we are in, if any
+        if (d / "benchmarks" / "peers.py").exists() and (d / "pyproject.toml").exists():
+            sys.path.insert(0, str(d))
+            break
     if importlib.util.find_spec("benchmarks") is None:
         raise FileNotFoundError("the benchmark suite lives in the source tree (benchmarks/): "
                                 "run 'pumasim bench' from a checkout of pumasim, after "
