@@ -16,7 +16,7 @@ import numpy as np
 from . import plots
 from .robot import robot as get_robot
 from .sim import CIRCLE, Simulator, course_circle, proj1_goal, simulate_batch
-from .trajectory import LSPB, CubicVia, min_duration
+from .trajectory import CubicVia, min_duration
 
 __all__ = ["generate", "COURSE_CONFIGS", "VIA"]
 

@@ -16,7 +16,6 @@ import importlib.util
 import json
 import math
 import os
-import sys
 import traceback
 import warnings
 from importlib import resources

@@ -295,12 +295,7 @@ class Viewer:
             pts = live.world_point(np.broadcast_to(snap["fk"][:3, 3], (len(xs), 3)), xs)
             sc.add_line_segments("/scene/circle", np.stack([pts[:-1], pts[1:]], 1),
                                  (150, 150, 150), thickness=0.003)
-        else:
-            try:
-                sc.remove_by_name("/scene/circle")
-            except Exception:
-                pass
-        self._extras_key = None
+        self._extras_key = None         # (a robot switch resets the whole scene first)
 
     def _update_extras(self):
         sim = self.live.sim
