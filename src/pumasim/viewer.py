@@ -296,6 +296,7 @@ class Viewer:
             sc.add_line_segments("/scene/circle", np.stack([pts[:-1], pts[1:]], 1),
                                  (150, 150, 150), thickness=0.003)
         self._extras_key = None         # (a robot switch resets the whole scene first)
+        self._extra_names = []
 
     def _update_extras(self):
         sim = self.live.sim
