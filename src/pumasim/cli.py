@@ -113,7 +113,10 @@ def _cmd_shell(a):
     return shell_main(a)
 
 
-def _view_args(s):
+def _live_args(s, speed_default, speed_help):
+    """The arguments of a live session (shell, view): robot, speed and where to serve."""
+    s.add_argument("--robot", default="puma3")
+    s.add_argument("--speed", default=speed_default, help=speed_help)
     s.add_argument("--port", type=int, default=8080)
     s.add_argument("--host", default="127.0.0.1",
                    help="interface to serve on (default: this machine only)")
@@ -194,19 +197,15 @@ def build_parser():
         s.set_defaults(fn=_cmd_traj)
     s = sub.add_parser("shell", help="the interactive PumaSim prompt (with --view: and the 3D view)")
     s.add_argument("-c", dest="commands", help="commands separated by ';', then exit")
-    s.add_argument("--robot", default="puma3")
-    s.add_argument("--speed", help="sim speed: 0.1 .. max (default 1 at a terminal or with "
-                   "--view; scripts: max, time passing only in 'wait')")
     s.add_argument("--realtime", action="store_true",
                    help="scripts: let time run between commands, as at a terminal")
     s.add_argument("--rad", action="store_true", help="angles in radians at the prompt")
-    _view_args(s)
+    _live_args(s, None, "sim speed: 0.1 .. max (default 1 at a terminal or with --view; "
+               "scripts: max, time passing only in 'wait')")
     s.add_argument("--view", action="store_true", help="also serve the 3D view")
     s.set_defaults(fn=_cmd_shell)
     s = sub.add_parser("view", help="the live 3D view of the arm in the browser")
-    s.add_argument("--robot", default="puma3")
-    s.add_argument("--speed", default="1", help="sim speed: 0.1 .. max")
-    _view_args(s)
+    _live_args(s, "1", "sim speed: 0.1 .. max")
     s.set_defaults(fn=_cmd_view)
     s = sub.add_parser("bench", help="run the benchmark suite")
     s.add_argument("--quick", action="store_true", help="smaller cases, under 2 minutes")

@@ -99,7 +99,7 @@ class LiveSim:
         self.trace = deque(maxlen=TRACE_LEN)
         self.trace_d = deque(maxlen=TRACE_LEN)
         self._hist_every = max(1, int(round(1.0 / (HISTORY_HZ * self.sim.dt))))
-        self._n, self._k = r.dof, len(r.model.position_axes)
+        self._k = len(r.model.position_axes)
         self.last_tau = np.zeros(r.dof)
 
     # -- events -----------------------------------------------------------------------------

@@ -25,7 +25,7 @@ import numpy as np
 from .live import LiveSim
 from .model import available_models
 from .robot import InputError
-from .sim import (MODE_HELP, MODES, NO_GOAL, OP_MODES, goal_angles, goal_from_user, load_gains,
+from .sim import (MODE_HELP, MODES, NO_GOAL, X_GOAL, goal_angles, goal_from_user, load_gains,
                   save_gains)
 
 __all__ = ["Shell", "main"]
@@ -193,7 +193,7 @@ class Shell:
             return name
         if name == "proj1":
             return "proj1 [Q1 .. Qn]   (default: the start of the course circle)"
-        if name in OP_MODES or name in ("nxtrack", "xtrack"):
+        if name in X_GOAL:
             names = r.x_names
             mask = goal_angles(r, name)
             return f"{name} " + " ".join(f"{n.upper()}{'(' + self._au + ')' if a else ''}"

@@ -32,20 +32,13 @@ __all__ = ["Simulator", "SimulationError", "MODES", "simulate_batch", "ServoStat
            "default_gains", "CIRCLE"]
 
 MODES = sk.MODE_NAMES
-JOINT_MODES = {"njhold", "jhold", "njmove", "jmove", "njgoto", "jgoto", "njtrack", "jtrack",
-               "nxtrack", "xtrack", "proj1"}
 OP_MODES = {"nhold", "hold", "ngoto", "goto", "ntrack", "track", "pfmove", "line", "proj2",
             "proj3"}
-# number of goal values each mode takes (n = joints, m = op-space coordinates)
-_GOAL_ARGS = {"njmove": "n", "jmove": "n", "njgoto": "n", "jgoto": "n", "njtrack": "n",
-              "jtrack": "n", "nxtrack": "m", "xtrack": "m", "ngoto": "m", "goto": "m",
-              "ntrack": "m", "track": "m", "pfmove": "m", "proj1": "n?"}
-
-# the course's circle (PUMASIM.md, seed report): centre, radius, start angle, alpha
+X_GOAL = frozenset(OP_MODES | {"nxtrack", "xtrack"})   # modes whose goal is an op-space x
 NO_GOAL = frozenset({"nocontrol", "float", "open", "njhold", "jhold", "nhold", "hold", "line",
                      "proj2", "proj3"})     # modes that take no goal values (proj1's is optional)
 
-MODE_HELP = {
+MODE_HELP = {    # one line per built-in mode, for `help MODE` and the view
     "nocontrol": "tau = 0: the arm falls",
     "float": "tau = G: gravity compensated, the arm floats",
     "open": "as float (placeholder of the original)",
@@ -72,6 +65,7 @@ MODE_HELP = {
     "proj3": "course: three circle revolutions with parabolic blends (tf 20 s, tb 5 s)",
 }
 
+# the course's circle (PUMASIM.md, seed report): centre, radius, start angle, alpha
 CIRCLE = {"centre": (0.6, 0.35), "radius": 0.2, "start_angle": 0.0, "alpha": 0.0,
           "rate": 2 * math.pi / 5, "revolutions_proj3": 3, "amax_proj3": 2 * math.pi / 25,
           "tf_proj3": 20.0}
@@ -81,7 +75,7 @@ def goal_angles(robot, mode):
     """Which goal values of ``mode`` are angles (converted when a user types degrees): all of
     a joint-space goal; the orientation angles of an op-space goal (none for a quaternion)."""
     r = robot if isinstance(robot, Robot) else get_robot(robot)
-    if mode in OP_MODES or mode in ("nxtrack", "xtrack"):
+    if mode in X_GOAL:
         if r.model.opspace == "position_quaternion":
             return np.zeros(r.m, bool)
         return np.arange(r.m) >= len(r.model.position_axes)
@@ -433,7 +427,7 @@ class Simulator:
             if T <= 0:
                 return _Plan(r, q=qd)
             return _Plan(r, joint=Cubic(q0, qd, T), end=T, info={"tf": T, "qd": qd})
-        if name in ("nhold", "hold", "line", "proj2", "proj3") and goal:
+        if name in NO_GOAL and goal:        # (the joint-hold ones returned above)
             raise InputError(f"mode {name} takes no goal values, got {goal}")
         if name in ("nhold", "hold", "line"):
             return _Plan(r, x=x0)
@@ -616,18 +610,17 @@ class Simulator:
         sp_end = int(np.searchsorted(trel, self._plan.end, side="right")) \
             if math.isfinite(self._plan.end) else nt + 1
         first = (-k0) % every
-        R = None
         fr, obst, line, lim, jl, spring, flags = self._arrays()
         mode = self.mode
         if mode in self.user_laws:
-            return self._run_python(nt, sp, R, every, k0, fr, flags, jl, spring)
+            return self._run_python(nt, sp, every, k0, fr, flags, jl, spring)
         kp, kv = (np.array(g, float) for g in self.gains[mode])   # one compiled signature
         q, dq = self.q.copy(), self.dq.copy()
         # record indexes are aligned to the global tick count
         status, done, count = sk.run_ticks(
             r._K, fr, r.model.tau_max, sk.M[mode], kp, kv, *sp, sp_end, lim, self.dq_max,
             obst, line, jl, spring, q, dq, self.t, self.dt, self.substeps, flags,
-            self.dq_bound, 1, *self._offset_rec(R, first, every, nt), self._work())
+            self.dq_bound, 1, *self._scratch_rec(nt), self._work())
         R2 = self._gather(first, every, done)
         self.q, self.dq = q, dq
         self.t = self.t + done * self.dt
@@ -639,8 +632,9 @@ class Simulator:
             self._W = sk.work(self.robot.dof, self.robot.m)
         return self._W
 
-    # the compiled loop records every tick into a scratch buffer; we keep every k-th
-    def _offset_rec(self, R, first, every, nt):
+    # the compiled loop records every tick of a chunk into a scratch buffer; _gather keeps
+    # every k-th, aligned to the global tick count
+    def _scratch_rec(self, nt):
         self._scratch = self._empty_rec(nt)
         s = self._scratch
         return s["t"], s["q"], s["dq"], s["tau"], s["qd"], s["x"], s["dx"], s["xd"]
@@ -649,7 +643,7 @@ class Simulator:
         s = self._scratch
         return {k: v[first:done:every] for k, v in s.items()}
 
-    def _run_python(self, nt, sp, R, every, k0, fr, flags, jl, spring):
+    def _run_python(self, nt, sp, every, k0, fr, flags, jl, spring):
         r = self.robot
         fn = self.user_laws[self.mode]
         mode = self.mode

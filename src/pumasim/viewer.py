@@ -25,7 +25,7 @@ import numpy as np
 
 from .live import LiveSim
 from .robot import InputError
-from .sim import MODE_HELP, MODES, NO_GOAL, OP_MODES, goal_angles, goal_from_user
+from .sim import MODE_HELP, MODES, NO_GOAL, X_GOAL, goal_angles, goal_from_user
 
 __all__ = ["Viewer", "main"]
 
@@ -38,7 +38,7 @@ PLOT_COLORS = ("#e8821e", "#2a6ee6", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
 SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "5", "10", "max")
 
 
-def skeleton(frames, parents=None):
+def skeleton(frames):
     """DH skeleton of the arm: points origin_{i-1} -> origin_{i-1} + a_{i-1} x_{i-1} ->
     origin_i for consecutive frames (..., K, 4, 4) -> line segments (S, 2, 3)."""
     F = np.asarray(frames)
@@ -176,8 +176,7 @@ class Viewer:
                 kp, kv = sim.gains[name]
                 self.g_kp.value = " ".join(f"{v:g}" for v in kp)
                 self.g_kv.value = " ".join(f"{v:g}" for v in kv)
-            op = name in OP_MODES or name in ("nxtrack", "xtrack")
-            cur = sim.x if op else sim.q
+            cur = sim.x if name in X_GOAL else sim.q
             mask = goal_angles(sim.robot, name)
             shown = [] if name in NO_GOAL or name not in MODES else \
                 np.where(mask, np.degrees(cur), cur)
