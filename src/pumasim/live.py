@@ -266,8 +266,9 @@ class LiveSim:
         """A consistent copy of what a view draws: t, q, mode, frames, traces, history."""
         with self.lock:
             sim = self.sim
+            F = sim.robot.joint_frames(sim.q)           # the last one is the tip, T_0E
             return {"t": sim.t, "q": sim.q.copy(), "mode": sim.mode, "robot": sim.robot.name,
-                    "frames": sim.robot.joint_frames(sim.q), "fk": sim.robot.fk(sim.q),
+                    "frames": F, "fk": F[-1],
                     "trace": np.array(self.trace), "trace_d": np.array(self.trace_d),
                     "hist": {k: np.array(v) for k, v in self.hist.items()},
                     "gathering": self.gathering}
