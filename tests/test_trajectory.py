@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from pumasim.trajectory import (LSPB, Circle, ConstantRate, Cubic, CubicVia, Line, Quintic,
-                                TrajectoryError, min_duration)
+                                TrajectoryError, min_duration, via_times)
 
 P = [[0, 0, 0], [-math.pi / 4, math.pi / 2, 0], [-math.pi / 2, math.pi / 4, 0]]
 T = [0, 2.5, 5]
@@ -43,7 +43,7 @@ def test_via_continuity(rule):
 
 def test_report_proj3_blend():
     p = LSPB(0, 6 * math.pi, tf=20, amax=2 * math.pi / 25)
-    assert p.tb[0] == pytest.approx(5.0, abs=1e-12)
+    assert type(p.tb) is float and p.tb == pytest.approx(5.0, abs=1e-12)
     # the minimum duration is 10 sqrt(3)
     with pytest.raises(TrajectoryError, match=r"tf >= sqrt\(4 \|D\| / amax\) = 17.3205"):
         LSPB(0, 6 * math.pi, tf=17.3, amax=2 * math.pi / 25)
@@ -139,3 +139,142 @@ def test_vectorised_sampling_shape():
     cv = CubicVia(np.zeros((3, 6)) + np.arange(3)[:, None], [0, 1, 2])
     q, dq, ddq = cv.sample(np.linspace(0, 2, 1_000_000))
     assert q.shape == (1_000_000, 6)
+
+
+# -- scalar in, scalar out -------------------------------------------------------------------
+
+def test_scalar_profiles_have_float_attributes():
+    p = LSPB(0, 6 * math.pi, tf=20, amax=2 * math.pi / 25)
+    assert p.tb == 5.0                               # the README tour's number, exactly
+    a = 2 * math.pi / 25
+    for name, want in (("tb", 5.0), ("v", a * 5), ("a", a), ("q0", 0.0), ("qf", 6 * math.pi),
+                       ("tf_joint", 20.0), ("tf_min", 10 * math.sqrt(3)), ("tf", 20.0),
+                       ("t0", 0.0), ("duration", 20.0)):
+        val = getattr(p, name)
+        assert type(val) is float, name
+        assert val == pytest.approx(want, rel=1e-12), name
+    for prof in (LSPB(1.0, -2.0, vmax=1.0, amax=2.0), LSPB(1.0, -2.0, tf=4.0, vmax=1.0)):
+        assert all(type(getattr(prof, k)) is float for k in ("tb", "v", "a", "tf_joint", "tf_min"))
+        assert prof.v < 0 and prof.a < 0
+    c = Cubic(0.0, 2.0, 2.0)
+    assert type(c.q0) is float and type(c.qf) is float
+    np.testing.assert_allclose(c.coeffs, [0, 0, 1.5, -0.5])        # 3 D / T^2, -2 D / T^3
+    assert Quintic(0.0, 1.0, 1.0).coeffs.tolist() == [0, 0, 0, 10, -15, 6]
+    cv = CubicVia([0.0, 1.0, 3.0], [0.0, 1.0, 2.0])
+    assert cv.points.shape == (3,) and cv.velocities.shape == (3,) and cv.coeffs.shape == (2, 4)
+    np.testing.assert_allclose(cv.velocities, [0, 1.5, 0])          # mean of slopes 1 and 2
+    # sample keeps the joint axis, for scalar and vector profiles alike
+    assert p.sample(3.0)[0].shape == (1,) and p.sample([1.0, 2.0])[0].shape == (2, 1)
+    # vector in, vector out
+    pv = LSPB([0, 0], [1, 2], tf=3, amax=2)
+    assert pv.tb.shape == (2,) and Cubic([0], [1], 1).coeffs.shape == (4, 1)
+
+
+# -- synchronised LSPB ----------------------------------------------------------------------
+
+def test_lspb_synchronised_to_the_slowest_joint():
+    D = np.array([1.0, 1.7, 0.45])
+    vm, am = 1.0, 2.0
+    # hand: joint 2 cruises (D >= vm^2 / am = 0.5): T = D / vm + vm / am = 1.7 + 0.5 = 2.2;
+    # joint 1 alone would take 1.0 + 0.5 = 1.5, joint 3 (triangular) 2 sqrt(0.45 / 2) = 0.9487
+    p = LSPB(np.zeros(3), D, vmax=vm, amax=am)
+    assert p.sync and p.tf == pytest.approx(2.2, abs=1e-12)
+    np.testing.assert_allclose(p.tf_joint, 2.2, atol=1e-12)
+    np.testing.assert_allclose(p.tf_min, [1.5, 2.2, 2 * math.sqrt(0.225)], atol=1e-12)
+    # each joint keeps amax: tb = T / 2 - sqrt(am^2 T^2 - 4 am D) / (2 am)
+    tb = 1.1 - np.sqrt(4 * 4.84 - 8 * D) / 4
+    np.testing.assert_allclose(p.tb, tb, atol=1e-12)
+    np.testing.assert_allclose(p.a, am)
+    np.testing.assert_allclose(p.v, am * tb, atol=1e-12)
+    assert np.all(np.abs(p.v) <= vm * (1 + 1e-12))
+    t = np.linspace(0, 2.2, 22001)
+    q, dq, ddq = p.sample(t)
+    # every joint arrives at 2.2 s, none earlier
+    np.testing.assert_allclose(q[-1], D, atol=1e-12)
+    assert np.all(q[-50] < D - 1e-6)
+    assert np.all(np.abs(dq) <= vm + 1e-12) and np.all(np.abs(ddq) <= am + 1e-12)
+    np.testing.assert_allclose(np.trapezoid(dq, t, axis=0), D, atol=1e-6)
+
+    ind = LSPB(np.zeros(3), D, vmax=vm, amax=am, sync=False)
+    np.testing.assert_allclose(ind.tf_joint, [1.5, 2.2, 2 * math.sqrt(0.225)], atol=1e-12)
+    assert ind.tf == pytest.approx(2.2)
+    q, _, _ = ind.sample(np.array([1.5, 0.95]))
+    assert q[0, 0] == pytest.approx(1.0) and q[1, 2] == pytest.approx(0.45)
+    np.testing.assert_allclose(ind.tb, [0.5, 0.5, math.sqrt(0.225)], atol=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-3, 3), min_size=3, max_size=3),
+       st.lists(st.floats(0.2, 3), min_size=3, max_size=3),
+       st.lists(st.floats(0.2, 5), min_size=3, max_size=3))
+def test_lspb_sync_respects_every_limit(qf, vm, am):
+    qf, vm, am = map(np.array, (qf, vm, am))
+    p = LSPB(np.zeros(3), qf, vmax=vm, amax=am)
+    full = np.abs(qf) >= vm ** 2 / am
+    tmin = np.where(full, np.abs(qf) / vm + vm / am, 2 * np.sqrt(np.abs(qf) / am))
+    assert p.tf == pytest.approx(tmin.max(), abs=1e-12)
+    t = np.linspace(0, p.tf, 4001)
+    q, dq, ddq = p.sample(t)
+    assert np.all(np.abs(dq) <= vm * (1 + 1e-9)) and np.all(np.abs(ddq) <= am * (1 + 1e-12))
+    np.testing.assert_allclose(q[-1], qf, atol=1e-9)
+    np.testing.assert_allclose(p.sample(p.tf + 1.0)[1], 0.0)
+
+
+# -- via points with limits-driven times ----------------------------------------------------
+
+def test_via_times_zero_velocities_is_min_duration_per_segment():
+    # the course's via path, dqmax = 1 rad/s, ddqmax = 2 rad/s^2 (hand):
+    # segment 1, |D| = (pi/4, pi/2, 0): max(1.5 pi/2, sqrt(6 (pi/2) / 2)) = 1.5 pi/2
+    # segment 2, |D| = (pi/4, pi/4, 0): max(1.5 pi/4, sqrt(6 (pi/4) / 2)) = sqrt(3 pi/4)
+    h1, h2 = 1.5 * math.pi / 2, math.sqrt(3 * math.pi / 4)
+    np.testing.assert_allclose(via_times(P, 1.0, 2.0, "zero"), [0, h1, h1 + h2], atol=1e-12)
+    cv = CubicVia.from_limits(P, 1.0, 2.0, velocities="zero", t0=1.0)
+    np.testing.assert_allclose(cv.times, [1, 1 + h1, 1 + h1 + h2], atol=1e-12)
+    np.testing.assert_allclose(cv.segment_times, [h1, h2], atol=1e-12)
+    t = np.linspace(cv.t0, cv.tf, 40001)
+    _, dq, ddq = cv.sample(t)
+    # each segment is at its limit: the binding joint reaches dqmax or ddqmax exactly
+    assert np.abs(dq).max() == pytest.approx(1.0, abs=1e-6)
+    assert np.abs(ddq).max() == pytest.approx(2.0, abs=1e-9)
+
+
+def test_via_times_lengthen_where_via_velocities_break_a_limit():
+    pts = [0.0, 0.1, 3.0]
+    # rest-to-rest times: max(0.15, sqrt(0.6)) and max(4.35, sqrt(17.4)) (hand)
+    h = [math.sqrt(0.6), 4.35]
+    np.testing.assert_allclose(via_times(pts, 1.0, 1.0, "zero"), [0, h[0], h[0] + h[1]])
+    # with the heuristic the via velocity (mean slope) makes segment 1 end too hard:
+    plain = CubicVia(pts, [0, h[0], h[0] + h[1]], "heuristic")
+    t = np.linspace(0, plain.tf, 40001)
+    assert np.abs(plain.sample(t)[2]).max() > 1.05
+    for rule in ("heuristic", "continuous"):
+        cv = CubicVia.from_limits(pts, 1.0, 1.0, rule)
+        assert np.all(cv.segment_times >= np.array(h) - 1e-12)
+        if rule == "heuristic":
+            assert cv.segment_times[0] > 1.1 * h[0]
+        t = np.linspace(0, cv.tf, 40001)
+        _, dq, ddq = cv.sample(t)
+        assert np.abs(dq).max() <= 1 + 1e-9 and np.abs(ddq).max() <= 1 + 1e-9
+        np.testing.assert_allclose(cv.sample(cv.times)[0][:, 0], pts, atol=1e-12)
+
+
+def test_via_times_bad_input():
+    with pytest.raises(TrajectoryError, match="are equal"):
+        via_times([[0, 0], [0, 0], [1, 1]], 1, 1)
+    with pytest.raises(TrajectoryError, match="dqmax must be > 0"):
+        via_times(P, 0.0, 1.0)
+
+
+def test_course_proj3_profile_unchanged():
+    """The simulator's proj3 drives its circle with a scalar LSPB: the angle must follow the
+    closed form theta = a t^2 / 2 (t < tb), a tb (t - tb / 2), 6 pi - a (tf - t)^2 / 2."""
+    from pumasim.sim import course_circle
+    prof = course_circle("proj3").profile
+    a, tb, tf = 2 * math.pi / 25, 5.0, 20.0
+    assert (prof.tb, prof.tf) == (pytest.approx(5.0, abs=1e-12), 20.0)
+    t = np.array([0.0, 2.0, 5.0, 12.0, 17.5, 20.0, 25.0])
+    want = np.where(t < tb, a * t ** 2 / 2, np.where(t < tf - tb, a * tb * (t - tb / 2),
+                                                      6 * math.pi - a * np.maximum(tf - t, 0) ** 2 / 2))
+    th, dth, _ = prof.sample(t)
+    np.testing.assert_allclose(th[:, 0], want, atol=1e-12)
+    np.testing.assert_allclose(dth[:, 0], [0, 2 * a, 5 * a, 5 * a, 2.5 * a, 0, 0], atol=1e-12)

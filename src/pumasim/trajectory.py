@@ -1,8 +1,10 @@
 r"""Trajectories: small value objects with ``sample(t) -> (position, velocity, acceleration)``.
 
-Every profile is vector-valued (one column per joint or coordinate), accepts scalar or array
-``t`` (result shape ``t.shape + (n,)``) and is clamped to its ends: before the start it holds the
-start, after the end it holds the goal with zero velocity and acceleration.
+``sample`` accepts scalar or array ``t`` and always returns a trailing joint axis (result shape
+``t.shape + (n,)``, n = 1 for a scalar profile), so one caller serves every profile; it is
+clamped to the ends: before the start it holds the start, after the end it holds the goal with
+zero velocity and acceleration. Attributes follow the input: scalar q0 and qf give float
+attributes (``LSPB(0, 1, tf=2, amax=2).tb`` is a float), vectors give one entry per joint.
 
 Formulas (derived in docs/trajectories.md):
 
@@ -14,7 +16,11 @@ Formulas (derived in docs/trajectories.md):
 * LSPB (linear segment with parabolic blends) with acceleration a, duration T:
   tb = T / 2 - sqrt(a^2 T^2 - 4 a |D|) / (2 a), which needs T >= sqrt(4 |D| / a); cruise
   speed v = a tb. Minimum time under vmax, amax: T = |D| / vmax + vmax / amax when
-  |D| >= vmax^2 / amax, else the triangular profile T = 2 sqrt(|D| / amax).
+  |D| >= vmax^2 / amax, else the triangular profile T = 2 sqrt(|D| / amax). Several joints
+  end together at the slowest joint's time (``sync=True``, each keeping its amax and cruising
+  slower) unless ``sync=False``.
+* via points: each segment's duration from the rest-to-rest cubic rule above
+  (:func:`via_times`), lengthened where the via velocities push the segment past a limit.
 """
 from __future__ import annotations
 
@@ -23,7 +29,7 @@ import math
 import numpy as np
 
 __all__ = ["TrajectoryError", "Cubic", "Quintic", "CubicVia", "LSPB", "ConstantRate",
-           "Circle", "Line", "min_duration", "via_velocities"]
+           "Circle", "Line", "min_duration", "via_velocities", "via_times"]
 
 
 class TrajectoryError(ValueError):
@@ -48,6 +54,15 @@ def _positive(name, v, n):
     return a
 
 
+def _is_scalar(*vals):
+    return all(np.ndim(v) == 0 for v in vals)
+
+
+def _pub(a, scalar):
+    """A public attribute: a float for a scalar profile, else the per-joint array."""
+    return float(a[0]) if scalar else a
+
+
 def _time(t):
     t = np.asarray(t, dtype=float)
     if not np.all(np.isfinite(t)):
@@ -70,13 +85,14 @@ class _Profile:
 class _Poly(_Profile):
     """A polynomial in (t - t0) with coefficients (k+1, n), clamped outside [t0, tf]."""
 
-    def __init__(self, coeffs, t0, tf):
-        self.coeffs = coeffs
+    def __init__(self, coeffs, t0, tf, scalar=False):
+        self._c = coeffs
+        self.coeffs = coeffs[:, 0].copy() if scalar else coeffs
         self.t0, self.tf = float(t0), float(tf)
 
     def sample(self, t):
         t = _time(t)
-        c = self.coeffs
+        c = self._c
         tau = np.clip(t - self.t0, 0.0, self.tf - self.t0)[..., None]
         k = c.shape[0]
         pos = np.zeros(tau.shape[:-1] + (c.shape[1],))
@@ -101,15 +117,15 @@ class Cubic(_Poly):
     """Cubic from q0 to qf over [t0, t0 + tf] with end velocities dq0, dqf.
 
     >>> c = Cubic(0.0, 1.0, 2.0)
-    >>> c.coeffs[:, 0].tolist()          # a0..a3 = 0, 0, 3/4, -1/4
+    >>> c.coeffs.tolist()                # a0..a3 = 0, 0, 3/4, -1/4 (scalar in: one column)
     [0.0, 0.0, 0.75, -0.25]
     >>> [float(v[0]) for v in c.sample(1.0)]
     [0.5, 0.75, 0.0]
     """
 
     def __init__(self, q0, qf, tf, dq0=0.0, dqf=0.0, t0=0.0):
-        q0 = _vec("q0", q0)
-        n = max(q0.shape[0], _vec("qf", qf).shape[0])
+        scalar = _is_scalar(q0, qf)
+        n = max(_vec("q0", q0).shape[0], _vec("qf", qf).shape[0])
         q0, qf = _vec("q0", q0, n), _vec("qf", qf, n)
         v0, vf = _vec("dq0", dq0, n), _vec("dqf", dqf, n)
         T = float(tf)
@@ -118,14 +134,15 @@ class Cubic(_Poly):
         D = qf - q0
         coeffs = np.array([q0, v0, 3 * D / T ** 2 - (2 * v0 + vf) / T,
                            -2 * D / T ** 3 + (v0 + vf) / T ** 2])
-        super().__init__(coeffs, t0, float(t0) + T)
-        self.q0, self.qf = q0, qf
+        super().__init__(coeffs, t0, float(t0) + T, scalar)
+        self.q0, self.qf = _pub(q0, scalar), _pub(qf, scalar)
 
 
 class Quintic(_Poly):
     """Quintic from q0 to qf over [t0, t0 + tf] with end velocities and accelerations."""
 
     def __init__(self, q0, qf, tf, dq0=0.0, dqf=0.0, ddq0=0.0, ddqf=0.0, t0=0.0):
+        scalar = _is_scalar(q0, qf)
         n = max(_vec("q0", q0).shape[0], _vec("qf", qf).shape[0])
         q0, qf = _vec("q0", q0, n), _vec("qf", qf, n)
         v0, vf, a0, af = (_vec(nm, v, n) for nm, v in
@@ -137,8 +154,8 @@ class Quintic(_Poly):
         c3 = (20 * D - (8 * vf + 12 * v0) * T - (3 * a0 - af) * T ** 2) / (2 * T ** 3)
         c4 = (-30 * D + (14 * vf + 16 * v0) * T + (3 * a0 - 2 * af) * T ** 2) / (2 * T ** 4)
         c5 = (12 * D - 6 * (vf + v0) * T + (af - a0) * T ** 2) / (2 * T ** 5)
-        super().__init__(np.array([q0, v0, a0 / 2, c3, c4, c5]), t0, float(t0) + T)
-        self.q0, self.qf = q0, qf
+        super().__init__(np.array([q0, v0, a0 / 2, c3, c4, c5]), t0, float(t0) + T, scalar)
+        self.q0, self.qf = _pub(q0, scalar), _pub(qf, scalar)
 
 
 def via_velocities(points, times, rule="heuristic"):
@@ -150,7 +167,7 @@ def via_velocities(points, times, rule="heuristic"):
     if rule == "zero":
         return V
     if rule == "heuristic":
-        slope = np.diff(P, axis=0) / np.diff(T)[:, None]
+        slope = np.diff(P, axis=0) / np.diff(T).reshape((-1,) + (1,) * (P.ndim - 1))
         a, b = slope[:-1], slope[1:]
         V[1:-1] = np.where(np.sign(a) * np.sign(b) > 0, 0.5 * (a + b), 0.0)
         return V
@@ -161,21 +178,82 @@ def via_velocities(points, times, rule="heuristic"):
                           f"got {rule!r}")
 
 
+def _cubic_peaks(c, h):
+    """Peak |velocity| and |acceleration| per joint of a cubic with coefficients c (4, n) in
+    powers of tau over [0, h]: velocity at the ends and at its vertex, acceleration (linear) at
+    the ends."""
+    c1, c2, c3 = c[1], c[2], c[3]
+    vel = lambda tau: c1 + 2 * c2 * tau + 3 * c3 * tau * tau          # noqa: E731
+    vmax = np.maximum(np.abs(vel(0.0)), np.abs(vel(h)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tv = np.where(c3 != 0, -c2 / (3 * np.where(c3 != 0, c3, 1)), -1.0)
+    inside = (tv > 0) & (tv < h)
+    vmax = np.where(inside, np.maximum(vmax, np.abs(vel(np.where(inside, tv, 0.0)))), vmax)
+    amax = np.maximum(np.abs(2 * c2), np.abs(2 * c2 + 6 * c3 * h))
+    return vmax, amax
+
+
+def via_times(points, dqmax, ddqmax, velocities="heuristic", t0=0.0):
+    """Limits-driven times for a via path ``points`` (k, n) (or (k,) for one joint): each
+    segment takes the rest-to-rest cubic time of :func:`min_duration`,
+    max_i max(1.5 |D_i| / dqmax_i, sqrt(6 |D_i| / ddqmax_i)); with non-zero via velocities
+    ("heuristic", "continuous") a segment they push past a limit is lengthened until every
+    joint respects |dq| <= dqmax and |ddq| <= ddqmax. Returns the k times, starting at t0.
+
+    >>> via_times([0.0, 1.0, 3.0], 1.0, 6.0, "zero").tolist()   # segments 1.5 * 1 and 1.5 * 2
+    [0.0, 1.5, 4.5]
+    """
+    P = np.asarray(points, float)
+    P2 = P[:, None] if P.ndim == 1 else P
+    if P2.ndim != 2 or P2.shape[0] < 2 or not np.all(np.isfinite(P2)):
+        raise TrajectoryError(f"points must be finite, (k >= 2, n), got shape {P.shape}")
+    n = P2.shape[1]
+    vm, am = _positive("dqmax", dqmax, n), _positive("ddqmax", ddqmax, n)
+    h = np.array([min_duration(P2[i], P2[i + 1], vm, am) for i in range(len(P2) - 1)])
+    if np.any(h <= 0):
+        i = int(np.argmin(h))
+        raise TrajectoryError(f"points {i} and {i + 1} are equal: a segment needs a distance "
+                              f"> 0 to get a duration from the limits")
+    if not (isinstance(velocities, str) and velocities == "zero"):
+        if not isinstance(velocities, str):
+            raise TrajectoryError("via_times takes a velocity rule ('zero', 'heuristic', "
+                                  "'continuous'), not an array: velocities given as numbers "
+                                  "need times given as numbers")
+        for _ in range(100):
+            T = np.concatenate([[0.0], np.cumsum(h)])
+            V = via_velocities(P2, T, velocities)
+            ratio = np.ones(len(h))
+            for i in range(len(h)):
+                c = Cubic(P2[i], P2[i + 1], h[i], V[i], V[i + 1])._c
+                pv, pa = _cubic_peaks(c, h[i])
+                ratio[i] = max(1.0, float(np.max(np.maximum(pv / vm, np.sqrt(pa / am)))))
+            if np.all(ratio <= 1 + 1e-12):
+                break
+            h = h * np.where(ratio > 1 + 1e-12, ratio, 1.0)
+    return float(t0) + np.concatenate([[0.0], np.cumsum(h)])
+
+
 class CubicVia(_Profile):
     """Piecewise cubic through ``points`` (k, n) at ``times`` (k,), strictly increasing.
 
     ``velocities``: an array (k, n), or "heuristic" (default; the course rule), "zero"
     (the seed report's choice) or "continuous" (continuous acceleration). ``segments`` holds
-    each segment's :class:`Cubic`.
+    each segment's :class:`Cubic`. One joint: ``points`` of shape (k,), and then
+    ``points``, ``velocities`` are (k,) and ``coeffs`` is (k - 1, 4).
+    :meth:`from_limits` derives the times from dqmax and ddqmax.
+
+    >>> cv = CubicVia([0.0, 1.0, 3.0], [0.0, 1.0, 2.0])       # heuristic: mean slope 1.5
+    >>> cv.velocities.tolist()
+    [0.0, 1.5, 0.0]
     """
 
     def __init__(self, points, times, velocities="heuristic"):
-        P = np.asarray(points, float)
-        if P.ndim == 1:
-            P = P[:, None]
+        P0 = np.asarray(points, float)
+        scalar = P0.ndim == 1
+        P = P0[:, None] if scalar else P0
         T = np.asarray(times, float).reshape(-1)
         if P.ndim != 2 or P.shape[0] < 2:
-            raise TrajectoryError(f"points must be (k >= 2, n), got shape {P.shape}")
+            raise TrajectoryError(f"points must be (k >= 2, n), got shape {P0.shape}")
         if T.shape[0] != P.shape[0]:
             raise TrajectoryError(f"times has {T.shape[0]} entries for {P.shape[0]} points")
         if not np.all(np.isfinite(P)) or not np.all(np.isfinite(T)):
@@ -184,24 +262,48 @@ class CubicVia(_Profile):
             raise TrajectoryError(f"times must be strictly increasing, got {T.tolist()}")
         if velocities is None:
             velocities = "heuristic"
-        V = via_velocities(P, T, velocities) if isinstance(velocities, str) else \
-            np.asarray(velocities, float)
+        if isinstance(velocities, str):
+            V = via_velocities(P, T, velocities)
+        else:
+            V = np.asarray(velocities, float)
+            V = V[:, None] if scalar and V.ndim == 1 else V
         if V.shape != P.shape:
-            raise TrajectoryError(f"velocities must have shape {P.shape}, got {V.shape}")
-        self.points, self.times, self.velocities = P, T, V
+            raise TrajectoryError(f"velocities must have shape {P0.shape}, got {V.shape}")
+        self._P, self._V = P, V
+        self.points = P[:, 0].copy() if scalar else P
+        self.velocities = V[:, 0].copy() if scalar else V
+        self.times = T
         self.segments = [Cubic(P[i], P[i + 1], T[i + 1] - T[i], V[i], V[i + 1], t0=T[i])
                          for i in range(len(T) - 1)]
+        self._scalar = scalar
         self.t0, self.tf = float(T[0]), float(T[-1])
+
+    @classmethod
+    def from_limits(cls, points, dqmax, ddqmax, velocities="heuristic", t0=0.0):
+        """The via path with the times of :func:`via_times` (each segment as short as the
+        limits allow).
+
+        >>> CubicVia.from_limits([[0.0], [1.0], [3.0]], 1.0, 6.0, "zero").times.tolist()
+        [0.0, 1.5, 4.5]
+        """
+        return cls(points, via_times(points, dqmax, ddqmax, velocities, t0), velocities)
+
+    @property
+    def segment_times(self):
+        """Duration of each segment."""
+        return np.diff(self.times)
 
     @property
     def coeffs(self):
-        """(segments, 4, n): a0..a3 of each segment in powers of (t - t_i)."""
-        return np.array([s.coeffs for s in self.segments])
+        """(segments, 4, n): a0..a3 of each segment in powers of (t - t_i); (segments, 4) for
+        one joint given as (k,) points."""
+        c = np.array([s._c for s in self.segments])
+        return c[..., 0] if self._scalar else c
 
     def sample(self, t):
         t = _time(t)
         idx = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.segments) - 1)
-        out = [np.empty(t.shape + (self.points.shape[1],)) for _ in range(3)]
+        out = [np.empty(t.shape + (self._P.shape[1],)) for _ in range(3)]
         for i, seg in enumerate(self.segments):
             m = idx == i
             if np.any(m):
@@ -214,81 +316,109 @@ class CubicVia(_Profile):
 
 
 class LSPB(_Profile):
-    """Linear segment with parabolic blends from q0 to qf (per joint, synchronised).
+    """Linear segment with parabolic blends from q0 to qf, per joint.
 
     Give ``tf`` and ``amax`` (blend time from the formula above; an error states the minimum
     tf when tf is too short), ``tf`` and ``vmax``, or ``vmax`` and ``amax`` (minimum time;
-    triangular when vmax is never reached). Attributes ``tb``, ``tf``, ``v`` (cruise speed,
-    signed), ``a`` (blend acceleration, signed), per joint.
+    triangular when vmax is never reached). With ``vmax`` and ``amax`` and several joints,
+    ``sync=True`` (default) makes every joint end at the slowest joint's minimum time, each
+    joint keeping its amax and cruising slower (its blend time from the tf-and-amax formula);
+    ``sync=False`` lets each joint finish at its own minimum time (``tf`` is then the last).
+    With ``tf`` given the joints always end together.
+
+    Attributes (floats for scalar q0, qf; else one entry per joint): ``tb`` (blend time),
+    ``v`` (cruise speed, signed), ``a`` (blend acceleration, signed), ``tf_joint`` (when
+    each joint arrives, relative to t0), ``tf_min`` (each joint's shortest duration under the
+    given limits).
 
     >>> p = LSPB(0.0, 6 * np.pi, tf=20.0, amax=2 * np.pi / 25)   # the course's proj3
-    >>> round(float(p.tb[0]), 12), round(float(p.v[0]), 12)
-    (5.0, 1.256637061436)
+    >>> p.tb, round(p.v, 12), round(p.tf_min, 12)                 # tf_min = 10 sqrt(3)
+    (5.0, 1.256637061436, 17.320508075689)
+    >>> p = LSPB([0.0, 0.0], [1.0, 4.0], vmax=1.0, amax=1.0)      # joint 2 is the slowest
+    >>> p.tf, p.tf_joint.tolist(), p.tf_min.tolist()
+    (5.0, [5.0, 5.0], [2.0, 5.0])
     """
 
-    def __init__(self, q0, qf, tf=None, vmax=None, amax=None, t0=0.0):
+    def __init__(self, q0, qf, tf=None, vmax=None, amax=None, t0=0.0, sync=True):
+        scalar = _is_scalar(q0, qf)
         n = max(_vec("q0", q0).shape[0], _vec("qf", qf).shape[0])
         q0, qf = _vec("q0", q0, n), _vec("qf", qf, n)
         D = qf - q0
         dist = np.abs(D)
         sgn = np.where(D >= 0, 1.0, -1.0)
         given = (tf is not None, vmax is not None, amax is not None)
-        if given == (True, False, True) or given == (True, True, True):
-            T = float(tf)
-            if not T > 0:
-                raise TrajectoryError(f"tf must be > 0, got {tf!r}")
-            a = _positive("amax", amax, n)
+
+        def duration(val):
+            T = float(val)
+            if not T > 0 or not math.isfinite(T):
+                raise TrajectoryError(f"tf must be a finite duration > 0, got {val!r}")
+            return T
+
+        def blend(T, a):
+            """tb and cruise speed of the (tf, amax) profile, per joint."""
             need = np.sqrt(4 * dist / a)
-            if np.any(T < need - 1e-12):
-                i = int(np.argmax(need))
+            if np.any(T < need * (1 - 1e-12)):
+                i = int(np.argmax(need - T))
                 raise TrajectoryError(f"tf = {T:g} s is too short for amax = {a[i]:g}: the "
                                       f"blend needs tf >= sqrt(4 |D| / amax) = {need.max():.6g} s")
             disc = np.maximum(a * a * T * T - 4 * a * dist, 0.0)
-            tb = T / 2 - np.sqrt(disc) / (2 * a)
-            v = a * tb
+            tb = np.minimum(T / 2 - np.sqrt(disc) / (2 * a), T / 2)
+            return tb, a * tb, need
+
+        if given[0] and given[2]:
+            T = duration(tf)
+            a = _positive("amax", amax, n)
+            tb, v, tmin = blend(T, a)
             if vmax is not None:
                 vm = _positive("vmax", vmax, n)
                 if np.any(v > vm * (1 + 1e-12)):
-                    raise TrajectoryError(f"with tf = {T:g} and amax the cruise speed "
-                                          f"{v.max():.6g} exceeds vmax = {vm.min():.6g}")
+                    i = int(np.argmax(v / vm))
+                    raise TrajectoryError(f"with tf = {T:g} and amax the cruise speed of joint "
+                                          f"{i + 1}, {v[i]:.6g}, exceeds vmax = {vm[i]:.6g}")
+                full = dist >= vm * vm / a
+                tmin = np.where(full, dist / vm + vm / a, 2 * np.sqrt(dist / a))
             tfs = np.full(n, T)
         elif given == (True, True, False):
-            T = float(tf)
-            if not T > 0:
-                raise TrajectoryError(f"tf must be > 0, got {tf!r}")
+            T = duration(tf)
             vm = _positive("vmax", vmax, n)
-            if np.any(dist > vm * T):
+            if np.any(dist > vm * T * (1 + 1e-12)):
                 raise TrajectoryError(f"tf = {T:g} s is too short for vmax: needs tf >= "
                                       f"|D| / vmax = {(dist / vm).max():.6g} s")
             v = np.where(dist > 0, np.maximum(dist / T, np.minimum(vm, 2 * dist / T)), 0.0)
             tb = np.where(v > 0, T - dist / np.where(v > 0, v, 1), 0.0)
-            a = np.where(tb > 0, v / np.where(tb > 0, tb, 1), 0.0)
+            tmin = dist / vm
             tfs = np.full(n, T)
         elif given == (False, True, True):
             vm, a = _positive("vmax", vmax, n), _positive("amax", amax, n)
             full = dist >= vm * vm / a
-            tb = np.where(full, vm / a, np.sqrt(dist / a))
-            v = a * tb
-            tfs = np.where(full, dist / np.where(vm > 0, vm, 1) + vm / a, 2 * tb)
-            T = float(tfs.max())
+            tmin = np.where(full, dist / vm + vm / a, 2 * np.sqrt(dist / a))
+            if sync:
+                T = float(tmin.max())
+                tb, v, _ = blend(T, a)
+                tfs = np.full(n, T)
+            else:
+                tb = np.where(full, vm / a, np.sqrt(dist / a))
+                v = a * tb
+                tfs = tmin
+                T = float(tfs.max())
         else:
             raise TrajectoryError("LSPB needs (tf, amax), (tf, vmax) or (vmax, amax)")
-        self.q0, self.qf = q0, qf
+        acc = np.where(tb > 0, v / np.where(tb > 0, tb, 1), 0.0)
+        self._q0, self._qf = q0, qf
+        self._tb, self._v, self._a, self._T = tb, sgn * v, sgn * acc, tfs
+        self.q0, self.qf = _pub(q0, scalar), _pub(qf, scalar)
+        self.tb, self.v, self.a = _pub(tb, scalar), _pub(sgn * v, scalar), _pub(sgn * acc, scalar)
+        self.tf_joint, self.tf_min = _pub(tfs, scalar), _pub(tmin, scalar)
+        self.sync = bool(sync)
         self.t0 = float(t0)
-        self.tb, self.v, self.a = tb, sgn * v, sgn * np.where(tb > 0, v / np.where(tb > 0, tb, 1), 0)
-        self.tf_joint = tfs
         self.tf = self.t0 + float(T)
-
-    @property
-    def tf_min(self):
-        return self.tf_joint
 
     def sample(self, t):
         t = _time(t)
         tau = np.clip(t - self.t0, 0, None)[..., None]
-        T, tb, v, a = self.tf_joint, self.tb, self.v, self.a
+        T, tb, v, a = self._T, self._tb, self._v, self._a
         tau = np.minimum(tau, T)
-        q0, qf = self.q0, self.qf
+        q0, qf = self._q0, self._qf
         acc_ph = tau < tb
         dec_ph = tau > T - tb
         pos = np.where(acc_ph, q0 + 0.5 * a * tau ** 2,
