@@ -260,7 +260,7 @@ def generate(out="pumasim-report", progress=True):
     # 6 -- proj3 ---------------------------------------------------------------------------
     path = course_circle("proj3")
     prof = path.profile
-    tf3, tb3 = float(prof.tf), float(prof.tb[0])
+    tf3, tb3 = float(prof.tf), float(prof.tb)
     tfmin = math.sqrt(4 * 2 * math.pi * CIRCLE["revolutions_proj3"] / CIRCLE["amax_proj3"])
     tp = np.linspace(0, tf3, 1001)
     th, dth, ddth = prof.sample(tp)
