@@ -1,18 +1,34 @@
 """pumasim against Pinocchio, MuJoCo, Robotics Toolbox and Modern Robotics: same robot, same
 work, one run.
 
-    python -m benchmarks [--quick] [--json FILE] [--only SUBSTRING]     (or: pumasim bench)
+    python -m benchmarks [--quick] [--json FILE] [--only SUBSTRING] [--conditions TEXT]
+    python -m benchmarks --markdown FILE.json                    (or: pumasim bench)
 
-Every case prints the median time of pumasim and of each installed peer, the speed-up of
-pumasim over the fastest peer (> 1: pumasim is faster) and the largest numerical
-disagreement with Pinocchio over the case's sample (pumasim's and every peer's). Peers run
-their own Python API one configuration / one tick at a time, the way a user would drive them;
-slow peers are timed on a subset and scaled (the table says so). Peers that are not installed
+Every case times pumasim and each installed peer doing the same work, the same way:
+
+- the same inputs, the same quantities (one call of the peer's API per quantity where it has
+  one, see peers.py), and in the closed loops the same setpoints, computed once for the whole
+  run as one vectorised ``path.sample`` (as pumasim does, per 4096-tick chunk), the same law,
+  and one classical RK4 step per 2 ms tick;
+- the same timing: one warm-up call, then the median of ``repeat`` (3) timed calls, for
+  pumasim and for every peer alike;
+- the same cores where it matters: peers run on one core; pumasim's batch kernels and
+  ``simulate_batch`` split their work over every core, so those cases are timed twice, on all
+  cores and on one thread, and the table shows both (and the speed-up on one core each).
+
+Every case that claims the peers compute the same thing checks it: the largest |difference|
+of each peer's result from pumasim's over the case's sample (``agreement``; the closed loops:
+the joint angles at every recorded tick and at the end), asserted within 1e-9 by
+tests/test_bench_agreement.py. A case that cannot check says why (``no_agreement``); a case
+that compares different algorithms says so and claims no speed-up (``comparable``: false).
+Slow peers are timed on a subset and scaled (the notes say so). Peers that are not installed
 are skipped with a note (pip install "pumasim[bench]").
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib
 import json
 import os
 import platform
@@ -31,24 +47,92 @@ from . import peers as peer_mod
 
 warnings.filterwarnings("ignore", category=DeprecationWarning)
 
+PEERS = ("pinocchio", "mujoco", "rtb", "mr")
+SLOW = ("rtb", "mr")                     # pure-Python peers: timed on subsets, scaled
+TOL = 1e-9                               # what "agrees" means (tests/test_bench_agreement.py)
 
-def timeit(fn, repeat=5, warm=True):
+# the sizes of each configuration: full (the README's table), quick, tiny (the agreement test)
+SIZES = {
+    "full": dict(repeat=3, warm=True, single=200, single_slow=20, check=20,
+                 batch=(("puma3", 1_000_000, None), ("puma560", 100_000, ("kin", "fwddyn"))),
+                 batch_fast=20_000, batch_slow=200, batch_check=200,
+                 proj3=20.0, slow_ticks=250, every=25,
+                 sweep=1000, sweep_dur=5.0, sweep_runs=2, traj=1_000_000),
+    "quick": dict(repeat=3, warm=True, single=100, single_slow=10, check=10,
+                  batch=(("puma3", 100_000, ("kin", "fwddyn")),
+                         ("puma560", 20_000, ("kin", "fwddyn"))),
+                  batch_fast=5_000, batch_slow=50, batch_check=50,
+                  proj3=5.0, slow_ticks=50, every=25,
+                  sweep=100, sweep_dur=5.0, sweep_runs=2, traj=200_000),
+    "tiny": dict(repeat=1, warm=False, single=8, single_slow=2, check=5,
+                 batch=(("puma3", 30, None), ("puma560", 30, None)),
+                 batch_fast=30, batch_slow=3, batch_check=10,
+                 proj3=0.2, slow_ticks=30, every=5,
+                 sweep=3, sweep_dur=0.2, sweep_runs=2, traj=2_000),
+}
+
+
+def timeit(fn, repeat=3, warm=True):
+    """(median seconds of ``repeat`` calls after one warm-up call, the last result)."""
     if warm:
         fn()                                    # warm-up: compilation, caches
     ts = []
+    out = None
     for _ in range(repeat):
         t = time.perf_counter()
-        fn()
+        out = fn()
         ts.append(time.perf_counter() - t)
-    return statistics.median(ts)
+    return statistics.median(ts), out
+
+
+_rmod = importlib.import_module("pumasim.robot")
+_smod = importlib.import_module("pumasim.sim")
+
+
+class _OneCPU:
+    """``os`` as pumasim.sim sees it, with one CPU (simulate_batch then runs on one thread)."""
+
+    def __getattr__(self, name):
+        return getattr(os, name)
+
+    @staticmethod
+    def cpu_count():
+        return 1
+
+
+@contextlib.contextmanager
+def one_thread():
+    """pumasim on one thread: its batch kernels and simulate_batch size their thread pools
+    from the CPU count (pumasim has no public switch for it)."""
+    cpus, osm = _rmod._CPUS, _smod.os
+    _rmod._CPUS, _smod.os = 1, _OneCPU()
+    try:
+        yield
+    finally:
+        _rmod._CPUS, _smod.os = cpus, osm
+
+
+def batch_threads(N):
+    """The threads pumasim's batch kernels use for N configurations (robot._batched)."""
+    cpus = _rmod._CPUS
+    return 1 if N < 2 * _rmod._PAR_MIN or cpus == 1 else min(cpus, N // _rmod._PAR_MIN)
+
+
+def _maxdiff(a, b):
+    return float(np.max(np.abs(np.asarray(a, float) - np.asarray(b, float))))
 
 
 class Bench:
-    def __init__(self, quick):
-        self.quick = quick
+    def __init__(self, size="full"):
+        self.size = size
+        self.quick = size != "full"
+        self.z = SIZES[size]
         self.rows = []
         self.notes = []
         self._peers = {}
+
+    def timeit(self, fn):
+        return timeit(fn, self.z["repeat"], self.z["warm"])
 
     def peers(self, name):
         if name not in self._peers:
@@ -59,15 +143,32 @@ class Bench:
                     self.notes.append(n)
         return self._peers[name]
 
-    def add(self, case, t_ps, peer_times=None, diffs=None, note=None):
-        row = {"case": case, "pumasim_s": t_ps, "peers_s": dict(peer_times or {}),
-               "max_diff_vs_pinocchio": dict(diffs or {})}
-        if row["peers_s"]:
+    def add(self, case, group, t_ps, peer_times=None, *, t_1t=None, threads=1, agree=None,
+            agree_on=None, no_agree=None, comparable=True, note=None, **extra):
+        """One row. ``agree``: {peer: max |peer - pumasim|} over ``agree_on``; or
+        ``no_agree``: why the case does not check. ``comparable`` false: different
+        algorithms, no speed-up claimed."""
+        row = {"case": case, "group": group, "pumasim_s": t_ps,
+               "pumasim_threads": threads, "peers_s": dict(peer_times or {}),
+               "peer_threads": 1, "comparable": comparable}
+        if t_1t is not None:
+            row["pumasim_1thread_s"] = t_1t
+        if agree is not None:
+            row["agreement"] = dict(agree)
+            row["agreement_on"] = agree_on
+        else:
+            row["no_agreement"] = no_agree or "no peer does this"
+        if row["peers_s"] and comparable:
             fastest = min(row["peers_s"], key=row["peers_s"].get)
             row["fastest_peer"] = fastest
-            row["speedup_vs_fastest"] = row["peers_s"][fastest] / t_ps
+            base = t_1t if t_1t is not None else (t_ps if threads == 1 else None)
+            if base is not None:
+                row["speedup_vs_fastest"] = row["peers_s"][fastest] / base
+            if threads > 1:
+                row["speedup_vs_fastest_all_cores"] = row["peers_s"][fastest] / t_ps
         if note:
             row["note"] = note
+        row.update(extra)
         self.rows.append(row)
         self._print(row)
 
@@ -76,250 +177,297 @@ class Bench:
         def f(v):
             return f"{v:9.3g}" if v is not None else f"{'-':>9s}"
         ps = r["peers_s"]
-        cells = " ".join(f(ps.get(p)) for p in ("pinocchio", "mujoco", "rtb", "mr"))
+        cells = " ".join(f(ps.get(p)) for p in PEERS)
         sp = f"{r['speedup_vs_fastest']:7.1f}x" if "speedup_vs_fastest" in r else f"{'-':>8s}"
-        d = r["max_diff_vs_pinocchio"].get("pumasim")       # peers' own: in the JSON
-        ds = f"{d:8.1e}" if d is not None else f"{'-':>8s}"
-        print(f"{r['case'][:52]:52s} {f(r['pumasim_s'])} {cells} {sp} {ds}"
+        ag = r.get("agreement")
+        ds = f"{max(ag.values()):8.1e}" if ag else f"{'-':>8s}"
+        print(f"{r['case'][:50]:50s} {r['pumasim_threads']:2d} {f(r['pumasim_s'])} "
+              f"{f(r.get('pumasim_1thread_s'))} {cells} {sp} {ds}"
               + (f"  {r['note']}" if r.get("note") else ""), flush=True)
 
 
-HEADER = (f"{'case':52s} {'pumasim':>9s} {'pinocchio':>9s} {'mujoco':>9s} {'rtb':>9s} "
-          f"{'mr':>9s} {'speedup':>8s} {'maxdiff':>8s}   (seconds; speed-up over the fastest "
-          f"peer; pumasim's largest |difference| from Pinocchio)")
+HEADER = (f"{'case':50s} {'th':>2s} {'pumasim':>9s} {'1 thread':>9s} {'pinocchio':>9s} "
+          f"{'mujoco':>9s} {'rtb':>9s} {'mr':>9s} {'speedup':>8s} {'maxdiff':>8s}\n"
+          f"(seconds; th: pumasim's threads, peers use one; speed-up: the fastest peer over "
+          f"pumasim on one thread; maxdiff: the largest |peer - pumasim|)")
 
 
 # -- kinematics and dynamics ----------------------------------------------------------------
-def _per_call(fn, args_list, reps):
-    """Median seconds per call of fn over a list of argument tuples."""
+QUANTITIES = (("kin", "tip position + geometric Jacobian"), ("mass", "mass matrix"),
+              ("bias", "bias B"), ("grav", "gravity G"), ("invdyn", "inverse dynamics"),
+              ("fwddyn", "forward dynamics"))
+NARGS = {"kin": 1, "mass": 1, "bias": 2, "grav": 1, "invdyn": 3, "fwddyn": 3}
+
+
+def _ours(r, attr):
+    """pumasim's call for a quantity. The tip and its geometric Jacobian, what the peers
+    return, take two calls (fk, jacobian_geometric): pumasim has no single call for them."""
+    return {"kin": lambda q: (r.fk(q), r.jacobian_geometric(q)), "mass": r.mass_matrix,
+            "bias": r.bias, "grav": r.gravity, "invdyn": r.inverse_dynamics,
+            "fwddyn": r.forward_dynamics}[attr]
+
+
+def _flat_ours(attr, out, N=None):
+    """pumasim's result as one row per configuration (N: a batch)."""
+    if attr == "kin":
+        T, J = out
+        if N is None:
+            return np.r_[T[:3, 3], J.ravel()]
+        return np.c_[T[:, :3, 3], J.reshape(N, -1)]
+    return np.ravel(out) if N is None else np.reshape(out, (N, -1))
+
+
+def _flat_peer(attr, out):
+    return np.r_[out[0], np.ravel(out[1])] if attr == "kin" else np.ravel(out)
+
+
+def _inputs(n, N, seed):
+    rng = np.random.default_rng(seed)
+    Q, DQ, DDQ = (rng.uniform(-1, 1, (N, n)) for _ in range(3))
+    TAU = rng.uniform(-5, 5, (N, n))
+    return {"kin": (Q,), "mass": (Q,), "grav": (Q,), "bias": (Q, DQ), "invdyn": (Q, DQ, DDQ),
+            "fwddyn": (Q, DQ, TAU)}
+
+
+def _per_call(B, fn, args, k):
+    """Median seconds per call of fn over the first k argument tuples."""
     def run():
-        for a in args_list[:reps]:
+        for a in args[:k]:
             fn(*a)
-    return timeit(run, 3) / min(reps, len(args_list))
+    return B.timeit(run)[0] / k
 
 
-def _maxdiff(a, b):
-    return float(np.max(np.abs(np.asarray(a, float) - np.asarray(b, float))))
+KIN_NOTE = ("pumasim: fk + jacobian_geometric (two calls; pumasim has no single call for "
+            "the tip position and its geometric Jacobian); Pinocchio: computeFrameJacobian; "
+            "MuJoCo: mj_kinematics, mj_comPos, mj_jacBody")
 
 
 def case_single(B, name):
     r = pumasim.robot(name)
-    rng = np.random.default_rng(0)
-    n = r.dof
-    S = 200
-    Q, DQ, DDQ = (rng.uniform(-1, 1, (S, n)) for _ in range(3))
-    TAU = rng.uniform(-5, 5, (S, n))
-    ours = {
-        "x + J": (lambda q: r.x_and_jacobian(q), lambda q: np.r_[r.fk(q)[:3, 3],
-                                                                r.jacobian_geometric(q).ravel()],
-                  "kin", lambda k, q: np.r_[k[0], np.asarray(k[1]).ravel()], 1),
-        "mass matrix": (r.mass_matrix, r.mass_matrix, "mass", None, 1),
-        "bias B": (r.bias, r.bias, "bias", None, 2),
-        "gravity G": (r.gravity, r.gravity, "grav", None, 1),
-        "inverse dynamics": (r.inverse_dynamics, r.inverse_dynamics, "invdyn", None, 3),
-        "forward dynamics": (r.forward_dynamics, r.forward_dynamics, "fwddyn", None, 3),
-    }
-    reps = 100 if B.quick else S
-    for label, (fn, val, attr, conv, nargs) in ours.items():
-        def args(k):
-            base = (Q[k], DQ[k], TAU[k] if attr == "fwddyn" else DDQ[k])
-            return base[:nargs]
-        A = [args(k) for k in range(S)]
-        t_ps = _per_call(fn, A, reps)
-        times, diffs = {}, {}
-        pin = None
+    z = B.z
+    S = z["single"]
+    inputs = _inputs(r.dof, S, 0)
+    for attr, label in QUANTITIES:
+        A = [tuple(a[k] for a in inputs[attr]) for k in range(S)]
+        fn = _ours(r, attr)
+        t_ps = _per_call(B, fn, A, S)
+        nc = min(z["check"], S)
+        mine = [_flat_ours(attr, fn(*A[k])) for k in range(nc)]
+        times, agree, sub = {}, {}, {}
         for p in B.peers(name):
             pf = getattr(p, attr)
-            pr = 20 if p.name in ("rtb", "mr") else reps
-            times[p.name] = _per_call(pf, A, pr)
-            vals = [p.value(attr, *A[k]) if conv is None else conv(p.value(attr, *A[k]), None)
-                    for k in range(20)]
-            if p.name == "pinocchio":
-                pin = vals
-        if pin is not None:
-            mine = [val(*A[k]) for k in range(20)]
-            diffs["pumasim"] = max(_maxdiff(a, b) for a, b in zip(mine, pin))
-            for p in B.peers(name):
-                if p.name != "pinocchio":
-                    vals = [p.value(attr, *A[k]) if conv is None else
-                            conv(p.value(attr, *A[k]), None) for k in range(20)]
-                    diffs[p.name] = max(_maxdiff(a, b) for a, b in zip(vals, pin))
-        B.add(f"{label}, one call ({name})", t_ps, times, diffs)
+            k = min(S, z["single_slow"]) if p.name in SLOW else S
+            times[p.name] = _per_call(B, pf, A, k)
+            if k < S:
+                sub[p.name] = k
+            agree[p.name] = max(_maxdiff(_flat_peer(attr, p.value(attr, *A[i])), mine[i])
+                                for i in range(nc))
+        note = KIN_NOTE if attr == "kin" else None
+        B.add(f"{label}, one call ({name})", "single", t_ps, times, agree=agree,
+              agree_on=f"{nc} random states", note=note,
+              peer_subsets={p: f"{k} of {S} calls" for p, k in sub.items()})
 
 
-def case_batch(B, name, N):
-    """Batch calls: pumasim's leading batch axis against a Python loop over each peer."""
+def case_batch(B, name, N, only=None):
+    """Batch calls: pumasim's leading batch axis (on all cores, and on one thread) against a
+    Python loop over each peer (one core)."""
     r = pumasim.robot(name)
-    rng = np.random.default_rng(1)
-    n = r.dof
-    Q, DQ, DDQ = (rng.uniform(-1, 1, (N, n)) for _ in range(3))
-    TAU = rng.uniform(-5, 5, (N, n))
-    cases = [("x + J", lambda: r.x_and_jacobian(Q), "kin", (Q,)),
-             ("mass matrix", lambda: r.mass_matrix(Q), "mass", (Q,)),
-             ("bias B", lambda: r.bias(Q, DQ), "bias", (Q, DQ)),
-             ("gravity G", lambda: r.gravity(Q), "grav", (Q,)),
-             ("inverse dynamics", lambda: r.inverse_dynamics(Q, DQ, DDQ), "invdyn", (Q, DQ, DDQ)),
-             ("forward dynamics", lambda: r.forward_dynamics(Q, DQ, TAU), "fwddyn", (Q, DQ, TAU))]
-    if name != "puma3" or B.quick:
-        cases = [c for c in cases if c[2] in ("kin", "fwddyn")]
-    for label, fn, attr, arrs in cases:
-        t_ps = timeit(fn, 3)
-        times = {}
-        sub = {}
+    z = B.z
+    inputs = _inputs(r.dof, N, 1)
+    th = batch_threads(N)
+    for attr, label in QUANTITIES:
+        if only is not None and attr not in only:
+            continue
+        arrs = inputs[attr]
+        f = _ours(r, attr)
+
+        def fn(f=f, arrs=arrs):
+            return f(*arrs)
+        t_ps, out = B.timeit(fn)
+        if th > 1:
+            with one_thread():
+                t_1t, out1 = B.timeit(fn)
+            assert _maxdiff(_flat_ours(attr, out1, N), _flat_ours(attr, out, N)) == 0.0
+        else:
+            t_1t = None
+        nc = min(N, z["batch_check"])
+        mine = _flat_ours(attr, out, N)[:nc]
+        times, sub, agree = {}, {}, {}
         for p in B.peers(name):
-            k = min(N, 2000 if p.name in ("rtb", "mr") else 20000)
-            if B.quick:
-                k = min(k, 300 if p.name in ("rtb", "mr") else 5000)
+            k = min(N, z["batch_slow"] if p.name in SLOW else z["batch_fast"])
             pf = getattr(p, attr)
 
             def loop(pf=pf, k=k):
                 for i in range(k):
                     pf(*(a[i] for a in arrs))
-            times[p.name] = timeit(loop, 1, warm=False) * N / k
-            sub[p.name] = k
-        diffs = {}
-        pins = [p for p in B.peers(name) if p.name == "pinocchio"]
-        if pins and attr == "kin":
-            pin = pins[0]
-            J = r.jacobian_geometric(Q[:200])
-            diffs["pumasim"] = max(_maxdiff(J[i], pin.kin(Q[i])[1]) for i in range(200))
-        elif pins:
-            pin = pins[0]
-            mine = fn()[:200] if attr != "kin" else None
-            diffs["pumasim"] = max(_maxdiff(mine[i], pin.value(attr, *(a[i] for a in arrs)))
-                                   for i in range(200))
+            times[p.name] = B.timeit(loop)[0] * N / k
+            if k < N:
+                sub[p.name] = k
+            agree[p.name] = max(_maxdiff(_flat_peer(attr, p.value(attr, *(a[i] for a in arrs))),
+                                         mine[i]) for i in range(nc))
         note = ("peers timed on " + ", ".join(f"{p} {k}" for p, k in sub.items()) +
                 f" configurations, scaled to {N:g}") if sub else None
-        B.add(f"{label}, batch of {N:g} ({name})", t_ps, times, diffs, note)
+        B.add(f"{label}, batch of {N:g} ({name})", "batch", t_ps, times, t_1t=t_1t,
+              threads=th, agree=agree, agree_on=f"the first {nc} configurations of the batch",
+              note=note)
 
 
 # -- closed loops ---------------------------------------------------------------------------
-def _course_law(path, kp, kv):
-    """proj2/proj3's law on a peer's own kinematics: F = -kp (x - xd) - kv (dx - dxd),
-    tau = J^T F + G, x = (X, Z, alpha) of the planar arm."""
+def course_law(xd, dxd, kp, kv):
+    """proj2/proj3's law on a peer's own kinematics, with the setpoints precomputed for every
+    tick (xd, dxd: (ticks, 3)): F = -kp (x - xd) - kv (dx - dxd), tau = J^T F + G,
+    x = (X, Z, alpha) of the planar arm."""
     sel = [0, 2, 4]
 
-    def law(t, p, Jg, G, q, dq):
-        xd, dxd, _ = path.sample(np.array([t]))
+    def law(k, p, Jg, G, q, dq):
         J = Jg[sel]
         x = np.array([p[0], p[2], q.sum()])
-        F = -kp * (x - xd[0]) - kv * (J @ dq - dxd[0])
+        F = -kp * (x - xd[k]) - kv * (J @ dq - dxd[k])
         return J.T @ F + G
     return law
 
 
+def _loop_agreement(final, rows, ref_final, ref_rows, complete):
+    """max |peer - pumasim| over the recorded ticks the peer ran (and the end, if it ran
+    them all)."""
+    d = _maxdiff(rows, ref_rows[:len(rows)])
+    return max(d, _maxdiff(final, ref_final)) if complete else d
+
+
+USER_LAW = ("def proj3(s):\n"
+            "    F = -s.kp * (s.x - s.xd) - s.kv * (s.dx - s.dxd)\n"
+            "    return s.J.T @ F + s.G\n")
+
+
 def case_proj3(B):
     from pumasim.sim import course_circle, proj1_goal
+    z = B.z
     r = pumasim.robot("puma3")
     q0 = proj1_goal(r)
-    dur = 20.0 if not B.quick else 5.0
-    dt = 0.002
+    dur, dt, every = z["proj3"], 0.002, z["every"]
     nt = int(round(dur / dt))
-    sim = pumasim.Simulator("puma3", friction=False, torque_limits=False)
+    sim = pumasim.Simulator("puma3", friction=False, torque_limits=False, record_every=every)
 
-    def run():
-        sim.reset(q0)
-        sim.set_mode("proj3")
-        sim.run(dur)
-    t_ps = timeit(run, 3)
-    ref_q = sim.q.copy()
+    def run(s=sim):
+        s.reset(q0)
+        s.set_mode("proj3")
+        rec = s.run(dur, keep=False)
+        return s.q.copy(), rec.q.copy()
+    t_ps, (ref_q, ref_rows) = B.timeit(run)
     path = course_circle("proj3")
-    kp, kv = sim.gains["proj3"]
-    law = _course_law(path, kp, kv)
-    times, diffs, notes = {}, {}, []
-    pin_q = None
+    kp, kv = (np.array(g, float) for g in sim.gains["proj3"])
+    times, finals, ticks, notes = {}, {}, {}, []
     for p in B.peers("puma3"):
-        k = nt if p.name in ("pinocchio", "mujoco") else min(nt, 50 if B.quick else 250)
-        t = timeit(lambda p=p, k=k: p.loop(q0, dt, k, law), 1, warm=False)
+        k = min(nt, z["slow_ticks"]) if p.name in SLOW else nt
+        ticks[p.name] = k
+
+        def peer_run(p=p, k=k):
+            xd, dxd, _ = path.sample(dt * np.arange(k))   # once, vectorised, as pumasim
+            return p.loop(q0, dt, k, course_law(xd, dxd, kp, kv), every)
+        t, finals[p.name] = B.timeit(peer_run)
         times[p.name] = t * nt / k
         if k < nt:
-            notes.append(f"{p.name} timed on {k} ticks, scaled")
-        if p.name == "pinocchio":
-            pin_q = p.loop(q0, dt, nt, law)
-        elif k == nt:
-            diffs[p.name] = _maxdiff(p.loop(q0, dt, nt, law), pin_q) if pin_q is not None \
-                else None
-    if pin_q is not None:
-        diffs["pumasim"] = _maxdiff(ref_q, pin_q)
-    diffs = {k: v for k, v in diffs.items() if v is not None}
-    B.add(f"proj3 closed loop {dur:g} s, built-in law (puma3)", t_ps, times, diffs,
-          "; ".join(notes) + "; final q compared" if notes else "final q compared")
+            notes.append(f"{p.name} timed on {k} of {nt} ticks, scaled")
+    sub = "; ".join(notes)
+
+    def agreement(rf, rr):
+        return {p: _loop_agreement(*finals[p], rf, rr, ticks[p] == nt) for p in finals}
+    on = ("q at every recorded tick (every %d) and at the end; the slow peers over the ticks "
+          "they ran" % every)
+    B.add(f"proj3 closed loop {dur:g} s, built-in law (puma3)", "proj3", t_ps, times,
+          agree=agreement(ref_q, ref_rows), agree_on=on,
+          note="peers: the same law in Python, the same precomputed setpoints, one RK4 step "
+               "per 2 ms tick" + (f"; {sub}" if sub else ""))
     # the same law written as a plain Python user controller
-    src = ("def proj3(s):\n"
-           "    F = -s.kp * (s.x - s.xd) - s.kv * (s.dx - s.dxd)\n"
-           "    return s.J.T @ F + s.G\n")
     with tempfile.TemporaryDirectory() as tmp:
         f = Path(tmp) / "laws.py"
-        f.write_text(src)
-        simu = pumasim.Simulator("puma3", friction=False, torque_limits=False)
+        f.write_text(USER_LAW)
+        simu = pumasim.Simulator("puma3", friction=False, torque_limits=False,
+                                 record_every=every)
         simu.load_controller(f)
-
-    def runu():
-        simu.reset(q0)
-        simu.set_mode("proj3")
-        simu.run(dur)
-    t_u = timeit(runu, 1)
-    du = {"pumasim": _maxdiff(simu.q, pin_q)} if pin_q is not None else {}
-    B.add(f"proj3 closed loop {dur:g} s, Python user law (puma3)", t_u, times, du,
-          "peers: the same law in Python, as above")
+    t_u, (u_q, u_rows) = B.timeit(lambda: run(simu))
+    B.add(f"proj3 closed loop {dur:g} s, Python user law (puma3)", "proj3", t_u, times,
+          agree=agreement(u_q, u_rows), agree_on=on,
+          note="pumasim calls the law (ServoState: x, J, dx, G) each tick, then its compiled "
+               "RK4 step; the peers: as in the row above")
 
 
 def case_sweep(B):
     from pumasim.sim import course_circle, proj1_goal
+    z = B.z
     r = pumasim.robot("puma3")
     q0 = proj1_goal(r)
-    N = 1000 if not B.quick else 100
-    dur, dt = 5.0, 0.002
+    N, dur, dt, every = z["sweep"], z["sweep_dur"], 0.002, z["every"]
+    nt = int(round(dur / dt))
     rng = np.random.default_rng(1)
     KP = np.array([5000, 4500, 180]) * rng.uniform(0.5, 1.5, (N, 3))
-    KV = np.broadcast_to([150.0, 40.0, 11.0], (N, 3))
+    KV = np.broadcast_to([150.0, 40.0, 11.0], (N, 3)).copy()
 
     def run():
         return pumasim.simulate_batch("puma3", "proj2", duration=dur, q0=q0, kp=KP, kv=KV,
-                                      friction=False, torque_limits=False, record_every=25)
-    out = run()
-    t_ps = timeit(run, 1, warm=False)
-    last = (out["q"].shape[1] - 1) * 25          # the tick of the last recorded row
+                                      friction=False, torque_limits=False,
+                                      record_every=every)
+    th = max(1, min(os.cpu_count() or 1, N))
+    t_ps, out = B.timeit(run)
+    t_1t = None
+    if th > 1:
+        with one_thread():
+            t_1t, out1 = B.timeit(run)
+        assert _maxdiff(out1["q"], out["q"]) == 0.0
     path = course_circle("proj2")
-    times, diffs = {}, {}
-    nt = int(round(dur / dt))
+    times, agree, notes = {}, {}, []
+    runs = min(N, z["sweep_runs"])
     for p in B.peers("puma3"):
-        if p.name not in ("pinocchio", "mujoco"):
-            continue                       # minutes per run: the per-tick costs above show it
-        k = 2
-        t0 = time.perf_counter()
-        for i in range(k):
-            p.loop(q0, dt, nt, _course_law(path, KP[i], KV[i]))
-        times[p.name] = (time.perf_counter() - t0) / k * N
-        if p.name == "pinocchio":           # the state at the last recorded tick, runs 0, 1
-            qs = [p.loop(q0, dt, last, _course_law(path, KP[i], KV[i])) for i in range(k)]
-            diffs["pumasim"] = _maxdiff(out["q"][:k, -1], np.array(qs))
-    diffs = {a: b for a, b in diffs.items() if b is not None}
-    B.add(f"proj2 gain sweep, {N} runs of {dur:g} s (puma3)", t_ps, times, diffs,
-          "peers: one run after another, timed on 2 runs, scaled; rtb / mr not run (minutes "
-          "per run)")
+        k, nr = (min(nt, z["slow_ticks"]), 1) if p.name in SLOW else (nt, runs)
+        # the setpoints once for the whole sweep, vectorised, as simulate_batch does
+        t_sp, (xd, dxd, _) = B.timeit(lambda k=k: path.sample(dt * np.arange(k)))
+
+        def peer_runs(p=p, k=k, nr=nr, xd=xd, dxd=dxd):
+            return [p.loop(q0, dt, k, course_law(xd, dxd, KP[i], KV[i]), every)
+                    for i in range(nr)]
+        t, res = B.timeit(peer_runs)
+        times[p.name] = (t_sp + t / nr * N) * nt / k
+        agree[p.name] = max(_maxdiff(rows, out["q"][i, :len(rows)])
+                            for i, (_, rows) in enumerate(res))
+        notes.append(f"{p.name} {nr} run{'s' * (nr > 1)}" +
+                     (f" of {k} of {nt} ticks" if k < nt else ""))
+    B.add(f"proj2 gain sweep, {N} runs of {dur:g} s (puma3)", "sweep", t_ps, times, t_1t=t_1t,
+          threads=th, agree=agree,
+          agree_on=f"q at every recorded tick (every {every}) of the runs the peers ran",
+          note="peers: one run after another with the setpoints computed once; timed on " +
+               ", ".join(notes) + f", scaled to {N} runs")
 
 
 # -- trajectories ---------------------------------------------------------------------------
+def _rtb():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import roboticstoolbox as rtb
+    return rtb
+
+
 def case_trajectories(B):
     from pumasim.trajectory import LSPB, CubicVia
     pts = np.random.default_rng(2).uniform(-1, 1, (5, 6))
     times = [0.0, 1.0, 2.0, 3.0, 4.0]
-    M = 1_000_000 if not B.quick else 200_000
+    M = B.z["traj"]
     t = np.linspace(0, 4, M)
-    t_ps = timeit(lambda: CubicVia(pts, times).sample(t), 3)
-    peer_t, diffs, note = {}, {}, None
+    t_ps = B.timeit(lambda: CubicVia(pts, times).sample(t))[0]
+    peer_t = {}
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            import roboticstoolbox as rtb
+        rtb = _rtb()
         dtm = 4.0 / (M - 1)
-        peer_t["rtb"] = timeit(lambda: rtb.mstraj(pts, dt=dtm, tacc=0.2, tsegment=[1, 1, 1, 1]),
-                               1, warm=False)
-        note = "rtb: mstraj through the same via points (its own blends)"
+        peer_t["rtb"] = B.timeit(lambda: rtb.mstraj(pts, dt=dtm, tacc=0.2,
+                                                    tsegment=[1, 1, 1, 1]))[0]
     except ImportError:
-        note = "rtb not installed"
-    B.add(f"via-point trajectory, 6 joints, 5 points, {M:g} samples", t_ps, peer_t, diffs, note)
+        pass
+    B.add(f"via-point trajectory, 6 joints, 5 points, {M:g} samples", "trajectory", t_ps,
+          peer_t, comparable=False,
+          no_agree="different algorithms: pumasim's CubicVia is piecewise cubic through the "
+                   "points at the given times, rtb's mstraj is straight segments with "
+                   "blends of its own",
+          note="different algorithms (rtb: mstraj through the same via points): times for "
+               "scale only, no speed-up claimed")
     # LSPB vs trapezoidal: the same profile (cruise velocity 1.5 D / tf)
     q0, qf, tf = np.zeros(6), np.linspace(0.5, 2.0, 6), 4.0
     D = qf - q0
@@ -327,38 +475,35 @@ def case_trajectories(B):
 
     def ours():
         return LSPB(q0, qf, tf=tf, amax=amax).sample(t)
-    t_ps = timeit(ours, 3)
-    peer_t, diffs = {}, {}
+    t_ps, mine = B.timeit(ours)
+    peer_t, agree = {}, {}
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            import roboticstoolbox as rtb
+        rtb = _rtb()
         V = 1.5 * D / tf                            # rtb's default cruise velocity
 
         def theirs():
             return [rtb.trapezoidal(q0[j], qf[j], t, V=V[j]) for j in range(6)]
-        peer_t["rtb"] = timeit(theirs, 1)
-        got = theirs()
-        mine = ours()[0]
-        diffs["rtb (vs pumasim)"] = max(_maxdiff(got[j].q, mine[:, j]) for j in range(6))
+        peer_t["rtb"], got = B.timeit(theirs)
+        agree["rtb"] = max(max(_maxdiff(got[j].q, mine[0][:, j]),
+                               _maxdiff(got[j].qd, mine[1][:, j])) for j in range(6))
     except ImportError:
         pass
-    d = diffs.get("rtb (vs pumasim)")
-    B.add(f"LSPB / trapezoidal, 6 joints, {M:g} samples", t_ps, peer_t, diffs,
-          "rtb.trapezoidal per joint, same cruise velocity and blend time" +
-          (f": the two agree to {d:.1e}" if d is not None else ""))
+    B.add(f"LSPB / trapezoidal, 6 joints, {M:g} samples", "trajectory", t_ps, peer_t,
+          agree=agree, agree_on="q and dq at every sample",
+          note="rtb.trapezoidal per joint, the same cruise velocity and blend time")
 
 
 def case_report(B):
     from pumasim.report import generate
     with tempfile.TemporaryDirectory() as tmp:
-        t = timeit(lambda: generate(tmp, progress=False), 1)
-    B.add("pumasim report, end to end (cached compile)", t, {}, {}, "no peer does this")
+        t = B.timeit(lambda: generate(tmp, progress=False))[0]
+    B.add("pumasim report, end to end (cached compile)", "report", t)
 
 
 def case_view(B):
-    """The live view's redraw rate while the servo runs proj2 in real time (no browser
-    attached: the server-side cost of a frame)."""
+    """The live view while the servo runs proj2 in real time (no browser attached): the
+    server-side cost of drawing one frame, and the frame rate of the draw loop (capped at
+    the viewer's fps, 40)."""
     import socket
     from pumasim.live import LiveSim
     from pumasim.sim import proj1_goal
@@ -370,17 +515,29 @@ def case_view(B):
         sk.bind(("127.0.0.1", 0))
         port = sk.getsockname()[1]
     v = Viewer(live, port=port, open_browser=False)
+    draws = []
+    draw = v._draw
+
+    def timed_draw():                      # the draw loop looks _draw up on every frame
+        t = time.perf_counter()
+        draw()
+        draws.append(time.perf_counter() - t)
+    v._draw = timed_draw
     live.start()
     time.sleep(1.0)
-    n0, t0 = v.frames_drawn, time.perf_counter()
+    n0, k0, t0 = v.frames_drawn, len(draws), time.perf_counter()
     time.sleep(3.0)
     fps = (v.frames_drawn - n0) / (time.perf_counter() - t0)
-    sim_rate = live.sim.t
+    cost = draws[k0:]
+    sim_t = live.sim.t
     v.close()
     live.stop()
-    B.add("live view: one frame (server side), proj2 running", 1.0 / fps, {}, {},
-          f"{fps:.1f} frames/s (target >= 30) with the servo in real time "
-          f"(t = {sim_rate:.1f} s simulated)")
+    med = statistics.median(cost)
+    B.add("live view: draw cost per frame (server side), proj2 running", "view", med,
+          note=f"median of {len(cost)} frames (90th percentile {np.percentile(cost, 90) * 1e3:.2f}"
+               f" ms); the draw loop ran at {fps:.1f} frames/s, capped at {v.fps:g} (target "
+               f">= 30), with the servo in real time (t = {sim_t:.1f} s simulated)",
+          fps=fps, draw_p90_s=float(np.percentile(cost, 90)))
 
 
 # -- the run ----------------------------------------------------------------------------------
@@ -402,71 +559,114 @@ def machine():
     return info
 
 
+GROUPS = ("single", "batch", "proj3", "sweep", "trajectory", "report", "view")
+
+
+def run_groups(B, only=None, groups=GROUPS):
+    runners = {
+        "single": lambda: [case_single(B, nm) for nm in ("puma3", "puma560")],
+        "batch": lambda: [case_batch(B, nm, N, o) for nm, N, o in B.z["batch"]],
+        "proj3": lambda: case_proj3(B),
+        "sweep": lambda: case_sweep(B),
+        "trajectory": lambda: case_trajectories(B),
+        "report": lambda: case_report(B),
+        "view": lambda: case_view(B)}
+    for name in groups:
+        if only and only not in name:
+            continue
+        runners[name]()
+
+
+def _fmt_t(v):
+    if v is None:
+        return "-"
+    return f"{v * 1e6:.3g} us" if v < 1e-3 else f"{v * 1e3:.3g} ms" if v < 1 else f"{v:.3g} s"
+
+
 def markdown(doc):
-    """The table of a --json file as Markdown (for the README)."""
-    def f(v):
-        if v is None:
-            return "-"
-        return f"{v * 1e6:.3g} us" if v < 1e-3 else f"{v * 1e3:.3g} ms" if v < 1 else \
-            f"{v:.3g} s"
-    out = ["| case | pumasim | Pinocchio | MuJoCo | RTB | MR | speed-up vs fastest peer | "
-           "max diff vs Pinocchio |", "|---|---|---|---|---|---|---|---|"]
+    """The tables of a --json file as Markdown (for the README)."""
+    names = {"pinocchio": "Pinocchio", "mujoco": "MuJoCo", "rtb": "RTB", "mr": "MR"}
+    out = ["| case | pumasim threads | pumasim | pumasim, 1 thread | Pinocchio | MuJoCo | RTB | "
+           "MR | speed-up vs fastest peer, 1 core each |",
+           "|---|---|---|---|---|---|---|---|---|"]
     for r in doc["rows"]:
         ps = r["peers_s"]
-        d = r["max_diff_vs_pinocchio"].get("pumasim")
-        out.append(f"| {r['case']} | {f(r['pumasim_s'])} | " +
-                   " | ".join(f(ps.get(p)) for p in ("pinocchio", "mujoco", "rtb", "mr")) +
-                   f" | {r['speedup_vs_fastest']:.1f}x |" if "speedup_vs_fastest" in r else
-                   f"| {r['case']} | {f(r['pumasim_s'])} | - | - | - | - | - |")
-        out[-1] += f" {d:.1e} |" if d is not None else " - |"
+        if not r.get("comparable", True):
+            sp = "not comparable (different algorithm)"
+        elif "speedup_vs_fastest" in r:
+            sp = f"{r['speedup_vs_fastest']:.2g}x"
+            if "speedup_vs_fastest_all_cores" in r:
+                sp += f" ({r['speedup_vs_fastest_all_cores']:.2g}x on " \
+                      f"{r['pumasim_threads']} threads)"
+        else:
+            sp = "-"
+        out.append(f"| {r['case']} | {r['pumasim_threads']} | {_fmt_t(r['pumasim_s'])} | "
+                   f"{_fmt_t(r.get('pumasim_1thread_s'))} | " +
+                   " | ".join(_fmt_t(ps.get(p)) for p in PEERS) + f" | {sp} |")
+    out += ["", "Agreement: the largest |peer − pumasim| over each case's sample "
+            f"(tests/test_bench_agreement.py asserts every peer within {TOL:g}):", "",
+            "| case | compared on | " + " | ".join(names[p] for p in PEERS) + " |",
+            "|---|---|---|---|---|---|"]
+    for r in doc["rows"]:
+        if not r["peers_s"]:
+            continue
+        ag = r.get("agreement")
+        if ag is None:
+            out.append(f"| {r['case']} | not compared: {r['no_agreement']} | " +
+                       " | ".join("-" for _ in PEERS) + " |")
+        else:
+            out.append(f"| {r['case']} | {r['agreement_on']} | " +
+                       " | ".join(f"{ag[p]:.1e}" if p in ag else "-" for p in PEERS) + " |")
     notes = [f"- {r['case']}: {r['note']}" for r in doc["rows"]
              if r.get("note") and not r["note"].startswith("peers timed on")]
     if notes:
         out += ["", "Notes:"] + notes
     m = doc["machine"]
     out.append("")
+    cond = f" {doc['conditions']}." if doc.get("conditions") else ""
+    load = doc.get("loadavg")
+    ld = (f" Load average (1 min) {load[0]:.1f} at the start, {load[1]:.1f} at the end."
+          if load else "")
     out.append("Machine: " + ", ".join(f"{k} {v}" for k, v in m.items()) +
-               f"; {'--quick' if doc['quick'] else 'full'} run, {doc['total_s']:.0f} s.")
+               f"; {'--quick' if doc['quick'] else 'full'} run, {doc['total_s']:.0f} s."
+               + ld + cond)
     return "\n".join(out)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m benchmarks")
-    ap.add_argument("--quick", action="store_true", help="smaller cases (under 2 minutes)")
+    ap.add_argument("--quick", action="store_true", help="smaller cases (a few minutes)")
     ap.add_argument("--json", help="write the table (and the machine) to this file")
-    ap.add_argument("--only", help="run only the cases whose group contains this text")
+    ap.add_argument("--only", help="run only the case groups whose name contains this text "
+                    f"({', '.join(GROUPS)})")
+    ap.add_argument("--conditions", help="a sentence on the run's conditions for the table "
+                    "(e.g. 'measured with the machine shared with other jobs')")
     ap.add_argument("--markdown", metavar="JSON", help="print the table of a --json file as "
                     "Markdown and exit")
     a = ap.parse_args(argv)
     if a.markdown:
         print(markdown(json.loads(Path(a.markdown).read_text())))
         return 0
-    B = Bench(a.quick)
+    B = Bench("quick" if a.quick else "full")
     t0 = time.perf_counter()
+    load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     info = machine()
     print("machine: " + ", ".join(f"{k} {v}" for k, v in info.items()))
     print(HEADER)
-    groups = [("single", lambda: [case_single(B, nm) for nm in ("puma3", "puma560")]),
-              ("batch", lambda: [case_batch(B, "puma3", 1_000_000 if not a.quick else 100_000),
-                                 case_batch(B, "puma560", 100_000 if not a.quick else 20_000)]),
-              ("proj3", lambda: case_proj3(B)),
-              ("sweep", lambda: case_sweep(B)),
-              ("trajectory", lambda: case_trajectories(B)),
-              ("report", lambda: case_report(B)),
-              ("view", lambda: case_view(B))]
-    for name, fn in groups:
-        if a.only and a.only not in name:
-            continue
-        fn()
+    run_groups(B, a.only)
     for n in B.notes:
         print("note:", n)
     total = time.perf_counter() - t0
-    print(f"total {total:.0f} s")
+    load1 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    print(f"total {total:.0f} s; load average {load0} -> {load1}")
     if a.json:
         Path(a.json).write_text(json.dumps({"machine": info, "quick": a.quick,
                                             "total_s": total, "rows": B.rows,
+                                            "loadavg": [load0, load1] if load0 is not None
+                                            else None, "conditions": a.conditions,
                                             "notes": B.notes}, indent=1))
         print(f"wrote {a.json}")
+    return 0
 
 
 if __name__ == "__main__":

@@ -6,8 +6,10 @@ mass matrix, which Modern Robotics has no field for).
 
 Every peer offers, for one configuration: ``kin(q)`` -> (tip position (3,), geometric
 Jacobian (6, n) rows v; w in the world frame), ``mass(q)``, ``bias(q, dq)`` (Coriolis and
-centrifugal), ``grav(q)``, ``invdyn(q, dq, ddq)``, ``fwddyn(q, dq, tau)``, and a closed loop
-``loop(q0, dt, nt, law)`` (one RK4 step of 2 ms per servo tick, as pumasim's default).
+centrifugal, without gravity: pumasim's ``bias``), ``grav(q)``, ``invdyn(q, dq, ddq)``,
+``fwddyn(q, dq, tau)``, each one call of the peer's API where it has one, and a closed loop
+``loop(q0, dt, nt, law, every)``: per servo tick the tip position and geometric Jacobian,
+gravity, the law, then one classical RK4 step of dt (pumasim's default: 2 ms, one step).
 A peer that is not installed raises ImportError from its constructor.
 """
 from __future__ import annotations
@@ -39,14 +41,20 @@ class Peer:
         Pinocchio's crba fills only the upper triangle)."""
         return getattr(self, attr + "_full", getattr(self, attr))(*args)
 
-    def loop(self, q0, dt, nt, law):
-        """law(t, p, J, G, q, dq) -> tau with the peer's own kinematics and gravity."""
+    def loop(self, q0, dt, nt, law, every=25):
+        """nt ticks from rest at q0 of tau = law(k, p, J, G, q, dq) (k: the tick, for the
+        setpoint arrays) with the peer's own kinematics and gravity. Returns the final q and
+        the q of the ticks k % every == 0 (before their step), as pumasim records them."""
         q, dq = np.array(q0, float), np.zeros(len(q0))
+        rows = []
+        kin, grav, fd = self.kin, self.grav, self.fwddyn
         for k in range(nt):
-            p, J = self.kin(q)
-            tau = law(k * dt, p, J, self.grav(q), q, dq)
-            q, dq = _rk4(q, dq, tau, dt, self.fwddyn)
-        return q
+            if k % every == 0:
+                rows.append(q)
+            p, J = kin(q)
+            tau = law(k, p, J, grav(q), q, dq)
+            q, dq = _rk4(q, dq, tau, dt, fd)
+        return q, np.array(rows)
 
 
 class Pinocchio(Peer):
@@ -59,16 +67,18 @@ class Pinocchio(Peer):
         m.gravity.linear = robot.gravity_vector
         m.armature = robot.armature
         self.m, self.d = m, m.createData()
+        m0 = pin.Model(m)                     # a copy without gravity: B in one call
+        m0.gravity.linear = np.zeros(3)
+        self.m0, self.d0 = m0, m0.createData()
         self.fid = m.getFrameId("E")
         self.n = robot.dof
         self.z = np.zeros(self.n)
 
     def kin(self, q):
-        pin, m, d = self.pin, self.m, self.d
-        pin.computeJointJacobians(m, d, q)
-        pin.updateFramePlacements(m, d)
-        return d.oMf[self.fid].translation, pin.getFrameJacobian(m, d, self.fid,
-                                                                 pin.LOCAL_WORLD_ALIGNED)
+        # one call: forward kinematics, the frame's placement (data.oMf) and its Jacobian
+        J = self.pin.computeFrameJacobian(self.m, self.d, q, self.fid,
+                                          self.pin.LOCAL_WORLD_ALIGNED)
+        return self.d.oMf[self.fid].translation, J
 
     def mass(self, q):
         return self.pin.crba(self.m, self.d, q)          # upper triangle, as Pinocchio gives it
@@ -78,8 +88,7 @@ class Pinocchio(Peer):
         return np.triu(M) + np.triu(M, 1).T
 
     def bias(self, q, dq):
-        return self.pin.rnea(self.m, self.d, q, dq, self.z) - \
-            self.pin.computeGeneralizedGravity(self.m, self.d, q)
+        return self.pin.nonLinearEffects(self.m0, self.d0, q, dq)   # gravity-free model
 
     def grav(self, q):
         return self.pin.computeGeneralizedGravity(self.m, self.d, q)
@@ -109,6 +118,14 @@ class MuJoCo(Peer):
         m.dof_frictionloss[:] = 0.0
         m.jnt_limited[:] = 0
         self.m, self.d = m, mujoco.MjData(m)
+        self.dg = mujoco.MjData(m)            # qvel = 0 always: kinematics and G
+        m0 = mujoco.MjModel.from_xml_string(urdf)   # the same model without gravity: B
+        m0.opt.gravity[:] = 0.0
+        m0.dof_armature[:] = robot.armature
+        m0.dof_damping[:] = 0.0
+        m0.dof_frictionloss[:] = 0.0
+        m0.jnt_limited[:] = 0
+        self.m0, self.d0 = m0, mujoco.MjData(m0)
         self.bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "E")
         self.n = robot.dof
         self.jp, self.jr = np.zeros((3, self.n)), np.zeros((3, self.n))
@@ -136,24 +153,22 @@ class MuJoCo(Peer):
         mj.mj_fullM(m, d, self.M)
         return self.M.copy()
 
-    def _rne(self, q, dq, acc=None):
-        mj, m, d = self.mj, self.m, self.d
-        self._set(q, dq)
+    def _rne(self, m, d, q, dq):
+        """mj_rne without acceleration (C dq + G of model m) after the stages it reads."""
+        mj = self.mj
+        d.qpos[:] = q
+        d.qvel[:] = dq
         mj.mj_kinematics(m, d)
         mj.mj_comPos(m, d)
-        mj.mj_comVel(m, d)
-        if acc is None:
-            mj.mj_rne(m, d, 0, self.out)
-        else:
-            d.qacc[:] = acc
-            mj.mj_rne(m, d, 1, self.out)
+        mj.mj_comVel(m, d)                  # cvel, cdof_dot at this qvel (mj_rne reads them)
+        mj.mj_rne(m, d, 0, self.out)
         return self.out.copy()
 
     def bias(self, q, dq):
-        return self._rne(q, dq) - self._rne(q, None)
+        return self._rne(self.m0, self.d0, q, dq)      # one pass, on the gravity-free model
 
     def grav(self, q):
-        return self._rne(q, None)
+        return self._rne(self.m, self.dg, q, 0.0)
 
     def invdyn(self, q, dq, ddq):
         # mj_rne with acceleration needs the mass matrix terms (armature) added by mj_inverse
@@ -171,26 +186,33 @@ class MuJoCo(Peer):
         d.qfrc_applied[:] = 0.0
         return d.qacc.copy()
 
-    def loop(self, q0, dt, nt, law):
-        """MuJoCo's own loop: mj_step with its RK4 integrator, timestep = the servo period."""
-        mj, m, d = self.mj, self.m, self.d
+    def loop(self, q0, dt, nt, law, every=25):
+        """MuJoCo's own loop: mj_step with its RK4 integrator, timestep = the servo period.
+        The tip, its Jacobian and G come from one pass over a second MjData whose qvel is
+        always 0 (mj_rne reads the velocity stage: without mj_comVel at qvel = 0, G would
+        carry the stepping data's velocity terms)."""
+        mj, m, d, g = self.mj, self.m, self.d, self.dg
         m.opt.timestep = dt
         d.qpos[:] = q0
         d.qvel[:] = 0.0
         d.time = 0.0
+        g.qvel[:] = 0.0
         G = np.zeros(self.n)
+        rows = []
         for k in range(nt):
             q, dq = d.qpos.copy(), d.qvel.copy()
-            mj.mj_kinematics(m, d)
-            mj.mj_comPos(m, d)
-            mj.mj_jacBody(m, d, self.jp, self.jr, self.bid)
-            d.qvel[:] = 0.0
-            mj.mj_rne(m, d, 0, G)
-            d.qvel[:] = dq
-            tau = law(k * dt, d.xpos[self.bid], np.vstack([self.jp, self.jr]), G, q, dq)
+            if k % every == 0:
+                rows.append(q)
+            g.qpos[:] = q
+            mj.mj_kinematics(m, g)
+            mj.mj_comPos(m, g)
+            mj.mj_jacBody(m, g, self.jp, self.jr, self.bid)
+            mj.mj_comVel(m, g)
+            mj.mj_rne(m, g, 0, G)
+            tau = law(k, g.xpos[self.bid], np.vstack([self.jp, self.jr]), G, q, dq)
             d.qfrc_applied[:] = tau
             mj.mj_step(m, d)
-        return d.qpos.copy()
+        return d.qpos.copy(), np.array(rows)
 
 
 class RoboticsToolbox(Peer):
