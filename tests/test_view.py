@@ -157,3 +157,40 @@ def test_view_follows_robot_switch_and_mode_changes_made_elsewhere(viewer):
     with live.lock:
         live.sim.set_mode("float")
     assert _wait(lambda: viewer.g_mode.value == "float" and viewer.g_goal.value == "", 5)
+
+
+def test_browser_needs_the_token_and_a_foreign_page_cannot_drive_the_view(viewer, browser,
+                                                                         tmp_path):
+    """The printed URL works in the browser; the bare address does not; a page from another
+    origin in the same browser (even one that knows the token) cannot open the WebSocket."""
+    import http.server
+    import threading
+    from selenium.webdriver.common.by import By
+    assert "token=" in viewer.url
+    bare = f"http://127.0.0.1:{viewer.port}/"
+    browser.get(bare)
+    assert "403" in browser.page_source or "Forbidden" in browser.page_source
+    assert not browser.find_elements(By.TAG_NAME, "canvas")
+    browser.get(viewer.url)
+    assert _wait(lambda: browser.find_elements(By.TAG_NAME, "canvas")), "no 3D canvas"
+    assert _wait(lambda: len(viewer.server.get_clients()) >= 1, 10)
+    # an attacker's page on another port of the same machine
+    (tmp_path / "evil.html").write_text(
+        "<html><body><script>"
+        f"const ws = new WebSocket('ws://127.0.0.1:{viewer.port}/?token={viewer.token}',"
+        f" ['viser-v' + '{__import__('viser').__version__}']);"
+        "ws.onopen = () => { document.title = 'OPEN'; };"
+        "ws.onerror = () => { document.title = 'REFUSED'; };"
+        "</script></body></html>")
+    handler = lambda *a, **k: http.server.SimpleHTTPRequestHandler(*a, directory=str(tmp_path),
+                                                                   **k)
+    srv = http.server.ThreadingHTTPServer(("127.0.0.1", _free_port()), handler)
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    try:
+        n = len(viewer.guard.refused)
+        browser.get(f"http://127.0.0.1:{srv.server_address[1]}/evil.html")
+        assert _wait(lambda: browser.title in ("OPEN", "REFUSED"), 10)
+        assert browser.title == "REFUSED"
+        assert any("Origin" in r[3] for r in list(viewer.guard.refused)[n:])
+    finally:
+        srv.shutdown()

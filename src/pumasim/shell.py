@@ -521,8 +521,15 @@ def main(a=None):
     live.listeners.append(lambda msg: print(msg, flush=True))
     viewer = None
     if a.view:
-        from .viewer import Viewer
-        viewer = Viewer(live, port=a.port, host=a.host, open_browser=not a.no_browser)
+        from .viewer import Viewer, log_refusals
+        try:
+            viewer = Viewer(live, port=a.port, host=a.host, open_browser=not a.no_browser)
+        except (InputError, ValueError) as e:
+            print(f"pumasim shell: error: {e}", file=sys.stderr)
+            return 2
+        log_refusals()
+        if viewer.warning:
+            print(viewer.warning, file=sys.stderr, flush=True)
         print(f"3D view on {viewer.url}", flush=True)
     if interactive or a.view or a.realtime:
         live.start()

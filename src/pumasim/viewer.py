@@ -1,7 +1,11 @@
 """``pumasim view``: the arm in 3D in the browser, with the original's controls beside it.
 
 Built on viser (a bundled three.js client with GUI widgets and live plots; no WebGL of our
-own). The server listens on 127.0.0.1 unless another host is asked for. A drawing thread
+own). The server listens on 127.0.0.1 unless another host is asked for, and only its user can
+drive it (see :class:`AccessGuard` and docs/saving-and-access.md): the printed URL carries a
+per-launch token, and every page request and WebSocket connection must present it (in the
+URL or the cookie the page sets) and, for a WebSocket, an ``Origin`` equal to the page's own;
+anything else is refused (HTTP 403) before any message is processed, and logged. A drawing thread
 updates the scene at ``fps`` (40 by default) from :meth:`LiveSim.snapshot` while the servo
 thread runs at its own rate; every browser that connects (or reconnects) sees the same scene.
 
@@ -16,18 +20,33 @@ springk (dest - tip) to a handle you move with the mouse.
 """
 from __future__ import annotations
 
+import hashlib
+import hmac
+import ipaddress
+import logging
 import math
+import os
+import secrets
+import socket
+import sys
 import threading
 import time
 import webbrowser
+from collections import deque
+from http.cookies import SimpleCookie
+from pathlib import Path
+from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
 from .live import LiveSim
+from .recording import _fmt
 from .robot import InputError
 from .sim import MODE_HELP, MODES, NO_GOAL, X_GOAL, goal_angles, goal_from_user
 
-__all__ = ["Viewer", "main"]
+__all__ = ["Viewer", "AccessGuard", "main"]
+
+log = logging.getLogger("pumasim.view")
 
 LINK_COLOR = (235, 130, 30)
 JOINT_COLOR = (60, 60, 70)
@@ -61,19 +80,250 @@ def _quat_wxyz(R):
     return np.array([_quat(R, i) for i in range(R.shape[0])]).reshape(-1, 4)
 
 
-class Viewer:
-    """Serve a :class:`LiveSim` in the browser. ``url`` is where to open it."""
+# -- access -------------------------------------------------------------------------------------
+def is_loopback(host):
+    """True for names and addresses of this machine only (localhost, 127.0.0.0/8, ::1)."""
+    h = str(host).strip().strip("[]").lower()
+    if h == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(h).is_loopback
+    except ValueError:
+        return False
 
-    def __init__(self, live: LiveSim, port=8080, host="127.0.0.1", open_browser=True, fps=40.0):
+
+def _split_host(hostport):
+    """'name:port' / '[v6]:port' / 'name' -> name (lower case, no brackets)."""
+    h = hostport.strip().lower()
+    if h.startswith("["):
+        return h[1:h.find("]")] if "]" in h else h
+    return h.rsplit(":", 1)[0] if h.count(":") == 1 else h
+
+
+def interfaces():
+    """(name, IPv4 address) of this machine's network interfaces, best effort (Linux reads
+    them with an ioctl; elsewhere the host name's addresses)."""
+    out = []
+    try:
+        import fcntl
+        import struct
+        for _, name in socket.if_nameindex():
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                try:
+                    raw = fcntl.ioctl(s.fileno(), 0x8915,      # SIOCGIFADDR
+                                      struct.pack("256s", name[:15].encode()))
+                    out.append((name, socket.inet_ntoa(raw[20:24])))
+                except OSError:
+                    out.append((name, None))
+    except (ImportError, OSError, AttributeError):
+        pass
+    if not any(a for _, a in out):
+        try:
+            addrs = {ai[4][0] for ai in socket.getaddrinfo(socket.gethostname(), None)}
+            out += [(socket.gethostname(), a) for a in sorted(addrs)]
+        except OSError:
+            pass
+    return out
+
+
+class AccessGuard:
+    """The check in front of viser's request handler (viser has no hook of its own).
+
+    viser serves its page and its WebSocket through websockets' ``serve(process_request=...)``;
+    :meth:`wrap` returns a ``process_request`` that runs before viser's and refuses (HTTP 403,
+    logged, kept in ``refused``) every request that does not carry ``token``:
+
+    - a page request must carry it as ``?token=...`` (the printed URL) or in the cookie that
+      the first such request sets (HttpOnly, SameSite=Strict, named after the token's hash so
+      views on several ports do not clash);
+    - a WebSocket upgrade must carry it (cookie, ``?token=`` or ``Authorization: token ...``)
+      and an ``Origin`` equal to the page's own (``http://`` + its ``Host``), so no other web
+      page open in the user's browser can drive the arm;
+    - when served on loopback, the ``Host`` must name this machine (no DNS rebinding).
+
+    A refused WebSocket never reaches viser: the handshake ends with the 403 response.
+    """
+
+    def __init__(self, host="127.0.0.1", token=None):
+        self.token = token or secrets.token_urlsafe(32)
+        self.loopback = is_loopback(host)
+        self.cookie_name = "pumasim_" + hashlib.sha256(self.token.encode()).hexdigest()[:12]
+        self.refused = deque(maxlen=200)         # (time, peer, path, reason)
+        self.accepted = 0
+        self.installed = False
+
+    def _token_ok(self, value):
+        return isinstance(value, str) and hmac.compare_digest(value.encode(), self.token.encode())
+
+    def _presented(self, request):
+        """Tokens the request carries: query, cookie, Authorization header."""
+        found = []
+        q = parse_qs(urlsplit(request.path).query)
+        found += q.get("token", [])
+        for raw in request.headers.get_all("Cookie"):
+            c = SimpleCookie()
+            try:
+                c.load(raw)
+            except Exception:                    # a malformed cookie header: no token from it
+                continue
+            if self.cookie_name in c:
+                found.append(c[self.cookie_name].value)
+        auth = request.headers.get("Authorization", "")
+        if auth.lower().startswith("token "):
+            found.append(auth[6:].strip())
+        return found
+
+    def check(self, request):
+        """None if the request may pass, else the reason it is refused."""
+        hosts = request.headers.get_all("Host")
+        if len(hosts) != 1:
+            return "Host header missing or repeated"
+        host = hosts[0]
+        if self.loopback and not is_loopback(_split_host(host)):
+            return f"Host {host!r} is not this machine"
+        if not any(self._token_ok(t) for t in self._presented(request)):
+            return "missing or wrong token"
+        if any(u.lower() == "websocket" for u in request.headers.get_all("Upgrade")):
+            origins = request.headers.get_all("Origin")
+            if len(origins) > 1:
+                return "several Origin headers"
+            origin = origins[0] if origins else None
+            if origin is None:
+                return "WebSocket without an Origin"
+            if origin.rstrip("/").lower() != f"http://{host}".lower():
+                return f"WebSocket from Origin {origin!r}, not the page's own (http://{host})"
+        return None
+
+    def refuse(self, connection, request, reason):
+        from websockets.datastructures import Headers
+        from websockets.http11 import Response
+        try:
+            peer = connection.remote_address[0]
+        except Exception:
+            peer = "?"
+        path = urlsplit(request.path).path
+        self.refused.append((time.time(), peer, path, reason))
+        log.warning("pumasim view: refused %s %s from %s: %s",
+                    "WebSocket" if request.headers.get("Upgrade") else "request", path, peer,
+                    reason)
+        body = (b"403 Forbidden: open the pumasim view with the URL it printed at start "
+                b"(it carries the access token).\n")
+        return Response(403, "Forbidden", Headers({"Content-Type": "text/plain; charset=utf-8",
+                                                   "Content-Length": str(len(body))}), body)
+
+    def wrap(self, inner):
+        """viser's ``process_request`` behind the check."""
+        self.installed = True
+
+        def process_request(connection, request):
+            try:
+                why = self.check(request)
+            except Exception as e:               # anything odd in the request: refuse
+                why = f"unreadable request ({type(e).__name__})"
+            if why is not None:
+                return self.refuse(connection, request, why)
+            self.accepted += 1
+            resp = inner(connection, request)
+            if resp is not None and resp.status_code == 200 and \
+                    self._token_ok(parse_qs(urlsplit(request.path).query).get("token", [""])[0]):
+                resp.headers["Set-Cookie"] = (f"{self.cookie_name}={self.token}; Path=/; "
+                                              f"HttpOnly; SameSite=Strict")
+            return resp
+        return process_request
+
+
+_serve_lock = threading.Lock()
+
+
+def guarded_viser_server(guard, host, port):
+    """A ``viser.ViserServer`` whose request handler sits behind ``guard``. viser calls
+    websockets' ``serve`` in its own thread while its constructor waits; for that window
+    ``serve`` is replaced by one that wraps viser's handler. If the wrapping did not happen
+    (a viser that serves differently) the server is stopped and an error raised: no view
+    without the check."""
+    import viser
+    import websockets.asyncio.server as wss
+    orig = wss.serve
+
+    def serve(handler, *args, process_request=None, **kw):
+        if process_request is not None and \
+                getattr(process_request, "__name__", "") == "viser_http_server":
+            process_request = guard.wrap(process_request)
+        return orig(handler, *args, process_request=process_request, **kw)
+
+    import io
+    import rich
+    from rich.console import Console
+    with _serve_lock:
+        wss.serve = serve
+        console, rich._console = rich._console, Console(file=io.StringIO())  # viser's URL box
+        try:                                         # (without the token) is not for users
+            server = viser.ViserServer(host=host, port=port, verbose=False)
+        finally:
+            wss.serve = orig
+            rich._console = console
+    if not guard.installed:
+        server.stop()
+        raise RuntimeError("could not put the access check in front of viser's request "
+                           "handler (a viser version that serves differently?); refusing to "
+                           "serve the view without it")
+    return server
+
+
+def check_address(host, port):
+    """A host and port to serve on, checked before viser tries (it would retry forever)."""
+    if isinstance(port, bool) or not isinstance(port, (int, np.integer)) or \
+            not 0 <= int(port) <= 65535:
+        raise InputError(f"port must be an integer in 0..65535, got {port!r}")
+    if not isinstance(host, str) or not host.strip():
+        raise InputError(f"host must be an interface name or address, got {host!r}")
+    try:
+        infos = socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)
+    except (OSError, UnicodeError) as e:
+        raise InputError(f"cannot serve on host {host!r}: {e}") from None
+    fam, _, _, _, addr = infos[0]
+    with socket.socket(fam, socket.SOCK_STREAM) as s:
+        try:
+            s.bind((addr[0], 0))
+        except OSError as e:
+            raise InputError(f"cannot serve on host {host!r}: {e.strerror or e}") from None
+    return host, int(port)
+
+
+class Viewer:
+    """Serve a :class:`LiveSim` in the browser. ``url`` is where to open it (it carries the
+    per-launch ``token``); ``warning`` is set when serving beyond this machine. File names
+    typed in the page stay inside ``workdir`` (default: the current folder)."""
+
+    def __init__(self, live: LiveSim, port=8080, host="127.0.0.1", open_browser=True, fps=40.0,
+                 token=None, workdir=None):
         import viser
         self._viser = viser
+        host, port = check_address(host, port)
         self.live = live
         self.fps = float(fps)
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.workdir = Path.cwd() if workdir is None else Path(workdir)
+        self.guard = AccessGuard(host, token)
+        self.token = self.guard.token
+        self.server = guarded_viser_server(self.guard, host, port)
         self.port = self.server.get_port()
         cam = self.server.initial_camera
         cam.position, cam.look_at = (1.25, -1.45, 0.85), (0.3, 0.15, 0.15)
-        self.url = f"http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{self.port}"
+        wildcard = host in ("0.0.0.0", "", "::")
+        shown = "127.0.0.1" if wildcard else f"[{host}]" if ":" in host else host
+        self.url = f"http://{shown}:{self.port}/?token={self.token}"
+        self.warning = None
+        if not is_loopback(host):
+            if wildcard:
+                where = [f"{n} {a}" for n, a in interfaces() if a] or ["every interface"]
+                urls = [f"http://{a}:{self.port}/?token={self.token}"
+                        for n, a in interfaces() if a and not is_loopback(a)]
+            else:
+                where, urls = [host], [self.url]
+            self.warning = ("warning: the view is reachable from other machines on "
+                            f"{', '.join(where)} (port {self.port}); anyone with the URL and "
+                            "its token can drive the arm" +
+                            (f"; from elsewhere: {' '.join(urls)}" if urls else ""))
         self.frames_drawn = 0
         self.messages = []
         self._robot_name = None
@@ -137,7 +387,7 @@ class Viewer:
         self.g_speed.on_update(lambda e: self._guard(lambda: live.set_speed(self.g_speed.value)))
         self.g_drag.on_update(lambda e: self._guard(self._drag_toggled))
         self.g_springk.on_update(lambda e: setattr(live, "springk", float(self.g_springk.value)))
-        self.g_record.on_click(lambda e: self._guard(self._record))
+        self.g_record.on_click(lambda e: self._guard(lambda: self._record(e.client)))
         self._mode_picked()
 
     def _speed_str(self):
@@ -208,15 +458,61 @@ class Viewer:
             self.h_drag.visible = False
             self.live.drag(None)
 
-    def _record(self):
+    def record_path(self, text):
+        """The file a name typed in the page means: relative, inside ``workdir`` (no '..',
+        no absolute path, no symlink out), with a recording extension."""
+        name = str(text).strip()
+        if not name:
+            raise InputError("the Record file name is empty")
+        if "\x00" in name or len(name) > 255:
+            raise InputError("the Record file name must be a plain name of up to 255 "
+                             "characters")
+        p = Path(name)
+        if p.is_absolute() or p.drive or ".." in p.parts or name.startswith("~"):
+            raise InputError(f"the Record file must be inside the working folder "
+                             f"{self.workdir}: a relative name without '..', got {name!r}")
+        _fmt(p)
+        full = self.workdir / p
+        root = self.workdir.resolve()
+        try:
+            full.resolve().relative_to(root)
+        except ValueError:
+            raise InputError(f"the Record file {name!r} leads outside the working folder "
+                             f"{self.workdir}") from None
+        if full.is_dir():
+            raise InputError(f"{name!r} is a folder")
+        return full
+
+    def _record(self, client=None, overwrite=False):
         live = self.live
         if live.gathering:
             res = live.gather_stop()
             self.g_record.label = "Record start"
-            self._on_message(f"saved {res[1]} ticks to {res[0]}")
-        else:
-            live.gather_start(self.g_file.value)
-            self.g_record.label = "Record stop"
+            if res is not None:
+                self._on_message(f"saved {res[1]} ticks to {res[0]}")
+            return
+        path = self.record_path(self.g_file.value)
+        if path.exists() and not overwrite:
+            if client is None:
+                raise InputError(f"{self.g_file.value!r} exists; not overwritten")
+            self._ask_overwrite(client, path)
+            return
+        live.gather_start(path)
+        self.g_record.label = "Record stop"
+
+    def _ask_overwrite(self, client, path):
+        """The page asks before a recording replaces an existing file."""
+        with client.gui.add_modal(f"{path.name} exists") as modal:
+            client.gui.add_markdown(f"Replace `{path.name}` with the new recording?")
+            yes = client.gui.add_button("Overwrite", color="red")
+            no = client.gui.add_button("Cancel")
+
+        def answer(ok):
+            modal.close()
+            if ok and self.g_file.value.strip() and self.record_path(self.g_file.value) == path:
+                self._record(overwrite=True)
+        yes.on_click(lambda e: self._guard(lambda: answer(True)))
+        no.on_click(lambda e: self._guard(lambda: answer(False)))
 
     def _build_pendant(self):
         for h in self.g_joints:
@@ -412,10 +708,17 @@ def main(a):
     try:
         live = LiveSim(a.robot, speed=a.speed)
     except (InputError, ValueError) as e:
-        print(f"pumasim view: error: {e}")
+        print(f"pumasim view: error: {e}", file=sys.stderr)
         return 2
     live.listeners.append(lambda msg: print(msg, flush=True))
-    viewer = Viewer(live, port=a.port, host=a.host, open_browser=not a.no_browser)
+    try:
+        viewer = Viewer(live, port=a.port, host=a.host, open_browser=not a.no_browser)
+    except (InputError, ValueError) as e:
+        print(f"pumasim view: error: {e}", file=sys.stderr)
+        return 2
+    log_refusals()
+    if viewer.warning:
+        print(viewer.warning, file=sys.stderr, flush=True)
     print(f"pumasim view on {viewer.url} (Ctrl-C to stop)", flush=True)
     live.start()
     try:
@@ -429,6 +732,16 @@ def main(a):
             print(f"gathered {res[1]} ticks to {res[0]}")
         viewer.close()
     return 0
+
+
+def log_refusals():
+    """Refused connections are printed (stderr) in ``pumasim view`` and ``shell --view``."""
+    if not log.handlers:
+        h = logging.StreamHandler(sys.stderr)
+        h.setFormatter(logging.Formatter("%(message)s"))
+        log.addHandler(h)
+        log.setLevel(logging.INFO)
+        log.propagate = False
 
 
 __all__ += ["skeleton"]
