@@ -654,15 +654,16 @@ class Simulator:
         dx = np.empty(r.m)
         W = self._work()
         for k in range(nt):
-            if self.mode != mode:           # the law failed and we fell back to float
-                rec = self._rec({a: v[:k] for a, v in S.items()}, k, mode)
-                more, status, kk = self._run_chunk(nt - k) if nt - k > 0 else (None, 0, 0)
-                return (Recording.concatenate([rec, more]) if more is not None else rec), \
-                    status, k + kk
             spk = tuple(a[k] for a in sp)
             tau = self._call_user(fn, sp=spk)
             if tau is None:
-                continue
+                # the law failed at this tick (reported; the mode is now float): keep the
+                # ticks recorded so far and run the rest of the chunk in float
+                sel = slice((-k0) % every, k, every)
+                rec = self._rec({a: v[sel] for a, v in S.items()}, len(S["t"][sel]), mode)
+                more, status, kk = self._run_chunk(nt - k)
+                parts = [p for p in (rec, more) if len(p)]
+                return (Recording.concatenate(parts) if parts else rec), status, k + kk
             tau = tau.copy()
             ok = sk.finish_torque(self.q, tau, fr, taumax, jl, flags[3], flags[1])
             st = self._last_state          # the law's state: x and dx at this tick's q
