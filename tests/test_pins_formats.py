@@ -1,0 +1,146 @@
+"""Every file format pinned by its layout: the original's gather text against its real log
+(tests/gather_sample.txt, the first 300 rows of a 3-DOF log of the original), and a written
+file of every format read back field by field, by value, and read raw (columns, keys, header)
+without pumasim's loader."""
+import pathlib
+
+import numpy as np
+import pytest
+import scipy.io
+
+import pumasim
+from pumasim.recording import Recording, load_recording
+
+import reference as R
+
+SAMPLE = pathlib.Path(__file__).with_name("gather_sample.txt")
+FIELDS = ("t", "q", "dq", "tau", "qd", "x", "dx", "xd")
+# the original's gather columns (PUMASIM.md): time, q(n), dq(n), qd(n), tau(n), x(m), dx(m),
+# xd(m): 22 columns in the 3-DOF mode
+GATHER_ORDER = ("t", "q", "dq", "qd", "tau", "x", "dx", "xd")
+
+
+def blocks(data, n, m, order=GATHER_ORDER):
+    out, c = {}, 0
+    for f in order:
+        w = 1 if f == "t" else (n if f in ("q", "dq", "qd", "tau") else m)
+        out[f] = data[:, c] if f == "t" else data[:, c:c + w]
+        c += w
+    assert c == data.shape[1]
+    return out
+
+
+def test_original_log_columns_by_value():
+    raw = np.loadtxt(SAMPLE)
+    assert raw.shape == (300, 22)
+    rec = load_recording(SAMPLE, robot="puma3")
+    want = blocks(raw, 3, 3)
+    for f in FIELDS:
+        np.testing.assert_array_equal(getattr(rec, f), want[f], err_msg=f)
+    # what the columns mean, in SI: x is the tip of q (metres, radians) by the independent
+    # model; the servo period is 2.014 ms; the arm rests in njmove with goal qd = 0
+    pin = pytest.importorskip("pinocchio")
+    ref = R.build(pin, "puma3")
+    xs = np.array([ref.x(q) for q in rec.q])
+    np.testing.assert_allclose(rec.x, xs, atol=1e-5)       # q is printed to 1e-6 rad
+    np.testing.assert_allclose(np.diff(rec.t), 0.002014, atol=2e-6)
+    np.testing.assert_array_equal(rec.qd, 0.0)
+    np.testing.assert_array_equal(rec.dq, 0.0)
+    # the logged torque is the arm's holding torque plus the PD pull towards qd = 0, and
+    # joint 1's dominant term is gravity (about -43 N m minus the pull)
+    assert -45 < rec.tau[0, 0] < -38
+
+
+def distinct_recording(n=3, m=3, N=7, robot="puma3"):
+    """Every field a different, recognisable number: field f, row k, column j ->
+    100 * (index of f + 1) + 10 * k + j + 0.25."""
+    vals = {}
+    for i, f in enumerate(FIELDS):
+        w = 1 if f == "t" else (n if f in ("q", "dq", "tau", "qd") else m)
+        a = 100 * (i + 1) + 10 * np.arange(N)[:, None] + np.arange(w)[None, :] + 0.25
+        vals[f] = a[:, 0] if f == "t" else a
+    r = pumasim.robot(robot)
+    return Recording(**vals, mode=np.arange(N) % 3, robot=robot,
+                     mode_names=("float", "njmove", "proj2"), x_names=tuple(r.x_names))
+
+
+@pytest.mark.parametrize("robot", ["puma3", "puma560"])
+def test_gather_file_layout_is_the_originals(tmp_path, robot):
+    r = pumasim.robot(robot)
+    rec = distinct_recording(r.dof, r.m, robot=robot)
+    path = rec.save(tmp_path / "data.txt")
+    text = path.read_text().splitlines()
+    assert len(text) == len(rec) and all("\t" in ln for ln in text)
+    raw = np.loadtxt(path)
+    assert raw.shape == (len(rec), 1 + 4 * r.dof + 3 * r.m)
+    got = blocks(raw, r.dof, r.m)
+    for f in FIELDS:
+        np.testing.assert_allclose(got[f], getattr(rec, f), atol=5e-7, err_msg=f)
+    back = load_recording(path, robot=robot)
+    for f in FIELDS:
+        np.testing.assert_allclose(getattr(back, f), getattr(rec, f), atol=5e-7, err_msg=f)
+
+
+def test_csv_layout_header_names_and_columns(tmp_path):
+    rec = distinct_recording()
+    path = rec.save(tmp_path / "run.csv")
+    lines = path.read_text().splitlines()
+    assert lines[0].startswith("# pumasim recording") and "robot=puma3" in lines[0]
+    names = lines[1].split(",")
+    assert names == ["t", "q1", "q2", "q3", "dq1", "dq2", "dq3", "tau1", "tau2", "tau3",
+                     "qd1", "qd2", "qd3", "x", "y", "alpha", "dx", "dy", "dalpha",
+                     "x_d", "y_d", "alpha_d", "mode"]
+    data = np.loadtxt(path, delimiter=",", skiprows=2)
+    col = {nm: data[:, i] for i, nm in enumerate(names)}
+    for f in ("q", "dq", "tau", "qd"):
+        for j in range(3):
+            np.testing.assert_array_equal(col[f"{f}{j + 1}"], getattr(rec, f)[:, j])
+    for j, nm in enumerate(("x", "y", "alpha")):
+        np.testing.assert_array_equal(col[nm], rec.x[:, j])
+        np.testing.assert_array_equal(col["d" + nm], rec.dx[:, j])
+        np.testing.assert_array_equal(col[nm + "_d"], rec.xd[:, j])
+    np.testing.assert_array_equal(col["t"], rec.t)
+    np.testing.assert_array_equal(col["mode"], rec.mode)
+
+
+def test_npz_and_mat_keys_by_value(tmp_path):
+    rec = distinct_recording()
+    z = np.load(rec.save(tmp_path / "run.npz"))
+    for f in FIELDS + ("mode",):
+        np.testing.assert_array_equal(z[f], getattr(rec, f), err_msg=f)
+    d = scipy.io.loadmat(rec.save(tmp_path / "run.mat"))
+    for f in FIELDS + ("mode",):
+        np.testing.assert_array_equal(d[f].reshape(getattr(rec, f).shape), getattr(rec, f),
+                                      err_msg=f)
+    assert d["t"].shape == (len(rec), 1)          # column vectors, as MATLAB users expect
+
+
+@pytest.mark.parametrize("ext", [".csv", ".npz", ".mat", ".txt"])
+@pytest.mark.parametrize("robot", ["puma3", "puma560", "puma4"])
+def test_round_trip_every_field_by_value(tmp_path, ext, robot):
+    r = pumasim.robot(robot)
+    rec = distinct_recording(r.dof, r.m, robot=robot)
+    back = load_recording(rec.save(tmp_path / f"run{ext}"), robot=robot)
+    tol = 5e-7 if ext == ".txt" else 0
+    for f in FIELDS:
+        np.testing.assert_allclose(getattr(back, f), getattr(rec, f), atol=tol, rtol=0,
+                                   err_msg=f)
+    assert back.robot == robot
+    if ext != ".txt":              # the original's format has no mode column or names
+        np.testing.assert_array_equal(back.mode, rec.mode)
+        assert tuple(back.mode_names) == rec.mode_names
+        assert tuple(back.x_names) == rec.x_names
+
+
+def test_simulated_recording_fields_mean_what_they_say():
+    """A real run saved and reloaded: tau is the torque applied (float: G of the same row),
+    qd the setpoint, x the tip of q, dx = J dq, xd the op-space setpoint."""
+    sim = pumasim.Simulator("puma3", torque_limits=False)
+    sim.reset(q=[0.1, 0.9, -0.8], dq=[0.3, -0.2, 0.1])
+    rec = sim.run_ticks(30)
+    r = sim.robot
+    np.testing.assert_allclose(rec.tau, r.gravity(rec.q), atol=1e-12)
+    np.testing.assert_allclose(rec.x, r.x(rec.q), atol=1e-14)
+    dx = np.einsum("kij,kj->ki", r.jacobian(rec.q), rec.dq)
+    np.testing.assert_allclose(rec.dx, dx, atol=1e-13)
+    np.testing.assert_allclose(rec.qd, np.broadcast_to([0.1, 0.9, -0.8], rec.qd.shape))
