@@ -327,11 +327,18 @@ def course_law(xd, dxd, kp, kv):
     return law
 
 
-def _loop_agreement(final, rows, ref_final, ref_rows, complete):
-    """max |peer - pumasim| over the recorded ticks the peer ran (and the end, if it ran
-    them all)."""
-    d = _maxdiff(rows, ref_rows[:len(rows)])
-    return max(d, _maxdiff(final, ref_final)) if complete else d
+def _pumasim_after(sim, q0, mode, k, **gains):
+    """pumasim's q after k ticks of ``mode`` from rest at q0 (untimed: the reference for a
+    peer that ran only k ticks)."""
+    sim.reset(q0)
+    sim.set_mode(mode, **gains)
+    sim.run_ticks(k, keep=False)
+    return sim.q.copy()
+
+
+def _loop_agreement(final, rows, ref_final, ref_rows):
+    """max |peer - pumasim| over the recorded ticks the peer ran and at its last tick."""
+    return max(_maxdiff(rows, ref_rows[:len(rows)]), _maxdiff(final, ref_final))
 
 
 USER_LAW = ("def proj3(s):\n"
@@ -370,12 +377,14 @@ def case_proj3(B):
             notes.append(f"{p.name} timed on {k} of {nt} ticks, scaled")
     sub = "; ".join(notes)
 
-    def agreement(rf, rr):
-        return {p: _loop_agreement(*finals[p], rf, rr, ticks[p] == nt) for p in finals}
-    on = ("q at every recorded tick (every %d) and at the end; the slow peers over the ticks "
-          "they ran" % every)
+    def agreement(s, rf, rr):
+        return {p: _loop_agreement(*finals[p], rf if ticks[p] == nt else
+                                   _pumasim_after(s, q0, "proj3", ticks[p]), rr)
+                for p in finals}
+    on = (f"q at every recorded tick (every {every}) and at the last (the slow peers: over "
+          f"the ticks they ran)")
     B.add(f"proj3 closed loop {dur:g} s, built-in law (puma3)", "proj3", t_ps, times,
-          agree=agreement(ref_q, ref_rows), agree_on=on,
+          agree=agreement(sim, ref_q, ref_rows), agree_on=on,
           note="peers: the same law in Python, the same precomputed setpoints, one RK4 step "
                "per 2 ms tick" + (f"; {sub}" if sub else ""))
     # the same law written as a plain Python user controller
@@ -387,7 +396,7 @@ def case_proj3(B):
         simu.load_controller(f)
     t_u, (u_q, u_rows) = B.timeit(lambda: run(simu))
     B.add(f"proj3 closed loop {dur:g} s, Python user law (puma3)", "proj3", t_u, times,
-          agree=agreement(u_q, u_rows), agree_on=on,
+          agree=agreement(simu, u_q, u_rows), agree_on=on,
           note="pumasim calls the law (ServoState: x, J, dx, G) each tick, then its compiled "
                "RK4 step; the peers: as in the row above")
 
@@ -415,6 +424,7 @@ def case_sweep(B):
             t_1t, out1 = B.timeit(run)
         assert _maxdiff(out1["q"], out["q"]) == 0.0
     path = course_circle("proj2")
+    ref = pumasim.Simulator("puma3", friction=False, torque_limits=False, record_every=every)
     times, agree, notes = {}, {}, []
     runs = min(N, z["sweep_runs"])
     for p in B.peers("puma3"):
@@ -427,13 +437,15 @@ def case_sweep(B):
                     for i in range(nr)]
         t, res = B.timeit(peer_runs)
         times[p.name] = (t_sp + t / nr * N) * nt / k
-        agree[p.name] = max(_maxdiff(rows, out["q"][i, :len(rows)])
-                            for i, (_, rows) in enumerate(res))
+        agree[p.name] = max(_loop_agreement(final, rows, _pumasim_after(
+            ref, q0, "proj2", k, kp=KP[i], kv=KV[i]), out["q"][i])
+            for i, (final, rows) in enumerate(res))
         notes.append(f"{p.name} {nr} run{'s' * (nr > 1)}" +
                      (f" of {k} of {nt} ticks" if k < nt else ""))
     B.add(f"proj2 gain sweep, {N} runs of {dur:g} s (puma3)", "sweep", t_ps, times, t_1t=t_1t,
           threads=th, agree=agree,
-          agree_on=f"q at every recorded tick (every {every}) of the runs the peers ran",
+          agree_on=f"q at every recorded tick (every {every}) and at the last, of the runs "
+                   f"the peers ran (the slow peers: over the ticks they ran)",
           note="peers: one run after another with the setpoints computed once; timed on " +
                ", ".join(notes) + f", scaled to {N} runs")
 
@@ -533,10 +545,11 @@ def case_view(B):
     v.close()
     live.stop()
     med = statistics.median(cost)
-    B.add("live view: draw cost per frame (server side), proj2 running", "view", med,
-          note=f"median of {len(cost)} frames (90th percentile {np.percentile(cost, 90) * 1e3:.2f}"
-               f" ms); the draw loop ran at {fps:.1f} frames/s, capped at {v.fps:g} (target "
-               f">= 30), with the servo in real time (t = {sim_t:.1f} s simulated)",
+    B.add("live view, proj2 running: draw cost per frame (server side)", "view", med,
+          note=f"frame rate {fps:.1f} frames/s (the draw loop is capped at {v.fps:g}; target "
+               f">= 30), with the servo in real time (t = {sim_t:.1f} s simulated); draw cost: "
+               f"the median of {len(cost)} frames (90th percentile "
+               f"{np.percentile(cost, 90) * 1e3:.2f} ms)",
           fps=fps, draw_p90_s=float(np.percentile(cost, 90)))
 
 
@@ -586,7 +599,7 @@ def _fmt_t(v):
 def markdown(doc):
     """The tables of a --json file as Markdown (for the README)."""
     names = {"pinocchio": "Pinocchio", "mujoco": "MuJoCo", "rtb": "RTB", "mr": "MR"}
-    out = ["| case | pumasim threads | pumasim | pumasim, 1 thread | Pinocchio | MuJoCo | RTB | "
+    out = ["| case | pumasim threads (peers: 1) | pumasim | pumasim, 1 thread | Pinocchio | MuJoCo | RTB | "
            "MR | speed-up vs fastest peer, 1 core each |",
            "|---|---|---|---|---|---|---|---|---|"]
     for r in doc["rows"]:

@@ -59,6 +59,26 @@ def test_peer_agrees_with_pumasim(peer, rows):
     assert checked >= 27
 
 
+def test_the_loop_check_sees_a_changed_law():
+    """The closed-loop comparison is not vacuous: the same loop with kp 0.1 % off is far
+    outside the tolerance."""
+    import numpy as np
+    import pumasim
+    from pumasim.sim import course_circle, proj1_goal
+    pytest.importorskip("pinocchio")
+    r = pumasim.robot("puma3")
+    pin = bench.peer_mod.Pinocchio(r)
+    q0 = proj1_goal(r)
+    sim = pumasim.Simulator("puma3", friction=False, torque_limits=False)
+    kp, kv = (np.array(g, float) for g in sim.gains["proj3"])
+    xd, dxd, _ = course_circle("proj3").sample(0.002 * np.arange(100))
+    ref = bench._pumasim_after(sim, q0, "proj3", 100)
+    same, _ = pin.loop(q0, 0.002, 100, bench.course_law(xd, dxd, kp, kv))
+    off, _ = pin.loop(q0, 0.002, 100, bench.course_law(xd, dxd, kp * 1.001, kv))
+    assert bench._maxdiff(same, ref) <= bench.TOL
+    assert bench._maxdiff(off, ref) > 100 * bench.TOL
+
+
 def test_markdown_renders(rows):
     doc = {"machine": {"cores": 2}, "quick": True, "total_s": 1.0, "rows": rows}
     md = bench.markdown(doc)
