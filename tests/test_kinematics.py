@@ -123,7 +123,9 @@ def test_planar_ik_round_trip(name, rng):
     X = r.x(Q)
     S = r.ik(X)
     assert S.shape == (500, 2, 3)
-    np.testing.assert_allclose(r.x(S), np.repeat(X[:, None], 2, 1), atol=1e-10)
+    d = r.x(S) - X[:, None]
+    d[..., 2] = np.angle(np.exp(1j * d[..., 2]))       # angles in (-pi, pi]: alpha mod 2 pi
+    assert np.abs(d).max() < 1e-10
     # the configuration we came from is one of the branches (angles modulo 2 pi)
     d = np.abs(np.angle(np.exp(1j * (S - Q[:, None]))))
     assert np.all(d.max(axis=2).min(axis=1) < 1e-8)

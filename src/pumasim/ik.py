@@ -6,7 +6,11 @@
   from the shoulder offset (two shoulder branches), joints 2, 3 as the planar 2R arm in the
   turned arm plane (two elbow branches), joints 4, 5, 6 as Z-Y-Z Euler angles of the wrist
   rotation (two wrist branches): eight solutions.
+* ``puma4``: x = (X, Y, Z, alpha). Joint 1 from the shoulder offset (two shoulder branches),
+  then joints 2, 3, 5 as the planar arm in the turned arm plane (two elbow branches): four.
 * ``puma1``: q = alpha.
+
+Every angle is returned in (-pi, pi]; alpha (a sum of joint angles) is matched modulo 2 pi.
 
 The link geometry is read from the model itself (joint frames at q = 0), so the same code
 serves the exact Puma geometry and the course's simplified arm.
@@ -27,7 +31,8 @@ class UnreachableError(InputError):
 
 
 def _wrap(a):
-    return (a + np.pi) % (2 * np.pi) - np.pi
+    """Angles into (-pi, pi]."""
+    return np.pi - (np.pi - a) % (2 * np.pi)
 
 
 def _rot2(phi, v):
@@ -79,6 +84,8 @@ def branch_names(robot):
                 for w in ("noflip", "flip")]
     if robot.name == "puma1":
         return ["only"]
+    if robot.model.opspace == "position_angle":
+        return [f"{s}-{e}" for s in ("right", "left") for e in ("up", "down")]
     return ["up", "down"]
 
 
@@ -100,8 +107,7 @@ def _planar_solutions(robot, X, nan_unreachable):
     sols, elbows = [], []
     for br in (1.0, -1.0):
         a, b, e, ok, reach, dist = geo.solve2(w, br)
-        a, b = _wrap(a), _wrap(b)
-        q = np.stack([a, b, alpha - a - b], axis=-1)   # exact: sum(q) = alpha
+        q = _wrap(np.stack([a, b, alpha - a - b], axis=-1))   # sum(q) = alpha mod 2 pi
         sols.append(q)
         elbows.append(e[:, 1])
     if not np.all(ok):
@@ -113,6 +119,48 @@ def _planar_solutions(robot, X, nan_unreachable):
     # order the branches as (up, down): the elbow with the larger v coordinate first
     swap = elbows[1] > elbows[0]
     S[swap] = S[swap][:, ::-1]
+    return S
+
+
+def _puma4_solutions(robot, X, nan_unreachable):
+    """(X, Y, Z, alpha) of the 4-DOF Puma: joint 1 turns the arm plane (offset d from the base
+    axis), joints 2, 3, 5 are the planar arm in it."""
+    md = robot.model
+    if not np.allclose(md.angle_weights, [0, 1, 1, 1]):
+        raise NotImplementedError("puma4 IK needs alpha = q2 + q3 + q5")
+    T0 = robot.joint_frames(np.zeros(robot.dof))
+    ex, ey, ez = np.eye(3)
+    geo = _Planar(T0, [1, 2, 3], T0[-1, :3, 3], ex, ez)
+    d = float(T0[-1, :3, 3] @ ey)
+    p, alpha = X[:, :3], X[:, 3]
+    rho2 = p[:, 0] ** 2 + p[:, 1] ** 2
+    ok_s = rho2 >= d * d - 1e-12
+    last = _rot2(geo.sigma * alpha, np.broadcast_to(geo.r[2], (len(X), 2)))
+    sols, oks = [], []
+    for shoulder in (1.0, -1.0):
+        Xs = shoulder * np.sqrt(np.maximum(rho2 - d * d, 0))
+        q1 = np.arctan2(p[:, 1], p[:, 0]) - np.arctan2(d, Xs)
+        w = np.stack([Xs, p[:, 2]], axis=-1) - last
+        pair, elbows, okp = [], [], []
+        for br in (1.0, -1.0):
+            a, b, e, ok, reach, dist = geo.solve2(w, br)
+            pair.append(_wrap(np.stack([q1, a, b, alpha - a - b], axis=-1)))
+            elbows.append(e[:, 1])
+            okp.append(ok & ok_s)
+        S2, O2 = np.stack(pair, axis=1), np.stack(okp, axis=1)
+        swap = elbows[1] > elbows[0]          # (up, down): the higher elbow first
+        S2[swap], O2[swap] = S2[swap][:, ::-1], O2[swap][:, ::-1]
+        sols.append(S2)
+        oks.append(O2)
+    S, OK = np.concatenate(sols, axis=1), np.concatenate(oks, axis=1)
+    # each shoulder is its own planar problem: a branch may be out of reach while another
+    # is not; the goal is unreachable only when no branch reaches it
+    if not nan_unreachable and not np.all(np.any(OK, axis=1)):
+        if not np.all(ok_s):
+            _raise_unreachable(ok_s, X, "tip distance from the base axis", (d, math.inf),
+                               np.sqrt(rho2))
+        _raise_unreachable(np.any(OK, axis=1), X, "wrist", reach, dist)
+    S[~OK] = np.nan
     return S
 
 
@@ -194,11 +242,13 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
         S = _planar_solutions(robot, X, nan_unreachable)
     elif robot.name == "puma560" or robot.model.opspace == "position_quaternion":
         S = _puma560_solutions(robot, X, nan_unreachable)
+    elif robot.model.opspace == "position_angle" and robot.dof == 4:
+        S = _puma4_solutions(robot, X, nan_unreachable)
     elif robot.model.opspace == "angle" and robot.dof == 1:
-        S = X[:, None, :] / robot.model.angle_weights
+        S = _wrap(X[:, None, :] / robot.model.angle_weights)
     else:
         raise NotImplementedError(f"no analytic IK for {robot.name!r}; pumasim solves puma1, "
-                                  f"puma3, rrr and puma560")
+                                  f"puma3, puma4, rrr and puma560")
     if within_limits:
         bad = np.any((S < robot.model.q_min) | (S > robot.model.q_max), axis=-1)
         S = np.where(bad[..., None], np.nan, S)

@@ -1,0 +1,76 @@
+"""IK on every robot: all branches reproduce x, one of them is the configuration x came
+from, every angle lies in (-pi, pi]; xtrack stays put (and says so) when the goal is out of
+reach, on every robot."""
+import numpy as np
+import pytest
+
+import pumasim
+from pumasim.ik import UnreachableError, branch_names
+
+ROBOTS = ["rrr", "puma1", "puma3", "puma4", "puma560"]
+
+
+def wrapped(a):
+    return np.angle(np.exp(1j * a))
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_every_branch_reproduces_x_and_one_is_the_source(name, rng):
+    r = pumasim.robot(name)
+    Q = rng.uniform(-np.pi, np.pi, (300, r.dof))
+    X = r.x(Q)
+    S = r.ik(X, nan_unreachable=True)
+    assert S.shape == (300, len(branch_names(r)), r.dof)
+    fin = np.all(np.isfinite(S), axis=-1)
+    Xs = r.x(np.where(fin[..., None], S, 0.0))
+    d = Xs - X[:, None, :]
+    if r.model.opspace == "position_quaternion":       # q and -q are one orientation
+        d[..., 3:] = np.minimum(np.abs(d[..., 3:]), np.abs(Xs[..., 3:] + X[:, None, 3:]))
+    else:
+        d[..., -1] = wrapped(d[..., -1])               # alpha, a sum of angles: mod 2 pi
+    assert np.abs(d[fin]).max() < 1e-12
+    hit = np.all(np.abs(wrapped(S - Q[:, None, :])) < 1e-8, axis=-1)
+    assert np.all(np.any(hit, axis=1))
+    assert np.all(S[fin] <= np.pi) and np.all(S[fin] > -np.pi)
+
+
+def test_puma4_branches_by_name(rng):
+    r = pumasim.robot("puma4")
+    q = np.array([0.4, -0.3, 1.2, 0.5])
+    names = branch_names(r)
+    assert names == ["right-up", "right-down", "left-up", "left-down"]
+    S = r.ik(r.x(q))
+    for i, nm in enumerate(names):
+        np.testing.assert_allclose(r.ik(r.x(q), elbow=nm), S[i])
+    with pytest.raises(UnreachableError, match="unreachable"):
+        r.ik([3.0, 0.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("mode", ["xtrack", "nxtrack"])
+def test_xtrack_stays_put_when_unreachable(name, mode):
+    sim = pumasim.Simulator(name)
+    sim.warn = False
+    q0 = np.linspace(0.1, 0.3, sim.robot.dof)
+    sim.reset(q=q0)
+    far = sim.x.copy()
+    far[0] += 10.0 if sim.robot.m > 1 else 0.0
+    if sim.robot.m == 1:
+        pytest.skip("puma1's single coordinate alpha = q2 is reachable everywhere")
+    sim.set_mode(mode, *far)
+    assert "unreachable" in sim.events[-1][1]
+    rec = sim.run(0.5)
+    np.testing.assert_allclose(rec.qd, np.broadcast_to(q0, rec.qd.shape))
+    assert np.abs(sim.q - q0).max() < 0.02
+
+
+@pytest.mark.parametrize("name", ["puma3", "puma4", "puma560"])
+def test_xtrack_reaches_a_reachable_goal(name):
+    sim = pumasim.Simulator(name, friction=False)
+    r = sim.robot
+    goal_q = np.linspace(0.2, -0.2, r.dof) + 0.3
+    goal = r.x(goal_q)
+    sim.reset(q=goal_q - 0.1)
+    sim.set_mode("xtrack", *goal)
+    sim.run(6.0)
+    assert np.abs(r.x(sim.q)[:3] - goal[:3]).max() < 2e-3
