@@ -4,13 +4,47 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 
 __all__ = ["main"]
 
 
-def _floats(vals, deg):
-    out = [float(v) for v in vals]
+class UsageError(ValueError):
+    """A wrong argument: one line, exit status 2."""
+
+
+def _floats(vals, deg, what="value"):
+    out = []
+    for v in vals:
+        try:
+            f = float(v)
+        except ValueError:
+            raise UsageError(f"{what} {v!r} is not a number") from None
+        if not math.isfinite(f):
+            raise UsageError(f"{what} {v!r} is not a finite number")
+        out.append(f)
     return [math.radians(v) for v in out] if deg else out
+
+
+def _port(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"port must be an integer in 0..65535, got "
+                                         f"{text!r}") from None
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be an integer in 0..65535, got {v}")
+    return v
+
+
+def _finite(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return v
 
 
 def _cmd_report(a):
@@ -21,9 +55,10 @@ def _cmd_report(a):
 
 def _cmd_export(a):
     from .robot import robot
+    from .recording import write_text
     text = robot(a.name).to_urdf()
     if a.out:
-        open(a.out, "w").write(text)
+        write_text(a.out, text)
         print(f"wrote {a.out}")
     else:
         sys.stdout.write(text)
@@ -31,35 +66,59 @@ def _cmd_export(a):
 
 def _cmd_run(a):
     import numpy as np
+    from .recording import Interrupted
     from .sim import SimulationError, Simulator, goal_from_user
+    if a.out:
+        from .recording import _fmt, check_writable
+        _fmt(a.out)
+        check_writable(a.out)
     sim = Simulator(a.robot, dt=a.dt, friction=not a.no_friction,
                     torque_limits=not a.no_torque_limits, joint_stops=a.joint_stops)
     if a.controller:
         sim.load_controller(a.controller)
     if a.q0:
-        sim.reset(_floats(a.q0.replace(",", " ").split(), a.deg))
+        sim.reset(_floats(a.q0.replace(",", " ").split(), a.deg, "--q0"))
     r = sim.robot
-    goal = goal_from_user(r, a.mode, a.args, a.deg)
+    goal = goal_from_user(r, a.mode, _floats(a.args, False, "goal value"), a.deg)
     kw = {}
     if a.kp:
-        kw["kp"] = [float(v) for v in a.kp.split(",")]
+        kw["kp"] = _floats(a.kp.replace(",", " ").split(), False, "--kp")
     if a.kv:
-        kw["kv"] = [float(v) for v in a.kv.split(",")]
+        kw["kv"] = _floats(a.kv.replace(",", " ").split(), False, "--kv")
     sim.set_mode(a.mode, *goal, **kw)
     try:
         rec = sim.run(a.duration, progress=not a.quiet, out=a.out)
     except SimulationError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"pumasim run: error: {e}", file=sys.stderr)
         if a.out:
             print(f"partial recording saved to {a.out}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt as e:
+        sig = e if isinstance(e, Interrupted) else Interrupted(2)
+        rec = sim.recording
+        rows = 0 if rec is None else len(rec)
+        saved = f"; {rows} ticks saved to {a.out}" if a.out and Path(a.out).exists() and \
+            not _unsaved(sim) else ""
+        print(f"pumasim run: interrupted ({sig.name}) at t = {sim.t:.3f} s{saved}",
+              file=sys.stderr, flush=True)
+        return sig.exit_code
     for t, msg in sim.events:
         print(f"[t = {t:.3f} s] {msg}", file=sys.stderr)
-    print(f"{a.mode} on {r.name}: {len(rec)} ticks, final q = "
-          f"{np.round(rec.q[-1], 5).tolist()} rad, x = {np.round(rec.x[-1], 5).tolist()}")
+    if not len(rec):
+        print(f"{a.mode} on {r.name}: 0 ticks (duration {a.duration:g} s)")
+    else:
+        print(f"{a.mode} on {r.name}: {len(rec)} ticks, final q = "
+              f"{np.round(rec.q[-1], 5).tolist()} rad, x = {np.round(rec.x[-1], 5).tolist()}")
     if a.out:
         print(f"recording saved to {a.out}")
+    if rec.status != "ok":
+        print(f"pumasim run: error: {rec.meta.get('error', rec.status)}", file=sys.stderr)
+        return 1
     return 0
+
+
+def _unsaved(sim):
+    return any("could not save" in m for _, m in sim.events[-3:])
 
 
 def _cmd_plot(a):
@@ -74,9 +133,20 @@ def _cmd_plot(a):
 def _cmd_traj(a):
     import numpy as np
     from . import trajectory as tr
-    pts = [_floats(p.replace(",", " ").split(), a.deg) for p in a.points]
+    pts = [_floats(p.replace(",", " ").split(), a.deg, "point value") for p in a.points]
+    if len({len(p) for p in pts}) > 1 or not pts[0]:
+        raise UsageError(f"every point needs the same number of values, got "
+                         f"{[len(p) for p in pts]}")
+    if a.kind in ("cubic", "lspb") and len(pts) != 2:
+        raise UsageError(f"{a.kind} takes two points (start and end), got {len(pts)}")
+    if a.kind == "cubic" and a.tf is None:
+        raise UsageError("cubic needs --tf (the duration, s)")
     if a.kind == "cubic-via":
-        times = [float(v) for v in a.times.split(",")]
+        if not a.times:
+            raise UsageError("cubic-via needs --times, one per point, comma separated")
+        times = _floats(a.times.split(","), False, "time")
+        if len(times) != len(pts):
+            raise UsageError(f"--times has {len(times)} values for {len(pts)} points")
         prof = tr.CubicVia(pts, times, velocities=a.velocities)
         print(f"via velocities (rad/s):\n{np.array2string(prof.velocities, precision=6)}")
         for i, c in enumerate(prof.coeffs):
@@ -117,7 +187,7 @@ def _live_args(s, speed_default, speed_help):
     """The arguments of a live session (shell, view): robot, speed and where to serve."""
     s.add_argument("--robot", default="puma3")
     s.add_argument("--speed", default=speed_default, help=speed_help)
-    s.add_argument("--port", type=int, default=8080)
+    s.add_argument("--port", type=_port, default=8080)
     s.add_argument("--host", default="127.0.0.1",
                    help="interface to serve on (default: this machine only)")
     s.add_argument("--no-browser", action="store_true", help="do not open a browser")
@@ -163,8 +233,8 @@ def build_parser():
     s.add_argument("mode")
     s.add_argument("args", nargs="*", help="the mode's goal values")
     s.add_argument("--robot", default="puma3")
-    s.add_argument("--duration", type=float, default=5.0)
-    s.add_argument("--dt", type=float, default=0.002)
+    s.add_argument("--duration", type=_finite, default=5.0)
+    s.add_argument("--dt", type=_finite, default=0.002)
     s.add_argument("--q0", help="initial joint angles, comma separated")
     s.add_argument("--deg", action="store_true", help="angles in degrees")
     s.add_argument("--kp")
@@ -189,9 +259,9 @@ def build_parser():
         s.add_argument("--times", help="cubic-via: times, comma separated")
         s.add_argument("--velocities", default="heuristic",
                        choices=["heuristic", "zero", "continuous"])
-        s.add_argument("--tf", type=float)
-        s.add_argument("--vmax", type=float)
-        s.add_argument("--amax", type=float)
+        s.add_argument("--tf", type=_finite)
+        s.add_argument("--vmax", type=_finite)
+        s.add_argument("--amax", type=_finite)
         s.add_argument("--deg", action="store_true")
         s.add_argument("--plot", help="write a PNG of the profile")
         s.set_defaults(fn=_cmd_traj)
@@ -217,16 +287,40 @@ def build_parser():
 
 
 def main(argv=None):
+    """``pumasim``: 0 on success; 2 for a wrong argument (one line, no traceback); 1 when the
+    work failed (a file that cannot be written, a diverged run, a failing user law); 130 /
+    143 / 129 after Ctrl-C / SIGTERM / SIGHUP (what was recorded is saved first)."""
+    import os
+    from .recording import Interrupted, interrupts
     p = build_parser()
     a = p.parse_args(argv)
     if not getattr(a, "fn", None):
         p.print_help()
         return 0
-    try:
-        rc = a.fn(a)
-    except (ValueError, FileNotFoundError, NotImplementedError) as e:
-        print(f"pumasim {a.cmd}: error: {e}", file=sys.stderr)
-        return 2
+    name = f"pumasim {a.cmd}"
+    with interrupts():
+        try:
+            rc = a.fn(a)
+        except KeyboardInterrupt as e:
+            sig = e if isinstance(e, Interrupted) else Interrupted(2)
+            print(f"{name}: interrupted ({sig.name})", file=sys.stderr)
+            return sig.exit_code
+        except (ValueError, TypeError, LookupError, NotImplementedError,
+                FileNotFoundError) as e:
+            print(f"{name}: error: {e}", file=sys.stderr)
+            return 2
+        except OSError as e:             # includes SaveError and FileNotFoundError
+            print(f"{name}: error: {e}", file=sys.stderr)
+            return 1
+        except RuntimeError as e:        # SimulationError and the like
+            print(f"{name}: error: {e}", file=sys.stderr)
+            return 1
+        except Exception as e:
+            if os.environ.get("PUMASIM_DEBUG"):
+                raise
+            print(f"{name}: internal error: {type(e).__name__}: {e} (PUMASIM_DEBUG=1 shows "
+                  f"the traceback)", file=sys.stderr)
+            return 1
     return rc or 0
 
 

@@ -7,9 +7,13 @@ thread that advances simulated time in step with the wall clock times ``speed`` 
 lock, so the prompt, the browser and the servo thread never see a half-updated state.
 
 It keeps what a live session needs and nothing that grows without bound: the last seconds of
-q, tau and tracking error for live plots, the tip traces (actual and desired) for the 3D view,
-and, only while gathering, the recording being written. Problems (a user law that raised, a
-diverging run) are reported to the listeners and the arm goes to float; nothing is lost.
+q, tau and tracking error for live plots and the tip traces (actual and desired) for the 3D
+view. A gather streams to ``<file>.part`` as the servo runs (flushed at least once a second)
+and becomes ``<file>`` at ``gather_stop`` (all or nothing); if that save fails, the ticks stay
+in the part file and :meth:`gather_save` writes them elsewhere. Problems (a user law that
+raised, a diverging run) are reported to the listeners and the arm goes to float; nothing is
+lost. Time passes in blocks of at most :data:`BLOCK` ticks, so a long ``wait`` holds no more
+than one block in memory and Ctrl-C stops it between blocks.
 """
 from __future__ import annotations
 
@@ -21,7 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .recording import Recording, _fmt
+import ctypes
+
+from .recording import RecordingStream, SaveError, _fmt, check_writable
 from .robot import InputError
 from .sim import SimulationError, Simulator
 
@@ -31,6 +37,11 @@ SPEED_MIN = 0.1
 HISTORY_S = 10.0            # seconds of live-plot history
 HISTORY_HZ = 50.0           # live-plot samples per simulated second
 TRACE_LEN = 600             # tip trace points kept
+BLOCK = 4096                # servo ticks run at a time
+
+
+class LawInterrupted(Exception):
+    """Raised inside a user law that runs too long when the user presses Ctrl-C."""
 
 
 class LiveSim:
@@ -48,7 +59,8 @@ class LiveSim:
         self.paused = False
         self.springk = 200.0
         self.listeners = []          # callables(message)
-        self._gather = None          # (path, [recordings])
+        self._gather = None          # (path, RecordingStream, [status, error])
+        self.unsaved = None          # a RecordingStream whose save failed (gather_save)
         self._thread = None
         self._stop = threading.Event()
         self._tick_event = threading.Condition(self.lock)
@@ -88,7 +100,7 @@ class LiveSim:
             sim.joint_limit_potential = old.joint_limit_potential
             sim.warn = False
             if self._gather is not None:
-                self.gather_stop()
+                self.gather_stop()          # (a failing save keeps it in self.unsaved)
             self.sim = sim
             self._new_history()
 
@@ -118,21 +130,29 @@ class LiveSim:
     def advance(self, ticks):
         """Run ``ticks`` servo ticks now (under the lock). A divergence is reported and the
         arm goes to float; the recording so far stays in the gather."""
-        with self.lock:
-            sim = self.sim
-            seen = len(sim.events)
-            try:
-                rec = sim.run_ticks(int(ticks), keep=False)
-            except SimulationError as e:
-                rec = e.recording
-            self._flush_events(seen)
-            if rec is not None and len(rec):
-                self._absorb(rec)
-            self._tick_event.notify_all()
+        if isinstance(ticks, bool) or not isinstance(ticks, (int, np.integer)) or ticks < 0:
+            raise InputError(f"ticks must be an integer >= 0, got {ticks!r}")
+        left = int(ticks)
+        while left > 0:
+            nt = min(BLOCK, left)
+            left -= nt
+            with self.lock:
+                sim = self.sim
+                seen = len(sim.events)
+                try:
+                    rec = sim.run_ticks(nt, keep=False)
+                except SimulationError as e:
+                    rec = e.recording
+                self._flush_events(seen)
+                if rec is not None and len(rec):
+                    self._absorb(rec)
+                self._tick_event.notify_all()
 
     def _absorb(self, rec):
         if self._gather is not None:
             self._gather[1].append(rec)
+            if rec.status != "ok":              # say on reload how the gather went
+                self._gather[2][:] = [rec.status, rec.meta.get("error")]
         self.last_tau = rec.tau[-1].copy()
         sel = slice((-int(round(rec.t[0] / self.sim.dt))) % self._hist_every, None,
                     self._hist_every)
@@ -170,14 +190,37 @@ class LiveSim:
     def running(self):
         return self._thread is not None and self._thread.is_alive()
 
-    def stop(self):
+    def stop(self, status="ok", error=None):
         """Stop the servo thread and save a gather in progress (returns what
-        :meth:`gather_stop` returns)."""
+        :meth:`gather_stop` returns; ``status`` / ``error``: how the session ended, e.g.
+        "interrupted", "SIGTERM")."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5)
-        with self.lock:
-            return self.gather_stop()
+            if self._thread.is_alive():         # a user law stuck in a loop
+                self.interrupt_law()
+                self._thread.join(timeout=2)
+        if not self.lock.acquire(timeout=5):
+            raise SaveError("the servo thread does not let go (a user law that never "
+                            "returns?); the gather so far is in "
+                            f"{self._gather[1].part if self._gather else 'nothing'}")
+        try:
+            return self.gather_stop(status, error)
+        finally:
+            self.lock.release()
+
+    def interrupt_law(self):
+        """Ctrl-C for a user law running in the servo thread: raise :class:`LawInterrupted`
+        in it (the law fails, the arm floats, time goes on). True if there was one to stop."""
+        t = self._thread
+        if t is None or not t.is_alive() or t.ident is None:
+            return False
+        if self.lock.acquire(timeout=0.2):      # the servo thread is not inside a law
+            self.lock.release()
+            return False
+        ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(t.ident),
+                                                   ctypes.py_object(LawInterrupted))
+        return True
 
     def _loop(self):
         last = time.perf_counter()
@@ -226,30 +269,66 @@ class LiveSim:
 
     # -- gathering --------------------------------------------------------------------------
     def gather_start(self, path):
+        """Record every tick to ``path`` from now on. The path is checked now (extension,
+        folder, permission); the ticks stream to ``<path>.part`` while gathering."""
         path = Path(path)
         _fmt(path)                       # unknown extension: a clear error now, not at stop
+        if path.suffix.lower() == ".part":
+            raise InputError("gather to .csv, .npz, .mat or .txt (.part is the running file)")
+        check_writable(path)
         with self.lock:
+            if self.unsaved is not None:
+                raise InputError(f"the last gather ({self.unsaved.rows} ticks) is not saved: "
+                                 f"'gather save FILE' writes it, 'gather discard' drops it")
             if self._gather is not None:
                 self.gather_stop()
-            self._gather = (path, [])
+            r = self.sim.robot
+            stream = RecordingStream(path, r.name, r.dof, r.m, self.sim.modes, r.x_names,
+                                     meta={"dt": self.sim.dt})
+            self._gather = (path, stream, ["ok", None])
 
     @property
     def gathering(self):
         return None if self._gather is None else self._gather[0]
 
-    def gather_stop(self):
-        """Stop gathering and save; returns (path, rows) or None if nothing was gathered."""
+    def gather_stop(self, status="ok", error=None):
+        """Stop gathering and save; returns (path, rows) or None if nothing was gathered.
+        If the save fails, :class:`~pumasim.recording.SaveError` says so and where the ticks
+        are kept; they stay available to :meth:`gather_save`."""
         with self.lock:
             if self._gather is None:
                 return None
-            path, recs = self._gather
+            path, stream, (st, err) = self._gather
             self._gather = None
-            if not any(len(r) for r in recs):
-                return path, 0
-            rec = Recording.concatenate(recs)
-            rec.meta.update({"dt": self.sim.dt})
-            rec.save(path)
-            return path, len(rec)
+            if status == "ok" and st != "ok":
+                status, error = st, err
+            try:
+                return stream.finish(status, error)
+            except SaveError as e:
+                self.unsaved = stream
+                raise SaveError(f"{e}; 'gather save FILE' writes them elsewhere",
+                                kept=stream.part) from None
+
+    def gather_save(self, path):
+        """Save the gather whose save failed to ``path``: (path, rows)."""
+        path = Path(path)
+        _fmt(path)
+        with self.lock:
+            if self.unsaved is None:
+                raise InputError("no unsaved gather")
+            st = self.unsaved
+            res = st.finish(*getattr(st, "final", ("ok", None)), target=path)
+            self.unsaved = None
+            return res
+
+    def gather_discard(self):
+        with self.lock:
+            if self.unsaved is None:
+                raise InputError("no unsaved gather")
+            rows = self.unsaved.rows
+            self.unsaved.discard()
+            self.unsaved = None
+            return rows
 
     # -- interaction ------------------------------------------------------------------------
     def drag(self, dest):

@@ -5,26 +5,210 @@ Columns (one row per recorded tick): t, q (n), dq (n), tau (n) applied torque af
 qd (n) the joint setpoint actually used, x (m), dx (m), xd (m), mode.
 The gather format (``.txt`` / ``.dat``) is the original's column order:
 time, q, dq, qd, tau, x, dx, xd (22 columns for 3 joints), without mode.
+
+Durability (docs/saving.md): every file is written by :func:`atomic_write` (a temporary file
+in the same folder, flushed to disk, then renamed over the target), so the previous file
+survives any failure; a recording that is still running streams to ``<file>.part``
+(:class:`RecordingStream`, raw rows appended, flushed at least once a second), which
+:func:`load_recording` reads too. How a run ended (``meta["status"]``: ok, diverged,
+interrupted, law failed, and ``meta["error"]``, the reason) is kept in every format.
 """
 from __future__ import annotations
 
+import ast
+import contextlib
+import json
+import os
+import secrets
+import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import quote, unquote
 
 import numpy as np
 
-__all__ = ["Recording", "load_recording", "FORMATS"]
+__all__ = ["Recording", "load_recording", "FORMATS", "atomic_write", "RecordingStream",
+           "SaveError", "Interrupted", "interrupts", "check_writable"]
 
-FORMATS = {".csv": "csv", ".npz": "npz", ".mat": "mat", ".txt": "gather", ".dat": "gather"}
+FORMATS = {".csv": "csv", ".npz": "npz", ".mat": "mat", ".txt": "gather", ".dat": "gather",
+           ".part": "part"}
 _ARRAYS = ("t", "q", "dq", "tau", "qd", "x", "dx", "xd", "mode")
+PART_MAGIC = b"PUMASIM-PART 1 "
 
 
 def _fmt(path):
     ext = Path(path).suffix.lower()
     if ext not in FORMATS:
         raise ValueError(f"unknown recording format {ext!r} of {str(path)!r}; accepted: "
-                         f"{', '.join(FORMATS)}")
+                         f"{', '.join(e for e in FORMATS if e != '.part')}")
     return FORMATS[ext]
+
+
+class SaveError(OSError):
+    """A file could not be written; the previous file (if any) is untouched and nothing in
+    memory is lost. ``.kept`` says where the data still is."""
+
+    def __init__(self, msg, kept=None):
+        super().__init__(msg)
+        self.kept = kept
+
+    def __str__(self):
+        return self.args[0]
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C, SIGTERM or SIGHUP while running: what was recorded is saved, then the program
+    exits with 128 + ``signum`` (130, 143, 129)."""
+
+    def __init__(self, signum=2):
+        super().__init__(signum)
+        self.signum = int(signum)
+
+    @property
+    def name(self):
+        import signal
+        try:
+            return signal.Signals(self.signum).name
+        except ValueError:
+            return f"signal {self.signum}"
+
+    @property
+    def exit_code(self):
+        return 128 + self.signum
+
+
+class _Signals:
+    """While active (main thread only): SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted`
+    once; further signals are ignored until :meth:`rearm` (so the save that follows is not cut
+    short)."""
+
+    def __init__(self):
+        self.raised = None
+        self._old = {}
+
+    def _handler(self, signum, frame):
+        if self.raised is not None:
+            return
+        self.raised = signum
+        raise Interrupted(signum)
+
+    def rearm(self):
+        self.raised = None
+
+    def __enter__(self):
+        import signal
+        import threading
+        if threading.current_thread() is threading.main_thread():
+            for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+                sig = getattr(signal, name, None)
+                if sig is not None:
+                    try:
+                        self._old[sig] = signal.signal(sig, self._handler)
+                    except (ValueError, OSError):
+                        pass
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+        for sig, h in self._old.items():
+            with contextlib.suppress(ValueError, OSError):
+                signal.signal(sig, h)
+        self._old = {}
+        return False
+
+
+def interrupts():
+    """``with interrupts() as sig:`` Ctrl-C, SIGTERM and SIGHUP raise :class:`Interrupted`."""
+    return _Signals()
+
+
+def _check_folder(path):
+    path = Path(path)
+    d = path.parent
+    if not d.exists():
+        raise SaveError(f"cannot write {str(path)!r}: folder {str(d)!r} does not exist")
+    if not d.is_dir():
+        raise SaveError(f"cannot write {str(path)!r}: {str(d)!r} is not a folder")
+    if path.is_dir():
+        raise SaveError(f"cannot write {str(path)!r}: it is a folder")
+
+
+def check_writable(path):
+    """Raise :class:`SaveError` now if ``path`` cannot be written (missing folder, a folder of
+    that name, no permission, full disk for a first byte), without touching it."""
+    _check_folder(path)
+    path = Path(path)
+    probe = path.parent / f".{path.name}.{secrets.token_hex(4)}.probe"
+    try:
+        with open(probe, "xb") as fh:
+            fh.write(b"\0")
+    except OSError as e:
+        raise SaveError(f"cannot write {str(path)!r}: {e.strerror or e}") from None
+    finally:
+        with contextlib.suppress(OSError):
+            probe.unlink()
+
+
+@contextlib.contextmanager
+def atomic_write(path, mode="w", encoding=None):
+    """Write ``path`` all or nothing: yields a file object on a temporary file in the same
+    folder; on success it is flushed, fsync'ed and renamed over ``path`` (``os.replace``); on
+    any failure (an exception, a full disk, Ctrl-C) it is removed and ``path`` keeps its old
+    content. Errors of the file system come out as :class:`SaveError` naming the file.
+
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "a.txt"
+    >>> with atomic_write(p) as fh:
+    ...     _ = fh.write("hello")
+    >>> p.read_text()
+    'hello'
+    """
+    path = Path(path)
+    _check_folder(path)
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
+    if "b" not in mode and encoding is None:
+        encoding = "utf-8"
+    try:
+        fh = open(tmp, mode.replace("w", "x"), encoding=encoding)
+    except OSError as e:
+        raise SaveError(f"cannot write {str(path)!r}: {e.strerror or e}") from None
+    try:
+        with fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        if path.exists():
+            with contextlib.suppress(OSError):
+                os.chmod(tmp, path.stat().st_mode & 0o7777)
+        os.replace(tmp, path)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        if isinstance(e, SaveError):
+            raise
+        raise SaveError(f"cannot write {str(path)!r}: {e.strerror or e}; "
+                        f"{'the previous file is unchanged' if path.exists() else 'nothing written'}"
+                        ) from None
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def write_text(path, text):
+    """``Path.write_text`` through :func:`atomic_write`."""
+    with atomic_write(path) as fh:
+        fh.write(text)
+    return Path(path)
+
+
+def _quote(v):
+    return quote(str(v), safe=",.:/-_+()[]'=<>")
+
+
+def _not_a_recording(path, why):
+    return ValueError(f"{str(path)!r} is not a readable pumasim recording: {why}")
 
 
 @dataclass
@@ -97,25 +281,40 @@ class Recording:
         return names, np.hstack(cols)
 
     # -- saving -----------------------------------------------------------------------------
-    def save(self, path):
-        """Save by extension: .csv, .npz, .mat, or .txt/.dat (original gather format)."""
-        path = Path(path)
-        kind = _fmt(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        meta = {"robot": self.robot, "mode_names": list(self.mode_names),
+    def _file_meta(self):
+        return {"robot": self.robot, "mode_names": list(self.mode_names),
                 "x_names": list(self.x_names), **{k: v for k, v in self.meta.items()
                                                    if isinstance(v, (str, int, float))}}
+
+    def csv_header(self):
+        """The CSV file's first line (meta: robot, dt, status, error, ...) and its second
+        (column names)."""
+        meta = self._file_meta()
+        header = "# pumasim recording " + " ".join(f"{k}={_quote(v)}" for k, v in meta.items()
+                                                   if not isinstance(v, list))
+        header += f" modes={','.join(self.mode_names)} xnames={','.join(self.x_names)}"
+        return header + "\n" + ",".join(self.columns()[0]) + "\n"
+
+    def save(self, path):
+        """Save by extension: .csv, .npz, .mat, or .txt/.dat (original gather format).
+        All or nothing (:func:`atomic_write`): the previous file survives any failure, which
+        raises :class:`SaveError`; the recording in memory is untouched. The folder must
+        exist."""
+        path = Path(path)
+        kind = _fmt(path)
+        if kind == "part":
+            raise ValueError(f"{str(path)!r}: .part files are written by a running recording; "
+                             f"save as .csv, .npz, .mat or .txt")
+        meta = self._file_meta()
         if kind == "csv":
             names, data = self.columns()
-            header = "# pumasim recording " + " ".join(f"{k}={v}" for k, v in meta.items()
-                                                       if not isinstance(v, list))
-            header += f" modes={','.join(self.mode_names)} xnames={','.join(self.x_names)}"
-            with open(path, "w") as fh:
-                fh.write(header + "\n" + ",".join(names) + "\n")
+            with atomic_write(path) as fh:
+                fh.write(self.csv_header())
                 np.savetxt(fh, data, delimiter=",", fmt="%.10g")
         elif kind == "npz":
-            np.savez_compressed(path, **{a: getattr(self, a) for a in _ARRAYS},
-                                meta=np.array(repr(meta)))
+            with atomic_write(path, "wb") as fh:
+                np.savez_compressed(fh, **{a: getattr(self, a) for a in _ARRAYS},
+                                    meta=np.array(repr(meta)))
         elif kind == "mat":
             from scipy.io import savemat
             d = {a: getattr(self, a) for a in _ARRAYS}
@@ -124,42 +323,244 @@ class Recording:
             d["robot"] = self.robot
             d["mode_names"] = np.array(self.mode_names or [""], dtype=object)
             d["x_names"] = np.array(self.x_names or [""], dtype=object)
-            savemat(path, d)
+            d["meta"] = json.dumps({k: v for k, v in meta.items() if not isinstance(v, list)})
+            with atomic_write(path, "wb") as fh:
+                savemat(fh, d)
         else:
-            data = np.hstack([self.t[:, None], self.q, self.dq, self.qd, self.tau, self.x,
-                              self.dx, self.xd])
-            with open(path, "w") as fh:
-                for row in data:
-                    fh.write("".join(f"{v:.6f}\t" for v in row) + "\n")
+            data = self.gather_columns()
+            with atomic_write(path) as fh:
+                if self.status != "ok":          # MATLAB's load skips '%' lines, as we do
+                    fh.write(f"% pumasim status={_quote(self.status)} "
+                             f"error={_quote(self.meta.get('error', ''))}\n")
+                _write_gather_rows(fh, data)
         return path
+
+    def gather_columns(self):
+        """The original gather file's columns: t, q, dq, qd, tau, x, dx, xd."""
+        return np.hstack([self.t[:, None], self.q, self.dq, self.qd, self.tau, self.x,
+                          self.dx, self.xd])
+
+
+def _write_gather_rows(fh, data):
+    for row in data:
+        fh.write("".join(f"{v:.6f}\t" for v in row) + "\n")
+
+
+class RecordingStream:
+    """A recording written while it runs: raw rows appended to ``<target>.part`` (a JSON
+    header line, then float64 rows in :meth:`Recording.columns` order), flushed to the file at
+    least every ``flush_s`` seconds of wall time; :meth:`finish` writes the target in its
+    format (atomically) and removes the part. If the process dies, the part stays and
+    :func:`load_recording` reads it (status "interrupted"). Memory stays bounded: nothing is
+    kept but the file handle."""
+
+    def __init__(self, target, robot, n, m, mode_names, x_names, meta=None, flush_s=0.5):
+        self.target = Path(target)
+        kind = _fmt(self.target)
+        if kind == "part":
+            raise ValueError("the target of a recording must be .csv, .npz, .mat or .txt")
+        _check_folder(self.target)
+        self.part = self.target.with_name(self.target.name + ".part")
+        self.n, self.m = int(n), int(m)
+        self.width = 2 + 4 * self.n + 3 * self.m
+        self.head = {"robot": robot, "n": self.n, "m": self.m, "mode_names": list(mode_names),
+                     "x_names": list(x_names), "target": self.target.name,
+                     "meta": {k: v for k, v in (meta or {}).items()
+                              if isinstance(v, (str, int, float))}}
+        self.rows = 0
+        self.flush_s = float(flush_s)
+        self.error = None               # the first write error (the rows stay in memory)
+        self._mem = []                  # rows that could not be written
+        try:
+            self._fh = open(self.part, "wb")
+            self._fh.write(PART_MAGIC + json.dumps(self.head).encode() + b"\n")
+            self._fh.flush()
+        except OSError as e:
+            with contextlib.suppress(OSError, AttributeError):
+                self._fh.close()
+            with contextlib.suppress(OSError):
+                self.part.unlink()
+            raise SaveError(f"cannot write {str(self.target)!r}: {e.strerror or e}") from None
+        self._flushed = time.monotonic()
+
+    @classmethod
+    def for_recording(cls, target, rec, **kw):
+        return cls(target, rec.robot, rec.n, rec.m, rec.mode_names, rec.x_names, rec.meta,
+                   **kw)
+
+    def append(self, rec):
+        if rec is None or not len(rec):
+            return
+        data = np.ascontiguousarray(rec.columns()[1], dtype="<f8")
+        if data.shape[1] != self.width:
+            raise ValueError(f"a recording of {data.shape[1]} columns does not fit a stream of "
+                             f"{self.width}")
+        if self.error is None:
+            try:
+                self._fh.write(data.tobytes())
+                if time.monotonic() - self._flushed >= self.flush_s:
+                    self.flush()
+            except OSError as e:        # disk full: keep the rows in memory from here on
+                self.error = f"{e.strerror or e}"
+                self._mem.append(data)
+        else:
+            self._mem.append(data)
+        self.rows += len(data)
+
+    def flush(self):
+        if self.error is None and not self._fh.closed:
+            self._fh.flush()
+        self._flushed = time.monotonic()
+
+    def close(self):
+        with contextlib.suppress(OSError):
+            if not self._fh.closed:
+                self._fh.flush()
+                self._fh.close()
+
+    def recording(self, status=None, error=None):
+        """Everything streamed so far, read back from the part (and memory)."""
+        self.flush()
+        rec = _load_part(self.part, keep_status=True, extra=self._mem)
+        if status is not None:
+            rec.meta["status"] = status
+            if error:
+                rec.meta["error"] = error
+            else:
+                rec.meta.pop("error", None)
+        return rec
+
+    def finish(self, status="ok", error=None, target=None, meta=None):
+        """Write the target (or ``target``) with this status; remove the part. On failure
+        :class:`SaveError` says where the rows still are (the part stays)."""
+        target = self.target if target is None else Path(target)
+        self.final = (status, error)        # a retry to another file keeps how it ended
+        self.close()
+        try:
+            rec = self.recording(status, error)
+            rec.meta.update(meta or {})
+            if status == "ok":
+                rec.meta.pop("error", None)
+            rec.save(target)
+        except (OSError, ValueError) as e:
+            where = f"{str(self.part)!r}" if self.part.exists() else "memory"
+            raise SaveError(f"{e}; the {self.rows} recorded ticks are kept in {where}",
+                            kept=self.part) from None
+        with contextlib.suppress(OSError):
+            self.part.unlink()
+        return target, len(rec)
+
+    def discard(self):
+        self.close()
+        with contextlib.suppress(OSError):
+            self.part.unlink()
+
+
+def _load_part(path, keep_status=False, extra=()):
+    with open(path, "rb") as fh:
+        first = fh.readline()
+        if not first.startswith(PART_MAGIC):
+            raise _not_a_recording(path, "no part header")
+        try:
+            head = json.loads(first[len(PART_MAGIC):])
+            n, m = int(head["n"]), int(head["m"])
+            if not (0 < n <= 64 and 0 < m <= 64):
+                raise ValueError(f"sizes n={n}, m={m}")
+        except (ValueError, KeyError, TypeError) as e:
+            raise _not_a_recording(path, f"bad part header ({e})") from None
+        raw = fh.read()
+    width = 2 + 4 * n + 3 * m
+    rows = len(raw) // (8 * width)              # a torn last row (a kill mid-write) is dropped
+    data = np.frombuffer(raw[:rows * 8 * width], dtype="<f8").reshape(rows, width)
+    if len(extra):
+        data = np.concatenate([data, *extra])
+    meta = dict(head.get("meta", {}))
+    if not keep_status:
+        meta["status"] = "interrupted"
+        meta["error"] = ("the recording did not finish (the program ended while recording); "
+                         "these are the ticks streamed to the part file")
+    return _from_columns(data, n, m, head.get("robot", "puma3"), tuple(head.get("mode_names", ())),
+                         tuple(head.get("x_names", ())), meta)
+
+
+def _from_columns(data, n, m, robot, mode_names, x_names, meta):
+    cols = np.split(data[:, 1:-1], np.cumsum([n, n, n, n, m, m]), axis=1)
+    return Recording(t=data[:, 0].copy(), q=cols[0], dq=cols[1], tau=cols[2], qd=cols[3],
+                     x=cols[4], dx=cols[5], xd=cols[6], mode=data[:, -1].astype(int),
+                     robot=robot, mode_names=mode_names, x_names=x_names, meta=meta)
 
 
 def _meta_from_header(line):
     meta = {}
-    for tok in line.lstrip("#").split()[2:]:
+    for tok in line.lstrip("#%").split()[2:]:
         if "=" in tok:
             k, v = tok.split("=", 1)
-            meta[k] = v
+            meta[k] = unquote(v)
     return meta
 
 
 def load_recording(path, robot=None) -> Recording:
-    """Load a recording saved by :meth:`Recording.save` or written by the original simulator
-    (gather text: give ``robot`` if it is not the 3-DOF puma3)."""
+    """Load a recording saved by :meth:`Recording.save`, streamed to a ``.part`` file, or
+    written by the original simulator (gather text: give ``robot`` if it is not the 3-DOF
+    puma3). A file that is not a readable recording raises ValueError naming it."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no recording at {str(path)!r}")
+    if path.is_dir():
+        raise ValueError(f"{str(path)!r} is a folder, not a recording")
     kind = _fmt(path)
+    try:
+        rec = _load(path, kind, robot)
+    except (FileNotFoundError, MemoryError):
+        raise
+    except ValueError as e:
+        if "readable pumasim recording" in str(e) or "columns" in str(e) or \
+                "robot" in str(e):
+            raise
+        raise _not_a_recording(path, e) from None
+    except Exception as e:              # zip, MATLAB, unicode, ... errors of a corrupt file
+        raise _not_a_recording(path, f"{type(e).__name__}: {e}") from None
+    _check_consistent(path, rec)
+    return rec
+
+
+def _check_consistent(path, rec):
+    N = len(rec.t)
+    if rec.t.ndim != 1:
+        raise _not_a_recording(path, f"t has shape {rec.t.shape}")
+    for a in _ARRAYS[1:]:
+        v = getattr(rec, a)
+        if v.shape[0] != N or (a != "mode" and v.ndim != 2):
+            raise _not_a_recording(path, f"{a} has shape {v.shape} for {N} ticks")
+        if v.dtype.kind not in "fiu":
+            raise _not_a_recording(path, f"{a} is not numeric ({v.dtype})")
+    if rec.mode.ndim != 1:
+        raise _not_a_recording(path, f"mode has shape {rec.mode.shape}")
+    shapes = {a: getattr(rec, a).shape[1] for a in ("q", "dq", "tau", "qd")}
+    if len(set(shapes.values())) != 1 or rec.n < 1:
+        raise _not_a_recording(path, f"joint columns disagree: {shapes}")
+    if not (rec.x.shape[1] == rec.dx.shape[1] == rec.xd.shape[1]) or rec.m < 1:
+        raise _not_a_recording(path, "op-space columns disagree")
+    if not isinstance(rec.robot, str):
+        raise _not_a_recording(path, f"robot {rec.robot!r}")
+
+
+def _load(path, kind, robot):
+    if kind == "part":
+        return _load_part(path)
     if kind == "npz":
-        z = np.load(path, allow_pickle=False)
-        import ast
-        meta = ast.literal_eval(str(z["meta"]))
-        return Recording(**{a: z[a] for a in _ARRAYS}, robot=meta.pop("robot"),
+        with np.load(path, allow_pickle=False) as z:
+            meta = ast.literal_eval(str(z["meta"]))
+            if not isinstance(meta, dict):
+                raise ValueError("meta is not a dict")
+            arrays = {a: z[a] for a in _ARRAYS}
+        return Recording(**arrays, robot=str(meta.pop("robot")),
                          mode_names=tuple(meta.pop("mode_names")),
                          x_names=tuple(meta.pop("x_names")), meta=meta)
     if kind == "mat":
         from scipy.io import loadmat
         d = loadmat(path, squeeze_me=False)
+
         def strings(a):
             out = []
             for s in np.asarray(a, dtype=object).ravel():
@@ -169,26 +570,53 @@ def load_recording(path, robot=None) -> Recording:
                     out.append(str(s).strip())
             return out
         names, xn = strings(d["mode_names"]), strings(d["x_names"])
+        meta = {}
+        if "meta" in d:
+            meta = json.loads(strings(d["meta"])[0]) if strings(d["meta"]) else {}
+            if not isinstance(meta, dict):
+                raise ValueError("meta is not a dict")
+            for k in ("robot", "mode_names", "x_names"):
+                meta.pop(k, None)
         return Recording(t=d["t"].reshape(-1), q=d["q"], dq=d["dq"], tau=d["tau"], qd=d["qd"],
                          x=d["x"], dx=d["dx"], xd=d["xd"], mode=d["mode"].reshape(-1),
-                         robot=str(d["robot"][0]), mode_names=tuple(names), x_names=tuple(xn))
+                         robot=str(strings(d["robot"])[0]), mode_names=tuple(names),
+                         x_names=tuple(xn), meta=meta)
     if kind == "csv":
-        with open(path) as fh:
+        with open(path, encoding="utf-8") as fh:
             first = fh.readline()
             header = fh.readline().strip().split(",")
-        meta = _meta_from_header(first) if first.startswith("#") else {}
-        data = np.loadtxt(path, delimiter=",", skiprows=2, ndmin=2)
+        if not first.startswith("# pumasim recording"):
+            raise _not_a_recording(path, "the first line is not '# pumasim recording ...' "
+                                   "(a CSV saved by pumasim has it)")
+        meta = _meta_from_header(first)
         n = sum(1 for h in header if h.startswith("q") and h[1:].isdigit())
         m = (len(header) - 2 - 4 * n) // 3
-        cols = np.split(data[:, 1:-1], np.cumsum([n, n, n, n, m, m])[:], axis=1)
+        if header[:1] != ["t"] or header[-1:] != ["mode"] or n < 1 or m < 1 or \
+                len(header) != 2 + 4 * n + 3 * m:
+            raise _not_a_recording(path, "the second line is not the column names "
+                                   "(t, q1.., dq1.., tau1.., qd1.., x.., dx.., x.._d.., mode)")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)     # "no data": an empty recording
+            data = np.loadtxt(path, delimiter=",", skiprows=2, ndmin=2)
+        if data.size == 0:
+            data = np.empty((0, len(header)))
+        if data.shape[1] != len(header):
+            raise _not_a_recording(path, f"{data.shape[1]} columns of data, {len(header)} "
+                                   f"names")
         modes = tuple(s for s in meta.pop("modes", "").split(",") if s)
         xn = tuple(s for s in meta.pop("xnames", "").split(",") if s)
-        return Recording(t=data[:, 0], q=cols[0], dq=cols[1], tau=cols[2], qd=cols[3],
-                         x=cols[4], dx=cols[5], xd=cols[6], mode=data[:, -1].astype(int),
-                         robot=meta.pop("robot", "puma3"), mode_names=modes, x_names=xn,
-                         meta=meta)
-    # original gather text
-    data = np.loadtxt(path, ndmin=2)
+        return _from_columns(data, n, m, meta.pop("robot", "puma3"), modes, xn, meta)
+    # original gather text ('%' lines: comments, as MATLAB's load; pumasim's status line)
+    meta = {"source": "gather"}
+    with open(path, encoding="utf-8", errors="replace") as fh:
+        first = fh.readline()
+    if first.startswith("% pumasim "):
+        for tok in first.split()[2:]:
+            k, _, v = tok.partition("=")
+            meta[k] = unquote(v)
+    data = np.loadtxt(path, ndmin=2, comments=("%", "#"))
+    if data.size == 0:
+        raise _not_a_recording(path, "no data rows")
     if robot is None:
         robot = {22: "puma3", 9: "puma1", 29: "puma4", 46: "puma560"}.get(data.shape[1])
         if robot is None:
@@ -203,4 +631,4 @@ def load_recording(path, robot=None) -> Recording:
     c = np.split(data[:, 1:], np.cumsum([n, n, n, n, m, m]), axis=1)
     return Recording(t=data[:, 0], q=c[0], dq=c[1], qd=c[2], tau=c[3], x=c[4], dx=c[5],
                      xd=c[6], mode=np.full(len(data), -1), robot=robot,
-                     x_names=tuple(r.x_names), meta={"source": "gather"})
+                     x_names=tuple(r.x_names), meta=meta)

@@ -22,8 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .live import LiveSim
+from .live import LawInterrupted, LiveSim
 from .model import available_models
+from .recording import Interrupted, SaveError, interrupts
 from .robot import InputError
 from .sim import (MODE_HELP, MODES, NO_GOAL, X_GOAL, goal_angles, goal_from_user, load_gains,
                   save_gains)
@@ -31,6 +32,7 @@ from .sim import (MODE_HELP, MODES, NO_GOAL, X_GOAL, goal_angles, goal_from_user
 __all__ = ["Shell", "main"]
 
 PROMPT = "pumasim> "
+WAIT_MAX = 1e6              # seconds of simulated time one 'wait' may ask for
 
 
 class CommandError(ValueError):
@@ -45,10 +47,14 @@ def _onoff(args, what):
 
 def _nums(args, what):
     try:
-        return [float(a) for a in args]
+        vals = [float(a) for a in args]
     except ValueError:
         bad = next(a for a in args if not _isnum(a))
         raise CommandError(f"{what}: {bad!r} is not a number") from None
+    for a, v in zip(args, vals):
+        if not math.isfinite(v):
+            raise CommandError(f"{what}: {a!r} is not a finite number")
+    return vals
 
 
 def _isnum(s):
@@ -62,10 +68,12 @@ def _isnum(s):
 class Shell:
     """Executes PumaSim commands on a :class:`LiveSim`; ``out`` receives every line of output."""
 
-    def __init__(self, live: LiveSim, deg=True, out=print):
+    def __init__(self, live: LiveSim, deg=True, out=print, interactive=False):
         self.live = live
         self.deg = deg
         self.out = out
+        self.interactive = interactive      # Ctrl-C during a command floats and goes on
+        self.signals = None                 # the session's interrupts() (re-armed after Ctrl-C)
         self.done = False
         self.last_plot_source = None
         c = self._commands = {}
@@ -90,9 +98,11 @@ class Shell:
                      f"mode line: {MODE_HELP['line']}; the line: a point and a direction in "
                      "op-space position coordinates (2 + 2 values for a planar arm, 3 + 3 "
                      "otherwise)")
-        c["gather"] = (self.c_gather, "gather start FILE | stop",
+        c["gather"] = (self.c_gather, "gather start FILE | stop | save FILE | discard",
                        "record every servo tick to FILE (.csv, .npz, .mat, or .txt = the "
-                       "original's data.mat text format)")
+                       "original's data.mat text format); it streams to FILE.part and "
+                       "becomes FILE at stop; if that save fails, 'save FILE' writes it "
+                       "elsewhere")
         c["q"] = (self.c_show, "q", "joint angles")
         c["dq"] = (self.c_show, "dq", "joint rates")
         c["x"] = (self.c_show, "x", "op-space coordinates")
@@ -134,10 +144,14 @@ class Shell:
         return not self.done
 
     def one(self, text):
+        """Run one command. Nothing a user types ends the session: every error is one line
+        (and the command's usage); Ctrl-C floats the arm when interactive."""
         try:
             words = shlex.split(text)
         except ValueError as e:
             self.out(f"error: {e}")
+            return
+        if not words:
             return
         name, args = words[0], words[1:]
         try:
@@ -150,17 +164,32 @@ class Shell:
                 raise CommandError(f"unknown command {name!r}" +
                                    (f" (did you mean {', '.join(near)}?)" if near else "") +
                                    "; 'help' lists the commands")
-        except CommandError as e:
+        except (CommandError, InputError, ValueError, TypeError, FileNotFoundError,
+                NotImplementedError, TimeoutError, LawInterrupted) as e:
             self.out(f"error: {e}")
             usage = self.usage(name)
             if usage:
                 self.out(f"usage: {usage}")
-        except (InputError, ValueError, FileNotFoundError, NotImplementedError,
-                TimeoutError) as e:
+        except OSError as e:                  # a file that cannot be read or written
             self.out(f"error: {e}")
-            usage = self.usage(name)
-            if usage:
-                self.out(f"usage: {usage}")
+        except Interrupted as e:
+            if not (self.interactive and e.signum == 2):
+                raise
+            self._ctrl_c()
+        except KeyboardInterrupt:
+            if not self.interactive:
+                raise
+            self._ctrl_c()
+        except (Exception, SystemExit) as e:   # anything else: say it, keep the session
+            self.out(f"error: {name}: {type(e).__name__}: {e}")
+
+    def _ctrl_c(self, msg="interrupted: float"):
+        if self.signals is not None:
+            self.signals.rearm()
+        self.live.interrupt_law()
+        with self.live.lock:
+            self.sim.set_mode("float")
+        self.out(msg)
 
     def usage(self, name):
         if name in self._commands:
@@ -358,17 +387,24 @@ class Shell:
                  f"{self._fmt(sim.line[1], 3)} (world)")
 
     def c_gather(self, _, args):
+        live = self.live
         if args[:1] == ["start"] and len(args) == 2:
-            self.live.gather_start(args[1])
-            self.out(f"gathering to {args[1]}")
+            live.gather_start(args[1])
+            self.out(f"gathering to {args[1]} (streaming to {args[1]}.part)")
         elif args == ["stop"]:
-            res = self.live.gather_stop()
+            res = live.gather_stop()
             if res is None:
                 raise CommandError("not gathering")
             self.last_plot_source = res[0]
             self.out(f"gathered {res[1]} ticks to {res[0]}")
+        elif args[:1] == ["save"] and len(args) == 2:
+            res = live.gather_save(args[1])
+            self.last_plot_source = res[0]
+            self.out(f"gathered {res[1]} ticks to {res[0]}")
+        elif args == ["discard"]:
+            self.out(f"discarded {live.gather_discard()} unsaved ticks")
         else:
-            raise CommandError("gather takes 'start FILE' or 'stop'")
+            raise CommandError("gather takes 'start FILE', 'stop', 'save FILE' or 'discard'")
 
     def c_show(self, name, args):
         with self.live.lock:
@@ -429,8 +465,8 @@ class Shell:
 
     def c_wait(self, _, args):
         vals = _nums(args, "wait")
-        if len(vals) != 1 or not (vals[0] >= 0 and math.isfinite(vals[0])):
-            raise CommandError("wait takes one number of seconds >= 0")
+        if len(vals) != 1 or not (0 <= vals[0] <= WAIT_MAX):
+            raise CommandError(f"wait takes one number of seconds in [0, {WAIT_MAX:g}]")
         self.live.wait(vals[0])
 
     def c_speed(self, _, args):
@@ -486,13 +522,13 @@ def _interactive(shell, live, pt_input=None, pt_output=None):
             try:
                 line = session.prompt(PROMPT, completer=WordCompleter(shell.words()))
                 interrupts = 0
-            except KeyboardInterrupt:
+            except KeyboardInterrupt as e:
+                if isinstance(e, Interrupted) and e.signum != 2:
+                    raise                       # SIGTERM / SIGHUP: save and leave
                 interrupts += 1
                 if interrupts >= 2:
                     break
-                with live.lock:
-                    live.sim.set_mode("float")
-                shell.out("float (Ctrl-C again to exit)")
+                shell._ctrl_c("float (Ctrl-C again to exit)")
                 continue
             except EOFError:
                 break
@@ -506,7 +542,9 @@ def _scripted(shell, lines):
 
 
 def main(a=None):
-    """Entry point of ``pumasim shell`` (``a``: the parsed CLI arguments)."""
+    """Entry point of ``pumasim shell`` (``a``: the parsed CLI arguments). Exit status 0;
+    2 for a wrong start-up argument; after Ctrl-C / SIGTERM / SIGHUP outside the prompt
+    130 / 143 / 129, once the gather in progress is saved."""
     if a is None or isinstance(a, list):
         from .cli import build_parser
         a = build_parser().parse_args(["shell"] + (a or []))
@@ -517,7 +555,7 @@ def main(a=None):
     except (InputError, ValueError) as e:
         print(f"pumasim shell: error: {e}", file=sys.stderr)
         return 2
-    shell = Shell(live, deg=not a.rad)
+    shell = Shell(live, deg=not a.rad, interactive=interactive)
     live.listeners.append(lambda msg: print(msg, flush=True))
     viewer = None
     if a.view:
@@ -533,19 +571,37 @@ def main(a=None):
         print(f"3D view on {viewer.url}", flush=True)
     if interactive or a.view or a.realtime:
         live.start()
-    try:
-        if a.commands is not None:
-            _scripted(shell, [a.commands])
-        elif interactive:
-            _interactive(shell, live)
-        else:
-            _scripted(shell, sys.stdin)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        res = live.stop()           # saves a gather in progress
-        if res:
-            print(f"gathered {res[1]} ticks to {res[0]}", flush=True)
-        if viewer is not None:
-            viewer.close()
-    return 0
+    rc, status, why = 0, "ok", None
+    with interrupts() as sig:
+        shell.signals = sig
+        try:
+            if a.commands is not None:
+                _scripted(shell, [a.commands])
+            elif interactive:
+                _interactive(shell, live)
+            else:
+                _scripted(shell, sys.stdin)
+        except KeyboardInterrupt as e:
+            signum = e.signum if isinstance(e, Interrupted) else 2
+            rc = 128 + signum
+            why = Interrupted(signum).name
+            status = "interrupted"
+        finally:
+            try:
+                res = live.stop(status, why and f"the session ended by {why} at t = "
+                                f"{live.sim.t:.3f} s")   # saves a gather in progress
+            except SaveError as e:
+                res = None
+                print(f"pumasim shell: error: {e}", file=sys.stderr, flush=True)
+                rc = rc or 1
+            if viewer is not None:
+                viewer.close()
+    if rc >= 128:
+        print(f"pumasim shell: {why}: stopped at t = {live.sim.t:.3f} s" +
+              (f"; gathered {res[1]} ticks to {res[0]}" if res else ""), file=sys.stderr,
+              flush=True)
+    elif res:
+        print(f"gathered {res[1]} ticks to {res[0]}", flush=True)
+    if live.unsaved is not None and rc == 0:
+        rc = 1
+    return rc

@@ -16,6 +16,7 @@ import importlib.util
 import json
 import math
 import os
+import signal
 import traceback
 import warnings
 from importlib import resources
@@ -120,16 +121,18 @@ def default_gains(robot_name):
 def save_gains(gains, path):
     """Write per-mode gains: ``.json`` (pumasim's readable format, as ``data/gains.json``) or
     ``.txt`` (the original's ``gains_<robot>.txt`` layout: the number of modes, then per mode
-    its size, the kp row and the kv row, modes in :data:`MODES` order)."""
+    its size, the kp row and the kv row, modes in :data:`MODES` order). All or nothing: the
+    previous file survives a failed save."""
+    from .recording import write_text
     path = Path(path)
     if path.suffix.lower() == ".txt":
         lines = [str(len(MODES))]
         for mode in MODES:
             kp, kv = gains[mode]
             lines += [str(len(kp)), " ".join(f"{v:g}" for v in kp), " ".join(f"{v:g}" for v in kv)]
-        path.write_text("\n".join(lines) + "\n")
+        write_text(path, "\n".join(lines) + "\n")
     else:
-        path.write_text(json.dumps({m: {"kp": list(map(float, gains[m][0])),
+        write_text(path, json.dumps({m: {"kp": list(map(float, gains[m][0])),
                                         "kv": list(map(float, gains[m][1]))} for m in gains},
                                    indent=1) + "\n")
 
@@ -339,6 +342,7 @@ class Simulator:
         self.events = []              # (t, message) of reported problems
         self.warn = True              # also issue reported problems as RuntimeWarnings
         self._user_data = {}
+        self._law_failures = (0, None)    # (count, last message) of user laws that failed
         self.recording = None
         self.reset()
 
@@ -490,18 +494,29 @@ class Simulator:
             out = fn(st)
             if init:
                 return None
+            if np.iscomplexobj(out):
+                raise TypeError(f"returned complex torque {out!r}")
             tau = np.asarray(out, dtype=float)
             if tau.shape != (r.dof,):
                 raise ValueError(f"returned shape {tau.shape}, expected ({r.dof},)")
             if not np.all(np.isfinite(tau)):
                 raise ValueError(f"returned non-finite torque {tau.tolist()}")
             return tau
-        except Exception as e:
+        except (Exception, SystemExit, KeyboardInterrupt) as e:
+            # sys.exit() or a KeyboardInterrupt raised by the law is the law's failure; a real
+            # Ctrl-C (Python's own SIGINT handler, or the CLI's Interrupted) stops the run
+            from .recording import Interrupted
+            if isinstance(e, KeyboardInterrupt) and (
+                    isinstance(e, Interrupted) or
+                    signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+                raise
             tick = int(round(self.t / self.dt))
             tb = traceback.format_exc(limit=-3)
-            self._report(f"user law {getattr(fn, '__name__', fn)} of mode {self.mode} failed "
-                         f"at tick {tick} (t = {self.t:.3f} s): {type(e).__name__}: {e}; "
-                         f"switching to float\n{tb}")
+            msg = (f"user law {getattr(fn, '__name__', fn)} of mode {self.mode} failed "
+                   f"at tick {tick} (t = {self.t:.3f} s): {type(e).__name__}: {e}; "
+                   f"switching to float")
+            self._law_failures = (self._law_failures[0] + 1, msg)
+            self._report(f"{msg}\n{tb}")
             self.set_mode("float")
             return None
 
@@ -532,43 +547,84 @@ class Simulator:
             raise InputError(f"ticks must be an integer >= 0, got {ticks!r}")
         return self.run(ticks * self.dt, keep=keep, _ticks=int(ticks))
 
+    max_recording_bytes = 2 * 1024 ** 3    # a run's recording in memory; beyond: out= streams
+
+    def recording_bytes(self, ticks):
+        """Bytes of memory the recording of ``ticks`` servo ticks takes."""
+        r = self.robot
+        rows = -(-int(ticks) // self.record_every)
+        return rows * 8 * (2 + 4 * r.dof + 3 * r.m)
+
     def run(self, duration, progress=False, out=None, keep=True, _ticks=None):
         """Run for ``duration`` seconds of simulated time; returns the Recording of this run
         (also kept, appended, in ``sim.recording`` unless ``keep=False``, which long live
-        sessions use to bound memory). ``out``: also save it there.
-        Raises SimulationError (with the recording so far) when the simulation diverges."""
+        sessions use to bound memory). A zero duration returns an empty recording.
+
+        ``out``: also save it there; the ticks stream to ``<out>.part`` while the run goes
+        (so a killed process leaves them), and ``out`` is written all or nothing at the end.
+        A recording larger than ``max_recording_bytes`` is refused up front (the message
+        gives the size) unless ``out`` is given: then it only streams to the file and the
+        returned recording holds the last chunk (``meta["streamed"]`` is the file).
+
+        Ctrl-C (and SIGTERM / SIGHUP in the CLI) ends the run: what was recorded is kept
+        and saved (status "interrupted"), then the interrupt goes on. Raises SimulationError
+        (with the recording so far, status "diverged") when the simulation diverges; a user
+        law that failed gives status "law failed"."""
+        from .recording import RecordingStream, _fmt
         if _ticks is None:
-            if not (isinstance(duration, (int, float)) and math.isfinite(duration) and
-                    duration >= 0):
+            if isinstance(duration, bool) or not (
+                    isinstance(duration, (int, float, np.integer, np.floating)) and
+                    math.isfinite(duration) and duration >= 0):
                 raise InputError(f"duration must be a finite number of seconds >= 0, got "
                                  f"{duration!r}")
-            _ticks = int(round(duration / self.dt))
-        chunks, err = [], None
+            _ticks = int(round(float(duration) / self.dt))
+        if out is not None:
+            _fmt(out)
+        need = self.recording_bytes(_ticks)
+        in_memory = need <= self.max_recording_bytes
+        if not in_memory and out is None:
+            raise InputError(
+                f"a {_ticks * self.dt:g} s run records {need / 1e6:,.0f} MB, over the limit of "
+                f"{self.max_recording_bytes / 1e6:,.0f} MB (sim.max_recording_bytes): record "
+                f"every k-th tick (Simulator(record_every=k)), run shorter pieces, or give "
+                f"out= to stream it to a file")
+        r = self.robot
+        run_meta = {"dt": self.dt, "substeps": self.substeps, "friction": int(self.friction),
+                    "torque_limits": int(self.torque_limits)}
+        stream = None if out is None else RecordingStream(
+            out, r.name, r.dof, r.m, self.modes, r.x_names, meta=run_meta)
+        failures0 = self._law_failures[0]
+        chunks, err, stop = [], None, None
         bar = None
-        if progress:
-            from tqdm.auto import tqdm
-            bar = tqdm(total=_ticks, unit="tick", desc=f"sim {self.mode}", leave=False)
         done = 0
         try:
+            if progress:
+                from tqdm.auto import tqdm
+                bar = tqdm(total=_ticks, unit="tick", desc=f"sim {self.mode}", leave=False)
             while done < _ticks:
                 nt = min(4096, _ticks - done)
                 rec, status, k = self._run_chunk(nt)
-                chunks.append(rec)
+                if stream is not None:
+                    stream.append(rec)
+                chunks = chunks + [rec] if in_memory else [rec]
                 done += k if status != sk.OK else nt
                 if bar is not None:
                     bar.update(nt)
                 if status != sk.OK:
                     err = (status, k)
                     break
+        except BaseException as e:       # Ctrl-C, a signal, an error: keep what was recorded
+            stop = e
         finally:
             if bar is not None:
                 bar.close()
-        rec = Recording.concatenate(chunks) if any(len(c) for c in chunks) else chunks[0]
-        rec.meta.update({"dt": self.dt, "substeps": self.substeps,
-                         "friction": int(self.friction), "torque_limits": int(self.torque_limits)})
-        if keep:
-            self.recording = rec if self.recording is None else \
-                Recording.concatenate([self.recording, rec])
+        chunks = [c for c in chunks if len(c)]
+        rec = Recording.concatenate(chunks) if chunks else \
+            self._rec(self._empty_rec(0), 0, self.mode)
+        rec.meta.update(run_meta)
+        if not in_memory:
+            rec.meta.update({"streamed": str(out), "rows": stream.rows})
+        msg = None
         if err is not None:
             tick = int(round(self.t / self.dt))
             msg = (f"simulation diverged at tick {tick} (t = {self.t:.4f} s) in mode "
@@ -576,16 +632,41 @@ class Simulator:
                    f"{np.round(self.dq, 3).tolist()} (bound {self.dq_bound} rad/s); the "
                    f"recording up to here is kept; the arm is reset to rest in float")
             rec.meta["status"] = "diverged"
-            rec.meta["error"] = msg
             self.events.append((self.t, msg))
-            if out is not None:
-                rec.save(out)
+        elif stop is not None:
+            name = getattr(stop, "name", None) if isinstance(stop, KeyboardInterrupt) else None
+            why = (f"interrupted ({name or 'Ctrl-C'})" if isinstance(stop, KeyboardInterrupt)
+                   else f"stopped by {type(stop).__name__}: {stop}")
+            msg = f"{why} at t = {self.t:.4f} s after {done} ticks"
+            rec.meta["status"] = "interrupted"
+        elif self._law_failures[0] > failures0:
+            msg = self._law_failures[1]
+            rec.meta["status"] = "law failed"
+        if msg is not None:
+            rec.meta["error"] = msg
+        if keep and in_memory:
+            self.recording = rec if self.recording is None else \
+                Recording.concatenate([self.recording, rec])
+        if stream is not None:
+            try:
+                if in_memory:
+                    stream.close()
+                    rec.save(out)
+                    stream.discard()
+                else:
+                    stream.finish(rec.status, rec.meta.get("error"), meta=rec.meta)
+            except OSError as e:
+                if stop is None:
+                    raise
+                self.events.append((self.t, f"could not save {out}: {e}"))
+        if stop is not None:
+            raise stop
+        if err is not None:
+            tick = int(round(self.t / self.dt))
             q = np.where(np.isfinite(self.q), self.q, 0.0)
             self.q, self.dq = np.clip(q, self.robot.q_min, self.robot.q_max), np.zeros_like(q)
             self.set_mode("float")
             raise SimulationError(msg, recording=rec, tick=tick)
-        if out is not None:
-            rec.save(out)
         return rec
 
     def _empty_rec(self, N):
