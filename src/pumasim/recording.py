@@ -248,8 +248,11 @@ class Recording:
 
     @staticmethod
     def concatenate(recs):
-        recs = [r for r in recs if r is not None and len(r)]
+        given = [r for r in recs if r is not None]
+        recs = [r for r in given if len(r)]
         if not recs:
+            if given:                       # only empty recordings: the (empty) first one
+                return given[0]
             raise ValueError("nothing to concatenate")
         kw = {a: np.concatenate([getattr(r, a) for r in recs]) for a in _ARRAYS}
         meta = dict(recs[0].meta)

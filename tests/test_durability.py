@@ -1,0 +1,281 @@
+"""Nothing recorded is lost: atomic saves, streamed gathers, signals, full disks, missing
+folders, bounded memory."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import pumasim
+from pumasim.live import BLOCK, LiveSim
+from pumasim.recording import (RecordingStream, SaveError, atomic_write, load_recording)
+
+FORMATS = ("csv", "npz", "mat", "txt")
+ENV = dict(os.environ, PYTHONUNBUFFERED="1")
+
+
+def _rec(duration=0.2):
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("njmove", 0.1, 0.2, 0.3)
+    return sim.run(duration)
+
+
+def _cli(args, cwd, **kw):
+    return subprocess.Popen([sys.executable, "-m", "pumasim.cli", *args], cwd=cwd, env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def _wait_for(cond, timeout=60):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if cond():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+@pytest.mark.parametrize("ext", FORMATS)
+def test_a_failing_save_leaves_the_old_file_and_no_temporary(tmp_path, monkeypatch, ext):
+    path = tmp_path / f"r.{ext}"
+    old = _rec(0.1)
+    old.save(path)
+    before = path.read_bytes()
+    new = _rec(0.3)
+
+    def boom(*a, **k):
+        raise OSError(28, "No space left on device")
+    target = {"csv": "numpy.savetxt", "npz": "numpy.savez_compressed",
+              "mat": "scipy.io.savemat", "txt": "pumasim.recording._write_gather_rows"}[ext]
+    monkeypatch.setattr(target, boom)
+    with pytest.raises(SaveError, match="No space left"):
+        new.save(path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+    assert len(new) == 150                 # the recording in memory is untouched
+
+
+def test_atomic_write_survives_ctrl_c_in_the_middle(tmp_path):
+    p = tmp_path / "a.txt"
+    p.write_text("old")
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_write(p) as fh:
+            fh.write("half")
+            raise KeyboardInterrupt
+    assert p.read_text() == "old" and os.listdir(tmp_path) == ["a.txt"]
+
+
+def test_save_into_a_missing_folder_or_onto_a_folder_says_so(tmp_path):
+    rec = _rec(0.05)
+    with pytest.raises(SaveError, match="does not exist"):
+        rec.save(tmp_path / "nope" / "r.csv")
+    (tmp_path / "d.csv").mkdir()
+    with pytest.raises(SaveError, match="folder"):
+        rec.save(tmp_path / "d.csv")
+    live = LiveSim("puma3", speed="max")
+    with pytest.raises(SaveError, match="does not exist"):
+        live.gather_start(tmp_path / "nope" / "g.csv")
+    assert live.gathering is None
+
+
+@pytest.mark.parametrize("ext", FORMATS)
+def test_how_a_run_ended_is_kept_after_reload(tmp_path, ext):
+    # diverged
+    sim = pumasim.Simulator("puma3", friction=False, torque_limits=False, dq_bound=5.0)
+    sim.set_mode("njmove", 1.5, 1.5, 1.5, kp=1e6, kv=0)
+    with pytest.raises(pumasim.sim.SimulationError):
+        sim.run(1.0, out=tmp_path / f"d.{ext}")
+    r = load_recording(tmp_path / f"d.{ext}")
+    assert r.status == "diverged" and "diverged at tick" in r.meta["error"]
+    # a user law that failed
+    law = tmp_path / "law.py"
+    law.write_text("def wobble(state):\n    if state.t > 0.05:\n        raise RuntimeError('no')\n"
+                   "    return state.G\n")
+    sim = pumasim.Simulator("puma3")
+    sim.warn = False
+    sim.load_controller(law)
+    sim.set_mode("wobble")
+    rec = sim.run(0.2, out=tmp_path / f"l.{ext}")
+    assert rec.status == "law failed"
+    r = load_recording(tmp_path / f"l.{ext}")
+    assert r.status == "law failed" and "RuntimeError: no" in r.meta["error"]
+    assert len(r) == len(rec) == 100
+    # a clean run says ok
+    _rec(0.05).save(tmp_path / f"ok.{ext}")
+    assert load_recording(tmp_path / f"ok.{ext}").status == "ok"
+
+
+@pytest.mark.parametrize("ext", FORMATS[:3])
+def test_zero_length_runs_give_an_empty_recording(tmp_path, ext):
+    sim = pumasim.Simulator("puma3")
+    rec = sim.run(0)
+    assert len(rec) == 0 and rec.q.shape == (0, 3) and rec.status == "ok"
+    assert len(sim.run(0.0004)) == 0 and len(sim.run_ticks(0)) == 0
+    rec.save(tmp_path / f"e.{ext}")
+    back = load_recording(tmp_path / f"e.{ext}")
+    assert len(back) == 0 and back.q.shape == (0, 3)
+    live = LiveSim("puma3", speed="max")
+    live.wait(0)
+    assert live.sim.t == 0
+
+
+def test_gather_stop_keeps_the_data_when_the_save_fails(tmp_path):
+    live = LiveSim("puma3", speed="max")
+    target = tmp_path / "g.csv"
+    live.gather_start(target)
+    live.sim.set_mode("njmove", 0.2, 0.1, 0.0)
+    live.wait(0.5)
+    target.mkdir()                         # the name is taken by a folder meanwhile
+    with pytest.raises(SaveError) as e:
+        live.gather_stop()
+    assert "gather save" in str(e.value) and "250" in str(e.value)
+    assert live.unsaved is not None and live.gathering is None
+    with pytest.raises(ValueError, match="not saved"):
+        live.gather_start(tmp_path / "other.csv")
+    path, rows = live.gather_save(tmp_path / "kept.npz")
+    assert rows == 250 and live.unsaved is None
+    rec = load_recording(path)
+    assert len(rec) == 250 and rec.t[0] == 0 and rec.status == "ok"
+    assert not (tmp_path / "g.csv.part").exists()
+
+
+def test_gather_at_the_prompt_after_a_failed_save(tmp_path):
+    from pumasim.shell import Shell
+    out = []
+    sh = Shell(LiveSim("puma3", speed="max"), out=out.append)
+    (tmp_path / "x.csv").mkdir()
+    sh.execute(f"gather start {tmp_path}/nope/a.csv")
+    assert "does not exist" in out[-1] and not sh.live.gathering
+    sh.execute(f"gather start {tmp_path}/a.csv; njmove 10 0 0; wait 0.2")
+    os.rename(tmp_path / "x.csv", tmp_path / "b")
+    (tmp_path / "a.csv").mkdir()
+    sh.execute("gather stop")
+    assert "kept in" in out[-1] and "gather save FILE" in out[-1]
+    sh.execute(f"gather save {tmp_path}/c.csv")
+    assert "gathered 100 ticks" in out[-1]
+    assert len(load_recording(tmp_path / "c.csv")) == 100
+
+
+def test_a_gather_streams_to_its_part_file_while_it_runs(tmp_path):
+    live = LiveSim("puma3", speed="max")
+    live.gather_start(tmp_path / "g.mat")
+    stream = live._gather[1]
+    live.wait(0.2)
+    stream.flush()
+    part = load_recording(tmp_path / "g.mat.part")
+    assert len(part) == 100 and part.status == "interrupted"   # what a crash would leave
+    live.wait(0.2)
+    path, rows = live.gather_stop()
+    assert rows == 200 and len(load_recording(path)) == 200
+    assert not (tmp_path / "g.mat.part").exists()
+
+
+def test_a_torn_part_file_loads_up_to_its_last_whole_row(tmp_path):
+    rec = _rec(0.1)
+    s = RecordingStream.for_recording(tmp_path / "t.csv", rec)
+    s.append(rec)
+    s.close()
+    raw = (tmp_path / "t.csv.part").read_bytes()
+    (tmp_path / "t.csv.part").write_bytes(raw[:-13])
+    back = load_recording(tmp_path / "t.csv.part")
+    assert len(back) == len(rec) - 1
+    np.testing.assert_array_equal(back.q, rec.q[:-1])
+
+
+def test_long_waits_hold_one_block_at_a_time():
+    live = LiveSim("puma3", speed="max")
+    sizes = []
+    run = live.sim.run_ticks
+
+    def spy(n, keep=True):
+        sizes.append(n)
+        return run(n, keep=keep)
+    live.sim.run_ticks = spy
+    live.wait(30.0)
+    assert max(sizes) <= BLOCK and sum(sizes) == 15000
+    assert live.sim.recording is None
+    assert len(live.hist["t"]) <= live.hist["t"].maxlen
+
+
+def test_a_run_too_large_for_memory_is_refused_up_front_or_streamed(tmp_path):
+    sim = pumasim.Simulator("puma3")
+    sim.max_recording_bytes = 1_000_000
+    t0 = sim.t
+    with pytest.raises(ValueError, match=r"MB.*max_recording_bytes.*record_every"):
+        sim.run(60.0)
+    assert sim.t == t0                               # refused before anything ran
+    sim.set_mode("njmove", 0.1, 0.1, 0.1)
+    rec = sim.run(20.0, out=tmp_path / "big.csv")
+    assert rec.meta["streamed"].endswith("big.csv") and len(rec) <= 4096
+    full = load_recording(tmp_path / "big.csv")
+    assert len(full) == 10000 and full.status == "ok"
+    np.testing.assert_allclose(full.q[-len(rec):], rec.q, rtol=1e-9)
+
+
+# -- the real thing: signals and a full disk on the command line ------------------------------
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_during_run_saves_what_was_recorded(tmp_path, sig, code):
+    p = _cli(["run", "njmove", "10", "10", "10", "--deg", "--duration", "100000", "--out",
+              "run.npz", "--quiet"], tmp_path)
+    assert _wait_for(lambda: (tmp_path / "run.npz.part").exists() and
+                     (tmp_path / "run.npz.part").stat().st_size > 100_000)
+    p.send_signal(sig)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == code, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert "interrupted" in err and "saved to run.npz" in err
+    rec = load_recording(tmp_path / "run.npz")
+    assert len(rec) > 100 and rec.status == "interrupted"
+    assert signal.Signals(sig).name in rec.meta["error"]
+    assert not (tmp_path / "run.npz.part").exists()
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129),
+                                      (signal.SIGINT, 130)])
+def test_signal_during_a_scripted_gather_saves_it(tmp_path, sig, code):
+    p = _cli(["shell", "-c", "gather start g.csv; njmove 10 10 10; wait 100000"], tmp_path)
+    assert _wait_for(lambda: (tmp_path / "g.csv.part").exists() and
+                     (tmp_path / "g.csv.part").stat().st_size > 100_000)
+    p.send_signal(sig)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == code, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert "gathered" in err
+    rec = load_recording(tmp_path / "g.csv")
+    assert len(rec) > 100 and rec.status == "interrupted"
+    assert signal.Signals(sig).name in rec.meta["error"]
+
+
+def test_a_killed_realtime_gather_leaves_its_part(tmp_path):
+    p = _cli(["shell", "--realtime", "--speed", "max", "-c",
+              "gather start g.csv; njmove 10 10 10; wait 100000"], tmp_path)
+    assert _wait_for(lambda: (tmp_path / "g.csv.part").exists() and
+                     (tmp_path / "g.csv.part").stat().st_size > 100_000)
+    p.kill()
+    p.communicate(timeout=30)
+    rec = load_recording(tmp_path / "g.csv.part")
+    assert len(rec) > 100 and rec.status == "interrupted"
+
+
+def test_full_disk_during_a_save_over_an_existing_file(tmp_path):
+    old = _rec(0.1)
+    old.save(tmp_path / "run.csv")
+    before = (tmp_path / "run.csv").read_bytes()
+    cmd = (f"ulimit -f 64; exec {sys.executable} -m pumasim.cli run njmove 10 10 10 --deg "
+           f"--duration 20 --out run.csv --quiet")
+    p = subprocess.run(["bash", "-c", cmd], cwd=tmp_path, env=ENV, capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 1, p.stderr
+    assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    assert "File too large" in p.stderr and "run.csv" in p.stderr
+    assert (tmp_path / "run.csv").read_bytes() == before
+    assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]
+
+
+def test_run_into_a_missing_folder_fails_before_running(tmp_path):
+    p = _cli(["run", "njmove", "0", "0", "0", "--duration", "1", "--out", "no/run.csv",
+              "--quiet"], tmp_path)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 1 and "does not exist" in err and "Traceback" not in err
