@@ -1,14 +1,22 @@
 """Figures (matplotlib, Agg backend unless a window is asked for; never blocking).
 
 Every figure has a title, labelled axes with units, and can be rebuilt from a recording file.
+Figures use matplotlib's constrained layout, so titles, labels and tick labels stay inside the
+image; :func:`text_boxes` and :func:`layout_problems` measure that (the report stores the boxes
+beside each figure and its test checks them in a browser).
 """
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
-__all__ = ["figure", "plot_recording", "draw_arm", "save", "WHAT"]
+__all__ = ["figure", "plot_recording", "plot_trajectory", "draw_arm", "lspb_construction",
+           "save", "text_boxes", "layout_problems", "WHAT", "DPI"]
 
 WHAT = ("q", "dq", "tau", "x", "error", "xy")
+DPI = 110
+_ANGULAR = ("alpha", "qw", "qx", "qy", "qz", "wx", "wy", "wz")
 
 
 def _plt():
@@ -22,19 +30,80 @@ def _plt():
     return plt
 
 
+def _wrap(title, size):
+    """Wrap a title to the figure width (about 11 characters per inch at the title size)."""
+    return "\n".join(textwrap.wrap(title, max(30, int(size[0] * 11)))) if title else title
+
+
 def figure(nrows=1, ncols=1, title=None, size=(8, 4.5), **kw):
+    """A figure with a (wrapped) title and a (nrows, ncols) array of axes, constrained layout."""
     plt = _plt()
-    fig, ax = plt.subplots(nrows, ncols, figsize=size, squeeze=False, **kw)
+    fig, ax = plt.subplots(nrows, ncols, figsize=size, squeeze=False, layout="constrained",
+                           dpi=DPI, **kw)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(_wrap(title, size))
     return fig, ax
 
 
-def save(fig, path):
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    _plt().close(fig)
-    return path
+def _mosaic(layout, title, size, **kw):
+    plt = _plt()
+    fig, ax = plt.subplot_mosaic(layout, figsize=size, layout="constrained", dpi=DPI, **kw)
+    if title:
+        fig.suptitle(_wrap(title, size))
+    return fig, ax
+
+
+def text_boxes(fig):
+    """Every visible text of the figure (titles, axis labels, tick labels, legend and other
+    texts) with its box in image pixels, origin at the top left: a list of
+    {"kind", "text", "box": [x0, y0, x1, y1]}, plus the image size (width, height)."""
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    W, H = fig.canvas.get_width_height()
+    out = []
+
+    def add(kind, t):
+        if t is None or not t.get_visible() or not t.get_text().strip():
+            return
+        b = t.get_window_extent(r)
+        out.append({"kind": kind, "text": t.get_text(),
+                    "box": [float(b.x0), float(H - b.y1), float(b.x1), float(H - b.y0)]})
+    add("suptitle", fig._suptitle)
+    for ax in fig.axes:
+        for t in (ax.title, ax._left_title, ax._right_title):
+            add("title", t)
+        add("xlabel", ax.xaxis.label)
+        add("ylabel", ax.yaxis.label)
+        for axis, kind in ((ax.xaxis, "xtick"), (ax.yaxis, "ytick")):
+            lo, hi = sorted(axis.get_view_interval())
+            for tk in axis.get_major_ticks():
+                if lo - 1e-9 * max(1, abs(hi - lo)) <= tk.get_loc() <= hi + 1e-9 * max(1, abs(hi - lo)):
+                    add(kind, tk.label1)
+                    add(kind, tk.label2)
+        leg = ax.get_legend()
+        if leg is not None:
+            for t in leg.get_texts():
+                add("legend", t)
+        for t in ax.texts:
+            add("text", t)
+    return out, (W, H)
+
+
+def layout_problems(fig, margin=0.0):
+    """Texts that stick out of the image (each as its dict from :func:`text_boxes`)."""
+    boxes, (W, H) = text_boxes(fig)
+    return [b for b in boxes if b["box"][0] < -margin or b["box"][1] < -margin
+            or b["box"][2] > W + margin or b["box"][3] > H + margin]
+
+
+def save(fig, path, boxes=False):
+    """Write the figure (PNG at DPI, the image exactly figsize * DPI) and close it; with
+    ``boxes=True`` return (path, text boxes, (width, height)) measured before closing."""
+    plt = _plt()
+    meas = text_boxes(fig) if boxes else None
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return (path, *meas) if boxes else path
 
 
 def _names(rec):
@@ -42,11 +111,22 @@ def _names(rec):
 
 
 def _xunit(name):
-    return "rad" if name in ("alpha", "qw", "qx", "qy", "qz") else "m"
+    return "rad" if name in _ANGULAR else "m"
 
 
-def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None):
-    """Figure of a recording: comma-separated panels among q, dq, tau, x, error, xy."""
+def _groups(names):
+    """Op-space coordinates split by unit: [(unit, [indices])], linear first."""
+    lin = [i for i, nm in enumerate(names) if _xunit(nm) == "m"]
+    ang = [i for i, nm in enumerate(names) if _xunit(nm) == "rad"]
+    return [(u, ix) for u, ix in (("m", lin), ("rad", ang)) if ix]
+
+
+def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, tau_max=None):
+    """Figure of a recording: comma-separated panels among q, dq, tau, x, error, xy.
+
+    Linear and angular coordinates get separate axes ("x" and "error" give one panel per
+    unit: metres / millimetres and radians); "xy" (the tip path, equal scales) goes in a
+    column of its own beside the time panels. ``tau_max`` draws the torque limits."""
     parts = [w.strip() for w in what.split(",") if w.strip()] if isinstance(what, str) else \
         list(what)
     bad = [w for w in parts if w not in WHAT]
@@ -54,65 +134,235 @@ def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None):
         raise ValueError(f"--what takes a comma-separated list of {', '.join(WHAT)}; "
                          f"got {what!r}")
     t = rec.t - (rec.t[0] if t0 is None else t0)
-    fig, axes = figure(len(parts), 1, title=title or f"{rec.robot} recording",
-                       size=(9, 2.6 * len(parts)))
     xn = _names(rec)
-    for ax, w in zip(axes[:, 0], parts):
+    groups = _groups(xn)
+    panels = []                      # (kind, unit group)
+    for w in parts:
+        if w in ("x", "error"):
+            panels += [(w, g) for g in groups]
+        elif w != "xy":
+            panels.append((w, None))
+    xy = "xy" in parts and rec.m >= 2
+    rows = max(len(panels), 1)
+    if panels and xy:
+        layout = [[f"p{i}", "xy"] for i in range(rows)]
+        size = (13, max(2.3 * rows, 5.5))
+        fig, axd = _mosaic(layout, title or f"{rec.robot} recording", size,
+                           width_ratios=[1.6, 1])
+    elif xy:
+        fig, axd = _mosaic([["xy"]], title or f"{rec.robot} recording", (6.5, 6.5))
+    else:
+        size = (9, 2.3 * rows + 0.8)
+        fig, axd = _mosaic([[f"p{i}"] for i in range(rows)], title or f"{rec.robot} recording",
+                           size)
+    for i, (w, g) in enumerate(panels):
+        ax = axd[f"p{i}"]
         if w in ("q", "dq", "tau"):
             data = getattr(rec, w)
             unit = {"q": "rad", "dq": "rad/s", "tau": "N m"}[w]
+            dashed = False
             for j in range(rec.n):
                 line, = ax.plot(t, data[:, j], label=f"{w}{j + 1}")
                 if w == "q" and np.any(np.isfinite(rec.qd[:, j])):
+                    dashed = True
                     ax.plot(t, rec.qd[:, j], "--", color=line.get_color(), lw=1,
                             label=f"qd{j + 1}")
+                if w == "tau" and tau_max is not None:
+                    for s in (1, -1):
+                        ax.axhline(s * tau_max[j], color=line.get_color(), ls=":", lw=1)
             ax.set_ylabel(f"{w} ({unit})")
-            ax.set_title({"q": "joint angles (dashed: setpoint qd)", "dq": "joint velocities",
-                          "tau": "applied joint torques"}[w], fontsize=10)
+            ax.set_title({"q": "joint angles" + (" (dashed: setpoint qd)" if dashed else ""),
+                          "dq": "joint velocities",
+                          "tau": "applied joint torques" + (" (dotted: torque limits)"
+                                                            if tau_max is not None else "")}[w],
+                         fontsize=10)
         elif w == "x":
-            for i, nm in enumerate(xn):
-                line, = ax.plot(t, rec.x[:, i], label=nm)
-                ax.plot(t, rec.xd[:, i], "--", color=line.get_color(), lw=1, label=f"{nm} desired")
-            ax.set_ylabel("x (m, rad)")
-            ax.set_title("operational-space coordinates (dashed: desired)", fontsize=10)
+            unit, ix = g
+            for k in ix:
+                line, = ax.plot(t, rec.x[:, k], label=xn[k])
+                ax.plot(t, rec.xd[:, k], "--", color=line.get_color(), lw=1,
+                        label=f"{xn[k]} desired")
+            ax.set_ylabel(f"{', '.join(xn[k] for k in ix)} ({unit})")
+            ax.set_title(("tip position" if unit == "m" else "orientation") +
+                         " (dashed: desired)", fontsize=10)
         elif w == "error":
+            unit, ix = g
+            sc, u = (1000.0, "mm") if unit == "m" else (1.0, "rad")
             e = rec.x - rec.xd
-            for i, nm in enumerate(xn):
-                ax.plot(t, e[:, i] * (1000 if _xunit(nm) == "m" else 1),
-                        label=f"{nm} ({'mm' if _xunit(nm) == 'm' else 'rad'})")
-            ax.set_ylabel("x - xd (mm, rad)")
-            ax.set_title("tracking error", fontsize=10)
-        elif w == "xy":
-            ax.plot(rec.xd[:, 0], rec.xd[:, 1], "--", color="gray", label="desired")
-            ax.plot(rec.x[:, 0], rec.x[:, 1], label="actual")
-            ax.set_aspect("equal", adjustable="datalim")
-            ax.set_xlabel(f"{xn[0]} (m)")
-            ax.set_ylabel(f"{xn[1]} (m)")
-            ax.set_title("tip path", fontsize=10)
-            ax.legend(fontsize=8)
-            continue
+            for k in ix:
+                ax.plot(t, e[:, k] * sc, label=f"{xn[k]} - {xn[k]}d")
+            ax.set_ylabel(f"error ({u})")
+            ax.set_title(("position" if unit == "m" else "orientation") + f" tracking error ({u})",
+                         fontsize=10)
         ax.set_xlabel("time (s)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=3, loc="best")
+    if xy:
+        ax = axd["xy"]
+        ax.plot(rec.xd[:, 0], rec.xd[:, 1], "--", color="gray", lw=2, label="desired")
+        ax.plot(rec.x[:, 0], rec.x[:, 1], color="C0", lw=1.2, label="actual")
+        ax.plot(rec.x[:1, 0], rec.x[:1, 1], "o", color="C0", ms=5, label="start")
+        ax.set_aspect("equal", adjustable="box")
+        pad = 0.1 * max(np.ptp(rec.xd[:, 0]) if np.all(np.isfinite(rec.xd[:, 0])) else 0,
+                        np.ptp(rec.x[:, 0]), np.ptp(rec.x[:, 1]), 0.01)
+        allx = np.concatenate([rec.x[:, 0], rec.xd[np.isfinite(rec.xd[:, 0]), 0]])
+        ally = np.concatenate([rec.x[:, 1], rec.xd[np.isfinite(rec.xd[:, 1]), 1]])
+        ax.set_xlim(allx.min() - pad, allx.max() + pad)
+        ax.set_ylim(ally.min() - pad, ally.max() + pad)
+        ax.set_xlabel(f"{xn[0]} (m)")
+        ax.set_ylabel(f"{xn[1]} (m)")
+        ax.set_title("tip path (equal scales)", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
     if out is not None:
         return save(fig, out)
     return fig
 
 
-def draw_arm(ax, robot, q, color="C0", label=None, frames=False, plane=(0, 1)):
-    """Draw a planar view of the arm: joint origins, links and (optionally) frame axes."""
+def plot_trajectory(prof, out=None, title=None, deg=False, names=None, t=None):
+    """Position, velocity and acceleration of a trajectory profile against time, one line and
+    one legend entry per joint; via points (a :class:`~pumasim.trajectory.CubicVia`) marked
+    on the position panel with their times dotted on every panel; blend ends (an LSPB) dotted.
+    ``deg`` shows degrees. Returns the figure, or the path when ``out`` is given."""
+    if t is None:
+        tf = prof.tf if np.isfinite(prof.tf) else prof.t0 + 10.0
+        t = np.linspace(prof.t0, tf, 801)
+    vals = prof.sample(t)
+    n = vals[0].shape[-1]
+    names = list(names) if names is not None else [f"q{j + 1}" for j in range(n)]
+    unit = "deg" if deg else "rad"
+    sc = 180 / np.pi if deg else 1.0
+    fig, ax = figure(3, 1, title or f"{type(prof).__name__} trajectory", size=(8, 7.5),
+                     sharex=True)
+    styles = ["-", "--", "-.", ":"]
+    labs = (f"position ({unit})", f"velocity ({unit}/s)", f"acceleration ({unit}/s²)")
+    times = getattr(prof, "times", None)
+    marks = list(times) if times is not None else []
+    tb = getattr(prof, "_tb", None)
+    if tb is not None:
+        for j in range(n):
+            T = prof._T[j]
+            marks += [prof.t0 + tb[j], prof.t0 + T - tb[j]] if tb[j] > 0 else []
+    for k, (axk, v, lab) in enumerate(zip(ax[:, 0], vals, labs)):
+        for j in range(n):
+            axk.plot(t, v[:, j] * sc, styles[j % 4], color=f"C{j}", lw=2 if j == 0 else 1.4,
+                     label=names[j])
+        for tm in sorted(set(np.round(marks, 12))):
+            axk.axvline(tm, color="gray", ls=":", lw=0.8)
+        axk.set_ylabel(lab)
+        axk.grid(alpha=0.3)
+    if times is not None:
+        pts = getattr(prof, "_P", None)
+        pts = np.asarray(prof.points).reshape(len(times), -1) if pts is None else pts
+        for j in range(n):
+            ax[0, 0].plot(times, pts[:, j] * sc, "o", color=f"C{j}", ms=6, mfc="white",
+                          label="via points" if j == 0 else None)
+    ax[-1, 0].set_xlabel("time (s)")
+    ax[0, 0].legend(fontsize=8, ncol=min(n + 1, 4), loc="best")
+    ax[1, 0].legend(fontsize=8, ncol=min(n, 4), loc="best")
+    if out is not None:
+        return save(fig, out)
+    return fig
+
+
+def _frame_groups(names, F, sel):
+    """Frames with the same origin and in-plane axes drawn once, with a joint label."""
+    groups = []
+    for nm, T in zip(names, F):
+        o = np.array([sel[0] @ T[:3, 3], sel[1] @ T[:3, 3]])
+        d = [np.array([sel[0] @ T[:3, k], sel[1] @ T[:3, k]]) for k in (0, 1, 2)]
+        for g in groups:
+            if np.allclose(g["o"], o, atol=1e-9) and all(np.allclose(a, b, atol=1e-9)
+                                                         for a, b in zip(g["d"], d)):
+                g["names"].append(nm)
+                break
+        else:
+            groups.append({"o": o, "d": d, "names": [nm]})
+    return groups
+
+
+def draw_arm(ax, robot, q, color="C0", label=None, frames=False, plane=(0, 1), lw=3, ls="-",
+             ms=5, alpha=1.0, zorder=2, axis_len=0.05, frame_names=None):
+    """Draw a planar view of the arm: joint origins and links, and (``frames=True``) each DH
+    frame's x (red) and y (green) axes as arrows labelled x_i, y_i (the labels name the
+    frame), with its z axis marked out of (⊙) or into (⊗) the page. Frames that coincide are
+    labelled together ("x_0,1").
+    ``frame_names`` picks the frames to draw (default: all)."""
     F = robot.frames(q)
     md = robot.model
     sel = md.selection if md.selection.shape[0] >= 2 else np.eye(3)[list(plane)]
     pts = np.array([[sel[0] @ T[:3, 3], sel[1] @ T[:3, 3]] for T in F])
-    ax.plot(pts[:, 0], pts[:, 1], "-o", color=color, lw=3, ms=5, label=label)
+    ax.plot(pts[:, 0], pts[:, 1], ls, marker="o", color=color, lw=lw, ms=ms, label=label,
+            alpha=alpha, zorder=zorder)
     if frames:
-        L = 0.06
-        for nm, T in zip(robot.frame_names, F):
-            o = np.array([sel[0] @ T[:3, 3], sel[1] @ T[:3, 3]])
-            for k, c in ((0, "r"), (1, "g")):
-                d = np.array([sel[0] @ T[:3, k], sel[1] @ T[:3, k]])
-                if np.linalg.norm(d) > 1e-6:
-                    ax.annotate("", o + L * d, o, arrowprops=dict(arrowstyle="->", color=c, lw=1))
-            ax.text(o[0] + 0.01, o[1] - 0.03, nm, fontsize=8)
+        keep = [(nm, T) for nm, T in zip(robot.frame_names, F)
+                if frame_names is None or nm in frame_names]
+        normal = np.cross(sel[0], sel[1])
+        for g in _frame_groups([k[0] for k in keep], [k[1] for k in keep], sel):
+            o, d = g["o"], g["d"]
+            sub = ",".join(g["names"])
+            for k, c in ((0, "#c0392b"), (1, "#1e8449")):
+                if np.linalg.norm(d[k]) < 1e-6:
+                    continue
+                tip = o + axis_len * d[k]
+                ax.annotate("", tip, o, arrowprops=dict(arrowstyle="-|>", color=c, lw=2,
+                                                        shrinkA=0, shrinkB=0),
+                            zorder=zorder + 2)
+                # the label beside the arrow head, on the side away from the other axis
+                other = d[1 - k] if np.linalg.norm(d[1 - k]) > 1e-6 else np.zeros(2)
+                at = o + 0.8 * axis_len * d[k] - 0.45 * axis_len * other
+                ax.text(*at, f"${'xy'[k]}_{{{sub}}}$", color=c, fontsize=11, ha="center",
+                        va="center", zorder=zorder + 3)
+                ax.plot(*np.transpose([tip, at]), alpha=0)          # keeps both in view
+            T = dict(zip(robot.frame_names, F))[g["names"][0]]
+            zdir = float(normal @ T[:3, 2])
+            if abs(zdir) > 0.5:
+                ax.plot(*o, marker="o", ms=9, mfc="white", mec="k", zorder=zorder + 3)
+                ax.plot(*o, marker="." if zdir > 0 else "x", ms=5 if zdir > 0 else 5, color="k",
+                        zorder=zorder + 4)
     return pts
+
+
+def lspb_construction(ax, D, vmax, amax, seed=True):
+    """The linear-segment-with-parabolic-blends duration, drawn as the speed against time
+    (the seed report's Figure 4): accelerate for t_a = vmax / amax, cruise for
+    t_c = D / vmax - vmax / amax, decelerate for t_d = t_a; the area under the speed is the
+    distance D. With ``seed``, also the seed report's construction (t_c = D / vmax), whose
+    area is D + vmax^2 / amax. Returns the durations (t_a, t_c, t_f) and, with ``seed``,
+    the seed's t_f."""
+    D, vmax, amax = abs(float(D)), float(vmax), float(amax)
+    if D >= vmax * vmax / amax:
+        ta, v = vmax / amax, vmax
+        tc = D / vmax - ta
+    else:                                   # triangular: vmax never reached
+        ta = np.sqrt(D / amax)
+        v, tc = amax * ta, 0.0
+    tf = 2 * ta + tc
+    ax.fill_between([0, ta, ta + tc, tf], [0, v, v, 0], color="C0", alpha=0.25,
+                    label=f"area = distance D = {D:.4g} rad")
+    ax.plot([0, ta, ta + tc, tf], [0, v, v, 0], color="C0", lw=2, label="speed (correct)")
+    out = {"ta": ta, "tc": tc, "tf": tf}
+    top = v
+    if seed:
+        ts = vmax / amax
+        tcs = D / vmax
+        tfs = 2 * ts + tcs
+        ax.plot([0, ts, ts + tcs, tfs], [0, vmax, vmax, 0], "--", color="C3", lw=1.5,
+                label=f"seed: t_c = D / vmax, area {D + vmax * vmax / amax:.4g} rad")
+        out["tf_seed"] = tfs
+        top = max(top, vmax)
+    y = -0.12 * top
+    for a, b, nm in ((0, ta, "t_a"), (ta, ta + tc, "t_c"), (ta + tc, tf, "t_d")):
+        if b - a > 1e-9:
+            ax.annotate("", (b, y), (a, y), arrowprops=dict(arrowstyle="<->", color="k", lw=1))
+            ax.text((a + b) / 2, y * 1.9, f"${nm[0]}_{nm[2]}$ = {b - a:.3g} s", ha="center",
+                    va="top", fontsize=9)
+    for tm in (ta, ta + tc):
+        ax.axvline(tm, color="gray", ls=":", lw=0.8)
+    ax.set_ylim(3.6 * y, 1.3 * top)
+    ax.set_xlim(-0.03 * tf, 1.05 * out.get("tf_seed", tf))
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("joint speed (rad/s)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    return out
