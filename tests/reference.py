@@ -378,17 +378,16 @@ def law(mode, s, sp, kp, kv, lim=None, obstacles=(), line=None, dqmax=None):
     return s.J.T @ F + G
 
 
-def joint_limit_potential(q, qmin, qmax, q0, kj):
-    """tau += kj (1/rho - 1/q0) / rho^2 near q_min (rho = max(q - q_min, 1e-5) < q0),
-    mirrored (pushing down) near q_max."""
+def joint_limit_potential(q, qmin, qmax, q0, kj, cap):
+    """tau += kj (1/rho - 1/q0) / rho^2 near q_min (rho = q - q_min < q0), mirrored (pushing
+    down) near q_max; each push bounded by cap (the joint's torque limit), and equal to it at
+    or beyond the limit."""
     out = np.zeros_like(q)
     for j in range(len(q)):
-        rho = max(q[j] - qmin[j], 1e-5)
-        if rho < q0:
-            out[j] += kj * (1 / rho - 1 / q0) / rho ** 2
-        rho = max(qmax[j] - q[j], 1e-5)
-        if rho < q0:
-            out[j] -= kj * (1 / rho - 1 / q0) / rho ** 2
+        for rho, sign in ((q[j] - qmin[j], 1.0), (qmax[j] - q[j], -1.0)):
+            if rho < q0:
+                out[j] += sign * (cap[j] if rho <= 0 else
+                                  min(kj * (1 / rho - 1 / q0) / rho ** 2, cap[j]))
     return out
 
 

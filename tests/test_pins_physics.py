@@ -159,18 +159,37 @@ def test_torque_limits_clip_to_the_course_values(robot, refs):
 
 def test_joint_limit_potential_pushes_away_from_both_limits(refs):
     ref = refs["puma3"]
-    q = np.array([ref.q_min[0] + 0.03, ref.q_max[1] - 0.05, 0.0])
+    q = np.array([ref.q_min[0] + 0.05, ref.q_max[1] - 0.07, 0.0])
     sim = pumasim.Simulator("puma3", torque_limits=False)
     sim.reset(q=q)
     sim.joint_limit_potential = True
     q0, kj = sim.jl_q0, sim.jl_kj
     assert (q0, kj) == (0.1, 0.01)
     rec = sim.run_ticks(1)
-    pot = R.joint_limit_potential(q, ref.q_min, ref.q_max, q0, kj)
+    pot = R.joint_limit_potential(q, ref.q_min, ref.q_max, q0, kj, ref.tau_max)
     assert pot[0] > 0 and pot[1] < 0 and pot[2] == 0
     np.testing.assert_allclose(rec.tau[0], ref.G(q) + pot, rtol=1e-12, atol=1e-12)
     # in closed form: kj (1/rho - 1/q0) / rho^2
-    assert pot[0] == pytest.approx(0.01 * (1 / 0.03 - 1 / 0.1) / 0.03 ** 2)
+    assert pot[0] == pytest.approx(0.01 * (1 / 0.05 - 1 / 0.1) / 0.05 ** 2)   # 40 N m
+
+
+def test_joint_limit_potential_is_bounded_beyond_the_limit(refs):
+    """Turned on with a joint 0.2 rad beyond q_max and torque limits off: the push is the
+    joint's torque limit (not the 1e13 N m of 1/rho^2 at rho -> 0), and the run does not
+    diverge; close to the limit the push is capped at that bound too."""
+    ref = refs["puma3"]
+    q = np.array([0.2, ref.q_max[1] + 0.2, 0.0])
+    q[2] = ref.q_min[2] + 1e-4
+    sim = pumasim.Simulator("puma3", torque_limits=False, friction=False)
+    sim.reset(q=q)
+    sim.joint_limit_potential = True
+    rec = sim.run_ticks(1)
+    pot = rec.tau[0] - ref.G(q)
+    np.testing.assert_allclose(pot, [0.0, -ref.tau_max[1], ref.tau_max[2]], atol=1e-9)
+    np.testing.assert_allclose(pot, R.joint_limit_potential(q, ref.q_min, ref.q_max, 0.1, 0.01,
+                                                            ref.tau_max), atol=1e-9)
+    rec = sim.run(2.0)
+    assert rec.status == "ok" and np.all(np.abs(rec.tau) <= ref.tau_max + np.abs(ref.G(q)) + 50)
 
 
 def test_drag_spring_is_a_force_at_the_grabbed_point(refs):

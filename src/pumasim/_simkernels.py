@@ -366,16 +366,24 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
 
 
 @njit(**_RAW)
-def joint_limit_torque(q, qmin, qmax, q0, kj, tau):
+def joint_limit_torque(q, qmin, qmax, q0, kj, taumax, tau):
     """Joint-limit potential: near q_min (closer than q0) tau += kj (1/rho - 1/q0) / rho^2,
-    rho = max(q - q_min, 1e-5); mirrored near q_max."""
+    rho = q - q_min; mirrored near q_max. Bounded: the push never exceeds the joint's torque
+    limit (where that is infinite, its value at rho = q0 / 10), and a joint at or beyond its
+    limit gets that bound, so turning the potential on anywhere cannot blow up."""
     for j in range(q.shape[0]):
-        rho = max(q[j] - qmin[j], 1e-5)
+        cap = taumax[j]
+        if not math.isfinite(cap):
+            r = 0.1 * q0
+            cap = kj * (1.0 / r - 1.0 / q0) / (r * r)
+        rho = q[j] - qmin[j]
         if rho < q0:
-            tau[j] += kj * (1.0 / rho - 1.0 / q0) / (rho * rho)
-        rho = max(qmax[j] - q[j], 1e-5)
+            push = cap if rho <= 0.0 else min(kj * (1.0 / rho - 1.0 / q0) / (rho * rho), cap)
+            tau[j] += push
+        rho = qmax[j] - q[j]
         if rho < q0:
-            tau[j] -= kj * (1.0 / rho - 1.0 / q0) / (rho * rho)
+            push = cap if rho <= 0.0 else min(kj * (1.0 / rho - 1.0 / q0) / (rho * rho), cap)
+            tau[j] -= push
 
 
 @njit(**_RAW)
@@ -402,7 +410,7 @@ def spring_torque(K, q, body, spring, tau, T):
 def finish_torque(q, tau, fr, taumax, jl, jlp, tlim):
     """Joint-limit potential (if on), then torque limits (if on). False if tau is not finite."""
     if jlp:
-        joint_limit_torque(q, fr[3], fr[4], jl[0], jl[1], tau)
+        joint_limit_torque(q, fr[3], fr[4], jl[0], jl[1], taumax, tau)
     for j in range(q.shape[0]):
         if not math.isfinite(tau[j]):
             return False
