@@ -192,3 +192,27 @@ def test_single_calls_equal_batch_rows_for_any_array_kind(name, rng):
                       "J": r.jacobian(q)}
             for key, v in single.items():
                 np.testing.assert_array_equal(v, batch[key][k], err_msg=key)
+
+
+@pytest.mark.parametrize("name", ["rrr", "puma3", "puma560"])
+def test_christoffel_coriolis_matrix(name, rng):
+    """form="christoffel" is the textbook C: c_ijk = (dA_ij/dq_k + dA_ik/dq_j - dA_jk/dq_i)/2
+    from central differences of A; it also gives C dq = B and dA/dt - 2C skew."""
+    r = pumasim.robot(name)
+    n = r.dof
+    h = 1e-6
+    for _ in range(3):
+        q, dq = rng.uniform(-1.5, 1.5, n), rng.uniform(-2, 2, n)
+        dA = np.array([(r.mass_matrix(q + h * e) - r.mass_matrix(q - h * e)) / (2 * h)
+                       for e in np.eye(n)])                          # dA[k] = dA/dq_k
+        c = 0.5 * (np.einsum("kij->ijk", dA) + np.einsum("jik->ijk", dA)
+                   - dA)                                     # dA[i, j, k] = dA_jk/dq_i
+        C_fd = np.einsum("ijk,k->ij", c, dq)
+        C = r.coriolis_matrix(q, dq, form="christoffel")
+        np.testing.assert_allclose(C, C_fd, atol=1e-6 * max(1, np.abs(C_fd).max()))
+        np.testing.assert_allclose(C @ dq, r.bias(q, dq), atol=1e-10)
+        Adot = np.einsum("kij,k->ij", dA, dq)
+        S = Adot - 2 * C
+        np.testing.assert_allclose(S, -S.T, atol=1e-6 * max(1, np.abs(Adot).max()))
+    with pytest.raises(ValueError, match="form"):
+        r.coriolis_matrix(q, dq, form="hand")

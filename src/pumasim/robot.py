@@ -74,12 +74,37 @@ class InputError(ValueError):
     """A bad argument (shape, NaN, range); the message names the value and what is accepted."""
 
 
+class InputTypeError(InputError, TypeError):
+    """An argument of the wrong type (a string, a complex number, an object)."""
+
+
+def _short(value):
+    r = repr(value)
+    return r if len(r) <= 80 else r[:77] + "..."
+
+
 def _as_float(name, value):
     try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be numeric, got {value!r}") from None
-    return a
+        raw = np.asarray(value)
+    except (TypeError, ValueError):        # ragged lists and the like
+        raise InputTypeError(f"{name} must be an array of real numbers, got "
+                             f"{_short(value)}") from None
+    if raw.dtype.kind not in "iuf":
+        what = {"U": "strings", "S": "bytes", "c": "complex numbers", "b": "booleans",
+                "O": "objects"}.get(raw.dtype.kind, f"{raw.dtype}")
+        raise InputTypeError(f"{name} must be real numbers, got {what}: {_short(value)}")
+    return raw.astype(float, copy=False)
+
+
+def _nonneg(name, value):
+    """A finite real scalar >= 0."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+            value, (int, float, np.integer, np.floating)):
+        raise InputTypeError(f"{name} must be a real number >= 0, got {_short(value)}")
+    v = float(value)
+    if not (math.isfinite(v) and v >= 0):
+        raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
+    return v
 
 
 def check_vec(name, value, n, *, batch=True, finite=True):
@@ -232,7 +257,9 @@ class Robot:
 
     def dx(self, q, dq):
         """Op-space velocity dx/dt = J(q) dq."""
-        return np.einsum("...ij,...j->...i", self.jacobian(q), np.asarray(dq, float))
+        Q, DQ, shape = self._q_pair(q, dq)
+        J = self.jacobian(Q)
+        return np.einsum("...ij,...j->...i", J, DQ).reshape(shape + (self.m,))
 
     # -- dynamics ----------------------------------------------------------------------------
     def _third(self, name, v, shape):
@@ -274,8 +301,37 @@ class Robot:
         _batched(kn.b_rnea, self._K, Q.shape[0], Q, Z, Z, 1.0, out)
         return out.reshape(bs + (self.dof,))
 
-    def coriolis_matrix(self, q, dq):
-        """C(q, dq) (..., n, n) with C dq = B and dA/dt - 2C skew-symmetric."""
+    def coriolis_matrix(self, q, dq, form="spatial"):
+        """C(q, dq) (..., n, n) with C dq = B and dA/dt - 2C skew-symmetric.
+
+        Such a C is not unique. ``form="spatial"`` (default) is the one of the spatial
+        algorithm (as Pinocchio's computeCoriolisMatrix), fast. ``form="christoffel"`` is the
+        one students derive by hand: C_ij = sum_k c_ijk dq_k with the Christoffel symbols
+        c_ijk = (dA_ij/dq_k + dA_ik/dq_j - dA_jk/dq_i) / 2. It is computed exactly from B,
+        which is the quadratic form dq^T c_i dq: c_ijj = B_i(e_j) and, for j != k,
+        c_ijk = (B_i(e_j + e_k) - B_i(e_j) - B_i(e_k)) / 2 (n (n + 1) / 2 bias evaluations).
+        """
+        if form == "christoffel":
+            Q, DQ, shape = self._q_pair(q, dq)
+            n = self.dof
+            E = np.eye(n)
+            pairs = [(j, k) for j in range(n) for k in range(j, n)]
+            V = np.array([E[j] + E[k] if j != k else E[j] for j, k in pairs])
+            Bv = self.bias(np.repeat(Q, len(pairs), axis=0), np.tile(V, (len(Q), 1)))
+            Bv = Bv.reshape(len(Q), len(pairs), n)
+            idx = {p: i for i, p in enumerate(pairs)}
+            c = np.empty((len(Q), n, n, n))          # c[:, i, j, k]
+            for (j, k), i in idx.items():
+                if j == k:
+                    c[:, :, j, j] = Bv[:, i]
+            for (j, k), i in idx.items():
+                if j != k:
+                    c[:, :, j, k] = c[:, :, k, j] = \
+                        (Bv[:, i] - Bv[:, idx[(j, j)]] - Bv[:, idx[(k, k)]]) / 2
+            out = np.einsum("bijk,bk->bij", c, DQ)
+            return out.reshape(shape + out.shape[1:])
+        if form != "spatial":
+            raise InputError(f"form must be 'spatial' or 'christoffel', got {form!r}")
         Q, DQ, shape = self._q_pair(q, dq)
         out = np.empty((Q.shape[0], self.dof, self.dof))
         _batched(kn.b_coriolis, self._K, Q.shape[0], Q, DQ, out)
@@ -313,7 +369,7 @@ class Robot:
         mu = np.empty((N, m))
         p = np.empty((N, m))
         smin = np.empty(N)
-        d = self.model.limits["sbound"] if damping is None else float(damping)
+        d = self.model.limits["sbound"] if damping is None else _nonneg("damping", damping)
         _batched(kn.b_opspace, self._K, Q.shape[0], Q, DQ, d, L, mu, p, smin)
         return L.reshape(shape + (m, m)), mu.reshape(shape + (m,)), p.reshape(shape + (m,))
 
@@ -323,8 +379,8 @@ class Robot:
         ``det`` (square J only, else NaN), ``manipulability`` sqrt(det(J J^T)),
         ``sigma_min``, ``condition`` (sigma_max / sigma_min, inf when singular), ``rank`` and
         ``singular`` (sigma_min < tol; tol defaults to the model's sbound)."""
+        tol = self.model.limits["sbound"] if tol is None else _nonneg("tol", tol)
         J = self.task_jacobian(q)
-        tol = self.model.limits["sbound"] if tol is None else float(tol)
         s = np.linalg.svd(J, compute_uv=False)
         smin, smax = s[..., -1], s[..., 0]
         det = np.linalg.det(J) if J.shape[-1] == J.shape[-2] else np.full(s.shape[:-1], np.nan)
