@@ -87,12 +87,13 @@ def _as_float(name, value):
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError):        # ragged lists and the like
-        raise InputTypeError(f"{name} must be an array of real numbers, got "
+        raise InputTypeError(f"{name} must be a numeric array (real numbers), got "
                              f"{_short(value)}") from None
     if raw.dtype.kind not in "iuf":
         what = {"U": "strings", "S": "bytes", "c": "complex numbers", "b": "booleans",
                 "O": "objects"}.get(raw.dtype.kind, f"{raw.dtype}")
-        raise InputTypeError(f"{name} must be real numbers, got {what}: {_short(value)}")
+        raise InputTypeError(f"{name} must be numeric (real numbers), got {what}: "
+                             f"{_short(value)}")
     return raw.astype(float, copy=False)
 
 

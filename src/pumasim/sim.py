@@ -83,9 +83,13 @@ def goal_angles(robot, mode):
     return np.ones(r.dof, bool)
 
 
+GOAL_MAX = 1e3          # |goal value| accepted (rad or m): beyond is a typo, not a goal
+
+
 def goal_from_user(robot, mode, values, deg):
     """Goal values as typed (degrees for angles when ``deg``) -> SI / radians."""
-    g = np.array([float(v) for v in values], float)
+    g = check_vec("goal", list(values) or [0.0], max(1, len(values)), batch=False)[0][0]
+    g = g.copy() if len(values) else np.zeros(0)
     if deg and len(g):
         mask = goal_angles(robot, mode)
         if len(mask) == len(g):
@@ -143,9 +147,15 @@ def load_gains(path, robot_name):
     path = Path(path)
     if not path.exists():
         raise InputError(f"no gains file {str(path)!r}")
+    if path.is_dir():
+        raise InputError(f"{str(path)!r} is a folder, not a gains file")
     out = default_gains(robot_name)
     if path.suffix.lower() == ".txt":
-        rows = [ln.split() for ln in path.read_text().splitlines() if ln.strip()]
+        try:
+            text = path.read_text()
+        except UnicodeDecodeError as e:
+            raise InputError(f"{path}: not a gains file: {e}") from None
+        rows = [ln.split() for ln in text.splitlines() if ln.strip()]
         try:
             count = int(rows[0][0])
             spec, i = {}, 1
@@ -158,17 +168,89 @@ def load_gains(path, robot_name):
             raise InputError(f"{path}: not a gains file (count, then size / kp / kv rows per "
                              f"mode): {e}") from None
     else:
-        spec = json.loads(path.read_text())
+        try:
+            spec = json.loads(path.read_text())
+        except (ValueError, UnicodeDecodeError, IsADirectoryError) as e:
+            raise InputError(f"{path}: not a gains file (JSON of mode: {{kp, kv}}): {e}") \
+                from None
+    if not isinstance(spec, dict):
+        raise InputError(f"{path}: not a gains file (JSON of mode: {{kp, kv}})")
     for mode, g in spec.items():
         if mode not in out:
             continue
         size = len(out[mode][0])
-        kp, kv = np.asarray(g["kp"], float).ravel(), np.asarray(g["kv"], float).ravel()
+        try:
+            kp = check_vec(f"{path}: kp of {mode}", g["kp"], np.size(g["kp"]) or 1,
+                           batch=False)[0][0]
+            kv = check_vec(f"{path}: kv of {mode}", g["kv"], np.size(g["kv"]) or 1,
+                           batch=False)[0][0]
+        except (KeyError, TypeError, IndexError):
+            raise InputError(f"{path}: gains of mode {mode} must be {{\"kp\": [...], "
+                             f"\"kv\": [...]}}") from None
+        if np.any(kp < 0) or np.any(kv < 0):
+            raise InputError(f"{path}: gains of mode {mode} must be >= 0")
         if kp.size not in (1, size) or kv.size not in (1, size):
             raise InputError(f"{path}: gains of mode {mode} must have {size} values for "
                              f"{robot_name}, got kp {kp.size}, kv {kv.size}")
         out[mode] = (np.broadcast_to(kp, (size,)).copy(), np.broadcast_to(kv, (size,)).copy())
     return out
+
+
+def _real(name, value):
+    """A finite real scalar (no bool, str, complex), else InputError naming it."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
+                                                                     np.floating)):
+        raise InputError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise InputError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def _scalar(name, lo, hi=math.inf, lo_open=True, doc=""):
+    """A validated float attribute of the Simulator (it feeds the compiled loop)."""
+    key = "_" + name
+
+    def get(self):
+        return getattr(self, key)
+
+    def set_(self, value):
+        v = _real(name, value)
+        if not (v > lo if lo_open else v >= lo) or v > hi:
+            raise InputError(f"{name} must be in {'(' if lo_open else '['}{lo:g}, {hi:g}], "
+                             f"got {value!r}")
+        setattr(self, key, v)
+    return property(get, set_, doc=doc)
+
+
+def _switch(name):
+    key = "_" + name
+
+    def get(self):
+        return getattr(self, key)
+
+    def set_(self, value):
+        if not isinstance(value, (bool, np.bool_)) and not (
+                isinstance(value, (int, np.integer)) and value in (0, 1)):
+            raise InputError(f"{name} is a switch: True or False, got {value!r}")
+        setattr(self, key, bool(value))
+    return property(get, set_)
+
+
+def _joint_vec(name, positive=False, doc=""):
+    """A validated (n,) float64 attribute (q, dq, dq_max, ddq_max)."""
+    key = "_" + name
+
+    def get(self):
+        return getattr(self, key)
+
+    def set_(self, value):
+        n = self.robot.dof
+        v = check_vec(name, value, n, batch=False)[0][0].copy()
+        if positive and not np.all(v > 0):
+            raise InputError(f"{name} must be > 0 on every joint, got {v.tolist()}")
+        setattr(self, key, v)
+    return property(get, set_, doc=doc)
 
 
 class _Plan:
@@ -313,7 +395,56 @@ class Simulator:
     original); ``substeps`` RK4 sub-steps per tick; ``friction``, ``torque_limits``,
     ``joint_stops`` switches; ``record_every`` k-th tick recorded; ``dq_bound`` joint speed
     (rad/s) beyond which the run counts as diverged.
+
+    Every attribute the compiled loop reads is validated when set (shape, finite, range;
+    InputError names it and the accepted range), so nothing unchecked reaches compiled code.
     """
+
+    q = _joint_vec("q", doc="joint angles (n,), rad")
+    dq = _joint_vec("dq", doc="joint rates (n,), rad/s")
+    dq_max = _joint_vec("dq_max", positive=True, doc="joint speed limit of goto / track (n,)")
+    ddq_max = _joint_vec("ddq_max", positive=True, doc="joint acceleration limit of track")
+    dx_max = _scalar("dx_max", 0.0, doc="op-space speed limit (m/s)")
+    ddx_max = _scalar("ddx_max", 0.0, doc="op-space acceleration limit (m/s^2)")
+    w_max = _scalar("w_max", 0.0, doc="op-space angular speed limit (rad/s)")
+    dq_bound = _scalar("dq_bound", 0.0, doc="joint speed (rad/s) beyond which a run diverged")
+    rho0 = _scalar("rho0", 0.0, doc="potential-field influence distance (m)")
+    eta = _scalar("eta", 0.0, lo_open=False, doc="potential-field gain")
+    jl_q0 = _scalar("jl_q0", 0.0, doc="joint-limit potential: distance of influence (rad)")
+    jl_kj = _scalar("jl_kj", 0.0, lo_open=False, doc="joint-limit potential gain")
+    t = _scalar("t", -math.inf, lo_open=False, doc="simulated time (s)")
+    friction = _switch("friction")
+    torque_limits = _switch("torque_limits")
+    joint_stops = _switch("joint_stops")
+    joint_limit_potential = _switch("joint_limit_potential")
+
+    @property
+    def spring(self):
+        """The original's mouse contact: None or (body, point (3,), dest (3,), springk):
+        body 0..n (n: the tool tip), point in the body frame (m), dest in the world (m),
+        springk >= 0 (N/m)."""
+        return self._spring
+
+    @spring.setter
+    def spring(self, value):
+        if value is None:
+            self._spring = None
+            return
+        try:
+            body, point, dest, k = value
+        except (TypeError, ValueError):
+            raise InputError(f"spring must be None or (body, point(3), dest(3), springk), got "
+                             f"{value!r}") from None
+        n = self.robot.dof
+        if isinstance(body, (bool, np.bool_)) or not isinstance(body, (int, np.integer)) or \
+                not 0 <= body <= n:
+            raise InputError(f"spring body must be an integer in 0..{n}, got {body!r}")
+        point = check_vec("spring point", point, 3, batch=False)[0][0].copy()
+        dest = check_vec("spring dest", dest, 3, batch=False)[0][0].copy()
+        k = _real("springk", k)
+        if k < 0:
+            raise InputError(f"springk must be >= 0, got {k}")
+        self._spring = (int(body), point, dest, k)
 
     def __init__(self, robot="puma3", dt=0.002, friction=True, torque_limits=True,
                  joint_stops=False, substeps=1, record_every=1, dq_bound=100.0, gains=None):
@@ -326,7 +457,7 @@ class Simulator:
             raise InputError(f"record_every must be an integer >= 1, got {record_every!r}")
         self.dt, self.substeps, self.record_every = float(dt), substeps, record_every
         self.friction, self.torque_limits, self.joint_stops = friction, torque_limits, joint_stops
-        self.dq_bound = float(dq_bound)
+        self.dq_bound = dq_bound
         r = self.robot
         self.dq_max, self.ddq_max = r.dq_max, r.ddq_max
         lim = r.model.limits
@@ -350,9 +481,10 @@ class Simulator:
     def reset(self, q=None, dq=None, t=0.0):
         """Put the arm at rest at q (default zeros) and switch to float."""
         n = self.robot.dof
-        self.q = np.zeros(n) if q is None else check_vec("q", q, n, batch=False)[0][0].copy()
-        self.dq = np.zeros(n) if dq is None else check_vec("dq", dq, n, batch=False)[0][0].copy()
-        self.t = float(t)
+        q = np.zeros(n) if q is None else check_vec("q", q, n, batch=False)[0][0].copy()
+        dq = np.zeros(n) if dq is None else check_vec("dq", dq, n, batch=False)[0][0].copy()
+        t = _real("t", t)                     # (everything checked before anything changes)
+        self.q, self.dq, self.t = q, dq, t
         self.recording = None
         self._chunks = []
         self.set_mode("float")
@@ -371,16 +503,36 @@ class Simulator:
         if name not in self.modes:
             raise InputError(f"unknown mode {name!r}; modes: {', '.join(self.modes)}")
         r = self.robot
-        goal = [float(g) for g in np.ravel(np.asarray(goal, dtype=float))] if goal else []
+        if goal:
+            g = check_vec("goal", np.ravel(np.asarray(goal, dtype=object)).tolist() or [0.0],
+                          max(1, len(np.ravel(np.asarray(goal, dtype=object)))),
+                          batch=False)[0][0]
+            if np.any(np.abs(g) > GOAL_MAX):
+                raise InputError(f"goal values must be within +-{GOAL_MAX:g} (rad, m), got "
+                                 f"{g.tolist()}")
+            goal = [float(v) for v in g]
+        else:
+            goal = []
+        new_gains = None
         if kp is not None or kv is not None:
             size = r.m_task if name in OP_MODES else r.dof
             okp, okv = self.gains.get(name, (np.full(size, 400.0), np.full(size, 40.0)))
-            self.gains[name] = (
-                okp if kp is None else check_vec("kp", np.broadcast_to(kp, (size,)), size,
-                                                 batch=False)[0][0].copy(),
-                okv if kv is None else check_vec("kv", np.broadcast_to(kv, (size,)), size,
-                                                 batch=False)[0][0].copy())
-        self._plan = self._make_plan(name, goal, duration, elbow)
+
+            def gain(label, v, old):
+                if v is None:
+                    return old
+                a = np.asarray(check_vec(label, v, np.size(v) or 1, batch=False)[0][0]) \
+                    if np.ndim(v) else check_vec(label, [v], 1, batch=False)[0][0]
+                if a.size not in (1, size):
+                    raise InputError(f"{label} of {name} takes 1 or {size} values, got {a.size}")
+                if np.any(a < 0):
+                    raise InputError(f"{label} must be >= 0, got {a.tolist()}")
+                return np.broadcast_to(a, (size,)).astype(float).copy()
+            new_gains = (gain("kp", kp, okp), gain("kv", kv, okv))
+        plan = self._make_plan(name, goal, duration, elbow)   # checks before any change
+        if new_gains is not None:
+            self.gains[name] = new_gains
+        self._plan = plan
         self.mode = name
         self._mode_t0 = self.t
         if name in self.user_inits:
@@ -459,9 +611,14 @@ class Simulator:
             raise InputError(f"no controller file {str(path)!r}")
         spec = importlib.util.spec_from_file_location(f"pumasim_user_{path.stem}", path)
         mod = importlib.util.module_from_spec(spec)
+        if path.is_dir() or spec is None or spec.loader is None:
+            raise InputError(f"controller {str(path)!r} is not a Python file")
         try:
             spec.loader.exec_module(mod)
-        except Exception as e:
+        except (Exception, SystemExit, KeyboardInterrupt) as e:
+            from .recording import Interrupted
+            if isinstance(e, Interrupted):
+                raise
             raise InputError(f"controller file {path} failed to import: "
                              f"{type(e).__name__}: {e}") from e
         laws = {}
@@ -521,9 +678,45 @@ class Simulator:
             return None
 
     # -- running ----------------------------------------------------------------------------
+    def _checked_gains(self, mode):
+        """kp, kv of a built-in mode as the compiled loop needs them (sim.gains may have been
+        edited by hand): float64 (size,), finite, >= 0."""
+        r = self.robot
+        size = r.m_task if mode in OP_MODES else r.dof
+        try:
+            kp, kv = self.gains[mode]
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"sim.gains[{mode!r}] must be a pair (kp, kv)") from None
+        out = []
+        for label, g in (("kp", kp), ("kv", kv)):
+            a = check_vec(f"{label} of {mode}", g, size, batch=False)[0][0]
+            if np.any(a < 0):
+                raise InputError(f"{label} of {mode} must be >= 0, got {a.tolist()}")
+            out.append(np.array(a, float))
+        return out
+
     def _arrays(self):
         r = self.robot
         md = r.model
+        for i, ob in enumerate(self.obstacles):
+            try:
+                c, rad = ob
+            except (TypeError, ValueError):
+                raise InputError(f"obstacle {i} must be (centre(3), radius), got {ob!r}") \
+                    from None
+            check_vec(f"obstacle {i} centre", c, 3, batch=False)
+            if not _real(f"obstacle {i} radius", rad) > 0:
+                raise InputError(f"obstacle {i} radius must be > 0, got {rad!r}")
+        if self.line is not None:
+            try:
+                lp, ld = self.line
+            except (TypeError, ValueError):
+                raise InputError(f"line must be None or (point(3), direction(3)), got "
+                                 f"{self.line!r}") from None
+            check_vec("line point", lp, 3, batch=False)
+            d = check_vec("line direction", ld, 3, batch=False)[0][0]
+            if not np.linalg.norm(d) > 0:
+                raise InputError("the line's direction must not be zero")
         fr = (md.viscous, md.coulomb, md.static, md.q_min, md.q_max)
         obst = np.array([list(c) + [rad] for c, rad in self.obstacles], float).reshape(-1, 4)
         line = np.zeros(6) if self.line is None else np.r_[self.line[0], self.line[1]].astype(float)
@@ -695,7 +888,7 @@ class Simulator:
         mode = self.mode
         if mode in self.user_laws:
             return self._run_python(nt, sp, every, k0, fr, flags, jl, spring)
-        kp, kv = (np.array(g, float) for g in self.gains[mode])   # one compiled signature
+        kp, kv = self._checked_gains(mode)                          # one compiled signature
         q, dq = self.q.copy(), self.dq.copy()
         # record indexes are aligned to the global tick count
         status, done, count = sk.run_ticks(
@@ -703,7 +896,7 @@ class Simulator:
             obst, line, jl, spring, q, dq, self.t, self.dt, self.substeps, flags,
             self.dq_bound, 1, *self._scratch_rec(nt), self._work())
         R2 = self._gather(first, every, done)
-        self.q, self.dq = q, dq
+        self._q, self._dq = q, dq               # (may be non-finite after a divergence)
         self.t = self.t + done * self.dt
         return self._rec(R2, len(R2["t"]), mode), status, done
 
