@@ -234,3 +234,21 @@ def test_failing_user_law_keeps_a_clean_recording():
     np.testing.assert_allclose(rec.tau[:5], G[:5] + 1.0, atol=1e-12)
     np.testing.assert_allclose(rec.tau[5:], G[5:], atol=1e-12)
     assert rec.mode_name(0) == "mine" and rec.mode_name(19) == "float"
+
+
+def test_divergence_leaves_the_arm_at_rest_where_it_was():
+    """After a divergence the arm rests where it was last finite: no jump to the joint
+    limits (the old recovery clipped q into [q_min, q_max]) nor to zero."""
+    sim = pumasim.Simulator("puma3", friction=False, torque_limits=False, dq_bound=5)
+    sim.warn = False
+    sim.reset(q=[1.2, 0.0, 0.0])                   # joint 1 beyond its q_max of 0.75 rad
+    sim.set_mode("njmove", 1.2, 3.0, 3.0, kp=[50.0] * 3, kv=[0, 0, 0])
+    with pytest.raises(pumasim.SimulationError) as ei:
+        sim.run(3.0)
+    q_end = sim.q.copy()
+    assert np.all(np.isfinite(q_end)) and np.all(sim.dq == 0) and sim.mode == "float"
+    rec = ei.value.recording
+    assert len(rec) > 2
+    # within one tick of the last recorded state (|dq| a little over 5 rad/s, 2 ms)
+    assert np.abs(q_end - rec.q[-1]).max() < 0.02
+    assert q_end[0] > sim.robot.q_max[0] + 0.3

@@ -856,8 +856,12 @@ class Simulator:
             raise stop
         if err is not None:
             tick = int(round(self.t / self.dt))
-            q = np.where(np.isfinite(self.q), self.q, 0.0)
-            self.q, self.dq = np.clip(q, self.robot.q_min, self.robot.q_max), np.zeros_like(q)
+            # at rest where the arm was last finite (no jump to the limits or to zero)
+            q = self.q
+            if not np.all(np.isfinite(q)):
+                fin = np.flatnonzero(np.all(np.isfinite(rec.q), axis=1)) if len(rec) else []
+                q = rec.q[fin[-1]] if len(fin) else np.zeros_like(q)
+            self.q, self.dq = np.array(q, float), np.zeros_like(q)
             self.set_mode("float")
             raise SimulationError(msg, recording=rec, tick=tick)
         return rec
