@@ -123,6 +123,8 @@ def main(argv=None):
         print(out[-3000:])
         raise SystemExit(f"the unmutated tree fails its own suite ({code}): fix that first")
     print(f"baseline passes ({dt:.0f} s)", flush=True)
+    # the mutants that reuse the warm cache first: they cost seconds, the kernel ones minutes
+    todo.sort(key=lambda m: m[1] in KERNEL_FILES)
     results = []
     for i, m in enumerate(todo, 1):
         name, rel = m[0], m[1]
