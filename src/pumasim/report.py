@@ -14,6 +14,7 @@ from __future__ import annotations
 import html
 import json
 import math
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -172,11 +173,23 @@ def _poly_text(coeffs, var="t", d=4):
     return " ".join(out) or "0"
 
 
+_SUB = re.compile(r"(?<=[A-Za-z0-9θαπ\u0307\u0308])_(\([^)]*\)|[A-Za-z0-9]+)")
+_SUP = re.compile(r"\^(-?[0-9A-Za-z]+)")
+
+
+def _rich(text):
+    """Plain-text math of the checks (x_i, x^2, a*b, a**2) as HTML sub- and superscripts."""
+    t = html.escape(text).replace("**", "^").replace("*", "·")
+    t = _SUB.sub(lambda m: f"<sub>{m.group(1).strip('()')}</sub>", t)
+    return _SUP.sub(r"<sup>\1</sup>", t)
+
+
 def _verdict_box(c):
     mark = {"right": "✔ right", "wrong": "✘ wrong", "approximate": "≈ approximate"}[c.verdict]
     return (f'<div class="check {c.verdict}"><b>Seed report, {html.escape(c.section)}:</b> '
-            f'{html.escape(c.claim)} <span class="verdict">{mark}</span>'
-            f'{"<br>" + c.detail if c.detail else ""}</div>')
+            f'{_rich(c.claim)} <span class="verdict">{mark}</span><br>'
+            f'{c.detail or ("Correct: " + _rich(c.correct) if c.verdict != "right" else "")}'
+            f'</div>')
 
 
 def _table(header, rows, fmt="{:.4g}", cls=""):
@@ -197,7 +210,7 @@ def _fig(ctx, name, caption):
     return (f'<figure data-png="{name}" data-width="{meta["width"]}" '
             f'data-height="{meta["height"]}" data-texts="{data}">'
             f'<img src="{name}" alt="{html.escape(caption)}" width="{meta["width"]}" '
-            f'height="{meta["height"]}"><figcaption>{caption}</figcaption></figure>')
+            f'height="{meta["height"]}"><figcaption>{_rich(caption)}</figcaption></figure>')
 
 
 def _vec(v, d=4):
@@ -668,7 +681,7 @@ def sec_durations(ctx):
 <p>(triangular, {_math('<msub><mi>t</mi><mi>f</mi></msub><mo>=</mo><mn>2</mn><msqrt><mrow><mi>D</mi><mo>/</mo><msub><mover><mi>q</mi><mo>¨</mo></mover><mi>max</mi></msub></mrow></msqrt>')},
 when {_math('<mi>D</mi><mo>&lt;</mo><msubsup><mover><mi>q</mi><mo>˙</mo></mover><mi>max</mi><mn>2</mn></msubsup><mo>/</mo><msub><mover><mi>q</mi><mo>¨</mo></mover><mi>max</mi></msub>')}).
 For proj1 (from q = 0 to the circle start): cubic {tf_c:.4f} s, parabolic blends
-{tf_l:.4f} s (t_a = {cons['ta']:.3g} s, t_c = {cons['tc']:.3g} s).</p>
+{tf_l:.4f} s (t<sub>a</sub> = {cons['ta']:.3g} s, t<sub>c</sub> = {cons['tc']:.3g} s).</p>
 {''.join(_verdict_box(c) for c in checks)}
 {_fig(ctx, f1, "The construction of the seed report's Figure 4: accelerate at ddqmax for "
       "t_a, cruise at dqmax for t_c, decelerate for t_d = t_a; the shaded area is the "
@@ -763,6 +776,8 @@ def sec_proj2(ctx):
     same = np.allclose(kp0, SEED["gains_proj2"]["kp"]) and np.allclose(kv0, SEED["gains_proj2"]["kv"])
     variants = {"nominal": kp0, "kp_x/10": kp0 * [0.1, 1, 1], "kp_y/10": kp0 * [1, 0.1, 1],
                 "kp_alpha/10": kp0 * [1, 1, 0.1], "kp/10": kp0 * 0.1}
+    shown = {"nominal": "nominal", "kp_x/10": "kp of x / 10", "kp_y/10": "kp of y / 10",
+             "kp_alpha/10": "kp of α / 10", "kp/10": "all kp / 10"}
     period = 2 * math.pi / CIRCLE["rate"]
     B = simulate_batch("puma3", "proj2", duration=period, kp=np.array(list(variants.values())),
                        kv=np.broadcast_to(kv0, (len(variants), 3)), q0=ctx.start, record_every=1,
@@ -785,7 +800,7 @@ def sec_proj2(ctx):
     for i, nm in enumerate(("x", "y", "alpha")):
         for name, rec in recs.items():
             sc = 1000 if nm != "alpha" else 1
-            ax[i, 0].plot(rec.t - rec.t[0], (rec.x[:, i] - rec.xd[:, i]) * sc, label=name)
+            ax[i, 0].plot(rec.t - rec.t[0], (rec.x[:, i] - rec.xd[:, i]) * sc, label=shown[name])
         ax[i, 0].set_ylabel(f"{nm} error ({'mm' if nm != 'alpha' else 'rad'})")
         ax[i, 0].grid(alpha=0.3)
         ax[i, 0].legend(fontsize=7, ncol=5, loc="best")
@@ -818,7 +833,7 @@ def sec_proj2(ctx):
     p2, p2d = errs["nominal"], errs["kp/10"]
     var = _table(["gains", "kp", "max pos error (mm)", "rms pos error (mm)", "max α error (rad)",
                   "peak |τ| (N m)"],
-                 [[n, _vec(v["kp"], 0), v["max_pos_error"] * 1000, v["rms_pos_error"] * 1000,
+                 [[shown[n], _vec(v["kp"], 0), v["max_pos_error"] * 1000, v["rms_pos_error"] * 1000,
                    v["max_alpha_error"], _vec(v["max_tau"], 1)] for n, v in errs.items()])
     h = f"""<p>The circle of centre (0.6, 0.35) m and radius 0.2 m, counter-clockwise at
 2π/5 rad/s from (0.8, 0.35) m, α held at 0, with
@@ -957,8 +972,8 @@ def _write_html(out, res, sections, checks):
     body = "".join(f'<h2 id="s{i + 1}">{i + 1}. {html.escape(s.title)}</h2>{s.html}'
                    for i, s in enumerate(sections))
     counts = {v: sum(c.verdict == v for c in checks) for v in ("right", "approximate", "wrong")}
-    rows = "".join(f'<tr><td>{html.escape(c.section)}</td><td>{html.escape(c.claim)}</td>'
-                   f'<td class="{c.verdict}">{c.verdict}</td><td>{html.escape(c.correct)}</td></tr>'
+    rows = "".join(f'<tr><td>{html.escape(c.section)}</td><td>{_rich(c.claim)}</td>'
+                   f'<td class="{c.verdict}">{c.verdict}</td><td>{_rich(c.correct)}</td></tr>'
                    for c in checks)
     n = len(sections) + 1
     page = f"""<!doctype html><html lang="en"><head><meta charset="utf-8">

@@ -1,0 +1,283 @@
+"""The report as a course handout: results.json's gains, limits and seed checks (against
+numbers derived here by hand), MathML without raw TeX, and every figure's layout, in Python
+and in headless Chromium."""
+import functools
+import http.server
+import json
+import math
+import os
+import re
+import shutil
+import threading
+
+import numpy as np
+import pytest
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMEDRIVER = shutil.which("chromedriver")
+FLAGS = ("--headless --no-sandbox --disable-gpu --disable-background-networking "
+         "--disable-component-update --disable-sync --no-first-run "
+         "--window-size=1200,900").split()
+TEX = re.compile(r"\\[A-Za-z]+|\^\{|_\{|\$|\{\}\^|[A-Za-z]_[A-Za-z0-9]")
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    from pumasim.report import generate
+    out = tmp_path_factory.mktemp("handout")
+    res = generate(out, progress=False)
+    return out, res
+
+
+def _checks(res, section_prefix, claim_part):
+    hits = [c for c in res["seed_checks"] if c["section"].startswith(section_prefix)
+            and claim_part in c["claim"]]
+    assert hits, (section_prefix, claim_part)
+    return hits[0]
+
+
+def test_gains_torque_limits_and_peaks(report):
+    _, res = report
+    # puma560.prm torque limits of joints 2, 3, 5 (the puma3 arm); course and .prm gains
+    lim = [156.4, 89.4, 20.1]
+    want = {"proj1": ([400] * 3, [40] * 3), "proj2": ([5000, 4500, 180], [150, 40, 11]),
+            "proj3": ([5000, 4500, 180], [150, 40, 11])}
+    for task, (kp, kv) in want.items():
+        r = res[task]
+        assert r["gains"] == {"kp": kp, "kv": kv}
+        assert r["torque_limit"] == pytest.approx(lim)
+        assert len(r["max_tau"]) == 3
+        assert all(0 < t <= L + 1e-9 for t, L in zip(r["max_tau"], lim))
+
+
+def test_seed_checks_verdicts(report):
+    _, res = report
+    sc = res["seed_checks"]
+    assert all(set(c) == {"section", "claim", "verdict", "correct"} for c in sc)
+    assert {c["verdict"] for c in sc} <= {"right", "wrong", "approximate"}
+    assert len(sc) >= 25
+    # T_3^2 = Rz(q3) with a_2 = L2: row 2 is (s3, c3, 0, 0); the seed writes -c3
+    c = _checks(res, "1.1", "T_3^2")
+    assert c["verdict"] == "wrong" and "(2,2) = cos(q_3)" in c["correct"]
+    # T_1^0 = Rx(pi) Rz(q1) = [[c1, -s1], [-s1, -c1]]: the seed's +s1 entries are wrong
+    c = _checks(res, "1.1", "T_1^0")
+    assert c["verdict"] == "wrong" and "(1,2) = -sin(q_1)" in c["correct"]
+    for name in ("T_2^1", "T_E^3", "T_E^0"):
+        assert _checks(res, "1.1", name)["verdict"] == "right"
+    assert _checks(res, "1.1", "general transform")["verdict"] == "wrong"
+    # det J = L1 L2 cos q2: q2 = pi/2 is singular, the seed says it is not
+    assert _checks(res, "1.4", "q2 =")["verdict"] == "wrong"
+    assert _checks(res, "1.4", "q1 =")["verdict"] == "right"
+    assert _checks(res, "1.4", "q3 =")["verdict"] == "approximate"     # x and alpha still move
+    # a2 = 3 (-pi/4) / 2.5^2 = -0.37699: the seed's -0.37 is truncated, not rounded
+    c = _checks(res, "2.1", "a2 = (-0.37")
+    assert c["verdict"] == "approximate" and "truncated" in c["correct"]
+    # 2.2: the time variable, with the numbers: -3 pi/4 / 6.25 = -0.3770, pi/2 / 15.625 = 0.1005
+    c = _checks(res, "2.2", "u1(t)")
+    assert c["verdict"] == "wrong"
+    assert "(t - t_via)" in c["correct"] and "- 0.377 t² + 0.1005 t³" in c["correct"]
+    assert "u2(t) = 1.5708 - 0.377 (t - 2.5)² + 0.1005 (t - 2.5)³" in c["correct"]
+    # 2.3: t_f = D / vmax + vmax / amax, not D / vmax + 2 vmax / amax
+    D = max(abs(v) for v in res["proj1"]["qd"])
+    c = _checks(res, "2.3", "approach 1")
+    assert c["verdict"] == "wrong" and f"{D / 1.0 + 1.0 / 2.0:.4f} s" in c["correct"]
+    c = _checks(res, "2.3", "3 (q_f - q_0)")
+    assert c["verdict"] == "wrong" and "1.5 D / dqmax" in c["correct"]
+    assert _checks(res, "2.3", "√(6")["verdict"] == "right"
+    c = _checks(res, "3.1", "(500, 450, 21)")
+    assert c["verdict"] == "wrong" and "(500, 450, 18)" in c["correct"]
+    assert _checks(res, "3.1", "error grows")["verdict"] == "right"
+    assert _checks(res, "3.2", "10 √3")["verdict"] == "right"
+    for eq, verdict in (("(1)", "right"), ("(2)", "right"), ("(3)", "right"), ("(4)", "right"),
+                        ("(5)", "wrong"), ("(6)", "wrong")):
+        assert _checks(res, "3.2", f"equation {eq}")["verdict"] == verdict
+    # equation (5) at t = tf: theta(tf - tb) = 6 pi - a tb^2 / 2 instead of 6 pi; off by pi
+    assert f"{0.5 * 2 * math.pi / 25 * 25:.4g}" in _checks(res, "3.2", "equation (5)")["correct"]
+
+
+def test_every_check_on_the_page_and_no_raw_tex(report):
+    out, res = report
+    page = (out / "index.html").read_text()
+    assert page.count("<math") >= 30
+    assert page.count('<table class="checks">') == 1
+    table = page.split('<table class="checks">')[1]
+    assert table.count("<tr>") == len(res["seed_checks"]) + 1
+    text = re.sub(r"<[^>]+>", " ", re.sub(r"<(style|script)[^>]*>.*?</\1>", " ", page, flags=re.S))
+    assert not TEX.search(text), TEX.search(text).group(0)
+    assert "rounding" not in text
+
+
+def _png_border_is_blank(path, k=2):
+    import matplotlib.image as mpimg
+    img = mpimg.imread(path)[..., :3]
+    edge = np.concatenate([img[:k].reshape(-1, 3), img[-k:].reshape(-1, 3),
+                           img[:, :k].reshape(-1, 3), img[:, -k:].reshape(-1, 3)])
+    return float(edge.min()) > 0.98, img.shape[1], img.shape[0]
+
+
+def test_figures_fit_their_images(report):
+    out, res = report
+    figs = res["figures"]
+    assert len(figs) >= 12 and "fig_lspb_construction.png" in figs
+    page = (out / "index.html").read_text()
+    for name, meta in figs.items():
+        blank, w, h = _png_border_is_blank(out / name)
+        assert blank, f"{name}: something is drawn on the image border (clipped?)"
+        assert (w, h) == (meta["width"], meta["height"]), name
+        assert f'src="{name}"' in page
+
+
+def test_plot_helpers_layout_and_legends():
+    from pumasim import plots
+    from pumasim.trajectory import CubicVia, LSPB
+    cv = CubicVia([[0, 0], [1, -1], [0, 2]], [0, 1, 3])
+    fig = plots.plot_trajectory(cv, names=["a", "b"])
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert labels == ["a", "b", "via points"]
+    marks = [ln for ln in fig.axes[0].get_lines() if ln.get_marker() == "o"]
+    np.testing.assert_allclose(marks[1].get_xdata(), [0, 1, 3])
+    np.testing.assert_allclose(marks[1].get_ydata(), [0, -1, 2])
+    assert plots.layout_problems(fig) == []
+    boxes, (W, H) = plots.text_boxes(fig)
+    assert any(b["kind"] == "suptitle" for b in boxes) and (W, H) == (880, 825)
+    # an LSPB's blend ends are dotted on every panel
+    p = LSPB(0.0, 2.0, tf=3.0, amax=2.0)       # tb = 1.5 - sqrt(36 - 16) / 4
+    fig = plots.plot_trajectory(p)
+    xs = sorted({float(ln.get_xdata()[0]) for ln in fig.axes[0].get_lines() if ln.get_linestyle() == ":"})
+    tb = 1.5 - math.sqrt(20) / 4
+    np.testing.assert_allclose(xs, [tb, 3 - tb])
+    # a title too long for its figure is wrapped, not clipped
+    fig, ax = plots.figure(1, 1, "a very long title " * 8, size=(4, 3))
+    ax[0, 0].plot([0, 1e6], [0, 1])
+    assert plots.layout_problems(fig) == []
+    plots._plt().close("all")
+
+
+def test_plot_recording_separates_units(tmp_path):
+    from pumasim import plots
+    from pumasim.recording import Recording
+    t = np.linspace(0, 1, 50)
+    x = np.stack([0.6 + 0.2 * np.cos(t), 0.35 + 0.2 * np.sin(t), 0.01 * t], -1)
+    rec = Recording(t=t, q=np.zeros((50, 3)), dq=np.zeros((50, 3)), tau=np.ones((50, 3)),
+                    qd=np.full((50, 3), np.nan), x=x, dx=np.zeros_like(x), xd=x * 0.99,
+                    mode=np.zeros(50, int), robot="puma3", x_names=("x", "y", "alpha"))
+    fig = plots.plot_recording(rec, "q,error,xy", tau_max=[1, 2, 3])
+    by_title = {a.get_title(): a for a in fig.axes}
+    assert sorted(a.get_ylabel() for a in fig.axes) == ["error (mm)", "error (rad)", "q (rad)",
+                                                        "y (m)"]
+    assert "joint angles" in by_title             # no dashed qd promised: qd is NaN
+    np.testing.assert_allclose(by_title["orientation tracking error (rad)"].get_lines()[0].get_ydata(),
+                               0.01 * t * 0.01, atol=1e-15)
+    np.testing.assert_allclose(by_title["position tracking error (mm)"].get_lines()[0].get_ydata(),
+                               1000 * 0.01 * x[:, 0], atol=1e-9)
+    assert plots.layout_problems(fig) == []
+    plots._plt().close("all")
+
+
+@pytest.fixture
+def browser():
+    if not (CHROMIUM and CHROMEDRIVER):
+        if os.environ.get("PUMASIM_REQUIRE_BROWSER"):
+            pytest.fail("headless Chromium is required here (PUMASIM_REQUIRE_BROWSER)")
+        pytest.skip("headless Chromium not installed (Debian: chromium chromium-driver)")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    opts = webdriver.ChromeOptions()
+    for f in FLAGS:
+        opts.add_argument(f)
+    opts.binary_location = CHROMIUM
+    d = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    yield d
+    d.quit()
+
+
+_LAYOUT_JS = r"""
+const out = [];
+const vw = document.documentElement.clientWidth;
+for (const f of document.querySelectorAll('figure')) {
+  const img = f.querySelector('img');
+  const r = img.getBoundingClientRect();
+  const W = +f.dataset.width, H = +f.dataset.height;
+  const texts = JSON.parse(f.dataset.texts);
+  const s = r.width / img.naturalWidth;
+  const bad = texts.filter(t => ['suptitle', 'title', 'xtick', 'ytick', 'xlabel', 'ylabel',
+                                 'legend'].includes(t.kind)).filter(t =>
+      r.left + t.box[0] * s < r.left - 0.5 || r.top + t.box[1] * s < r.top - 0.5 ||
+      r.left + t.box[2] * s > r.right + 0.5 || r.top + t.box[3] * s > r.bottom + 0.5)
+    .map(t => t.kind + ':' + t.text);
+  // the image's border pixels, drawn on a canvas (same origin: served over http)
+  const c = document.createElement('canvas');
+  c.width = img.naturalWidth; c.height = img.naturalHeight;
+  const g = c.getContext('2d');
+  g.drawImage(img, 0, 0);
+  const d = g.getImageData(0, 0, c.width, c.height).data;
+  let inked = 0;
+  for (let y = 0; y < c.height; y++) for (let x = 0; x < c.width; x++) {
+    if (x > 1 && x < c.width - 2 && y > 1 && y < c.height - 2) continue;
+    const i = 4 * (y * c.width + x);
+    if (d[i] < 245 || d[i + 1] < 245 || d[i + 2] < 245) inked++;
+  }
+  out.push({name: f.dataset.png, complete: img.complete, natural: [img.naturalWidth, img.naturalHeight],
+            size: [W, H], inside_page: r.left >= -0.5 && r.right <= vw + 0.5,
+            aspect: Math.abs(r.height / r.width - H / W) < 0.01,
+            kinds: [...new Set(texts.map(t => t.kind))], bad: bad, inked: inked});
+}
+const maths = [...document.querySelectorAll('math')];
+return {figs: out, mathml: typeof MathMLElement !== 'undefined' &&
+          maths.every(m => m instanceof MathMLElement),
+        nmath: maths.length, empty_math: maths.filter(m => m.getBoundingClientRect().width < 1).length,
+        text: document.body.innerText, scroll: document.documentElement.scrollWidth, vw: vw};
+"""
+
+
+def _clipped_figure(out):
+    """A negative control: a figure whose title runs off both sides of its image."""
+    import html as h
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pumasim import plots
+    fig, ax = plt.subplots(figsize=(3, 2), dpi=plots.DPI)
+    fig.suptitle("a title far too long for a figure three inches wide, clipped on both sides")
+    ax.plot([0, 1], [0, 1])
+    boxes, (W, H) = plots.text_boxes(fig)
+    fig.savefig(out / "control_clipped.png", dpi=plots.DPI)
+    plt.close(fig)
+    return (f'<figure data-png="control_clipped.png" data-width="{W}" data-height="{H}" '
+            f'data-texts="{h.escape(json.dumps(boxes), quote=True)}"><img src="control_clipped.png"></figure>')
+
+
+def test_report_page_in_chromium(report, browser):
+    out, res = report
+    control = _clipped_figure(out)
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(out))
+    handler.log_message = lambda *a, **k: None
+    srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    th = threading.Thread(target=srv.serve_forever, daemon=True)
+    th.start()
+    try:
+        browser.get(f"http://127.0.0.1:{srv.server_address[1]}/index.html")
+        browser.execute_async_script(
+            "const done = arguments[0]; Promise.all([...document.images].map(i => i.complete ? 1 :"
+            " new Promise(r => { i.onload = r; i.onerror = r; }))).then(() => done(1));")
+        info = browser.execute_script(_LAYOUT_JS)
+        browser.execute_async_script(
+            "const done = arguments[1]; document.body.insertAdjacentHTML('beforeend', arguments[0]);"
+            "const i = document.images[document.images.length - 1];"
+            "i.complete ? done(1) : (i.onload = () => done(1));", control)
+        ctrl = browser.execute_script(_LAYOUT_JS)["figs"][-1]
+    finally:
+        srv.shutdown()
+        srv.server_close()
+    assert info["mathml"] and info["nmath"] >= 30 and info["empty_math"] == 0
+    assert not TEX.search(info["text"]), TEX.search(info["text"]).group(0)
+    assert info["scroll"] <= info["vw"] + 1                 # nothing sticks out of the page
+    assert len(info["figs"]) == len(res["figures"])
+    assert ctrl["name"] == "control_clipped.png" and ctrl["inked"] > 0
+    assert any(b.startswith("suptitle:") for b in ctrl["bad"])
+    for f in info["figs"]:
+        assert f["complete"] and f["natural"] == f["size"], f["name"]
+        assert f["inside_page"] and f["aspect"], f["name"]
+        assert {"suptitle", "xtick", "ytick"} <= set(f["kinds"]), f["name"]
+        assert f["bad"] == [], f
+        assert f["inked"] == 0, f"{f['name']}: {f['inked']} border pixels inked (clipped?)"
