@@ -348,7 +348,7 @@ def lspb_construction(ax, D, vmax, amax, seed=True):
         tcs = D / vmax
         tfs = 2 * ts + tcs
         ax.plot([0, ts, ts + tcs, tfs], [0, vmax, vmax, 0], "--", color="C3", lw=1.5,
-                label=f"seed: t_c = D / vmax, area {D + vmax * vmax / amax:.4g} rad")
+                label=f"seed: $t_c$ = D / vmax, area {D + vmax * vmax / amax:.4g} rad")
         out["tf_seed"] = tfs
         top = max(top, vmax)
     y = -0.12 * top

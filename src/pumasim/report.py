@@ -143,7 +143,8 @@ def _matrix(M, mark=()):
             st = ' style="background:#fcd9d9"' if (i, j) in mark else ""
             cells.append(f"<mtd{st}>{_mml(M[i, j])}</mtd>")
         rows.append("<mtr>" + "".join(cells) + "</mtr>")
-    return f'<mrow><mo>[</mo><mtable>{"".join(rows)}</mtable><mo>]</mo></mrow>'
+    # square brackets drawn by CSS (class bm): no stretchy glyphs, so no math font needed
+    return f'<mtable class="bm">{"".join(rows)}</mtable>'
 
 
 def _poly(coeffs, var="<mi>t</mi>", d=4):
@@ -187,9 +188,9 @@ def _rich(text):
 def _verdict_box(c):
     mark = {"right": "✔ right", "wrong": "✘ wrong", "approximate": "≈ approximate"}[c.verdict]
     return (f'<div class="check {c.verdict}"><b>Seed report, {html.escape(c.section)}:</b> '
-            f'{_rich(c.claim)} <span class="verdict">{mark}</span><br>'
-            f'{c.detail or ("Correct: " + _rich(c.correct) if c.verdict != "right" else "")}'
-            f'</div>')
+            f'{_rich(c.claim)} <span class="verdict">{mark}</span>'
+            f'{"<br>" + c.detail if c.detail else ""}'
+            f'{"<br>Correct: " + _rich(c.correct) if c.verdict != "right" else ""}</div>')
 
 
 def _table(header, rows, fmt="{:.4g}", cls=""):
@@ -303,7 +304,7 @@ def sec_kinematics(ctx):
                            "sin α d)", "right" if not bad else "wrong",
                         "Rx(α) Tx(a) Rz(θ) Tz(d): row 2 = (sin θ cos α, cos θ cos α, −sin α, "
                         "−sin α d)" if bad else "as written",
-                        f"Correct (Craig, modified DH), differing entries marked: "
+                        f"Craig's modified DH, differing entries marked: "
                         f"{_math(_Tm('i−1', 'i') + '<mo>=</mo>' + _matrix(Tg, bad), True)}"
                         if bad else ""))
     # adjacent transforms and the product
@@ -322,12 +323,12 @@ def sec_kinematics(ctx):
             for i, j in sorted(bad))
         c = Check(S if key != "T0E" else "1.1 (the product)",
                   f"T_{sub}^{sup} as written in the seed report", "right" if not bad else "wrong",
-                  correct,
-                  "" if not bad else f"Wrong at {where}; correct, marked: " +
-                  _math(_Tm(sup, sub) + "<mo>=</mo>" + _matrix(M, bad), True))
+                  correct, "" if not bad else
+                  f"Wrong at {where} (marked red above).")
         checks.append(c)
-        adj_html += (f"<p>{_math(_Tm(sup, sub) + '<mo>=</mo>' + _matrix(M, bad), True)}</p>"
-                     + (_verdict_box(c) if bad else ""))
+        adj_html += (_math(_Tm(sup, sub) + '<mo>=</mo>' + _matrix(M, bad), True)
+                     + (_verdict_box(c) if bad else
+                        '<p class="ok">✔ as in the seed report.</p>'))
     # F and J
     F_seed = _seed_matrix(SEED["F"], sym)
     J_seed = _seed_matrix(SEED["J"], sym)
@@ -449,7 +450,7 @@ def sec_jacobians(ctx):
         axk.margins(0.1)
         verdict = "singular" if s["singular"] else "regular"
         axk.set_title(f"{key} = ({', '.join(f'{v:.3g}' for v in q)}) rad\n"
-                      f"det J = {float(s['det']):.3g}: {verdict}", fontsize=10)
+                      f"det J = {_num(float(s['det']), 4)}: {verdict}", fontsize=10)
         axk.set_xlabel("x (m)")
         axk.set_ylabel("y (m)")
         axk.legend(fontsize=7, loc="best")
@@ -583,7 +584,7 @@ def sec_splines(ctx):
                 "u1(t) = a0 + a1 (t - t0) + a2 (t - t0)² + a3 (t - t0)³, u2(t) = b0 + b1 (t - t_via) "
                 "+ b2 (t - t_via)² + b3 (t - t_via)³; " + "; ".join(u_txt),
                 "The seed's expressions hold constants where the time belongs (its u1 of joints "
-                f"1 and 2 is the constant {_vec(seed_const[:2], 4)} rad). Correct: {gen1}{gen2}")
+                f"1 and 2 is the constant {_vec(seed_const[:2], 4)} rad). In general: {gen1}{gen2}")
     # the verdict follows from the transcription: a polynomial in (t_via - t0) has no t in it
     seed_u1 = sp.sympify("a2*(t_via - t0)**2 + a3*(t_via - t0)**3")
     c22.verdict = "wrong" if sp.Symbol("t") not in seed_u1.free_symbols else "right"
@@ -675,11 +676,11 @@ def sec_durations(ctx):
     _, dq, ddq = cvl.sample(tl)
     h = f"""<p>The shortest duration of a rest-to-rest move of distance D under dqmax and ddqmax
 (per joint; every joint then takes the slowest joint's time):</p>
-{_math('<msub><mi>t</mi><mi>f</mi></msub><mo>=</mo><mo>max</mo><mo>(</mo><mfrac><mrow><mn>1.5</mn><mi>D</mi></mrow><msub><mover><mi>q</mi><mo>˙</mo></mover><mi>max</mi></msub></mfrac><mo>,</mo><msqrt><mfrac><mrow><mn>6</mn><mi>D</mi></mrow><msub><mover><mi>q</mi><mo>¨</mo></mover><mi>max</mi></msub></mfrac></msqrt><mo>)</mo>', True)}
+{_math('<msub><mi>t</mi><mi>f</mi></msub><mo>=</mo><mo>max</mo><mo>(</mo><mfrac><mrow><mn>1.5</mn><mi>D</mi></mrow><msub><mi>q̇</mi><mi>max</mi></msub></mfrac><mo>,</mo><msqrt><mfrac><mrow><mn>6</mn><mi>D</mi></mrow><msub><mi>q̈</mi><mi>max</mi></msub></mfrac></msqrt><mo>)</mo>', True)}
 <p>for a cubic, and for parabolic blends</p>
-{_math('<msub><mi>t</mi><mi>f</mi></msub><mo>=</mo><mfrac><mi>D</mi><msub><mover><mi>q</mi><mo>˙</mo></mover><mi>max</mi></msub></mfrac><mo>+</mo><mfrac><msub><mover><mi>q</mi><mo>˙</mo></mover><mi>max</mi></msub><msub><mover><mi>q</mi><mo>¨</mo></mover><mi>max</mi></msub></mfrac>', True)}
-<p>(triangular, {_math('<msub><mi>t</mi><mi>f</mi></msub><mo>=</mo><mn>2</mn><msqrt><mrow><mi>D</mi><mo>/</mo><msub><mover><mi>q</mi><mo>¨</mo></mover><mi>max</mi></msub></mrow></msqrt>')},
-when {_math('<mi>D</mi><mo>&lt;</mo><msubsup><mover><mi>q</mi><mo>˙</mo></mover><mi>max</mi><mn>2</mn></msubsup><mo>/</mo><msub><mover><mi>q</mi><mo>¨</mo></mover><mi>max</mi></msub>')}).
+{_math('<msub><mi>t</mi><mi>f</mi></msub><mo>=</mo><mfrac><mi>D</mi><msub><mi>q̇</mi><mi>max</mi></msub></mfrac><mo>+</mo><mfrac><msub><mi>q̇</mi><mi>max</mi></msub><msub><mi>q̈</mi><mi>max</mi></msub></mfrac>', True)}
+<p>(triangular, {_math('<msub><mi>t</mi><mi>f</mi></msub><mo>=</mo><mn>2</mn><msqrt><mrow><mi>D</mi><mo>/</mo><msub><mi>q̈</mi><mi>max</mi></msub></mrow></msqrt>')},
+when {_math('<mi>D</mi><mo>&lt;</mo><msubsup><mi>q̇</mi><mi>max</mi><mn>2</mn></msubsup><mo>/</mo><msub><mi>q̈</mi><mi>max</mi></msub>')}).
 For proj1 (from q = 0 to the circle start): cubic {tf_c:.4f} s, parabolic blends
 {tf_l:.4f} s (t<sub>a</sub> = {cons['ta']:.3g} s, t<sub>c</sub> = {cons['tc']:.3g} s).</p>
 {''.join(_verdict_box(c) for c in checks)}
@@ -753,7 +754,7 @@ def sec_proj1(ctx):
     err = float(np.abs(rec1.q[-1] - qd).max())
     h = f"""<p>proj1 moves the arm from q = 0 to the circle's start (0.8, 0.35) m, α = 0 (elbow
 down: q = {_vec(qd, 4)} rad) along a joint-space cubic of the limits-driven duration
-{tf_c:.4f} s, with {_math('<mi>τ</mi><mo>=</mo><mo>−</mo><msub><mi>k</mi><mi>p</mi></msub><mo>(</mo><mi>q</mi><mo>−</mo><msub><mi>q</mi><mi>s</mi></msub><mo>)</mo><mo>−</mo><msub><mi>k</mi><mi>v</mi></msub><mo>(</mo><mover><mi>q</mi><mo>˙</mo></mover><mo>−</mo><msub><mover><mi>q</mi><mo>˙</mo></mover><mi>s</mi></msub><mo>)</mo><mo>+</mo><mi>G</mi>')}.
+{tf_c:.4f} s, with {_math('<mi>τ</mi><mo>=</mo><mo>−</mo><msub><mi>k</mi><mi>p</mi></msub><mo>(</mo><mi>q</mi><mo>−</mo><msub><mi>q</mi><mi>s</mi></msub><mo>)</mo><mo>−</mo><msub><mi>k</mi><mi>v</mi></msub><mo>(</mo><mi>q̇</mi><mo>−</mo><msub><mi>q̇</mi><mi>s</mi></msub><mo>)</mo><mo>+</mo><mi>G</mi>')}.
 Final error {err:.2e} rad.</p>
 {_task_table(ctx, [("proj1", kp, kv, mt, sat)])}
 {_verdict_box(chk)}
@@ -837,7 +838,7 @@ def sec_proj2(ctx):
                    v["max_alpha_error"], _vec(v["max_tau"], 1)] for n, v in errs.items()])
     h = f"""<p>The circle of centre (0.6, 0.35) m and radius 0.2 m, counter-clockwise at
 2π/5 rad/s from (0.8, 0.35) m, α held at 0, with
-{_math('<mi>F</mi><mo>=</mo><mo>−</mo><msub><mi>k</mi><mi>p</mi></msub><mo>(</mo><mi>x</mi><mo>−</mo><msub><mi>x</mi><mi>d</mi></msub><mo>)</mo><mo>−</mo><msub><mi>k</mi><mi>v</mi></msub><mo>(</mo><mover><mi>x</mi><mo>˙</mo></mover><mo>−</mo><msub><mover><mi>x</mi><mo>˙</mo></mover><mi>d</mi></msub><mo>)</mo><mo>,</mo><mspace width="1em"/><mi>τ</mi><mo>=</mo><msup><mi>J</mi><mi>T</mi></msup><mi>F</mi><mo>+</mo><mi>G</mi>')}.
+{_math('<mi>F</mi><mo>=</mo><mo>−</mo><msub><mi>k</mi><mi>p</mi></msub><mo>(</mo><mi>x</mi><mo>−</mo><msub><mi>x</mi><mi>d</mi></msub><mo>)</mo><mo>−</mo><msub><mi>k</mi><mi>v</mi></msub><mo>(</mo><mi>ẋ</mi><mo>−</mo><msub><mi>ẋ</mi><mi>d</mi></msub><mo>)</mo><mo>,</mo><mspace width="1em"/><mi>τ</mi><mo>=</mo><msup><mi>J</mi><mi>T</mi></msup><mi>F</mi><mo>+</mo><mi>G</mi>')}.
 Max / RMS position error after the first second: {p2['max_pos_error'] * 1000:.2f} /
 {p2['rms_pos_error'] * 1000:.2f} mm; α {p2['max_alpha_error']:.4f} rad. With kp / 10:
 {p2d['max_pos_error'] * 1000:.2f} / {p2d['rms_pos_error'] * 1000:.2f} mm.</p>
@@ -921,11 +922,11 @@ def sec_proj3(ctx):
     wrong = [c for c in checks if c.verdict != "right"]
     h = f"""<p>The same circle, three revolutions ({_math('<msub><mi>θ</mi><mi>f</mi></msub><mo>=</mo><mn>6</mn><mi>π</mi>')}),
 with the angle on a linear segment with parabolic blends,
-{_math('<mo>|</mo><mover><mi>θ</mi><mo>¨</mo></mover><mo>|</mo><mo>≤</mo><mn>2</mn><mi>π</mi><mo>/</mo><mn>25</mn>')} rad/s²:</p>
-{_math('<msub><mi>t</mi><mi>f</mi></msub><mo>≥</mo><msqrt><mfrac><mrow><mn>4</mn><mo>(</mo><msub><mi>θ</mi><mi>f</mi></msub><mo>−</mo><msub><mi>θ</mi><mn>0</mn></msub><mo>)</mo></mrow><mover><mi>θ</mi><mo>¨</mo></mover></mfrac></msqrt><mo>=</mo><mn>10</mn><msqrt><mn>3</mn></msqrt><mo>=</mo><mn>' + f'{tfmin:.4f}' + '</mn>', True)}
-{_math('<msub><mi>t</mi><mi>b</mi></msub><mo>=</mo><mfrac><msub><mi>t</mi><mi>f</mi></msub><mn>2</mn></mfrac><mo>−</mo><mfrac><msqrt><mrow><msup><mover><mi>θ</mi><mo>¨</mo></mover><mn>2</mn></msup><msubsup><mi>t</mi><mi>f</mi><mn>2</mn></msubsup><mo>−</mo><mn>4</mn><mover><mi>θ</mi><mo>¨</mo></mover><mo>(</mo><msub><mi>θ</mi><mi>f</mi></msub><mo>−</mo><msub><mi>θ</mi><mn>0</mn></msub><mo>)</mo></mrow></msqrt><mrow><mn>2</mn><mover><mi>θ</mi><mo>¨</mo></mover></mrow></mfrac><mo>=</mo><mn>' + f'{tb3:.6g}' + '</mn>', True)}
+{_math('<mo>|</mo><mi>θ̈</mi><mo>|</mo><mo>≤</mo><mn>2</mn><mi>π</mi><mo>/</mo><mn>25</mn>')} rad/s²:</p>
+{_math('<msub><mi>t</mi><mi>f</mi></msub><mo>≥</mo><msqrt><mfrac><mrow><mn>4</mn><mo>(</mo><msub><mi>θ</mi><mi>f</mi></msub><mo>−</mo><msub><mi>θ</mi><mn>0</mn></msub><mo>)</mo></mrow><mi>θ̈</mi></mfrac></msqrt><mo>=</mo><mn>10</mn><msqrt><mn>3</mn></msqrt><mo>=</mo><mn>' + f'{tfmin:.4f}' + '</mn>', True)}
+{_math('<msub><mi>t</mi><mi>b</mi></msub><mo>=</mo><mfrac><msub><mi>t</mi><mi>f</mi></msub><mn>2</mn></mfrac><mo>−</mo><mfrac><msqrt><mrow><msup><mi>θ̈</mi><mn>2</mn></msup><msubsup><mi>t</mi><mi>f</mi><mn>2</mn></msubsup><mo>−</mo><mn>4</mn><mi>θ̈</mi><mo>(</mo><msub><mi>θ</mi><mi>f</mi></msub><mo>−</mo><msub><mi>θ</mi><mn>0</mn></msub><mo>)</mo></mrow></msqrt><mrow><mn>2</mn><mi>θ̈</mi></mrow></mfrac><mo>=</mo><mn>' + f'{tb3:.6g}' + '</mn>', True)}
 <p>with t<sub>f</sub> = {tf3:g} s. The deceleration phase, correctly:
-{_math('<mi>θ</mi><mo>(</mo><mi>t</mi><mo>)</mo><mo>=</mo><msub><mi>θ</mi><mi>f</mi></msub><mo>−</mo><mfrac><mn>1</mn><mn>2</mn></mfrac><mover><mi>θ</mi><mo>¨</mo></mover><msup><mrow><mo>(</mo><msub><mi>t</mi><mi>f</mi></msub><mo>−</mo><mi>t</mi><mo>)</mo></mrow><mn>2</mn></msup><mo>,</mo><mspace width="1em"/><mover><mi>θ</mi><mo>˙</mo></mover><mo>(</mo><mi>t</mi><mo>)</mo><mo>=</mo><mover><mi>θ</mi><mo>¨</mo></mover><mo>(</mo><msub><mi>t</mi><mi>f</mi></msub><mo>−</mo><mi>t</mi><mo>)</mo>', True)}</p>
+{_math('<mi>θ</mi><mo>(</mo><mi>t</mi><mo>)</mo><mo>=</mo><msub><mi>θ</mi><mi>f</mi></msub><mo>−</mo><mfrac><mn>1</mn><mn>2</mn></mfrac><mi>θ̈</mi><msup><mrow><mo>(</mo><msub><mi>t</mi><mi>f</mi></msub><mo>−</mo><mi>t</mi><mo>)</mo></mrow><mn>2</mn></msup><mo>,</mo><mspace width="1em"/><mi>θ̇</mi><mo>(</mo><mi>t</mi><mo>)</mo><mo>=</mo><mi>θ̈</mi><mo>(</mo><msub><mi>t</mi><mi>f</mi></msub><mo>−</mo><mi>t</mi><mo>)</mo>', True)}</p>
 {''.join(_verdict_box(c) for c in wrong)}
 <p>{len(checks) - len(wrong)} of the seed's {len(checks)} proj3 formulas are right as written
 (the summary lists each). Max / RMS position error {e3['max_pos_error'] * 1000:.2f} /
@@ -958,12 +959,17 @@ def _errors(rec_t, x, xd, t_skip=1.0):
 _CSS = """body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em;line-height:1.45}
 table{border-collapse:collapse;margin:0.6em 0}td,th{border:1px solid #ccc;padding:3px 8px}
 figure{margin:1em 0}img{max-width:100%;height:auto;display:block}
-figcaption{font-size:0.9em;color:#444}math[display=block]{margin:0.5em 0;overflow-x:auto}
+figcaption{font-size:0.9em;color:#444}math[display=block]{margin:0.5em 0}
+mtable.bm{border-left:1.5px solid #000;border-right:1.5px solid #000;padding:0.15em 0.35em;
+background:linear-gradient(#000,#000) left top/0.4em 1.5px no-repeat,
+linear-gradient(#000,#000) left bottom/0.4em 1.5px no-repeat,
+linear-gradient(#000,#000) right top/0.4em 1.5px no-repeat,
+linear-gradient(#000,#000) right bottom/0.4em 1.5px no-repeat}
 .check{border-left:4px solid #999;padding:0.3em 0.7em;margin:0.6em 0;background:#f7f7f7}
 .check.wrong{border-color:#c0392b}.check.approximate{border-color:#d68910}
 .check.right{border-color:#1e8449}.verdict{font-weight:bold;margin-left:0.4em}
 td.wrong{color:#c0392b;font-weight:bold}td.approximate{color:#b9770e;font-weight:bold}
-td.right{color:#1e8449;font-weight:bold}"""
+td.right{color:#1e8449;font-weight:bold}p.ok{color:#1e8449;margin:0 0 0.8em;font-size:0.9em}"""
 
 
 def _write_html(out, res, sections, checks):
