@@ -30,13 +30,6 @@ _RAW = dict(_OPT, _nrt=False)
 V_STICK = 1e-3          # rad/s: below this a joint may stick
 OK, DIVERGED = 0, 1
 
-# mode ids and their law families (the order is the public MODES list in sim.py)
-MODE_NAMES = ("nocontrol", "float", "open", "njhold", "jhold", "njmove", "jmove", "njgoto",
-              "jgoto", "njtrack", "jtrack", "nxtrack", "xtrack", "nhold", "hold", "ngoto",
-              "goto", "ntrack", "track", "pfmove", "line", "proj1", "proj2", "proj3")
-M = {name: i for i, name in enumerate(MODE_NAMES)}
-
-
 @njit(**_OPT)
 def work(n, m):
     """Scratch arrays of one servo loop (n joints, m op-space coordinates), allocated once so
@@ -221,11 +214,12 @@ def _saturate(v, k, dxmax, wmax):
 
 
 @njit(**_RAW)
-def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, obst, line,
+def control(K, law, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, obst, line,
             after_end, tau, xout, dxout, smin_out, W):
-    """Built-in control law of ``mode`` at state (q, dq). Writes tau, and x, dx (J_x dq) of
-    the tip. lim = (dxmax, wmax, sbound, rho0, eta). obst (k, 4) spheres (centre, radius);
-    line (6,) = point, direction. W = work(n, m)."""
+    """Built-in control law selected by ``law`` (pumasim.modes.law_flags: family, decoupled,
+    gravity, saturate, feedforward, obstacles, line, float_after_end) at state (q, dq). Writes
+    tau, and x, dx (J_x dq) of the tip. lim = (dxmax, wmax, sbound, rho0, eta). obst (k, 4)
+    spheres (centre, radius); line (6,) = point, direction. W = work(n, m)."""
     n = q.shape[0]
     m = xout.shape[0]
     mt = dxd.shape[0]
@@ -234,6 +228,8 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
     T, S6, Iw, Ic, A, vel, acc, f, zero = W[0], W[1], W[2], W[3], W[4], W[6], W[7], W[8], W[9]
     Jg, Jx, X, N3 = W[15], W[16], W[17], W[18]
     G, B, u = N3[0], N3[1], N3[2]
+    family, decoupled, gravity, saturate = law[0], law[1] != 0, law[2] != 0, law[3] != 0
+    feedforward, obstacles, online = law[4] != 0, law[5] != 0, law[6] != 0
     chain(K, q, T)
     spatial(K, T, n, S6, Iw)
     rnea(K, S6, Iw, zero, zero, 1.0, G, vel, acc, f)
@@ -246,49 +242,44 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
             s += Jx[i, j] * dq[j]
         dxout[i] = s
     smin_out[0] = -1.0
-    if after_end and mode == 21:          # proj1: float after the end of the spline
-        mode = 1
-    if mode == 0:
+    if after_end and law[7] != 0:           # proj1: float after the end of the spline
+        family = 1
+    if family == 0:                         # no control
         for j in range(n):
             tau[j] = 0.0
         return
-    if mode == 1 or mode == 2:
+    if family == 1:                         # gravity compensation only
         for j in range(n):
             tau[j] = G[j]
         return
-    needAB = mode in (4, 6, 8, 10, 12)
-    if needAB or mode in (14, 16, 18, 19, 20):
+    if decoupled:
         crba(K, S6, Iw, A, Ic)
         rnea(K, S6, Iw, dq, zero, 0.0, B, vel, acc, f)
-    if mode <= 12:
+    if family == 2:                         # ---- joint-space laws
         for j in range(n):
             e = q[j] - qd[j]
-            if mode == 7 or mode == 8:
+            if saturate:                    # goto: velocity towards qd, clipped to dqmax
                 v = dqd[j] - kp[j] / max(kv[j], 1e-4) * e
                 v = min(max(v, -dqmax[j]), dqmax[j])
                 u[j] = -kv[j] * (dq[j] - v)
             else:
                 u[j] = -kp[j] * e - kv[j] * (dq[j] - dqd[j])
-                if mode >= 9:
+                if feedforward:
                     u[j] += ddqd[j]
-        if needAB:
+        if decoupled:
             for i in range(n):
                 s = B[i] + G[i]
                 for j in range(n):
                     s += A[i, j] * u[j]
                 tau[i] = s
-        elif mode == 3:
-            for j in range(n):
-                tau[j] = u[j]
-        else:
+        elif gravity:
             for j in range(n):
                 tau[j] = u[j] + G[j]
+        else:
+            for j in range(n):
+                tau[j] = u[j]
         return
-    if mode == 21:                          # proj1: joint spline, PD + G
-        for j in range(n):
-            tau[j] = -kp[j] * (q[j] - qd[j]) - kv[j] * (dq[j] - dqd[j]) + G[j]
-        return
-    # ---- operational-space modes
+    # ---- operational-space laws
     J = Jx[:mt]
     task_jac(K, Jg, J)
     dxt, e, F, xl, vs, mu, pp, Jd, Fs, dvec = X[0, :mt], X[1, :mt], X[2, :mt], X[3, :m], \
@@ -298,7 +289,7 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
         for j in range(n):
             s += J[i, j] * dq[j]
         dxt[i] = s
-    if mode == 20:                          # line: goal = nearest point of the line
+    if online:                              # line: goal = nearest point of the line
         for i in range(m):
             xl[i] = xd[i]
         p0 = line[:3]
@@ -317,19 +308,19 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
             F[i] = -kp[i] * e[i] - kv[i] * dxt[i]
     else:
         task_error(K, xout, xd, e)
-        if mode in (13, 14, 15, 16, 19):    # saturated goto family
+        if saturate:                        # the goto family
             for i in range(mt):
                 vs[i] = dxd[i] - kp[i] / max(kv[i], 1e-4) * e[i]
             _saturate(vs, kpos, lim[0], lim[1])
             for i in range(mt):
                 F[i] = -kv[i] * (dxt[i] - vs[i])
-        else:                               # ntrack, track, proj2, proj3
+        else:                               # tracking
             for i in range(mt):
                 F[i] = -kp[i] * e[i] - kv[i] * (dxt[i] - dxd[i])
-            if mode == 18:
+            if feedforward:
                 for i in range(mt):
                     F[i] += ddxd[i]
-    if mode == 19:                          # potential-field obstacles
+    if obstacles:                           # potential-field obstacles
         pt = T[n, :3, 3]
         rho0, eta = lim[3], lim[4]
         for o in range(obst.shape[0]):
@@ -342,9 +333,8 @@ def control(K, mode, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, ob
                 for i in range(kpos):
                     F[i] += mag * (S[i, 0] * dvec[0] + S[i, 1] * dvec[1] + S[i, 2] * dvec[2]) \
                         / max(dist, 1e-12)
-    if mode in (14, 16, 18, 19, 20):        # dynamically decoupled: Lambda F + mu + p
+    if decoupled:                           # dynamically decoupled: Lambda F + mu + p
         Lam = W[19][:mt, :mt]
-        rnea(K, S6, Iw, dq, zero, 0.0, B, vel, acc, f)
         tip_bias(K, T, n, vel, acc, Jd)
         smin_out[0] = opspace(J, A, B, G, Jd, lim[2], Lam, mu, pp, W[20], W[21])
         for i in range(mt):
@@ -420,7 +410,7 @@ def finish_torque(q, tau, fr, taumax, jl, jlp, tlim):
 
 
 @njit(**_RAW)
-def run_ticks(K, fr, taumax, mode, kp, kv, SPq, SPdq, SPddq, SPx, SPdx, SPddx, sp_end, lim,
+def run_ticks(K, fr, taumax, law, kp, kv, SPq, SPdq, SPddq, SPx, SPdx, SPddx, sp_end, lim,
               dqmax, obst, line, jl, spring, q, dq, t0, dt, nsub, flags, dq_bound, every,
               R_t, R_q, R_dq, R_tau, R_qd, R_x, R_dx, R_xd, W):
     """Run len(SPq) ticks of a built-in mode; flags = (friction, torque_limits, stops,
@@ -435,7 +425,7 @@ def run_ticks(K, fr, taumax, mode, kp, kv, SPq, SPdq, SPddq, SPx, SPdx, SPddx, s
     friction, tlim, stops, jlp, spr = flags[0], flags[1], flags[2], flags[3], flags[4]
     for k in range(nt):
         t = t0 + k * dt
-        control(K, mode, q, dq, kp, kv, SPq[k], SPdq[k], SPddq[k], SPx[k], SPdx[k], SPddx[k],
+        control(K, law, q, dq, kp, kv, SPq[k], SPdq[k], SPddq[k], SPx[k], SPdx[k], SPddx[k],
                 lim, dqmax, obst, line, k >= sp_end, tau, x, dx, sm, W)
         if not finish_torque(q, tau, fr, taumax, jl, jlp, tlim):
             return DIVERGED, k, rec

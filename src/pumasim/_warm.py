@@ -50,8 +50,9 @@ def _setup():
 
 def control():
     from . import _simkernels as sk
+    from .modes import law_flags
     sim, sp, (fr, obst, line, lim, jl, spring, flags), kp, kv, W = _setup()
-    sk.control(sim.robot._K, sk.M["proj2"], sim.q.copy(), sim.dq.copy(), kp, kv,
+    sk.control(sim.robot._K, law_flags("proj2"), sim.q.copy(), sim.dq.copy(), kp, kv,
                *(a[0] for a in sp), lim, sim.dq_max, obst, line, False, W[22][0], W[23][0],
                W[23][1], W[24], W)
 

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _simkernels as sk
+from .modes import MODES as MODE_TABLE, NAMES, gain_size, law_flags
 from .recording import Recording
 from .robot import InputError, Robot, check_vec, robot as get_robot
 from .trajectory import LSPB, Circle, ConstantRate, Cubic, min_duration
@@ -32,39 +33,12 @@ from .trajectory import LSPB, Circle, ConstantRate, Cubic, min_duration
 __all__ = ["Simulator", "SimulationError", "MODES", "simulate_batch", "ServoState",
            "default_gains", "CIRCLE"]
 
-MODES = sk.MODE_NAMES
-OP_MODES = {"nhold", "hold", "ngoto", "goto", "ntrack", "track", "pfmove", "line", "proj2",
-            "proj3"}
-X_GOAL = frozenset(OP_MODES | {"nxtrack", "xtrack"})   # modes whose goal is an op-space x
-NO_GOAL = frozenset({"nocontrol", "float", "open", "njhold", "jhold", "nhold", "hold", "line",
-                     "proj2", "proj3"})     # modes that take no goal values (proj1's is optional)
-
-MODE_HELP = {    # one line per built-in mode, for `help MODE` and the view
-    "nocontrol": "tau = 0: the arm falls",
-    "float": "tau = G: gravity compensated, the arm floats",
-    "open": "as float (placeholder of the original)",
-    "njhold": "hold q at entry: tau = -kp e - kv dq (no gravity compensation)",
-    "jhold": "hold q at entry, decoupled: tau = A(-kp e - kv dq) + B + G",
-    "njmove": "step to qd: tau = -kp e - kv dq + G",
-    "jmove": "step to qd, decoupled: tau = A(-kp e - kv dq) + B + G",
-    "njgoto": "to qd at velocity <= dqmax: tau = -kv (dq - v) + G",
-    "jgoto": "to qd at velocity <= dqmax, decoupled",
-    "njtrack": "cubic spline to qd (duration from dqmax, ddqmax), PD + feed-forward + G",
-    "jtrack": "cubic spline to qd, decoupled",
-    "nxtrack": "inverse kinematics of the goal pose, then njtrack",
-    "xtrack": "inverse kinematics of the goal pose, then jtrack",
-    "nhold": "hold x at entry: tau = J^T F' + G",
-    "hold": "hold x at entry, op-space decoupled: tau = J^T (Lambda F' + mu + p)",
-    "ngoto": "to xd at op-space speed <= dxmax, wmax: tau = J^T F' + G",
-    "goto": "to xd, op-space decoupled (damped near singularities)",
-    "ntrack": "op-space cubic spline to xd: tau = J^T F + G",
-    "track": "op-space cubic spline to xd, decoupled",
-    "pfmove": "goto with potential-field repulsion from the obstacles",
-    "line": "tip to the nearest point of the line, free along it",
-    "proj1": "course: joint cubic spline to the circle start, PD + G, float after",
-    "proj2": "course: circle at 2 pi / 5 rad/s, tau = J^T F + G (kp 5000 4500 180)",
-    "proj3": "course: three circle revolutions with parabolic blends (tf 20 s, tb 5 s)",
-}
+MODES = NAMES                  # built-in mode names, in id order (pumasim.modes.MODES)
+# views of the mode table, kept for the modules that read them
+OP_MODES = frozenset(m.name for m in MODE_TABLE.values() if m.gains == "task")
+X_GOAL = frozenset(m.name for m in MODE_TABLE.values() if m.goal == "op" or m.gains == "task")
+NO_GOAL = frozenset(m.name for m in MODE_TABLE.values() if m.goal == "none")
+MODE_HELP = {m.name: m.help for m in MODE_TABLE.values()}
 
 # the course's circle (PUMASIM.md, seed report): centre, radius, start angle, alpha
 CIRCLE = {"centre": (0.6, 0.35), "radius": 0.2, "start_angle": 0.0, "alpha": 0.0,
@@ -114,7 +88,7 @@ def default_gains(robot_name):
     out = {}
     spec = data.get(robot_name, {})
     for mode in MODES:
-        size = r.m_task if mode in OP_MODES else r.dof
+        size = gain_size(mode, r) if mode in MODE_TABLE else r.dof
         g = spec.get(mode, data["default"])
         kp = np.broadcast_to(np.asarray(g["kp"], float), (size,)).copy()
         kv = np.broadcast_to(np.asarray(g["kv"], float), (size,)).copy()
@@ -515,7 +489,7 @@ class Simulator:
             goal = []
         new_gains = None
         if kp is not None or kv is not None:
-            size = r.m_task if name in OP_MODES else r.dof
+            size = gain_size(name, r) if name in MODE_TABLE else r.dof
             okp, okv = self.gains.get(name, (np.full(size, 400.0), np.full(size, 40.0)))
 
             def gain(label, v, old):
@@ -544,62 +518,80 @@ class Simulator:
         return np.array(goal)
 
     def _make_plan(self, name, goal, duration, elbow):
+        """The setpoints of mode ``name`` entered now: the table's plan builder."""
         r = self.robot
         q0, x0 = self.q.copy(), r.x(self.q)
-        n, m = r.dof, r.m
-        if name in ("nocontrol", "float", "open", "njhold", "jhold") or name in self.user_laws \
-                and name not in MODES:
-            if name not in self.user_laws and goal:
-                raise InputError(f"mode {name} takes no goal values, got {goal}")
-            if name in self.user_laws and name not in MODES and goal:
-                g = np.array(goal)
-                return _Plan(r, q=g if len(g) == n else q0, x=g if len(g) == m else x0)
+        if name in self.user_laws and name not in MODE_TABLE:      # a user's own mode
+            g = np.array(goal)
+            if len(g):
+                return _Plan(r, q=g if len(g) == r.dof else q0, x=g if len(g) == r.m else x0)
             return _Plan(r, q=q0, x=x0)
-        if name in ("njmove", "jmove", "njgoto", "jgoto"):
-            qd = self._want(name, goal, n)
-            if name.endswith("goto"):
-                qd = np.clip(qd, r.q_min, r.q_max)
-            return _Plan(r, q=qd)
-        if name in ("njtrack", "jtrack", "nxtrack", "xtrack", "proj1"):
-            if name in ("nxtrack", "xtrack"):
-                xg = self._want(name, goal, m)
-                sols = r.ik(xg, nan_unreachable=True) if elbow is None else \
-                    r.ik(xg, elbow=elbow)[None]
-                ok = np.all(np.isfinite(sols), axis=-1)
-                if not np.any(ok):
-                    self.events.append((self.t, f"{name}: goal {xg.tolist()} is unreachable; "
-                                                f"staying put"))
-                    return _Plan(r, q=q0)
-                sols = sols[ok]
-                qd = sols[np.argmin(np.abs(np.angle(np.exp(1j * (sols - q0)))).sum(1))]
-            elif name == "proj1" and not goal:
-                qd = proj1_goal(r)
-            else:
-                qd = self._want(name, goal, n)
-            D = np.abs(qd - q0)
-            T = float(np.max(np.maximum(1.5 * D / self.dq_max, np.sqrt(6 * D / self.ddq_max))))
-            if duration is not None:
-                T = float(duration)
-            if T <= 0:
-                return _Plan(r, q=qd)
-            return _Plan(r, joint=Cubic(q0, qd, T), end=T, info={"tf": T, "qd": qd})
-        if name in NO_GOAL and goal:        # (the joint-hold ones returned above)
+        mode = MODE_TABLE[name]
+        if mode.goal == "none" and goal:
             raise InputError(f"mode {name} takes no goal values, got {goal}")
-        if name in ("nhold", "hold", "line"):
-            return _Plan(r, x=x0)
-        if name in ("ngoto", "goto", "pfmove"):
-            return _Plan(r, x=self._want(name, goal, m))
-        if name in ("ntrack", "track"):
-            xg = self._want(name, goal, m)
-            op, T = _op_cubic(r, x0, xg, self.dx_max, self.w_max, self.ddx_max)
-            return _Plan(r, op=op, end=T, info={"tf": T})
-        if name in ("proj2", "proj3"):
-            if r.model.opspace != "planar":
-                raise InputError(f"{name} is the course's planar circle: use robot puma3 or "
-                                 f"rrr (this is {r.name})")
-            path = course_circle(name)
-            return _Plan(r, op=path.sample, end=path.tf, info={"path": path})
-        raise InputError(f"mode {name} is not set up")  # pragma: no cover
+        want = {"joint": r.dof, "op": r.m}.get(mode.goal)
+        if want is not None:
+            goal = self._want(name, goal, want)
+        return getattr(self, "_plan_" + mode.plan)(name, np.asarray(goal, float), q0, x0,
+                                                   duration, elbow)
+
+    # plan builders, one per `plan` of the mode table: (name, goal, q0, x0, duration, elbow)
+    def _plan_hold_joint(self, name, goal, q0, x0, *_):
+        return _Plan(self.robot, q=q0, x=x0)
+
+    def _plan_joint_goal(self, name, goal, *_):
+        return _Plan(self.robot, q=goal)
+
+    def _plan_joint_goal_clamped(self, name, goal, *_):
+        return _Plan(self.robot, q=np.clip(goal, self.robot.q_min, self.robot.q_max))
+
+    def _joint_spline(self, qd, q0, duration):
+        """Cubic from q0 to qd, its duration from dq_max / ddq_max (or ``duration``)."""
+        D = np.abs(qd - q0)
+        T = float(np.max(np.maximum(1.5 * D / self.dq_max, np.sqrt(6 * D / self.ddq_max))))
+        if duration is not None:
+            T = float(duration)
+        if T <= 0:
+            return _Plan(self.robot, q=qd)
+        return _Plan(self.robot, joint=Cubic(q0, qd, T), end=T, info={"tf": T, "qd": qd})
+
+    def _plan_joint_spline(self, name, goal, q0, x0, duration, elbow):
+        return self._joint_spline(goal, q0, duration)
+
+    def _plan_ik_spline(self, name, xg, q0, x0, duration, elbow):
+        r = self.robot
+        sols = r.ik(xg, nan_unreachable=True) if elbow is None else r.ik(xg, elbow=elbow)[None]
+        ok = np.all(np.isfinite(sols), axis=-1)
+        if not np.any(ok):
+            self.events.append((self.t, f"{name}: goal {xg.tolist()} is unreachable; "
+                                        f"staying put"))
+            return _Plan(r, q=q0)
+        sols = sols[ok]
+        qd = sols[np.argmin(np.abs(np.angle(np.exp(1j * (sols - q0)))).sum(1))]
+        return self._joint_spline(qd, q0, duration)
+
+    def _plan_course_start(self, name, goal, q0, x0, duration, elbow):
+        r = self.robot
+        qd = proj1_goal(r) if not len(goal) else self._want(name, list(goal), r.dof)
+        return self._joint_spline(qd, q0, duration)
+
+    def _plan_hold_op(self, name, goal, q0, x0, *_):
+        return _Plan(self.robot, x=x0)
+
+    def _plan_op_goal(self, name, goal, *_):
+        return _Plan(self.robot, x=goal)
+
+    def _plan_op_spline(self, name, xg, q0, x0, *_):
+        op, T = _op_cubic(self.robot, x0, xg, self.dx_max, self.w_max, self.ddx_max)
+        return _Plan(self.robot, op=op, end=T, info={"tf": T})
+
+    def _plan_circle(self, name, goal, *_):
+        r = self.robot
+        if r.model.opspace != "planar":
+            raise InputError(f"{name} is the course's planar circle: use robot puma3 or "
+                             f"rrr (this is {r.name})")
+        path = course_circle(name)
+        return _Plan(r, op=path.sample, end=path.tf, info={"path": path})
 
     # -- user controllers -------------------------------------------------------------------
     def load_controller(self, path):
@@ -682,7 +674,7 @@ class Simulator:
         """kp, kv of a built-in mode as the compiled loop needs them (sim.gains may have been
         edited by hand): float64 (size,), finite, >= 0."""
         r = self.robot
-        size = r.m_task if mode in OP_MODES else r.dof
+        size = gain_size(mode, r) if mode in MODE_TABLE else r.dof
         try:
             kp, kv = self.gains[mode]
         except (KeyError, TypeError, ValueError):
@@ -896,7 +888,7 @@ class Simulator:
         q, dq = self.q.copy(), self.dq.copy()
         # record indexes are aligned to the global tick count
         status, done, count = sk.run_ticks(
-            r._K, fr, r.model.tau_max, sk.M[mode], kp, kv, *sp, sp_end, lim, self.dq_max,
+            r._K, fr, r.model.tau_max, law_flags(mode), kp, kv, *sp, sp_end, lim, self.dq_max,
             obst, line, jl, spring, q, dq, self.t, self.dt, self.substeps, flags,
             self.dq_bound, 1, *self._scratch_rec(nt), self._work())
         R2 = self._gather(first, every, done)
@@ -1001,7 +993,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     r = sim.robot
     if mode not in MODES:
         raise InputError(f"simulate_batch runs built-in modes; unknown {mode!r}")
-    size = r.m_task if mode in OP_MODES else r.dof
+    size = gain_size(mode, r) if mode in MODE_TABLE else r.dof
     Q0 = np.zeros((1, r.dof)) if q0 is None else np.atleast_2d(np.asarray(q0, float))
     sizes = [len(Q0)]
     for a in (kp, kv, dq0):
@@ -1010,8 +1002,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     N = max(sizes)
     if any(s not in (1, N) for s in sizes):
         raise InputError(f"batch sizes disagree: {sizes}")
-    if len(Q0) > 1 and mode in ("njhold", "jhold", "nhold", "hold", "njtrack", "jtrack",
-                                "nxtrack", "xtrack", "ntrack", "track", "proj1", "line"):
+    if len(Q0) > 1 and MODE_TABLE[mode].uses_start:
         raise InputError(f"mode {mode} plans from the initial state: give one q0 for the "
                          f"whole batch")
     sim.reset(Q0[0])
@@ -1039,7 +1030,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
            "xd": np.empty((N, nrec, m))}
     status = np.zeros(N, np.int64)
     done = np.zeros(N, np.int64)
-    K, taumax, code = r._K, r.model.tau_max, sk.M[mode]
+    K, taumax, code = r._K, r.model.tau_max, law_flags(mode)
 
     def block(lo, hi):
         # the compiled loop releases the GIL: blocks of runs go in parallel on threads
