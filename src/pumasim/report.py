@@ -24,7 +24,7 @@ import numpy as np
 from . import plots
 from .robot import robot as get_robot
 from .sim import CIRCLE, Simulator, course_circle, proj1_goal, simulate_batch
-from .trajectory import LSPB, Cubic, CubicVia, min_duration, via_times
+from .trajectory import Cubic, CubicVia, min_duration, via_times
 
 __all__ = ["generate", "COURSE_CONFIGS", "VIA", "SEED", "SECTIONS", "Section", "Check"]
 
