@@ -648,7 +648,7 @@ def markdown(doc):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m benchmarks")
-    ap.add_argument("--quick", action="store_true", help="smaller cases (a few minutes)")
+    ap.add_argument("--quick", action="store_true", help="smaller cases (about a minute)")
     ap.add_argument("--json", help="write the table (and the machine) to this file")
     ap.add_argument("--only", help="run only the case groups whose name contains this text "
                     f"({', '.join(GROUPS)})")
