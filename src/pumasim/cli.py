@@ -74,6 +74,7 @@ def _cmd_run(a):
         check_writable(a.out)
     sim = Simulator(a.robot, dt=a.dt, friction=not a.no_friction,
                     torque_limits=not a.no_torque_limits, joint_stops=a.joint_stops)
+    sim.warn = False                   # problems are printed below, one line each
     if a.controller:
         sim.load_controller(a.controller)
     if a.q0:
@@ -102,8 +103,10 @@ def _cmd_run(a):
         print(f"pumasim run: interrupted ({sig.name}) at t = {sim.t:.3f} s{saved}",
               file=sys.stderr, flush=True)
         return sig.exit_code
-    for t, msg in sim.events:
-        print(f"[t = {t:.3f} s] {msg}", file=sys.stderr)
+    import os
+    for t, msg in sim.events:      # a failing law's traceback only with PUMASIM_DEBUG=1
+        text = msg if os.environ.get("PUMASIM_DEBUG") else msg.strip().splitlines()[0]
+        print(f"[t = {t:.3f} s] {text}", file=sys.stderr)
     if not len(rec):
         print(f"{a.mode} on {r.name}: 0 ticks (duration {a.duration:g} s)")
     else:

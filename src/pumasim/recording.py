@@ -6,7 +6,7 @@ qd (n) the joint setpoint actually used, x (m), dx (m), xd (m), mode.
 The gather format (``.txt`` / ``.dat``) is the original's column order:
 time, q, dq, qd, tau, x, dx, xd (22 columns for 3 joints), without mode.
 
-Durability (docs/saving.md): every file is written by :func:`atomic_write` (a temporary file
+Durability (docs/saving-and-access.md): every file is written by :func:`atomic_write` (a temporary file
 in the same folder, flushed to disk, then renamed over the target), so the previous file
 survives any failure; a recording that is still running streams to ``<file>.part``
 (:class:`RecordingStream`, raw rows appended, flushed at least once a second), which
@@ -617,7 +617,9 @@ def _load(path, kind, robot):
         for tok in first.split()[2:]:
             k, _, v = tok.partition("=")
             meta[k] = unquote(v)
-    data = np.loadtxt(path, ndmin=2, comments=("%", "#"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        data = np.loadtxt(path, ndmin=2, comments=("%", "#"))
     if data.size == 0:
         raise _not_a_recording(path, "no data rows")
     if robot is None:

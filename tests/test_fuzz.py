@@ -1,0 +1,402 @@
+"""Hostile input, everywhere a user can type or pass something: the Python API, the prompt,
+the recording loaders and the command line (each CLI case in its own process). Every case
+must be refused with a clean error (ValueError / TypeError at the API, one line at the prompt,
+exit 1 or 2 and no traceback on the command line) and must never crash, hang or change state.
+"""
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+import pumasim
+from pumasim.live import LiveSim
+from pumasim.recording import load_recording
+from pumasim.shell import Shell
+
+FUZZ = settings(max_examples=40, deadline=None,
+                suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                       HealthCheck.too_slow])
+NASTY = [np.nan, np.inf, -np.inf, 1e308, -1e308, "0.1", 1j, None, object(), [], [[1, 2], [3]],
+         {"a": 1}, True, b"\x00"]
+
+
+# -- the Python API ---------------------------------------------------------------------------
+def _api_cases():
+    r = pumasim.robot("puma3")
+    q = np.zeros(3)
+    cases = []
+    for bad in NASTY + [[0.1, 0.2], np.zeros((2, 2)), ["0.1", "0.2", "0.3"], [1j, 0, 0],
+                        [0, np.nan, 0], np.array([0, 0, np.inf])]:
+        for name in ("x", "fk", "jacobian", "mass_matrix", "gravity", "frames",
+                     "task_jacobian", "singularity"):
+            cases.append((f"robot.{name}({bad!r:.30})", lambda n=name, b=bad: getattr(r, n)(b)))
+        for name in ("bias", "coriolis_matrix", "energy", "dx", "opspace"):
+            cases.append((f"robot.{name}(q, {bad!r:.30})",
+                          lambda n=name, b=bad: getattr(r, n)(q, b)))
+        if bad is not None:                    # (ddq=None means zero)
+            cases.append((f"inverse_dynamics ddq={bad!r:.30}",
+                          lambda b=bad: r.inverse_dynamics(q, q, b)))
+        cases.append((f"forward_dynamics tau={bad!r:.30}", lambda b=bad: r.forward_dynamics(q, q, b)))
+    for bad in (np.nan, -1.0, np.inf, "1", 1j, None if False else [1.0]):
+        cases.append((f"opspace damping={bad!r}", lambda b=bad: r.opspace(q, q, damping=b)))
+        cases.append((f"singularity tol={bad!r}", lambda b=bad: r.singularity(q, tol=b)))
+    for bad in (5, 1.5, None, ["puma3"], "nope", "../../etc/passwd.toml"):
+        cases.append((f"robot({bad!r})", lambda b=bad: pumasim.robot(b)))
+    return cases
+
+
+def _sim_cases():
+    """(description, fn(sim)) that must raise before any state changes."""
+    c = []
+    for bad in (4, -1, 3.0, "0", None, True, 10**30):
+        c.append((f"spring body {bad!r}", lambda s, b=bad: setattr(
+            s, "spring", (b, np.zeros(3), np.zeros(3), 10.0))))
+    for bad in ([np.nan, 0, 0], [0, 0], "abc", [1j, 0, 0]):
+        c.append((f"spring point {bad!r}", lambda s, b=bad: setattr(
+            s, "spring", (3, b, np.zeros(3), 10.0))))
+    c += [("spring k nan", lambda s: setattr(s, "spring", (3, np.zeros(3), np.zeros(3), np.nan))),
+          ("spring k < 0", lambda s: setattr(s, "spring", (3, np.zeros(3), np.zeros(3), -1.0))),
+          ("spring not a tuple", lambda s: setattr(s, "spring", 5))]
+    for attr in ("q", "dq", "dq_max", "ddq_max"):
+        for bad in ([0, 0], [np.nan, 0, 0], ["1", "2", "3"], [1j, 0, 0], None, np.zeros((3, 3))):
+            c.append((f"sim.{attr} = {bad!r:.30}", lambda s, a=attr, b=bad: setattr(s, a, b)))
+    for bad in ([0, 0, 0], [-1, 1, 1]):
+        c.append((f"dq_max = {bad}", lambda s, b=bad: setattr(s, "dq_max", b)))
+    for attr in ("dq_bound", "dx_max", "ddx_max", "w_max", "rho0", "jl_q0", "t"):
+        for bad in (np.nan, np.inf if attr != "t" else np.nan, "1", 1j, None, True):
+            c.append((f"sim.{attr} = {bad!r}", lambda s, a=attr, b=bad: setattr(s, a, b)))
+    for attr in ("dq_bound", "dx_max", "w_max"):
+        c.append((f"sim.{attr} = 0", lambda s, a=attr: setattr(s, a, 0.0)))
+    for attr in ("friction", "torque_limits", "joint_stops", "joint_limit_potential"):
+        c.append((f"sim.{attr} = 'no'", lambda s, a=attr: setattr(s, a, "no")))
+    for goal in ((np.nan, 0, 0), (np.inf, 0, 0), (1e300, 0, 0), ("a", 0, 0), (1j, 0, 0),
+                 (0, 0), (0, 0, 0, 0), ([[0, 0]],)):
+        for mode in ("njmove", "njtrack", "goto", "track", "xtrack"):
+            c.append((f"set_mode {mode} {goal!r:.30}", lambda s, m=mode, g=goal: s.set_mode(m, *g)))
+    for kp in (np.nan, -1.0, [1, 2], "a", 1j, [np.inf, 0, 0]):
+        c.append((f"set_mode kp={kp!r}", lambda s, k=kp: s.set_mode("njmove", 0, 0, 0, kp=k)))
+    c += [("set_mode unknown", lambda s: s.set_mode("fly")),
+          ("set_mode float with goal", lambda s: s.set_mode("float", 1.0)),
+          ("reset wrong q", lambda s: s.reset([0, 0])),
+          ("reset nan t", lambda s: s.reset(t=np.nan)),
+          ("reset dq nan", lambda s: s.reset(None, [np.nan, 0, 0]))]
+    for d in (-1, np.nan, np.inf, "1", None, 1j, True):
+        c.append((f"run({d!r})", lambda s, d=d: s.run(d)))
+    for t in (-1, 1.5, "3", None):
+        c.append((f"run_ticks({t!r})", lambda s, t=t: s.run_ticks(t)))
+    c.append(("run to an unknown format", lambda s: s.run(0.01, out="x.exe")))
+    return c
+
+
+def _hand_edited_cases():
+    """Attributes a user edits by hand (dicts, lists): refused at the next run."""
+    c = []
+    for kp in ([1, 2], [np.nan] * 3, [-1] * 3, "abc", None):
+        c.append((f"sim.gains['njmove'] = ({kp!r:.20}, ...)",
+                  lambda s, k=kp: s.gains.__setitem__("njmove", (k, np.ones(3)))))
+    for ob in (([0, 0], 0.1), ([0, 0, 0], -1), ([np.nan, 0, 0], 0.1), (1, 2, 3), "x"):
+        c.append((f"sim.obstacles = [{ob!r:.20}]", lambda s, o=ob: s.obstacles.append(o)))
+    for ln in (([0, 0, 0], [0, 0, 0]), ([0, 0], [1, 0, 0]), "ab", ([np.nan] * 3, [1, 0, 0])):
+        c.append((f"sim.line = {ln!r:.20}", lambda s, v=ln: setattr(s, "line", v)))
+    return c
+
+
+API_CASES = _api_cases()
+SIM_CASES = _sim_cases()
+EDIT_CASES = _hand_edited_cases()
+
+
+@pytest.mark.parametrize("i", range(len(API_CASES)))
+def test_robot_api_refuses_hostile_input(i):
+    name, fn = API_CASES[i]
+    with pytest.raises((ValueError, TypeError)):
+        fn()
+
+
+def test_simulator_refuses_hostile_input_before_changing_state(tmp_path):
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("njmove", 0.1, 0.2, 0.3)
+    sim.run(0.1)
+    for name, fn in SIM_CASES:
+        before = (sim.q.copy(), sim.dq.copy(), sim.t, sim.mode, sim.spring,
+                  {k: (v[0].copy(), v[1].copy()) for k, v in sim.gains.items()})
+        with pytest.raises((ValueError, TypeError)) as e:
+            fn(sim)
+        assert str(e.value), name
+        assert np.array_equal(sim.q, before[0]) and np.array_equal(sim.dq, before[1]), name
+        assert sim.t == before[2] and sim.mode == before[3] and sim.spring == before[4], name
+        assert all(np.array_equal(sim.gains[k][0], v[0]) for k, v in before[5].items()), name
+    assert sim.q.dtype == np.float64
+
+
+@pytest.mark.parametrize("i", range(len(EDIT_CASES)))
+def test_hand_edited_settings_are_refused_at_the_compiled_boundary(i):
+    name, fn = EDIT_CASES[i]
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("njmove" if "gains" in name else "pfmove" if "obst" in name else "line",
+                 *([0.1, 0.2, 0.3] if "gains" in name else [0.6, 0.4, 0.0] if "obst" in name
+                   else []))
+    fn(sim)
+    t0 = sim.t
+    with pytest.raises((ValueError, TypeError)):
+        sim.run(0.01)
+    assert sim.t == t0
+
+
+@FUZZ
+@given(st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**6, 10**6)),
+                min_size=0, max_size=5),
+       st.sampled_from(["x", "jacobian", "gravity", "mass_matrix", "singularity"]))
+def test_robot_methods_give_finite_results_or_refuse(vals, method):
+    r = pumasim.robot("puma3")
+    try:
+        out = getattr(r, method)(vals)
+    except (ValueError, TypeError):
+        return
+    assert len(vals) == 3 and all(math.isfinite(v) for v in vals)
+    arrays = out.values() if isinstance(out, dict) else [out]
+    for a in arrays:
+        a = np.asarray(a, float)
+        assert np.all(np.isfinite(a) | np.isinf(a)) if method == "singularity" else \
+            np.all(np.isfinite(a)), (vals, method)
+
+
+@FUZZ
+@given(st.sampled_from(["njmove", "jgoto", "njtrack", "goto", "ntrack", "pfmove", "xtrack"]),
+       st.lists(st.floats(-20, 20), min_size=3, max_size=3))
+def test_any_finite_goal_runs_without_crashing(mode, goal):
+    sim = pumasim.Simulator("puma3")
+    sim.warn = False
+    try:
+        sim.set_mode(mode, *goal)
+        rec = sim.run(0.05)
+    except pumasim.sim.SimulationError as e:
+        rec = e.recording
+    except ValueError:
+        return
+    assert len(rec) > 0 and np.all(np.isfinite(rec.t))
+
+
+# -- the prompt -------------------------------------------------------------------------------
+PROMPT_LINES = [
+    "", ";;;", "#", "'", '"unterminated', "\x00", "\x1b[A", "é" * 50, "njmove", "njmove 1 2",
+    "njmove a b c", "njmove nan 0 0", "njmove inf 0 0", "njmove 1e300 0 0", "njtrack 1e300 0 0",
+    "goto 1e300 1e300 1e300", "xtrack 5 5 5", "kp nan", "kp -1", "kp 1 2", "kp inf", "kv 1e400",
+    "kp fly 1", "wait", "wait -1", "wait nan", "wait inf", "wait 1e300", "wait 0", "wait 1 2",
+    "speed 0", "speed -1", "speed nan", "speed fast", "units furlongs", "robot r2d2",
+    "robot ../../x", "friction", "friction 2", "stops maybe", "obstacle add", "obstacle add 1",
+    "obstacle add 0.5 0.5 -1", "obstacle add nan 0 0.1", "obstacle del 99", "obstacle del x",
+    "obstacle frobnicate", "line 0 0 0 0", "line 1 2 3", "line nan 0 1 0", "line",
+    "gather", "gather start", "gather start x.exe", "gather start /nonexistent/dir/x.csv",
+    "gather stop", "gather save", "gather save x.csv", "gather discard", "gather start .",
+    "plot", "plot /nonexistent.csv", "plot .", "plot notes.txt", "plot corrupt.csv",
+    "plot garbage.npz", "plot garbage.mat", "plot --what nothing corrupt.csv",
+    "controller", "controller load", "controller load /nonexistent.py", "controller load .",
+    "controller load exits.py", "controller load interrupts.py", "controller load syntax.py",
+    "gains", "gains save /nonexistent/dir/g.json", "gains load /nonexistent.json",
+    "gains load bad.json", "gains load wrong.json", "gains load bad.txt", "gains load .",
+    "reset 1 2", "reset nan 0 0", "help nope", "q extra", "proj2 1", "float 1 2 3",
+    "exitlaw", "kbdlaw", "badlaw", "quit now",
+]
+
+
+@pytest.fixture
+def hostile_dir(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "notes.txt").write_text("hello world\n")
+    (tmp_path / "corrupt.csv").write_text("# pumasim recording robot=puma3\nt,q1,mode\n1,2\n")
+    (tmp_path / "garbage.npz").write_bytes(os.urandom(300))
+    (tmp_path / "garbage.mat").write_bytes(b"MATLAB 5.0" + os.urandom(300))
+    (tmp_path / "exits.py").write_text("import sys\nsys.exit(3)\n")
+    (tmp_path / "interrupts.py").write_text("raise KeyboardInterrupt\n")
+    (tmp_path / "syntax.py").write_text("def (:\n")
+    (tmp_path / "laws.py").write_text(
+        "import sys\n"
+        "def exitlaw(state):\n    sys.exit(1)\n"
+        "def kbdlaw(state):\n    raise KeyboardInterrupt\n"
+        "def badlaw(state):\n    return 'tau'\n")
+    (tmp_path / "bad.json").write_text("{not json")
+    (tmp_path / "wrong.json").write_text('{"njmove": {"kp": "a"}, "jmove": 5}')
+    (tmp_path / "bad.txt").write_text("3\nx\n")
+    return tmp_path
+
+
+def test_the_shell_survives_every_hostile_line(hostile_dir):
+    from pumasim.recording import interrupts
+    with interrupts():              # as in `pumasim shell`: a real Ctrl-C is Interrupted
+        _hostile_lines()
+
+
+def _hostile_lines():
+    out = []
+    live = LiveSim("puma3", speed="max")
+    live.sim.warn = False
+    sh = Shell(live, out=out.append)
+    sh.execute("controller load laws.py")
+    assert "exitlaw" in out[-1]
+    for line in PROMPT_LINES:
+        out.clear()
+        state = (live.sim.q.copy(), live.sim.robot.name)
+        sh.execute(line)
+        assert not sh.done or line.startswith("quit"), line
+        if line.split("#")[0].replace(";", "").strip() and \
+                not line.startswith(("wait", "quit")) and \
+                line.split()[0] not in ("exitlaw", "kbdlaw", "badlaw"):
+            assert out, f"no answer to {line!r}"
+        assert not any("Traceback" in o for o in out), line
+        sh.done = False
+        assert live.sim.robot.name == state[1]
+    # the laws that exit or interrupt failed cleanly: the arm floats and time goes on
+    sh.execute("kbdlaw; wait 0.01")
+    assert live.sim.mode == "float"
+    sh.execute("exitlaw; wait 0.01")
+    assert live.sim.mode == "float"
+    t = live.sim.t
+    sh.execute("wait 0.1")
+    assert live.sim.t == pytest.approx(t + 0.1)
+    live.stop()
+
+
+@FUZZ
+@given(st.text(max_size=60))
+def test_the_shell_survives_random_text(text):
+    out = []
+    sh = Shell(LiveSim("puma3", speed="max"), out=out.append)
+    sh.execute(text.replace("quit", "").replace("exit", ""))
+    assert not any("Traceback" in o for o in out)
+
+
+@FUZZ
+@given(st.sampled_from(["njmove", "jgoto", "goto", "kp", "kv", "obstacle add", "line",
+                        "reset", "speed", "wait", "njtrack", "ntrack"]),
+       st.lists(st.one_of(st.floats(), st.integers(), st.sampled_from(["nan", "-inf", "x",
+                                                                       "1e999", "--"])),
+                max_size=5))
+def test_the_shell_survives_random_arguments(cmd, args):
+    out = []
+    sh = Shell(LiveSim("puma3", speed="max"), out=out.append)
+    if cmd == "wait":
+        args = [a for a in args if not (isinstance(a, (int, float)) and abs(a) > 1)]
+    sh.execute(cmd + " " + " ".join(map(str, args)))
+    assert not any("Traceback" in o for o in out)
+
+
+# -- the recording loaders --------------------------------------------------------------------
+def _good_files(tmp_path):
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("njmove", 0.1, 0.2, 0.3)
+    rec = sim.run(0.05)
+    files = []
+    for ext in ("csv", "npz", "mat", "txt"):
+        p = tmp_path / f"good.{ext}"
+        rec.save(p)
+        files.append(p)
+    return files
+
+
+def test_corrupt_and_truncated_recordings_are_refused_cleanly(tmp_path):
+    files = _good_files(tmp_path)
+    n = 0
+    for f in files:
+        data = f.read_bytes()
+        for cut in (0, 1, 10, 64, len(data) // 3, len(data) // 2, len(data) - 7, len(data) - 1):
+            bad = tmp_path / f"cut{cut}{f.suffix}"
+            bad.write_bytes(data[:cut])
+            try:
+                rec = load_recording(bad)
+            except ValueError as e:
+                assert str(bad.name) in str(e) or "columns" in str(e), e
+            else:                      # a cut at a row boundary: a shorter valid recording
+                assert 0 < len(rec) <= 25 and np.all(np.isfinite(rec.q))
+            n += 1
+        flipped = bytearray(data)
+        for i in range(5, len(flipped), max(1, len(flipped) // 20)):
+            flipped[i] ^= 0x5A
+        bad = tmp_path / f"flip{f.suffix}"
+        bad.write_bytes(bytes(flipped))
+        try:
+            load_recording(bad)
+        except ValueError:
+            pass
+        n += 1
+    assert n == 36
+    # a CSV without its header is not garbage data
+    body = (tmp_path / "good.csv").read_text().splitlines()[2:]
+    (tmp_path / "nohead.csv").write_text("\n".join(body) + "\n")
+    with pytest.raises(ValueError, match="pumasim recording"):
+        load_recording(tmp_path / "nohead.csv")
+    with pytest.raises(ValueError, match="folder"):
+        load_recording(tmp_path)
+    with pytest.raises(FileNotFoundError):
+        load_recording(tmp_path / "missing.csv")
+
+
+@FUZZ
+@given(st.binary(max_size=400), st.sampled_from([".csv", ".npz", ".mat", ".txt", ".part"]))
+def test_random_bytes_never_crash_the_loaders(tmp_path_factory, blob, ext):
+    p = tmp_path_factory.mktemp("blob") / f"x{ext}"
+    p.write_bytes(blob)
+    try:
+        load_recording(p)
+    except ValueError:
+        pass
+
+
+# -- the command line, each case in its own process --------------------------------------------
+CLI_CASES = [
+    ["run", "fly"], ["run", "njmove", "1", "2"], ["run", "njmove", "a", "b", "c"],
+    ["run", "njmove", "nan", "0", "0"], ["run", "njmove", "0", "0", "0", "--duration", "-1"],
+    ["run", "njmove", "0", "0", "0", "--duration", "nan"],
+    ["run", "njmove", "0", "0", "0", "--dt", "5"], ["run", "njmove", "0", "0", "0", "--kp", "x"],
+    ["run", "njmove", "0", "0", "0", "--kp", "1,2"], ["run", "njmove", "0", "0", "0", "--q0", "1"],
+    ["run", "njmove", "0", "0", "0", "--robot", "r2d2"],
+    ["run", "njmove", "0", "0", "0", "--out", "x.exe"],
+    ["run", "njmove", "0", "0", "0", "--out", "nodir/x.csv"],
+    ["run", "njmove", "0", "0", "0", "--controller", "nope.py"],
+    ["run", "badlaw", "--controller", "laws.py", "--duration", "0.1", "--out", "l.csv"],
+    ["plot", "nope.csv"], ["plot", "."], ["plot", "corrupt.csv"], ["plot", "garbage.npz"],
+    ["plot", "notes.txt"],
+    ["traj", "cubic", "0,0", "1,1"], ["traj", "cubic", "0,0", "1", "--tf", "1"],
+    ["traj", "cubic-via", "0", "1", "2"], ["traj", "cubic-via", "--times", "0,1", "0", "1", "2"],
+    ["traj", "cubic-via", "--times", "a,b", "0", "1"], ["traj", "lspb", "0"],
+    ["traj", "lspb", "0", "x"], ["traj", "lspb", "0", "1", "--tf", "nan"],
+    ["export-urdf", "r2d2"], ["export-urdf", "puma3", "--out", "nodir/p.urdf"],
+    ["view", "--port", "99999", "--no-browser"], ["view", "--host", "203.0.113.9", "--no-browser"],
+    ["view", "--speed", "fast", "--no-browser"], ["shell", "--robot", "r2d2", "-c", "q"],
+    ["shell", "--speed", "-3", "-c", "q"], ["nonsense"],
+]
+
+
+def test_cli_mistakes_exit_1_or_2_without_a_traceback(hostile_dir):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    results = []
+    for i in range(0, len(CLI_CASES), 6):          # a few processes at a time
+        batch = [(args, subprocess.Popen([sys.executable, "-m", "pumasim.cli", *args],
+                                         cwd=hostile_dir, env=env, stdout=subprocess.PIPE,
+                                         stderr=subprocess.PIPE, text=True))
+                 for args in CLI_CASES[i:i + 6]]
+        for args, p in batch:
+            try:
+                out, err = p.communicate(timeout=120)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                pytest.fail(f"pumasim {' '.join(args)} hangs")
+            results.append((args, p.returncode, err))
+    for args, rc, err in results:
+        assert rc in (1, 2), (args, rc, err)
+        assert "Traceback" not in err, (args, err)
+        assert err.strip(), args
+    rc = {tuple(a): r for a, r, _ in results}
+    assert rc[("run", "badlaw", "--controller", "laws.py", "--duration", "0.1", "--out",
+               "l.csv")] == 1
+    assert load_recording(hostile_dir / "l.csv").status == "law failed"
+
+
+def hostile_count():
+    """How many hostile inputs this file tries (without hypothesis' generated ones)."""
+    return (len(API_CASES) + len(SIM_CASES) + len(EDIT_CASES) + len(PROMPT_LINES) + 36 + 3 +
+            len(CLI_CASES))
