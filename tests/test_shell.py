@@ -203,3 +203,32 @@ def test_completion_words(sh):
     for m in MODES:                      # every built-in mode explains its law
         sh.execute(f"help {m}")
         assert MODE_HELP[m] in _said(sh)
+
+
+def test_ctrl_c_stops_a_user_law_stuck_in_a_loop(tmp_path):
+    """A law that never returns, run by the servo thread: Ctrl-C (interrupt_law) makes it
+    fail like any other law; the arm floats and time goes on."""
+    import time
+    law = tmp_path / "stuck.py"
+    law.write_text("def stuck(state):\n    while True:\n        pass\n")
+    out = []
+    live = LiveSim("puma3", speed=1.0)
+    live.sim.warn = False
+    live.listeners.append(out.append)
+    sh = Shell(live, out=out.append, interactive=True)
+    sh.execute(f"controller load {law}")
+    live.start()
+    sh.execute("stuck")
+    t0 = time.monotonic()
+    while live.lock.acquire(timeout=0.05):          # until the servo thread is inside it
+        live.lock.release()
+        assert time.monotonic() - t0 < 20
+    sh._ctrl_c()
+    assert live.sim.mode == "float"
+    assert any("LawInterrupted" in o for o in out)
+    t = live.sim.t
+    t0 = time.monotonic()
+    while live.sim.t <= t + 0.05 and time.monotonic() - t0 < 20:
+        time.sleep(0.05)
+    assert live.sim.t > t + 0.05
+    live.stop()
