@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["ModelError", "Link", "ChainSpec", "Model", "load_chain", "compile_mode",
-           "available_models", "read_prm", "dh_transform"]
+           "available_models", "read_prm", "dh_transform", "chain_from_prm", "load_model",
+           "from_dh"]
 
 
 class ModelError(ValueError):
@@ -159,6 +160,7 @@ def _parse_link(where, raw, *, end_effector=False):
 
 
 def _parse(data: dict, source: str) -> ChainSpec:
+    data = _convention(data, source)
     name = data.get("name")
     if not isinstance(name, str) or not name:
         _err(source, "field 'name' must be a non-empty string")
@@ -343,6 +345,16 @@ class Model:
         """Rows of the task Jacobian used by the controllers (quaternion -> angular velocity)."""
         return self.m - 1 if self.opspace == "position_quaternion" else self.m
 
+    @classmethod
+    def from_dh(cls, links, **kw):
+        """A robot from a DH table in Python (see :func:`pumasim.model.from_dh`)."""
+        return from_dh(links, **kw)
+
+    @classmethod
+    def from_file(cls, path, mode=None):
+        """One mode of a ``.toml`` or ``.prm`` model file (see :func:`load_model`)."""
+        return load_model(path, mode)
+
 
 def compile_mode(chain: ChainSpec, mode: str) -> Model:
     if mode not in chain.modes:
@@ -409,3 +421,225 @@ def compile_mode(chain: ChainSpec, mode: str) -> Model:
         if isinstance(v, np.ndarray):
             v.setflags(write=False)
     return Model(**fields)
+
+
+# --------------------------------------------------------------------------------------------
+# A user's own robot: standard-DH tables, .prm files, Python tables
+
+_CONVENTIONS = ("modified", "standard")
+
+
+def _standard_to_modified(data: dict, source: str) -> dict:
+    """A standard-DH (Denavit-Hartenberg) table rewritten as the modified (Craig) one.
+
+    Standard link i is ``Rz(theta_i + q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, its frame at the
+    link's far end. Tx and Rx commute, so the chain regroups into modified rows
+    (0, 0, d_1, theta_1), (alpha_{i-1}, a_{i-1}, d_i, theta_i) and an end-effector row
+    (alpha_n, a_n, 0, 0). Standard frame i is modified frame i times Tx(a_i) Rx(alpha_i):
+    each link's COM and inertia move by that transform (the inertia stays diagonal when
+    alpha_i is a multiple of pi/2 or Iyy = Izz; otherwise the link must be given in modified
+    DH). In standard DH the end effector is a body fixed to the last link's frame: only its
+    mass, com, inertia and tip, no DH row."""
+    raw = data.get("link")
+    if not isinstance(raw, list) or not raw:
+        _err(source, "needs at least one [[link]] table")
+    rows = []
+    for i, r in enumerate(raw, start=1):
+        where = f"{source}: link {i}"
+        if not isinstance(r, dict):
+            _err(where, "must be a table")
+        for k in ("alpha", "a", "d", "theta"):
+            if k not in r:
+                _err(where, f"missing field {k!r}")
+        rows.append({k: _num(f"{where}.{k}", r[k]) for k in ("alpha", "a", "d", "theta")})
+    links = []
+    for i, r in enumerate(raw):
+        new = dict(r)
+        prev = rows[i - 1] if i else {"alpha": 0.0, "a": 0.0}
+        new.update(alpha=prev["alpha"], a=prev["a"], d=rows[i]["d"], theta=rows[i]["theta"])
+        al, a = rows[i]["alpha"], rows[i]["a"]
+        ca, sa = math.cos(al), math.sin(al)
+        where = f"{source}: link {i + 1}"
+        if "com" in r:
+            c = _vec(f"{where}.com", r["com"], 3)
+            new["com"] = [a + c[0], ca * c[1] - sa * c[2], sa * c[1] + ca * c[2]]
+        if "inertia" in r:
+            ixx, iyy, izz = _vec(f"{where}.inertia", r["inertia"], 3)
+            k = al / (math.pi / 2)
+            if abs(k - round(k)) < 1e-9:
+                new["inertia"] = [ixx, izz, iyy] if round(k) % 2 else [ixx, iyy, izz]
+            elif abs(iyy - izz) <= 1e-12 * max(1.0, iyy):
+                new["inertia"] = [ixx, iyy, izz]
+            else:
+                _err(f"{where}.inertia", f"standard DH with alpha = {al} (not a multiple of "
+                                         f"pi/2) makes this inertia non-diagonal in the "
+                                         f"joint's frame; give this robot in modified DH")
+        links.append(new)
+    ee = dict(data.get("end_effector") or {"mass": 0, "com": [0, 0, 0], "inertia": [0, 0, 0]})
+    for k in ("alpha", "a", "d", "theta"):
+        if ee.get(k, 0) != 0:
+            _err(f"{source}: end_effector.{k}", "in standard DH the end effector is fixed to "
+                                                "the last link's frame: give its mass, com, "
+                                                "inertia and tip only")
+    ee.update(alpha=rows[-1]["alpha"], a=rows[-1]["a"], d=0.0, theta=0.0)
+    ee.setdefault("mass", 0)
+    ee.setdefault("com", [0, 0, 0])
+    ee.setdefault("inertia", [0, 0, 0])
+    out = {k: v for k, v in data.items() if k not in ("link", "end_effector", "convention")}
+    out.update(link=links, end_effector=ee)
+    return out
+
+
+def _convention(data: dict, source: str) -> dict:
+    conv = data.get("convention", "modified")
+    if conv not in _CONVENTIONS:
+        _err(f"{source}: convention", f"must be one of {list(_CONVENTIONS)}, got {conv!r}")
+    if conv == "standard":
+        return _standard_to_modified(data, source)
+    return {k: v for k, v in data.items() if k != "convention"}
+
+
+def _physical_inertia(inertia, first_link):
+    """The smallest change that makes a .prm inertia obey the triangle inequality (the
+    corrections of the shipped puma560.toml): the first link, which only ever turns about its
+    own z axis, gets Ixx = Iyy = Izz / 2 (exact: they never enter its dynamics); any other
+    link raises the first component on the short side by the deficit."""
+    ixx, iyy, izz = inertia
+    if first_link and ixx + iyy < izz:
+        return (izz / 2, izz / 2, izz)
+    I = [ixx, iyy, izz]
+    for p, q, r in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        if I[p] + I[q] < I[r]:
+            I[p] = I[r] - I[q]
+    return tuple(I)
+
+
+def chain_from_prm(path) -> ChainSpec:
+    """A model from a ``.prm`` parameter file of the original simulator.
+
+    Rows as in the original (id, type, alpha, a, d, theta, mass, com(3), I(3), motor inertia,
+    viscous, dynamic and static Coulomb friction, q_min, q_max; id 999 the end effector with
+    its tip offset). Inertias that break the triangle inequality are corrected as in the
+    shipped Puma (see :func:`_physical_inertia`), each change named in a ``UserWarning``. A
+    .prm has no torque, speed or acceleration limits: tau_max is unlimited, dq_max 1 rad/s
+    and ddq_max 2 rad/s^2 (pumasim's defaults), also said in the warning. Modes: the full arm
+    (position + quaternion, named after the file) and, for a 6-link arm, the original's robot
+    types puma1, puma3, puma4 (the shipped Puma's modes)."""
+    import warnings
+    p = Path(path)
+    source = str(p)
+    try:
+        prm = read_prm(p)
+    except FileNotFoundError:
+        raise ModelError(f"no .prm file {source!r}") from None
+    except (ValueError, IndexError) as e:
+        raise ModelError(f"{source}: not a .prm file of the original's format ({e})") from None
+    names = ("alpha", "a", "d", "theta", "mass", "com", "inertia", "motor_inertia",
+             "viscous", "coulomb", "static", "q_min", "q_max")
+    links, notes = [], []
+    for i, v in enumerate(prm["links"], start=1):
+        if len(v) != 17:
+            _err(f"{source}: link {i}", f"needs 17 values after id and type (alpha a d theta "
+                                        f"mass com(3) I(3) Imotor viscous dynC staticC qmin "
+                                        f"qmax), got {len(v)}")
+        vals = v[:5] + [v[5:8], v[8:11]] + v[11:]
+        row = dict(zip(names, vals))
+        fixed = _physical_inertia(tuple(row["inertia"]), i == 1)
+        if fixed != tuple(row["inertia"]):
+            notes.append(f"link {i} inertia {tuple(row['inertia'])} -> {fixed} (the triangle "
+                         f"inequality every rigid body obeys" +
+                         ("; link 1 only turns about its z axis, so this is exact)"
+                          if i == 1 else "; the smallest change)"))
+            row["inertia"] = list(fixed)
+        links.append(row)
+    ee_v = prm["end_effector"]
+    ee = {"alpha": 0, "a": 0, "d": 0, "theta": 0, "mass": 0, "com": [0, 0, 0],
+          "inertia": [0, 0, 0]}
+    if ee_v is not None:
+        if len(ee_v) != 14:
+            _err(f"{source}: end effector (999)", f"needs 14 values after id and type (alpha a "
+                                                  f"d theta mass com(3) I(3) offset(3)), got "
+                                                  f"{len(ee_v)}")
+        ee = dict(zip(("alpha", "a", "d", "theta", "mass"), ee_v[:5]),
+                  com=ee_v[5:8], inertia=ee_v[8:11], tip=ee_v[11:14])
+    notes.append("no torque, speed or acceleration limits in a .prm: tau_max unlimited, "
+                 "dq_max = 1 rad/s, ddq_max = 2 rad/s^2")
+    stem = p.stem
+    modes = {stem: {"active": list(range(1, len(links) + 1)), "opspace": "position_quaternion",
+                    "position_axes": ["x", "y", "z"]}}
+    if len(links) == 6:
+        modes.update({
+            "puma1": {"active": [2], "opspace": "angle", "angle_weights": [1.0]},
+            "puma3": {"active": [2, 3, 5], "opspace": "planar", "position_axes": ["x", "z"],
+                      "angle_weights": [1.0, 1.0, 1.0]},
+            "puma4": {"active": [1, 2, 3, 5], "opspace": "position_angle",
+                      "position_axes": ["x", "y", "z"], "angle_weights": [0.0, 1.0, 1.0, 1.0]}})
+    data = {"name": stem, "gravity": prm["gravity"], "link": links, "end_effector": ee,
+            "modes": modes}
+    chain = _parse(data, source)
+    warnings.warn(f"{source}: " + "; ".join(notes), UserWarning, stacklevel=4)
+    return chain
+
+
+def _link_table(link):
+    if isinstance(link, Link):
+        return {k: (list(v) if isinstance(v, tuple) else v)
+                for k, v in link.__dict__.items() if v != math.inf}
+    if isinstance(link, dict):
+        return dict(link)
+    raise ModelError(f"a link must be a dict of [[link]] fields or a Link, got {link!r}")
+
+
+def load_model(path_or_name, mode=None) -> "Model":
+    """One mode (default: the file's first) of a model file: a shipped name, a ``.toml``
+    (modified or standard DH) or a ``.prm`` of the original simulator."""
+    chain = chain_from_prm(path_or_name) if str(path_or_name).endswith(".prm") else \
+        load_chain(path_or_name)
+    return compile_mode(chain, next(iter(chain.modes)) if mode is None else mode)
+
+
+def from_dh(links, *, convention="modified", name="custom", end_effector=None,
+            gravity=(0.0, 0.0, -9.81), base=None, limits=None, modes=None, opspace=None,
+            position_axes=None, angle_weights=None, mode=None) -> "Model":
+    """A robot from a DH table in Python: ``links`` a list of dicts with the fields of a
+    model file's ``[[link]]`` table (alpha, a, d, theta, mass, com, inertia, and optionally
+    motor_inertia, viscous, coulomb, static, q_min, q_max, tau_max, dq_max, ddq_max), or
+    :class:`Link` objects; ``convention`` "modified" (Craig) or "standard". Without ``modes``,
+    one mode named ``name`` moves every joint, with op-space coordinates ``opspace`` (default
+    position + quaternion; "planar" takes two ``position_axes`` and ``angle_weights``).
+    Validated as a model file: an invalid row raises ModelError naming the link and field.
+
+    >>> arm = from_dh([{"alpha": 0, "a": 0, "d": 0, "theta": 0, "mass": 1.0,
+    ...                 "com": [0.25, 0, 0], "inertia": [0, 0.005, 0.005]},
+    ...                {"alpha": 0, "a": 0.5, "d": 0, "theta": 0, "mass": 1.0,
+    ...                 "com": [0.25, 0, 0], "inertia": [0, 0.005, 0.005]}],
+    ...               end_effector={"alpha": 0, "a": 0.5, "d": 0, "theta": 0, "mass": 0,
+    ...                             "com": [0, 0, 0], "inertia": [0, 0, 0]},
+    ...               name="two_link", opspace="planar", position_axes=["x", "y"],
+    ...               angle_weights=[1, 1], gravity=(0, -9.81, 0))
+    >>> arm.dof, arm.m
+    (2, 3)
+    """
+    if not isinstance(links, (list, tuple)) or not links:
+        raise ModelError("from_dh: links must be a non-empty list of link tables")
+    data = {"name": name, "convention": convention, "gravity": list(gravity),
+            "link": [_link_table(lk) for lk in links]}
+    if end_effector is not None:
+        data["end_effector"] = _link_table(end_effector)
+    if base is not None:
+        data["base"] = np.asarray(base, float).tolist()
+    if limits is not None:
+        data["limits"] = dict(limits)
+    if modes is None and opspace is not None:
+        m = {"active": list(range(1, len(links) + 1)), "opspace": opspace}
+        if position_axes is not None:
+            m["position_axes"] = list(position_axes)
+        elif opspace == "position_quaternion":
+            m["position_axes"] = ["x", "y", "z"]
+        if angle_weights is not None:
+            m["angle_weights"] = list(angle_weights)
+        modes = {name: m}
+    if modes is not None:
+        data["modes"] = modes
+    chain = _parse(data, "from_dh")
+    return compile_mode(chain, next(iter(chain.modes)) if mode is None else mode)

@@ -411,12 +411,53 @@ def _robot_cached(name):
     return Robot(compile_mode(load_chain(models[name]), name))
 
 
+_user_robots = {}      # name -> Robot of each user model loaded (found by name afterwards)
+
+
+def _user_robot(model):
+    """A Robot of a user's model, registered so that ``robot(its name)`` finds it (the
+    simulator looks robots up by name); a name that is a built-in one with other sizes is
+    qualified by the model's file."""
+    import dataclasses
+    try:
+        builtin = _robot_cached(model.name)
+    except InputError:
+        builtin = None
+    if builtin is not None and builtin.model is not model and \
+            (builtin.dof, builtin.m_task) != (model.dof, model.m_task):
+        model = dataclasses.replace(model, name=f"{model.name} ({model.chain.source})")
+    r = Robot(model)
+    _user_robots[r.name] = r
+    return r
+
+
+def _file_and_mode(name):
+    """'arm.toml' -> ('arm.toml', None); 'arm.toml:puma3' -> ('arm.toml', 'puma3')."""
+    for ext in (".toml", ".prm"):
+        if name.endswith(ext):
+            return name, None
+        head, sep, mode = name.rpartition(":")
+        if sep and head.endswith(ext) and mode and not any(c in mode for c in "/\\"):
+            return head, mode
+    return None, None
+
+
 def robot(name: str = "puma3") -> Robot:
-    """The robot model ``name``: one of ``puma560``, ``puma1``, ``puma3``, ``puma4``, ``rrr``
-    (or any mode of a model file; a path to a ``.toml`` file loads its first mode)."""
+    """The robot model ``name``: one of ``puma560``, ``puma1``, ``puma3``, ``puma4``, ``rrr``;
+    a model file ``my_arm.toml`` (modified or standard DH) or ``puma560.prm`` (the original's
+    format), optionally ``FILE:MODE`` for one of its modes (default: its first); or a
+    :class:`~pumasim.model.Model` (``pumasim.Model.from_dh(...)``)."""
+    if isinstance(name, Model):
+        return _user_robot(name)
     if not isinstance(name, str):
         raise InputError(f"robot name must be a string, got {name!r}")
-    if name.endswith(".toml"):
-        chain = load_chain(name)
-        return Robot(compile_mode(chain, next(iter(chain.modes))))
-    return _robot_cached(name)
+    path, mode = _file_and_mode(name)
+    if path is not None:
+        from .model import load_model
+        return _user_robot(load_model(path, mode))
+    try:
+        return _robot_cached(name)
+    except InputError:
+        if name in _user_robots:
+            return _user_robots[name]
+        raise

@@ -178,6 +178,8 @@ class Derivation:
         self.T = [_simp(T, simplify) for T in Ts]
         self.T_names = [f"T{j}{j + 1}" for j in range(n)] + [f"T{n}E"]
         self._planar = None
+        if self.planar:
+            self._bodies                      # names the dynamic parameters in params
 
     # ---- kinematics ----------------------------------------------------------------------
     @functools.cached_property

@@ -1,0 +1,287 @@
+"""A user's own robot (TOML in modified or standard DH, the original's .prm, a Python DH table)
+works where a built-in name works: robot(), Simulator, symbolic, export-urdf."""
+import math
+import warnings
+from importlib import resources
+
+import numpy as np
+import pytest
+
+import pumasim
+from pumasim import symbolic
+from pumasim.cli import main
+from pumasim.model import Model, ModelError
+
+PRM = str(resources.files("pumasim.data") / "puma560.prm")
+
+# a planar two-link arm in modified DH: links of 0.5 m and 0.4 m, COMs at the middle
+TWO_LINK = """
+name = "two_link"
+gravity = [0.0, -9.81, 0.0]
+
+[[link]]
+alpha = 0.0
+a = 0.0
+d = 0.0
+theta = 0.0
+mass = 2.0
+com = [0.25, 0.0, 0.0]
+inertia = [0.001, 0.04, 0.04]
+motor_inertia = 0.1
+viscous = 1.0
+tau_max = 50.0
+
+[[link]]
+alpha = 0.0
+a = 0.5
+d = 0.0
+theta = 0.0
+mass = 1.0
+com = [0.2, 0.0, 0.0]
+inertia = [0.001, 0.013, 0.013]
+motor_inertia = 0.05
+tau_max = 20.0
+
+[end_effector]
+alpha = 0.0
+a = 0.4
+d = 0.0
+theta = 0.0
+mass = 0.0
+com = [0.0, 0.0, 0.0]
+inertia = [0.0, 0.0, 0.0]
+
+[modes.two_link]
+active = [1, 2]
+opspace = "planar"
+position_axes = ["x", "y"]
+angle_weights = [1.0, 1.0]
+"""
+
+# the same arm in standard DH: each frame at the link's far end, COMs measured from there
+TWO_LINK_STD = """
+name = "two_link_std"
+convention = "standard"
+gravity = [0.0, -9.81, 0.0]
+
+[[link]]
+alpha = 0.0
+a = 0.5
+d = 0.0
+theta = 0.0
+mass = 2.0
+com = [-0.25, 0.0, 0.0]
+inertia = [0.001, 0.04, 0.04]
+motor_inertia = 0.1
+viscous = 1.0
+tau_max = 50.0
+
+[[link]]
+alpha = 0.0
+a = 0.4
+d = 0.0
+theta = 0.0
+mass = 1.0
+com = [-0.2, 0.0, 0.0]
+inertia = [0.001, 0.013, 0.013]
+motor_inertia = 0.05
+tau_max = 20.0
+
+[modes.two_link_std]
+active = [1, 2]
+opspace = "planar"
+position_axes = ["x", "y"]
+angle_weights = [1.0, 1.0]
+"""
+
+
+@pytest.fixture()
+def arm_files(tmp_path):
+    a, b = tmp_path / "two_link.toml", tmp_path / "two_link_std.toml"
+    a.write_text(TWO_LINK)
+    b.write_text(TWO_LINK_STD)
+    return str(a), str(b)
+
+
+def _prm_robot(spec=PRM):
+    with pytest.warns(UserWarning) as w:
+        r = pumasim.robot(spec)
+    return r, " ".join(str(x.message) for x in w)
+
+
+def test_prm_gets_the_builtin_puma_corrections(rng):
+    r, msg = _prm_robot()
+    b = pumasim.robot("puma560")
+    # each change named
+    assert "link 1 inertia (0.0, 0.0, 0.35) -> (0.175, 0.175, 0.35)" in msg
+    assert "link 3 inertia (0.192, 0.0154, 0.212) -> (0.1966, 0.0154, 0.212)" in msg
+    assert "tau_max unlimited" in msg
+    assert np.all(np.isinf(r.tau_max))
+    q, dq = rng.uniform(-2, 2, (2, 6))
+    for f in ("fk", "mass_matrix", "gravity"):
+        assert np.allclose(getattr(r, f)(q), getattr(b, f)(q), atol=1e-14, rtol=0)
+    assert np.allclose(r.bias(q, dq), b.bias(q, dq), atol=1e-13, rtol=0)
+    for attr in ("viscous", "coulomb", "static", "q_min", "q_max", "armature", "inertia"):
+        assert np.array_equal(getattr(r.model, attr), getattr(b.model, attr)), attr
+
+
+def test_prm_modes_run_in_the_simulator():
+    r3, _ = _prm_robot(PRM + ":puma3")
+    p3 = pumasim.robot("puma3")
+    q = np.array([0.3, -0.4, 0.5])
+    assert np.allclose(r3.mass_matrix(q), p3.mass_matrix(q), atol=1e-14)
+    assert np.allclose(r3.x(q), p3.x(q), atol=1e-15)
+    sim = pumasim.Simulator(r3)
+    sim.set_mode("njgoto", 0.2, 0.5, -0.3)
+    rec = sim.run(2.0)
+    assert np.abs(rec.q[-1] - [0.2, 0.5, -0.3]).max() < 0.02
+
+
+def test_toml_arm_everywhere(arm_files, rng, tmp_path, capsys):
+    path, _ = arm_files
+    r = pumasim.robot(path)
+    assert (r.name, r.dof, r.m) == ("two_link", 2, 3)
+    for _ in range(3):
+        q = rng.uniform(-3, 3, 2)
+        x = [0.5 * math.cos(q[0]) + 0.4 * math.cos(q[0] + q[1]),
+             0.5 * math.sin(q[0]) + 0.4 * math.sin(q[0] + q[1]), q[0] + q[1]]
+        assert np.allclose(r.x(q), x, atol=1e-15)
+        # the two-link mass matrix of the textbook, motor inertias on the diagonal
+        m1, m2, c1, c2, I1, I2, l1 = 2.0, 1.0, 0.25, 0.2, 0.04, 0.013, 0.5
+        h = m2 * l1 * c2 * math.cos(q[1])
+        A = [[m1 * c1 ** 2 + I1 + m2 * (l1 ** 2 + c2 ** 2) + I2 + 2 * h + 0.1,
+              m2 * c2 ** 2 + I2 + h], [m2 * c2 ** 2 + I2 + h, m2 * c2 ** 2 + I2 + 0.05]]
+        assert np.allclose(r.mass_matrix(q), A, atol=1e-14)
+    # by name once loaded, in the simulator (its gains are looked up by name)
+    assert pumasim.robot("two_link") is not None
+    sim = pumasim.Simulator(path)
+    sim.set_mode("njgoto", 0.5, -0.5)
+    rec = sim.run(3.0)
+    assert np.abs(rec.q[-1] - [0.5, -0.5]).max() < 0.02
+    # symbolic: its lengths are L1, L2 (a planar chain) and it matches the numbers
+    d = symbolic.derive(path)
+    assert {str(s) for s in d.params} >= {"L1", "L2", "m1", "m2", "I1", "I2", "Im1", "g"}
+    q = np.array([0.7, -1.1])
+    assert np.allclose(d.numeric("M")(q), r.mass_matrix(q), atol=1e-12)
+    assert np.allclose(d.numeric("G")(q)[:, 0], r.gravity(q), atol=1e-12)
+    # export-urdf from the command line
+    out = tmp_path / "arm.urdf"
+    assert main(["export-urdf", path, "--out", str(out)]) == 0
+    assert "<robot" in out.read_text() and "two_link" in out.read_text()
+
+
+def test_standard_dh_equals_modified(arm_files, rng):
+    mod, std = (pumasim.robot(p) for p in arm_files)
+    for _ in range(3):
+        q, dq = rng.uniform(-3, 3, (2, 2))
+        assert np.allclose(std.fk(q), mod.fk(q), atol=1e-14)
+        assert np.allclose(std.mass_matrix(q), mod.mass_matrix(q), atol=1e-14)
+        assert np.allclose(std.gravity(q), mod.gravity(q), atol=1e-13)
+        assert np.allclose(std.bias(q, dq), mod.bias(q, dq), atol=1e-13)
+
+
+def _std_fk(rows, q):
+    """Standard DH by its definition: prod Rz(theta + q) Tz(d) Tx(a) Rx(alpha), every frame."""
+    T, out = np.eye(4), []
+    for (al, a, d, th), qi in zip(rows, q):
+        c, s, ca, sa = math.cos(th + qi), math.sin(th + qi), math.cos(al), math.sin(al)
+        T = T @ np.array([[c, -s * ca, s * sa, a * c], [s, c * ca, -c * sa, a * s],
+                          [0, sa, ca, d], [0, 0, 0, 1]])
+        out.append(T)
+    return out
+
+
+def test_standard_dh_spatial_arm_against_its_definition(rng):
+    """A spatial 3-joint arm in standard DH: the tip is the definition's; the potential and the
+    kinetic energy equal the ones computed from the definition's frames (COM and inertia given
+    in the standard link frames)."""
+    rows = [(math.pi / 2, 0.1, 0.3, 0.2), (0.0, 0.45, 0.05, -0.4), (-math.pi / 2, 0.05, 0.1, 0.0)]
+    com = [[0.02, -0.1, 0.03], [-0.2, 0.01, 0.02], [0.0, 0.03, -0.05]]
+    inert = [[0.02, 0.03, 0.04], [0.01, 0.05, 0.045], [0.004, 0.003, 0.005]]
+    mass = [3.0, 2.0, 0.5]
+    links = [dict(alpha=r[0], a=r[1], d=r[2], theta=r[3], mass=m, com=c, inertia=i)
+             for r, m, c, i in zip(rows, mass, com, inert)]
+    model = Model.from_dh(links, convention="standard", name="std3", gravity=(0, 0, -9.81),
+                          opspace="position_quaternion")
+    r = pumasim.robot(model)
+    g = np.array([0, 0, -9.81])
+    for _ in range(3):
+        q, dq = rng.uniform(-2, 2, (2, 3))
+        F = _std_fk(rows, q)
+        assert np.allclose(r.fk(q), F[-1], atol=1e-14)
+        pot = -sum(m * g @ (T[:3, :3] @ c + T[:3, 3]) for m, c, T in zip(mass, com, F))
+        h = 1e-6
+        Fp, Fm = _std_fk(rows, q + h * dq), _std_fk(rows, q - h * dq)
+        kin = 0.0
+        for m, c, I, T, Tp, Tm in zip(mass, com, inert, F, Fp, Fm):
+            v = ((Tp[:3, :3] @ c + Tp[:3, 3]) - (Tm[:3, :3] @ c + Tm[:3, 3])) / (2 * h)
+            W = (Tp[:3, :3] - Tm[:3, :3]) / (2 * h) @ T[:3, :3].T
+            w = np.array([W[2, 1], W[0, 2], W[1, 0]])
+            kin += 0.5 * m * v @ v + 0.5 * w @ T[:3, :3] @ np.diag(I) @ T[:3, :3].T @ w
+        ke, pe = r.energy(q, dq)
+        assert abs(pe - pot) < 1e-12 and abs(ke - kin) < 1e-7 * max(1, kin)
+
+
+def test_from_dh_in_python_runs_and_registers():
+    L = dict(alpha=0, d=0, theta=0, mass=1.0, com=[0.15, 0, 0], inertia=[0, 0.002, 0.002])
+    model = Model.from_dh([dict(L, a=0.0), dict(L, a=0.3)], name="py_arm",
+                          end_effector=dict(L, a=0.3, mass=0, com=[0, 0, 0], inertia=[0, 0, 0]),
+                          opspace="planar", position_axes=["x", "y"], angle_weights=[1, 1],
+                          gravity=(0, -9.81, 0))
+    r = pumasim.robot(model)
+    assert pumasim.robot("py_arm") is r
+    assert np.allclose(r.x([0, 0]), [0.6, 0, 0])
+    sim = pumasim.Simulator(r)
+    sim.set_mode("float")
+    assert len(sim.run(0.1)) == 50
+    assert symbolic.check(model, "F", "[L1*c1 + L2*c12, L1*s1 + L2*s12, q1 + q2]").ok
+
+
+def test_a_builtin_name_with_other_sizes_is_qualified(tmp_path):
+    p = tmp_path / "mine.toml"
+    p.write_text(TWO_LINK.replace('"two_link"', '"puma3"').replace("modes.two_link",
+                                                                    "modes.puma3"))
+    r = pumasim.robot(str(p))
+    assert r.name.startswith("puma3 (") and r.dof == 2
+    assert pumasim.robot("puma3").dof == 3
+    pumasim.Simulator(r).run(0.01)
+
+
+@pytest.mark.parametrize("edit, where", [
+    (("mass = 1.0", "mass = -1.0"), r"link 2\.mass: must be > 0"),
+    (("inertia = [0.001, 0.013, 0.013]", "inertia = [0.1, 0.013, 0.013]"),
+     r"link 2\.inertia: .*triangle inequality"),
+    (("a = 0.5", "a = 'long'"), r"link 2\.a: must be a number"),
+    (('opspace = "planar"', 'opspace = "polar"'), r"modes\.two_link\.opspace"),
+])
+def test_invalid_tables_name_the_row_and_field(tmp_path, edit, where):
+    p = tmp_path / "bad.toml"
+    p.write_text(TWO_LINK.replace(*edit, 1) if edit[0] != "mass = 1.0" else
+                 TWO_LINK.replace("mass = 1.0", "mass = -1.0"))
+    with pytest.raises(ModelError, match=where):
+        pumasim.robot(str(p))
+
+
+def test_invalid_standard_and_prm_inputs(tmp_path):
+    with pytest.raises(ModelError, match=r"link 1\.inertia: standard DH with alpha = 0\.3"):
+        Model.from_dh([dict(alpha=0.3, a=0.1, d=0, theta=0, mass=1, com=[0, 0, 0],
+                            inertia=[0.1, 0.2, 0.25])], convention="standard")
+    with pytest.raises(ModelError, match=r"convention: must be one of"):
+        Model.from_dh([dict(alpha=0, a=0.1, d=0, theta=0, mass=1, com=[0, 0, 0],
+                            inertia=[0, 0, 0])], convention="craig")
+    with pytest.raises(ModelError, match=r"end_effector\.a: in standard DH"):
+        Model.from_dh([dict(alpha=0, a=0.1, d=0, theta=0, mass=1, com=[0, 0, 0],
+                            inertia=[0, 0, 0])], convention="standard",
+                      end_effector=dict(a=0.1, mass=0, com=[0, 0, 0], inertia=[0, 0, 0]))
+    bad = tmp_path / "bad.prm"
+    lines = open(PRM).read().splitlines()
+    lines[2] = lines[2].rsplit(" ", 1)[0]            # link 1 (id 0) loses its q_max
+    bad.write_text("\n".join(lines))
+    with pytest.raises(ModelError, match=r"bad\.prm: link 1: needs 17 values"):
+        pumasim.robot(str(bad))
+    with pytest.raises(ModelError, match="no .prm file"):
+        pumasim.robot(str(tmp_path / "none.prm"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(ModelError, match="no mode 'puma9'"):
+            pumasim.robot(PRM + ":puma9")
