@@ -29,6 +29,7 @@ import ctypes
 
 from .recording import RecordingStream, SaveError, _fmt, check_writable
 from .robot import InputError
+from .settings import Settings, setting_property, validate
 from .sim import SimulationError, Simulator
 
 __all__ = ["LiveSim"]
@@ -69,18 +70,19 @@ class LiveSim:
         self._new_history()
 
     # -- settings ---------------------------------------------------------------------------
+    springk = setting_property("springk")
+    speed = setting_property("speed")
+
     @staticmethod
     def _check_speed(speed):
-        if isinstance(speed, str) and speed.lower() in ("max", "inf", "fastest"):
+        if isinstance(speed, str) and speed.lower() == "fastest":
             return math.inf
-        try:
-            s = float(speed)
-        except (TypeError, ValueError):
-            raise InputError(f"speed must be a number in [{SPEED_MIN}, inf) or 'max', got "
-                             f"{speed!r}") from None
-        if not (s >= SPEED_MIN):
-            raise InputError(f"speed must be >= {SPEED_MIN} (or 'max'), got {speed!r}")
-        return s
+        return validate("speed", speed)
+
+    @property
+    def settings(self):
+        """Every setting of the session by name (the simulator's and speed, springk)."""
+        return Settings(self.sim, self)
 
     def set_speed(self, speed):
         with self.lock:

@@ -13,6 +13,7 @@ the laws, the physics and the behaviour near singularities.
 from __future__ import annotations
 
 import importlib.util
+import dataclasses
 import json
 import math
 import os
@@ -26,6 +27,7 @@ import numpy as np
 
 from . import _simkernels as sk
 from .modes import MODES as MODE_TABLE, NAMES, gain_size, law_flags
+from .settings import Settings, check_gains, setting_property, validate
 from .recording import Recording
 from .robot import InputError, Robot, check_vec, robot as get_robot
 from .trajectory import LSPB, Circle, ConstantRate, Cubic, min_duration
@@ -153,20 +155,11 @@ def load_gains(path, robot_name):
         if mode not in out:
             continue
         size = len(out[mode][0])
-        try:
-            kp = check_vec(f"{path}: kp of {mode}", g["kp"], np.size(g["kp"]) or 1,
-                           batch=False)[0][0]
-            kv = check_vec(f"{path}: kv of {mode}", g["kv"], np.size(g["kv"]) or 1,
-                           batch=False)[0][0]
-        except (KeyError, TypeError, IndexError):
+        if not isinstance(g, dict) or "kp" not in g or "kv" not in g:
             raise InputError(f"{path}: gains of mode {mode} must be {{\"kp\": [...], "
-                             f"\"kv\": [...]}}") from None
-        if np.any(kp < 0) or np.any(kv < 0):
-            raise InputError(f"{path}: gains of mode {mode} must be >= 0")
-        if kp.size not in (1, size) or kv.size not in (1, size):
-            raise InputError(f"{path}: gains of mode {mode} must have {size} values for "
-                             f"{robot_name}, got kp {kp.size}, kv {kv.size}")
-        out[mode] = (np.broadcast_to(kp, (size,)).copy(), np.broadcast_to(kv, (size,)).copy())
+                             f"\"kv\": [...]}}")
+        out[mode] = (check_gains(f"{path}: kp", g["kp"], size, mode),
+                     check_gains(f"{path}: kv", g["kv"], size, mode))
     return out
 
 
@@ -316,11 +309,11 @@ class ServoState:
         self.kp, self.kv = kp, kv
         self.mode = sim.mode
         r = self._r
-        self.qmin, self.qmax = r.q_min, r.q_max
+        self.qmin, self.qmax = sim.q_min, sim.q_max
         self.dqmax, self.ddqmax, self.taumax = sim.dq_max, sim.ddq_max, r.tau_max
         lim = r.model.limits
         self.dxmax, self.ddxmax, self.wmax = sim.dx_max, sim.ddx_max, sim.w_max
-        self.sbound = lim["sbound"]
+        self.sbound = sim.sbound
         self.obstacles = list(sim.obstacles)
         self.line = sim.line
         self.mode_time = sim.t - sim._mode_t0
@@ -376,21 +369,51 @@ class Simulator:
 
     q = _joint_vec("q", doc="joint angles (n,), rad")
     dq = _joint_vec("dq", doc="joint rates (n,), rad/s")
-    dq_max = _joint_vec("dq_max", positive=True, doc="joint speed limit of goto / track (n,)")
-    ddq_max = _joint_vec("ddq_max", positive=True, doc="joint acceleration limit of track")
-    dx_max = _scalar("dx_max", 0.0, doc="op-space speed limit (m/s)")
-    ddx_max = _scalar("ddx_max", 0.0, doc="op-space acceleration limit (m/s^2)")
-    w_max = _scalar("w_max", 0.0, doc="op-space angular speed limit (rad/s)")
     dq_bound = _scalar("dq_bound", 0.0, doc="joint speed (rad/s) beyond which a run diverged")
-    rho0 = _scalar("rho0", 0.0, doc="potential-field influence distance (m)")
-    eta = _scalar("eta", 0.0, lo_open=False, doc="potential-field gain")
-    jl_q0 = _scalar("jl_q0", 0.0, doc="joint-limit potential: distance of influence (rad)")
-    jl_kj = _scalar("jl_kj", 0.0, lo_open=False, doc="joint-limit potential gain")
     t = _scalar("t", -math.inf, lo_open=False, doc="simulated time (s)")
-    friction = _switch("friction")
-    torque_limits = _switch("torque_limits")
-    joint_stops = _switch("joint_stops")
-    joint_limit_potential = _switch("joint_limit_potential")
+    # the settings of the original's Settings tab (pumasim.settings: one table, one validator)
+    dq_max = setting_property("dqmax")
+    ddq_max = setting_property("ddqmax")
+    dx_max = setting_property("vmax")
+    ddx_max = setting_property("amax")
+    w_max = setting_property("wmax")
+    rho0 = setting_property("rho0")
+    eta = setting_property("eta")
+    sbound = setting_property("sbound")
+    jl_q0 = setting_property("q0")
+    jl_kj = setting_property("kj")
+    joint_limit_potential = setting_property("jlimit")
+    friction = setting_property("friction")
+    viscous = setting_property("viscous")
+    coulomb = setting_property("coulomb")
+    static = setting_property("static")
+    torque_limits = setting_property("torque_limits")
+    joint_stops = setting_property("stops")
+    q_min = setting_property("qmin")
+    q_max = setting_property("qmax")
+
+    @property
+    def motor_inertia(self):
+        """Setting motor_inertia: the motors' rotor inertia on A's diagonal (on or off)."""
+        return self._motor_inertia
+
+    @motor_inertia.setter
+    def motor_inertia(self, value):
+        on = validate("motor_inertia", value)
+        full = self.__dict__.get("_robot_full", self.robot)
+        self._robot_full = full
+        if on:
+            self.robot = full
+        else:
+            self.robot = Robot(dataclasses.replace(full.model,
+                                                   armature=np.zeros(full.dof)))
+        self._motor_inertia = on
+        self._W = None
+
+    @property
+    def settings(self):
+        """Every setting by name: ``sim.settings.vmax = 0.3``, ``sim.settings.names()``."""
+        return Settings(self, getattr(self, "_live", None))
 
     @property
     def spring(self):
@@ -433,12 +456,18 @@ class Simulator:
         self.friction, self.torque_limits, self.joint_stops = friction, torque_limits, joint_stops
         self.dq_bound = dq_bound
         r = self.robot
+        md = r.model
+        # the defaults of every setting: the model file's, then the original's
         self.dq_max, self.ddq_max = r.dq_max, r.ddq_max
-        lim = r.model.limits
+        lim = md.limits
         self.dx_max, self.ddx_max, self.w_max = lim["dx_max"], lim["ddx_max"], lim["w_max"]
+        self.sbound = lim["sbound"]
         self.rho0, self.eta = 0.1, 0.01
         self.joint_limit_potential = False
         self.jl_q0, self.jl_kj = 0.1, 0.01
+        self.viscous, self.coulomb, self.static = md.viscous, md.coulomb, md.static
+        self.q_min, self.q_max = md.q_min, md.q_max
+        self.motor_inertia = True
         self.spring = None            # (body, point(3), dest(3), springk)
         self.obstacles = []           # spheres (centre(3), radius)
         self.line = None              # (point(3), direction(3))
@@ -493,15 +522,7 @@ class Simulator:
             okp, okv = self.gains.get(name, (np.full(size, 400.0), np.full(size, 40.0)))
 
             def gain(label, v, old):
-                if v is None:
-                    return old
-                a = np.asarray(check_vec(label, v, np.size(v) or 1, batch=False)[0][0]) \
-                    if np.ndim(v) else check_vec(label, [v], 1, batch=False)[0][0]
-                if a.size not in (1, size):
-                    raise InputError(f"{label} of {name} takes 1 or {size} values, got {a.size}")
-                if np.any(a < 0):
-                    raise InputError(f"{label} must be >= 0, got {a.tolist()}")
-                return np.broadcast_to(a, (size,)).astype(float).copy()
+                return old if v is None else check_gains(label, v, size, name)
             new_gains = (gain("kp", kp, okp), gain("kv", kv, okv))
         plan = self._make_plan(name, goal, duration, elbow)   # checks before any change
         if new_gains is not None:
@@ -543,12 +564,11 @@ class Simulator:
         return _Plan(self.robot, q=goal)
 
     def _plan_joint_goal_clamped(self, name, goal, *_):
-        return _Plan(self.robot, q=np.clip(goal, self.robot.q_min, self.robot.q_max))
+        return _Plan(self.robot, q=np.clip(goal, self.q_min, self.q_max))
 
     def _joint_spline(self, qd, q0, duration):
         """Cubic from q0 to qd, its duration from dq_max / ddq_max (or ``duration``)."""
-        D = np.abs(qd - q0)
-        T = float(np.max(np.maximum(1.5 * D / self.dq_max, np.sqrt(6 * D / self.ddq_max))))
+        T = min_duration(q0, qd, self.dq_max, self.ddq_max)
         if duration is not None:
             T = float(duration)
         if T <= 0:
@@ -679,13 +699,7 @@ class Simulator:
             kp, kv = self.gains[mode]
         except (KeyError, TypeError, ValueError):
             raise InputError(f"sim.gains[{mode!r}] must be a pair (kp, kv)") from None
-        out = []
-        for label, g in (("kp", kp), ("kv", kv)):
-            a = check_vec(f"{label} of {mode}", g, size, batch=False)[0][0]
-            if np.any(a < 0):
-                raise InputError(f"{label} of {mode} must be >= 0, got {a.tolist()}")
-            out.append(np.array(a, float))
-        return out
+        return [check_gains(label, g, size, mode) for label, g in (("kp", kp), ("kv", kv))]
 
     def _arrays(self):
         r = self.robot
@@ -709,10 +723,10 @@ class Simulator:
             d = check_vec("line direction", ld, 3, batch=False)[0][0]
             if not np.linalg.norm(d) > 0:
                 raise InputError("the line's direction must not be zero")
-        fr = (md.viscous, md.coulomb, md.static, md.q_min, md.q_max)
+        fr = (self.viscous, self.coulomb, self.static, self.q_min, self.q_max)
         obst = np.array([list(c) + [rad] for c, rad in self.obstacles], float).reshape(-1, 4)
         line = np.zeros(6) if self.line is None else np.r_[self.line[0], self.line[1]].astype(float)
-        lim = np.array([self.dx_max, self.w_max, md.limits["sbound"], self.rho0, self.eta])
+        lim = np.array([self.dx_max, self.w_max, self.sbound, self.rho0, self.eta])
         jl = np.array([self.jl_q0, self.jl_kj])
         spring = np.zeros(8)
         if self.spring is not None:
@@ -1013,7 +1027,15 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
         A = np.broadcast_to(default if a is None else np.asarray(a, float), (N, width))
         return np.array(check_vec(name, A, width)[0])     # a writable copy: one signature
 
-    KP, KV = rows(kp, dkp, size, "kp"), rows(kv, dkv, size, "kv")
+    def gain_rows(a, default, label):
+        if a is None:
+            return np.array(np.broadcast_to(default, (N, size)))
+        a = np.asarray(a, dtype=object) if not isinstance(a, np.ndarray) else a
+        per_run = a.reshape(-1, a.shape[-1]) if np.ndim(a) == 2 else [a]
+        checked = [check_gains(label, g, size, mode) for g in per_run]
+        return np.array(np.broadcast_to(np.array(checked), (N, size)))
+
+    KP, KV = gain_rows(kp, dkp, "kp"), gain_rows(kv, dkv, "kv")
     Q0 = rows(Q0, None, r.dof, "q0")
     DQ0 = rows(dq0, np.zeros(r.dof), r.dof, "dq0")
     nt = int(round(duration / dt))

@@ -1,0 +1,264 @@
+"""Every setting of the original's Settings tab, in one table, validated in one place.
+
+A :class:`Setting` has a name (as the original's GUI says it), a unit, a shape ("scalar",
+"joint" = one value per joint, or "switch"), an accepted range, where its default comes from
+and a help line. ``sim.settings`` (and ``live.settings`` in a live session) reads and assigns
+them by name; the Simulator's attributes (``sim.dx_max``, ``sim.rho0`` ...) are views of the
+same values, and every assignment, from Python, the prompt or the view, goes through
+:func:`validate`: NaN, inf, a wrong length or type, or a value out of range is refused with a
+``ValueError`` naming the setting and its range, before anything changes.
+
+>>> import pumasim
+>>> sim = pumasim.Simulator("puma3")
+>>> sim.settings.vmax
+0.5
+>>> sim.settings.vmax = 0.3
+>>> sim.dx_max
+0.3
+>>> sim.settings.vmax = -1
+Traceback (most recent call last):
+...
+pumasim.robot.InputError: setting vmax must be in (0, 10] m/s, got -1
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .robot import InputError, InputTypeError
+
+__all__ = ["Setting", "SETTINGS", "Settings", "validate", "check_gains", "GAIN_MAX"]
+
+GAIN_MAX = 1e9          # kp / kv accepted per axis
+
+
+@dataclass(frozen=True)
+class Setting:
+    name: str
+    unit: str
+    shape: str            # "scalar", "joint" or "switch"
+    lo: float = -math.inf
+    hi: float = math.inf
+    lo_open: bool = False
+    attr: str = ""        # the Simulator's attribute holding it ("" = the name)
+    help: str = ""
+    live: bool = False    # only in a live session (pumasim shell / view)
+    angle: bool = False   # shown in degrees at the prompt and in the view
+
+    @property
+    def range(self):
+        if self.shape == "switch":
+            return "on or off"
+        lo = "(" if self.lo_open else "["
+        return f"{lo}{self.lo:g}, {self.hi:g}]" + (f" {self.unit}" if self.unit else "")
+
+
+SETTINGS = {s.name: s for s in [
+    Setting("vmax", "m/s", "scalar", 0.0, 10.0, True, "dx_max",
+            "op-space linear speed bound of the goto family, and of track's duration"),
+    Setting("amax", "m/s^2", "scalar", 0.0, 100.0, True, "ddx_max",
+            "op-space acceleration bound of track's duration"),
+    Setting("wmax", "rad/s", "scalar", 0.0, 100.0, True, "w_max",
+            "op-space angular speed bound (goto family, track)", angle=True),
+    Setting("rho0", "m", "scalar", 0.0, 10.0, True, "rho0",
+            "pfmove: distance within which an obstacle repels"),
+    Setting("eta", "N m^2", "scalar", 0.0, 1e6, False, "eta", "pfmove: obstacle gain"),
+    Setting("sbound", "", "scalar", 0.0, 1.0, True, "sbound",
+            "singularity bound: Lambda is damped below this singular value"),
+    Setting("springk", "N/m", "scalar", 0.0, 1e6, False, "springk",
+            "stiffness of the mouse drag spring", live=True),
+    Setting("speed", "x", "scalar", 0.1, math.inf, False, "speed",
+            "simulated seconds per wall-clock second (inf: as fast as possible)", live=True),
+    Setting("jlimit", "", "switch", attr="joint_limit_potential",
+            help="joint-limit potential (q0, kj)"),
+    Setting("q0", "rad", "scalar", 0.0, math.pi, True, "jl_q0",
+            "joint-limit potential: distance of influence", angle=True),
+    Setting("kj", "N m rad^2", "scalar", 0.0, 1e3, False, "jl_kj",
+            "joint-limit potential gain"),
+    Setting("friction", "", "switch", attr="friction",
+            help="viscous, Coulomb and static friction"),
+    Setting("viscous", "N m s/rad", "joint", 0.0, 1e4, False, "viscous",
+            "viscous friction per joint"),
+    Setting("coulomb", "N m", "joint", 0.0, 1e4, False, "coulomb",
+            "dynamic Coulomb friction per joint"),
+    Setting("static", "N m", "joint", 0.0, 1e4, False, "static",
+            "static (stiction) friction per joint, >= coulomb"),
+    Setting("motor_inertia", "", "switch", attr="motor_inertia",
+            help="rotor inertia of the motors on A's diagonal"),
+    Setting("torque_limits", "", "switch", attr="torque_limits",
+            help="clip the commanded torque to +-tau_max"),
+    Setting("stops", "", "switch", attr="joint_stops",
+            help="hard joint stops at qmin / qmax"),
+    Setting("qmin", "rad", "joint", -4 * math.pi, 4 * math.pi, False, "q_min",
+            "lower joint limit (stops, goto's clamp, joint-limit potential)", angle=True),
+    Setting("qmax", "rad", "joint", -4 * math.pi, 4 * math.pi, False, "q_max",
+            "upper joint limit", angle=True),
+    Setting("dqmax", "rad/s", "joint", 0.0, 100.0, True, "dq_max",
+            "joint speed bound of goto and of track's duration", angle=True),
+    Setting("ddqmax", "rad/s^2", "joint", 0.0, 1000.0, True, "ddq_max",
+            "joint acceleration bound of track's duration", angle=True),
+]}
+
+
+def _err(s, value, why=None):
+    return InputError(f"setting {s.name} must be {why or 'in ' + s.range}, got {value!r}")
+
+
+def _real(s, v):
+    if isinstance(v, (bool, np.bool_, str, bytes, complex, np.complexfloating)) or \
+            not isinstance(v, (int, float, np.integer, np.floating)):
+        raise InputTypeError(f"setting {s.name} must be a real number ({s.range}), got "
+                             f"{v!r}")
+    return float(v)
+
+
+def validate(name, value, n=None, owner=None):
+    """The accepted value of setting ``name`` (a float, an (n,) array or a bool), or a
+    ValueError / TypeError naming it and its range. ``n``: joints, for the "joint" shape."""
+    if name not in SETTINGS:
+        raise InputError(f"unknown setting {name!r}; settings: {', '.join(SETTINGS)}")
+    s = SETTINGS[name]
+    if s.shape == "switch":
+        if isinstance(value, str) and value.lower() in ("on", "off", "true", "false", "1", "0"):
+            return value.lower() in ("on", "true", "1")
+        if isinstance(value, (bool, np.bool_)) or (isinstance(value, (int, np.integer))
+                                                   and value in (0, 1)):
+            return bool(value)
+        raise _err(s, value, "on or off (True / False)")
+    if s.shape == "scalar":
+        if isinstance(value, str) and name == "speed" and value.lower() in ("max", "inf"):
+            return math.inf
+        v = _real(s, value)
+        if math.isnan(v) or (math.isinf(v) and not (name == "speed" and v > 0)):
+            raise _err(s, value, "finite, " + s.range)
+        if not ((v > s.lo) if s.lo_open else (v >= s.lo)) or v > s.hi:
+            raise _err(s, value)
+        return v
+    if np.ndim(value) > 1:
+        raise _err(s, value, f"{n or 'n'} values (one per joint), each in {s.range}")
+    vals = np.ravel(np.asarray(value, dtype=object)) if np.ndim(value) else [value]
+    a = np.array([_real(s, v) for v in vals], float)
+    if a.size == 1 and n:
+        a = np.full(n, a[0])
+    if n is not None and a.size != n:
+        raise _err(s, value, f"{n} values (one per joint), each in {s.range}")
+    if not np.all(np.isfinite(a)):
+        raise _err(s, value, "finite, " + s.range)
+    ok = ((a > s.lo) if s.lo_open else (a >= s.lo)) & (a <= s.hi)
+    if not np.all(ok):
+        raise _err(s, value, f"in {s.range} on every joint")
+    if owner is not None:
+        _cross_check(name, a, owner)
+    return a
+
+
+def _cross_check(name, a, sim):
+    """Rules between settings: qmin < qmax; static >= coulomb."""
+    if name in ("qmin", "qmax"):
+        lo = a if name == "qmin" else sim.q_min
+        hi = a if name == "qmax" else sim.q_max
+        if not np.all(lo < hi):
+            raise InputError(f"setting {name}: qmin must be < qmax on every joint, got qmin "
+                             f"{np.round(lo, 6).tolist()}, qmax {np.round(hi, 6).tolist()}")
+    if name in ("static", "coulomb"):
+        st = a if name == "static" else sim.static
+        co = a if name == "coulomb" else sim.coulomb
+        if not np.all(st >= co):
+            raise InputError(f"setting {name}: static friction must be >= the Coulomb one on "
+                             f"every joint, got static {st.tolist()}, coulomb {co.tolist()}")
+
+
+def check_gains(label, value, size, mode=""):
+    """kp or kv of a mode: 1 or ``size`` finite values in [0, GAIN_MAX] -> float64 (size,).
+    The one check of gains, for Python, files, the prompt, the view and batches."""
+    where = f"{label} of {mode}" if mode else label
+    vals = np.ravel(np.asarray(value, dtype=object)) if np.ndim(value) else [value]
+    out = []
+    for v in vals:
+        if isinstance(v, (bool, np.bool_, str, bytes, complex, np.complexfloating)) or \
+                not isinstance(v, (int, float, np.integer, np.floating)):
+            raise InputTypeError(f"{where} must be real numbers in [0, {GAIN_MAX:g}], got "
+                                 f"{v!r}")
+        out.append(float(v))
+    a = np.array(out, float)
+    if a.size not in (1, size):
+        raise InputError(f"{where} takes 1 or {size} values, got {a.size}")
+    if not np.all(np.isfinite(a)) or np.any(a < 0) or np.any(a > GAIN_MAX):
+        raise InputError(f"{where} must be finite and in [0, {GAIN_MAX:g}], got {a.tolist()}")
+    return np.broadcast_to(a, (size,)).copy()
+
+
+class Settings:
+    """``sim.settings``: the table's values of one simulator (and its live session).
+
+    ``names()`` lists them; ``settings.NAME`` reads, ``settings.NAME = v`` validates and
+    assigns; ``rows()`` gives (setting, value) pairs for display."""
+
+    def __init__(self, sim, live=None):
+        object.__setattr__(self, "_sim", sim)
+        object.__setattr__(self, "_live", live)
+
+    def names(self):
+        return [n for n, s in SETTINGS.items() if not s.live or self._live is not None]
+
+    def _owner(self, name):
+        s = SETTINGS.get(name)
+        if s is None:
+            raise AttributeError(f"unknown setting {name!r}; settings: "
+                                 f"{', '.join(self.names())}")
+        if s.live:
+            if self._live is None:
+                raise AttributeError(f"setting {name} exists only in a live session "
+                                     f"(pumasim shell / view)")
+            return self._live, s
+        return self._sim, s
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        owner, s = self._owner(name)
+        v = getattr(owner, s.attr)
+        return v.copy() if isinstance(v, np.ndarray) else v
+
+    def __setattr__(self, name, value):
+        owner, s = self._owner(name)
+        setattr(owner, s.attr, value)        # the owner's property validates
+
+    def __dir__(self):
+        return self.names()
+
+    def get(self, name):
+        return getattr(self, name)
+
+    def set(self, name, value):
+        setattr(self, name, value)
+
+    def rows(self):
+        return [(SETTINGS[n], self.get(n)) for n in self.names()]
+
+    def __repr__(self):
+        def fmt(v):
+            if isinstance(v, bool):
+                return "on" if v else "off"
+            if isinstance(v, np.ndarray):
+                return "[" + ", ".join(f"{x:g}" for x in v) + "]"
+            return f"{v:g}"
+        return "\n".join(f"{s.name:14s} {fmt(v):32s} {s.unit:10s} {s.help}"
+                         for s, v in self.rows())
+
+
+def setting_property(name, doc=None):
+    """A Simulator / LiveSim attribute that stores one setting, validated by the table."""
+    s = SETTINGS[name]
+    key = "_" + s.attr
+
+    def get(self):
+        return getattr(self, key)
+
+    def set_(self, value):
+        n = self.robot.dof if s.shape == "joint" else None
+        setattr(self, key, validate(name, value, n, owner=self if s.shape == "joint" and
+                                    hasattr(self, key) else None))
+    return property(get, set_, doc=doc or f"setting {name}: {s.help} ({s.range})")

@@ -1,0 +1,128 @@
+"""The settings table: every setting read and assigned by name through the Python API, a bad
+value refused (naming the setting and its range) before anything changes, and each setting
+felt by the simulation where it acts."""
+import math
+
+import numpy as np
+import pytest
+
+import pumasim
+from pumasim.live import LiveSim
+from pumasim.settings import SETTINGS, check_gains, validate
+
+NAMES = ["vmax", "amax", "wmax", "rho0", "eta", "sbound", "springk", "speed", "jlimit", "q0",
+         "kj", "friction", "viscous", "coulomb", "static", "motor_inertia", "torque_limits",
+         "stops", "qmin", "qmax", "dqmax", "ddqmax"]
+
+
+def good_value(s, st):
+    if s.shape == "switch":
+        return not st.get(s.name)
+    cur = st.get(s.name)
+    if s.name == "speed":
+        return 2.0
+    if s.name == "qmin":
+        return cur - 0.1
+    if s.name == "qmax":
+        return cur + 0.1
+    if s.name in ("static", "coulomb"):
+        return cur * 1.0 + (0.5 if s.name == "static" else 0.0)
+    if s.shape == "joint":
+        return cur * 0.5 + 0.01
+    return cur * 0.5 + (0.01 if cur == 0 else 0.0)
+
+
+def bad_values(s, n):
+    if s.shape == "switch":
+        return ["maybe", 2, 0.5, None, [True]]
+    base = [math.nan, -math.inf, "0.1", 1 + 2j, None, s.hi * 10 if math.isfinite(s.hi) else -1,
+            s.lo - 1 if math.isfinite(s.lo) else math.nan]
+    if s.shape == "joint":
+        base += [np.ones(n + 1), [0.1] * (n - 1) if n > 1 else [0.1, 0.2], [[0.1] * n]]
+    return base
+
+
+def test_the_table_has_the_originals_settings():
+    assert list(SETTINGS) == NAMES
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_set_every_setting_and_refuse_bad_values(name):
+    live = LiveSim("puma3") if SETTINGS[name].live else None
+    sim = live.sim if live else pumasim.Simulator("puma3")
+    st = live.settings if live else sim.settings
+    assert name in st.names()
+    s = SETTINGS[name]
+    v = good_value(s, st)
+    st.set(name, v)
+    got = st.get(name)
+    np.testing.assert_allclose(np.asarray(got, float), np.asarray(v, float))
+    if not s.live:
+        np.testing.assert_allclose(np.asarray(getattr(sim, s.attr), float),
+                                   np.asarray(v, float))
+    for bad in bad_values(s, sim.robot.dof):
+        before = st.get(name)
+        with pytest.raises(ValueError, match=f"setting {name}"):
+            st.set(name, bad)
+        np.testing.assert_array_equal(np.asarray(st.get(name)), np.asarray(before))
+
+
+def test_live_only_settings_need_a_live_session():
+    sim = pumasim.Simulator("puma3")
+    assert "springk" not in sim.settings.names()
+    with pytest.raises(AttributeError, match="live session"):
+        sim.settings.springk = 10
+
+
+def test_cross_rules():
+    sim = pumasim.Simulator("puma3")
+    with pytest.raises(ValueError, match="qmin must be < qmax"):
+        sim.settings.qmin = sim.q_max + 0.1
+    with pytest.raises(ValueError, match="static friction must be >= the Coulomb"):
+        sim.settings.static = sim.coulomb * 0.5
+
+
+def test_settings_act_on_the_simulation():
+    """sbound, viscous, qmax (goto's clamp), dqmax and motor_inertia change what runs."""
+    sim = pumasim.Simulator("puma3", torque_limits=False)
+    A_on = sim.robot.mass_matrix(np.zeros(3))
+    sim.settings.motor_inertia = False
+    A_off = sim.robot.mass_matrix(np.zeros(3))
+    # the .prm motor inertias of joints 2, 3, 5
+    np.testing.assert_allclose(np.diag(A_on - A_off), [4.71, 0.83, 0.179], atol=1e-12)
+    sim.settings.motor_inertia = "on"
+    np.testing.assert_allclose(sim.robot.mass_matrix(np.zeros(3)), A_on)
+    sim.settings.qmax = [0.2, 2.0, 2.0]
+    sim.set_mode("njgoto", 0.5, 0.0, 0.0)
+    rec = sim.run_ticks(2)
+    assert rec.qd[0, 0] == 0.2                       # the goal clamped to the new qmax
+    sim.reset()
+    sim.settings.viscous = [50.0, 0.0, 0.0]
+    sim.settings.friction = True
+    sim.reset(dq=[1.0, 0.0, 0.0])
+    sim.set_mode("float")
+    sim.run_ticks(10)
+    slow = sim.dq[0]
+    sim2 = pumasim.Simulator("puma3", torque_limits=False)
+    sim2.reset(dq=[1.0, 0.0, 0.0])
+    sim2.run_ticks(10)
+    assert slow < sim2.dq[0] - 0.05                 # more viscous friction, slower
+
+
+@pytest.mark.parametrize("bad", [math.nan, -1.0, math.inf, "5", 1j, [1.0, 2.0]])
+def test_gains_one_check_everywhere(bad, tmp_path):
+    with pytest.raises(ValueError, match="kp"):
+        check_gains("kp", bad, 3, "njmove")
+    sim = pumasim.Simulator("puma3")
+    with pytest.raises(ValueError):
+        sim.set_mode("njmove", 0, 0, 0, kp=bad)
+    with pytest.raises(ValueError):
+        pumasim.simulate_batch("puma3", "njmove", 0, 0, 0, duration=0.01, kp=bad)
+
+
+def test_validate_names_the_range():
+    with pytest.raises(ValueError, match=r"setting vmax must be in \(0, 10\] m/s, got 11"):
+        validate("vmax", 11)
+    with pytest.raises(ValueError, match="unknown setting 'vmx'"):
+        validate("vmx", 1)
+    assert validate("speed", "max") == math.inf and validate("jlimit", "on") is True
