@@ -233,8 +233,10 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
 
     >>> import pumasim
     >>> r = pumasim.robot("rrr")
-    >>> q = r.ik(r.x([0.3, -0.5, 0.2]))
-    >>> bool(np.allclose(r.x(q), r.x([0.3, -0.5, 0.2])))
+    >>> S = r.ik(r.x([0.3, -0.5, 0.2]))          # both elbow branches, angles in (-pi, pi]
+    >>> bool(np.allclose(r.x(S)[:, :2], r.x([0.3, -0.5, 0.2])[:2]))
+    True
+    >>> any(np.allclose(s, [0.3, -0.5, 0.2]) for s in S)
     True
     """
     X, bs = check_vec("x", x, robot.m)
