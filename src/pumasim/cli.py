@@ -286,6 +286,8 @@ def build_parser():
     s.add_argument("--only", help="only the case groups whose name contains this "
                    "(single, batch, proj3, sweep, trajectory, report)")
     s.set_defaults(fn=_cmd_bench)
+    from .cli_teach import add_subcommands
+    add_subcommands(sub)          # derive, check, grade
     return p
 
 
