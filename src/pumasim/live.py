@@ -77,6 +77,11 @@ class LiveSim:
     def _check_speed(speed):
         if isinstance(speed, str) and speed.lower() == "fastest":
             return math.inf
+        if isinstance(speed, str) and speed.lower() not in ("max", "inf"):
+            try:                            # as typed at the prompt or on the command line
+                speed = float(speed)
+            except ValueError:
+                pass
         return validate("speed", speed)
 
     @property
