@@ -186,3 +186,16 @@ def test_derive_and_check_commands(tmp_path, capsys):
     assert main(["check", "rrr", "T3E", "[[1, 0, 0, L3], [0, 1, 0, 0], [0, 0, 1, 0], "
                                        "[0, 0, 0, 1]]"]) == 0
     assert main(["check", "rrr", "K", str(ans)]) == 2
+
+
+def test_assignment2_walkthrough_runs(tmp_path):
+    """examples/assignment2.py: derive, check, simulate, grade (it asserts its own results)."""
+    import subprocess
+    import sys
+    p = subprocess.run([sys.executable, str(ROOT / "examples" / "assignment2.py")],
+                       capture_output=True, text=True, timeout=600, cwd=tmp_path,
+                       env={**__import__("os").environ, "MPLBACKEND": "Agg"})
+    assert p.returncode == 0, p.stderr
+    assert "det J = L1*L2*cos(q2)" in p.stdout
+    assert "T01: 2 entries differ" in p.stdout and "T_0E: correct" in p.stdout
+    assert p.stdout.rstrip().endswith("score 16 / 16: PASS")
