@@ -49,6 +49,7 @@ def _compare(name, simplify, keys, rng, k=4):
             val = d.numeric(key)(q, dq) if key in ("C", "B") else d.numeric(key)(q)
             if key == "C":
                 _close(val @ dq, r.bias(q, dq))
+                _close(val, r.coriolis_matrix(q, dq, form="christoffel"))
             else:
                 _close(val, ref[key])
 
