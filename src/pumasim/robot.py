@@ -16,6 +16,7 @@ import os
 import numpy as np
 
 from . import _kernels as kn
+from . import orientation as ori
 from .model import Model, available_models, compile_mode, load_chain
 
 __all__ = ["Robot", "robot", "InputError"]
@@ -135,11 +136,15 @@ class Robot:
         self.model = model
         self._K = kn.pack(model)
         self._shape1 = (model.dof,)
+        self.orientation = "quaternion"   # of x's orientation part (see with_orientation)
+        self._base = self                 # the quaternion Robot the kernels work for
 
     # -- description -------------------------------------------------------------------------
     name = property(lambda self: self.model.name)
     dof = property(lambda self: self.model.dof, doc="number of moving joints n")
-    m = property(lambda self: self.model.m, doc="length of the op-space vector x")
+    m = property(lambda self: self.model.m if self.orientation == "quaternion" else
+                 self.model.m - 4 + ori.SIZE[self.orientation],
+                 doc="length of the op-space vector x")
     m_task = property(lambda self: self.model.m_task,
                       doc="rows of the task Jacobian used for control (6 for quaternion x)")
     gravity_vector = property(lambda self: self.model.gravity.copy(),
@@ -161,6 +166,8 @@ class Robot:
             names.append("alpha")
         if self.name in ("puma3", "rrr"):
             names = ["x", "y", "alpha"]   # planar convention: y is world Z for puma3
+        if self.orientation != "quaternion":
+            names = names[:-4] + list(ori.NAMES[self.orientation])
         return names
 
     def __repr__(self):
@@ -221,7 +228,42 @@ class Robot:
         """T_0E: pose of the tool tip frame E in the base frame (..., 4, 4)."""
         return self.joint_frames(q)[..., -1, :, :]
 
+    def with_orientation(self, orientation):
+        """This robot with x's orientation in another representation (see
+        :mod:`pumasim.orientation`): ``"quaternion"`` (the default, what the kernels use),
+        ``"euler_zyz"``, ``"euler_zyx"`` or ``"axis_angle"``. Its ``x``, ``jacobian`` (= dx/dq
+        exactly: [J_p; E(x) J_w]), ``x_names``, ``m`` and ``ik`` use that representation;
+        ``task_jacobian`` (angular-velocity rows), the dynamics and the controllers do not
+        change. Only robots whose x is a position and a quaternion (puma560) take it."""
+        if not isinstance(orientation, str) or orientation not in ori.SIZE:
+            raise InputError(f"orientation must be one of {', '.join(ori.REPRESENTATIONS)}, "
+                             f"got {_short(orientation)}")
+        base = self._base
+        if orientation == "quaternion":
+            return base
+        if base.model.opspace != "position_quaternion":
+            raise InputError(f"orientation={orientation!r} needs a robot whose x holds a 3D "
+                             f"orientation (position + quaternion, as puma560); {base.name}'s "
+                             f"x is ({', '.join(base.x_names)})")
+        cache = base.__dict__.setdefault("_variants", {})
+        if orientation not in cache:
+            import copy
+            r = copy.copy(base)
+            r.orientation, r._base = orientation, base
+            cache[orientation] = r
+        return cache[orientation]
+
+    def _xj_rep(self, q, want_x, want_j):
+        """x and dx/dq in the orientation representation, from the quaternion kernels."""
+        b, k = self._base, len(self.model.position_axes)
+        X = ori.x_from_quaternion(self.orientation, b.x(q), k)
+        J = ori.jacobian_from_task(self.orientation, X, b.task_jacobian(q), k) \
+            if want_j else None
+        return X if want_x else None, J
+
     def _xj(self, q, want_x, want_j, geometric=False):
+        if self.orientation != "quaternion" and not geometric:
+            return self._xj_rep(q, want_x, want_j)
         Q, bs = self._q(q)
         N, n = Q.shape
         X = np.empty((N, self.m)) if want_x else np.empty((1, self.m))
@@ -394,6 +436,12 @@ class Robot:
     def ik(self, x, elbow=None, *, within_limits=False, nan_unreachable=False):
         """Analytic inverse kinematics; see :func:`pumasim.ik.solve`."""
         from .ik import solve
+        if self.orientation != "quaternion":
+            X, bs = check_vec("x", x, self.m)
+            k = len(self.model.position_axes)
+            x = ori.x_to_quaternion(self.orientation, X, k).reshape(bs + (k + 4,))
+            return solve(self._base, x, elbow=elbow, within_limits=within_limits,
+                         nan_unreachable=nan_unreachable)
         return solve(self, x, elbow=elbow, within_limits=within_limits,
                      nan_unreachable=nan_unreachable)
 
@@ -442,11 +490,13 @@ def _file_and_mode(name):
     return None, None
 
 
-def robot(name: str = "puma3") -> Robot:
+def robot(name: str = "puma3", orientation: str = "quaternion") -> Robot:
     """The robot model ``name``: one of ``puma560``, ``puma1``, ``puma3``, ``puma4``, ``rrr``;
     a model file ``my_arm.toml`` (modified or standard DH) or ``puma560.prm`` (the original's
     format), optionally ``FILE:MODE`` for one of its modes (default: its first); or a
     :class:`~pumasim.model.Model` (``pumasim.Model.from_dh(...)``)."""
+    if orientation != "quaternion":      # x's orientation: see Robot.with_orientation
+        return robot(name).with_orientation(orientation)
     if isinstance(name, Model):
         return _user_robot(name)
     if not isinstance(name, str):
