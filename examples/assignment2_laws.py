@@ -26,24 +26,22 @@ def proj2(state):
     return state.J.T @ F + state.G
 
 
-def circle_angle(t):
-    """The angle on the circle and its rate: parabolic blends of ACC for TB seconds, cruise,
-    blend down, three turns in TF (the seed report's equations (1) to (6))."""
+def proj3(state):
+    """The same law on the student's own setpoint: three turns on the circle with parabolic
+    blends of ACC for TB seconds, cruise, blend down, done in TF (the seed report's
+    equations (1) to (6))."""
+    t = state.mode_time
     w = ACC * TB                                    # cruise rate (2 pi / 5 rad/s)
     if t < TB:
-        return 0.5 * ACC * t ** 2, ACC * t
-    if t < TF - TB:
-        return 0.5 * ACC * TB ** 2 + w * (t - TB), w
-    if t < TF:
-        return 6 * math.pi - 0.5 * ACC * (TF - t) ** 2, ACC * (TF - t)
-    return 6 * math.pi, 0.0
-
-
-def proj3(state):
-    """The same law on the student's own setpoint: three turns with parabolic blends."""
-    th, w = circle_angle(state.mode_time)
+        th, dth = 0.5 * ACC * t ** 2, ACC * t
+    elif t < TF - TB:
+        th, dth = 0.5 * ACC * TB ** 2 + w * (t - TB), w
+    elif t < TF:
+        th, dth = 6 * math.pi - 0.5 * ACC * (TF - t) ** 2, ACC * (TF - t)
+    else:
+        th, dth = 6 * math.pi, 0.0
     c, s = math.cos(th), math.sin(th)
     xd = np.array([CENTRE[0] + RADIUS * c, CENTRE[1] + RADIUS * s, 0.0])
-    dxd = np.array([-RADIUS * w * s, RADIUS * w * c, 0.0])
+    dxd = np.array([-RADIUS * dth * s, RADIUS * dth * c, 0.0])
     F = -state.kp * (state.x - xd) - state.kv * (state.dx - dxd)
     return state.J.T @ F + state.G
