@@ -7,6 +7,10 @@ A function named after a mode replaces its law; a new name adds a mode; ``init_<
 when the mode is entered. ``state`` carries t, q, dq, the goals (qd, dqd, ddqd, xd, dxd,
 ddxd), kp, kv, the limits and, computed on first use, x, dx, J, A, B, G, Lambda, mu, p.
 All in SI units and radians; return the joint torques (n,).
+
+Laws that numba can compile (plain NumPy and math on the state's arrays, like proj2 here)
+run inside the compiled servo loop, at the built-in laws' speed; the others (wiggle keeps
+its starting q in the ``state.data`` dict) run in Python, and loading says so in one line.
 """
 import numpy as np
 

@@ -22,9 +22,13 @@ def test_example_laws_match_the_builtin_and_add_a_mode():
         s.set_mode("proj2")
     a, b = sim.run(2.0), ref.run(2.0)
     np.testing.assert_allclose(a.q, b.q, atol=1e-12)       # the Python law == the built-in
+    # proj2 runs compiled; wiggle keeps its data in a dict, so it runs in Python (said once)
+    assert "proj2" in sim.compiled_laws and "wiggle" not in sim.compiled_laws
+    assert [m for _, m in sim.events] == [m for _, m in sim.events if "runs in Python" in m]
+    n_events = len(sim.events)
     sim.set_mode("wiggle")
     rec = sim.run(2.0)
-    assert not sim.events
+    assert len(sim.events) == n_events
     swing = rec.q[:, 0] - rec.q[0, 0]
     assert 0.1 < swing.max() < 0.3 and -0.3 < swing.min() < -0.1
 

@@ -35,7 +35,7 @@ def good_value(s, st):
 def bad_values(s, n):
     if s.shape == "switch":
         return ["maybe", 2, 0.5, None, [True]]
-    base = [math.nan, -math.inf, "0.1", 1 + 2j, None, s.hi * 10 if math.isfinite(s.hi) else -1,
+    base = [math.nan, -math.inf, "0.1x", 1 + 2j, None, s.hi * 10 if math.isfinite(s.hi) else -1,
             s.lo - 1 if math.isfinite(s.lo) else math.nan]
     if s.shape == "joint":
         base += [np.ones(n + 1), [0.1] * (n - 1) if n > 1 else [0.1, 0.2], [[0.1] * n]]

@@ -59,7 +59,7 @@ def test_wrong_commands_explain_and_never_stop_the_simulation(sh):
                      ("kp -5", ">= 0"),
                      ("friction maybe", "on or off"),
                      ("robot nope", "unknown robot"),
-                     ("speed 0.01", "[0.1, inf]"),
+                     ("speed 0.01", ">= 0.1"),
                      ("gather start out.xyz", "unknown recording format"),
                      ("gather stop", "not gathering"),
                      ("wait -1", "wait takes"),

@@ -16,6 +16,7 @@ stopped at the end of it (the next tick decides whether it sticks). Joint stops 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -28,7 +29,15 @@ _INL = dict(_OPT, inline="always")
 _RAW = dict(_OPT, _nrt=False)
 
 V_STICK = 1e-3          # rad/s: below this a joint may stick
-OK, DIVERGED = 0, 1
+
+# the compiled user law's state: field order of its offsets array (pumasim.servostate reads it)
+STATE_FIELDS = ("t", "dt", "mode_time", "q", "dq", "qd", "dqd", "ddqd", "x", "dx", "xd",
+                "dxd", "ddxd", "J", "Jx", "A", "B", "G", "Lambda", "mu", "p", "kp", "kv",
+                "qmin", "qmax", "dqmax", "ddqmax", "taumax", "dxmax", "ddxmax", "wmax",
+                "sbound", "data")
+(F_T, F_DT, F_MT, F_Q, F_DQ, F_QD, F_DQD, F_DDQD, F_X, F_DX, F_XD, F_DXD, F_DDXD, F_J, F_JX,
+ F_A, F_B, F_G, F_LAM, F_MU, F_P) = range(21)
+OK, DIVERGED, LAW_FAILED = 0, 1, 16      # LAW_FAILED + the law's own code
 
 @njit(**_OPT)
 def work(n, m):
@@ -409,43 +418,178 @@ def finish_torque(q, tau, fr, taumax, jl, jlp, tlim):
     return True
 
 
+class Physics(NamedTuple):
+    """What the physics of a tick needs (built by ``Simulator``; see its settings)."""
+    viscous: np.ndarray         # (n,) N m s / rad
+    coulomb: np.ndarray         # (n,) N m
+    static: np.ndarray          # (n,) N m
+    q_min: np.ndarray           # (n,) rad
+    q_max: np.ndarray           # (n,) rad
+    tau_max: np.ndarray         # (n,) N m
+    jl: np.ndarray              # (2,) joint-limit potential q0, kj
+    spring: np.ndarray          # (8,) body, point (3), dest (3), springk
+    flags: np.ndarray           # (5,) bool: friction, torque limits, stops, jlimit, spring
+    dt: float
+    nsub: int
+    dq_bound: float
+
+
+class Law(NamedTuple):
+    """The law of a run: a built-in one (pumasim.modes.law_flags) or a user's compiled one
+    (user = 1: the loop fills ``state`` at the offsets ``off`` and calls the law function)."""
+    flags: np.ndarray           # (8,) int64, pumasim.modes.LAW_FLAGS
+    kp: np.ndarray
+    kv: np.ndarray
+    lim: np.ndarray             # (5,) dxmax, wmax, sbound, rho0, eta
+    dq_max: np.ndarray          # (n,)
+    obst: np.ndarray            # (k, 4) spheres
+    line: np.ndarray            # (6,) point, direction
+    user: int
+    need: np.ndarray            # (3,) int64: A, B, Lambda / mu / p (compiled user laws)
+    state: np.ndarray           # float64 buffer of the compiled state (pumasim.servostate)
+    off: np.ndarray             # int64 offsets of its fields
+    mode_time0: float           # time since the mode started, at the first tick
+
+
+class Setpoints(NamedTuple):
+    q: np.ndarray               # (T, n) joint setpoints of every tick
+    dq: np.ndarray
+    ddq: np.ndarray
+    x: np.ndarray               # (T, m) op-space setpoints
+    dx: np.ndarray              # (T, m_task)
+    ddx: np.ndarray
+    end: int                    # first tick after the plan's end
+
+
+class Record(NamedTuple):
+    """The recording buffers: one row per recorded tick (pumasim.recording.RECORD_LAYOUT:
+    a test keeps the two in the same order)."""
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    qd: np.ndarray
+    x: np.ndarray
+    dx: np.ndarray
+    xd: np.ndarray
+
+
 @njit(**_RAW)
-def run_ticks(K, fr, taumax, law, kp, kv, SPq, SPdq, SPddq, SPx, SPdx, SPddx, sp_end, lim,
-              dqmax, obst, line, jl, spring, q, dq, t0, dt, nsub, flags, dq_bound, every,
-              R_t, R_q, R_dq, R_tau, R_qd, R_x, R_dx, R_xd, W):
-    """Run len(SPq) ticks of a built-in mode; flags = (friction, torque_limits, stops,
-    joint_limit_potential, spring_on). Records every ``every``-th tick into R_*.
-    W = work(n, m) (nothing is allocated here). Returns (status, ticks done, records written)."""
+def run_ticks(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
+    """Run len(SP.q) ticks from (q, dq) at time t0 (both updated in place): the law (L), the
+    joint-limit potential and torque limits, the recording of every ``every``-th tick into R,
+    the drag spring and the physics (P). W = work(n, m): nothing is allocated here. Returns
+    (status, ticks done, records written); status LAW_FAILED + the law's code when a compiled
+    user law failed at the tick returned."""
     n = q.shape[0]
-    nt = SPq.shape[0]
-    m = R_x.shape[1]
+    nt = SP.q.shape[0]
+    m = R.x.shape[1]
     TE, XX, sm = W[22], W[23], W[24]
     tau, ext, x, dx = TE[0], TE[1], XX[0], XX[1]
     rec = 0
+    fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
+    flags = P.flags
     friction, tlim, stops, jlp, spr = flags[0], flags[1], flags[2], flags[3], flags[4]
     for k in range(nt):
-        t = t0 + k * dt
-        control(K, law, q, dq, kp, kv, SPq[k], SPdq[k], SPddq[k], SPx[k], SPdx[k], SPddx[k],
-                lim, dqmax, obst, line, k >= sp_end, tau, x, dx, sm, W)
-        if not finish_torque(q, tau, fr, taumax, jl, jlp, tlim):
-            return DIVERGED, k, rec
-        if k % every == 0 and rec < R_t.shape[0]:
-            R_t[rec] = t
-            for j in range(n):
-                R_q[rec, j] = q[j]
-                R_dq[rec, j] = dq[j]
-                R_tau[rec, j] = tau[j]
-                R_qd[rec, j] = SPq[k, j]
+        t = t0 + k * P.dt
+        if L.user:
+            servo_state(K, L, q, dq, t, L.mode_time0 + k * P.dt, SP, k, W)
+            code = law_fn(L.state, tau)
+            if code != 0:
+                return LAW_FAILED + code, k, rec
+            ox, odx = L.off[F_X], L.off[F_DX]
             for i in range(m):
-                R_x[rec, i] = x[i]
-                R_dx[rec, i] = dx[i]
-                R_xd[rec, i] = SPx[k, i]
+                x[i] = L.state[ox + i]
+                dx[i] = L.state[odx + i]
+        else:
+            control(K, L.flags, q, dq, L.kp, L.kv, SP.q[k], SP.dq[k], SP.ddq[k], SP.x[k],
+                    SP.dx[k], SP.ddx[k], L.lim, L.dq_max, L.obst, L.line, k >= SP.end, tau, x,
+                    dx, sm, W)
+        if not finish_torque(q, tau, fr, P.tau_max, P.jl, jlp, tlim):
+            return DIVERGED, k, rec
+        if k % every == 0 and rec < R.t.shape[0]:
+            R.t[rec] = t
+            for j in range(n):
+                R.q[rec, j] = q[j]
+                R.dq[rec, j] = dq[j]
+                R.tau[rec, j] = tau[j]
+                R.qd[rec, j] = SP.q[k, j]
+            for i in range(m):
+                R.x[rec, i] = x[i]
+                R.dx[rec, i] = dx[i]
+                R.xd[rec, i] = SP.x[k, i]
             rec += 1
         for j in range(n):
             ext[j] = tau[j]
         if spr:
-            spring_torque(K, q, int(spring[0]), spring, ext, W[0])
-        st = physics_tick(K, fr, q, dq, ext, dt, nsub, friction, stops, dq_bound, W)
+            spring_torque(K, q, int(P.spring[0]), P.spring, ext, W[0])
+        st = physics_tick(K, fr, q, dq, ext, P.dt, P.nsub, friction, stops, P.dq_bound, W)
         if st != OK:
             return DIVERGED, k + 1, rec
     return OK, nt, rec
+
+
+@njit(**_RAW)
+def servo_state(K, L, q, dq, t, mode_time, SP, k, W):
+    """Fill the compiled user law's state buffer L.state (layout: pumasim.servostate.FIELDS,
+    offsets L.off) at (q, dq) with the setpoint of tick k: t, mode_time, q, dq, the setpoint,
+    x, dx (= J_x dq), J (task), J_x, G, and as L.need asks A, B, and Lambda, mu, p. The static
+    fields (dt, gains, limits, data) are written once by the caller."""
+    n = q.shape[0]
+    S, o = L.state, L.off
+    m = SP.x.shape[1]
+    mt = SP.dx.shape[1]
+    T, S6, Iw, Ic, A, vel, acc, f, zero = W[0], W[1], W[2], W[3], W[4], W[6], W[7], W[8], W[9]
+    Jg, Jx, X, N3 = W[15], W[16], W[17], W[18]
+    G, B = N3[0], N3[1]
+    S[o[F_T]] = t
+    S[o[F_MT]] = mode_time
+    for j in range(n):
+        S[o[F_Q] + j] = q[j]
+        S[o[F_DQ] + j] = dq[j]
+        S[o[F_QD] + j] = SP.q[k, j]
+        S[o[F_DQD] + j] = SP.dq[k, j]
+        S[o[F_DDQD] + j] = SP.ddq[k, j]
+    for i in range(m):
+        S[o[F_XD] + i] = SP.x[k, i]
+    for i in range(mt):
+        S[o[F_DXD] + i] = SP.dx[k, i]
+        S[o[F_DDXD] + i] = SP.ddx[k, i]
+    chain(K, q, T)
+    spatial(K, T, n, S6, Iw)
+    rnea(K, S6, Iw, zero, zero, 1.0, G, vel, acc, f)
+    jac_geo(T, n, Jg)
+    opspace_jac(K, T, Jg, Jx[:m])
+    opspace_x(K, T, q, S[o[F_X]:o[F_X] + m])
+    for i in range(m):
+        s = 0.0
+        for j in range(n):
+            s += Jx[i, j] * dq[j]
+            S[o[F_JX] + i * n + j] = Jx[i, j]
+        S[o[F_DX] + i] = s
+    J = Jx[:mt]
+    task_jac(K, Jg, J)
+    for i in range(mt):
+        for j in range(n):
+            S[o[F_J] + i * n + j] = J[i, j]
+    for j in range(n):
+        S[o[F_G] + j] = G[j]
+    needA, needB, needL = L.need[0] != 0, L.need[1] != 0, L.need[2] != 0
+    if needA or needL:
+        crba(K, S6, Iw, A, Ic)
+        for i in range(n):
+            for j in range(n):
+                S[o[F_A] + i * n + j] = A[i, j]
+    if needB or needL:
+        rnea(K, S6, Iw, dq, zero, 0.0, B, vel, acc, f)
+        for j in range(n):
+            S[o[F_B] + j] = B[j]
+    if needL:
+        Lam, mu, pp, Jd = W[19][:mt, :mt], X[5, :mt], X[6, :mt], X[7, :mt]
+        tip_bias(K, T, n, vel, acc, Jd)
+        opspace(J, A, B, G, Jd, L.lim[2], Lam, mu, pp, W[20], W[21])
+        for i in range(mt):
+            S[o[F_MU] + i] = mu[i]
+            S[o[F_P] + i] = pp[i]
+            for c in range(mt):
+                S[o[F_LAM] + i * mt + c] = Lam[i, c]

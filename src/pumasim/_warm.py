@@ -51,7 +51,8 @@ def _setup():
 def control():
     from . import _simkernels as sk
     from .modes import law_flags
-    sim, sp, (fr, obst, line, lim, jl, spring, flags), kp, kv, W = _setup()
+    sim, sp, _, kp, kv, W = _setup()
+    obst, line, lim = sim._arrays()
     sk.control(sim.robot._K, law_flags("proj2"), sim.q.copy(), sim.dq.copy(), kp, kv,
                *(a[0] for a in sp), lim, sim.dq_max, obst, line, False, W[22][0], W[23][0],
                W[23][1], W[24], W)
@@ -59,13 +60,15 @@ def control():
 
 def physics():
     from . import _simkernels as sk
-    sim, sp, (fr, obst, line, lim, jl, spring, flags), kp, kv, W = _setup()
+    sim, sp, _, kp, kv, W = _setup()
+    P = sim._physics()
+    fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
     q, dq, tau = sim.q.copy(), sim.dq.copy(), W[22][1]
     tau[:] = 0.0
-    sk.physics_tick(sim.robot._K, fr, q, dq, tau, sim.dt, sim.substeps, bool(flags[0]),
-                    bool(flags[2]), sim.dq_bound, W)
-    sk.finish_torque(q, tau, fr, sim.robot.model.tau_max, jl, bool(flags[3]), bool(flags[1]))
-    sk.spring_torque(sim.robot._K, q, 3, spring, tau, W[0])
+    sk.physics_tick(sim.robot._K, fr, q, dq, tau, sim.dt, sim.substeps, bool(P.flags[0]),
+                    bool(P.flags[2]), sim.dq_bound, W)
+    sk.finish_torque(q, tau, fr, P.tau_max, P.jl, bool(P.flags[3]), bool(P.flags[1]))
+    sk.spring_torque(sim.robot._K, q, 3, P.spring, tau, W[0])
 
 
 def main(part="all"):

@@ -33,7 +33,13 @@ __all__ = ["Recording", "load_recording", "FORMATS", "atomic_write", "RecordingS
 
 FORMATS = {".csv": "csv", ".npz": "npz", ".mat": "mat", ".txt": "gather", ".dat": "gather",
            ".part": "part"}
-_ARRAYS = ("t", "q", "dq", "tau", "qd", "x", "dx", "xd", "mode")
+# the recorded fields, one row per tick, and their width ("joint": n, "op": m, "": scalar):
+# the one definition the compiled loop (its Record), the Simulator, simulate_batch and the
+# file formats read
+RECORD_LAYOUT = (("t", ""), ("q", "joint"), ("dq", "joint"), ("tau", "joint"),
+                 ("qd", "joint"), ("x", "op"), ("dx", "op"), ("xd", "op"))
+RECORD_FIELDS = tuple(f for f, _ in RECORD_LAYOUT)
+_ARRAYS = RECORD_FIELDS + ("mode",)
 PART_MAGIC = b"PUMASIM-PART 1 "
 
 

@@ -51,8 +51,11 @@ class Setting:
     def range(self):
         if self.shape == "switch":
             return "on or off"
+        unit = f" {self.unit}" if self.unit else ""
+        if math.isinf(self.hi):
+            return (">" if self.lo_open else ">=") + f" {self.lo:g}{unit}"
         lo = "(" if self.lo_open else "["
-        return f"{lo}{self.lo:g}, {self.hi:g}]" + (f" {self.unit}" if self.unit else "")
+        return f"{lo}{self.lo:g}, {self.hi:g}]{unit}"
 
 
 SETTINGS = {s.name: s for s in [
@@ -69,7 +72,7 @@ SETTINGS = {s.name: s for s in [
             "singularity bound: Lambda is damped below this singular value"),
     Setting("springk", "N/m", "scalar", 0.0, 1e6, False, "springk",
             "stiffness of the mouse drag spring", live=True),
-    Setting("speed", "x", "scalar", 0.1, math.inf, False, "speed",
+    Setting("speed", "", "scalar", 0.1, math.inf, False, "speed",
             "simulated seconds per wall-clock second (inf: as fast as possible)", live=True),
     Setting("jlimit", "", "switch", attr="joint_limit_potential",
             help="joint-limit potential (q0, kj)"),
@@ -103,7 +106,8 @@ SETTINGS = {s.name: s for s in [
 
 
 def _err(s, value, why=None):
-    return InputError(f"setting {s.name} must be {why or 'in ' + s.range}, got {value!r}")
+    rng = s.range if s.range[0] in "<>" else "in " + s.range
+    return InputError(f"setting {s.name} must be {why or rng}, got {value!r}")
 
 
 def _real(s, v):
@@ -130,6 +134,11 @@ def validate(name, value, n=None, owner=None):
     if s.shape == "scalar":
         if isinstance(value, str) and name == "speed" and value.lower() in ("max", "inf"):
             return math.inf
+        if isinstance(value, str) and name == "speed":     # typed at the prompt
+            try:
+                value = float(value)
+            except ValueError:
+                raise _err(s, value, f"a number {s.range} or 'max'") from None
         v = _real(s, value)
         if math.isnan(v) or (math.isinf(v) and not (name == "speed" and v > 0)):
             raise _err(s, value, "finite, " + s.range)

@@ -26,9 +26,11 @@ from pathlib import Path
 import numpy as np
 
 from . import _simkernels as sk
+from . import orientation as ori
 from .modes import MODES as MODE_TABLE, NAMES, gain_size, law_flags
+from .servostate import FAILURES, LawCompileError, builtin_law, compile_law, run_loop
 from .settings import Settings, check_gains, setting_property, validate
-from .recording import Recording
+from .recording import RECORD_FIELDS, RECORD_LAYOUT, Recording
 from .robot import InputError, Robot, check_vec, robot as get_robot
 from .trajectory import LSPB, Circle, ConstantRate, Cubic, min_duration
 
@@ -53,7 +55,7 @@ def goal_angles(robot, mode):
     a joint-space goal; the orientation angles of an op-space goal (none for a quaternion)."""
     r = robot if isinstance(robot, Robot) else get_robot(robot)
     if mode in X_GOAL:
-        if r.model.opspace == "position_quaternion":
+        if r.model.opspace == "position_quaternion" and r.orientation == "quaternion":
             return np.zeros(r.m, bool)
         return np.arange(r.m) >= len(r.model.position_axes)
     return np.ones(r.dof, bool)
@@ -71,6 +73,10 @@ def goal_from_user(robot, mode, values, deg):
         if len(mask) == len(g):
             g[mask] = np.radians(g[mask])
     return g
+
+
+class LawInPythonWarning(UserWarning):
+    """A user law numba could not compile runs in Python (slower); the message says why."""
 
 
 class SimulationError(RuntimeError):
@@ -444,8 +450,14 @@ class Simulator:
         self._spring = (int(body), point, dest, k)
 
     def __init__(self, robot="puma3", dt=0.002, friction=True, torque_limits=True,
-                 joint_stops=False, substeps=1, record_every=1, dq_bound=100.0, gains=None):
+                 joint_stops=False, substeps=1, record_every=1, dq_bound=100.0, gains=None,
+                 orientation=None):
         self.robot = robot if isinstance(robot, Robot) else get_robot(robot)
+        # x's orientation at the edges (goals, sim.x, recordings; default: the robot's);
+        # self.robot is the quaternion Robot the compiled loop works with
+        self._orientation = self.robot.with_orientation(
+            self.robot.orientation if orientation is None else orientation).orientation
+        self.robot = self.robot.with_orientation("quaternion")
         if not (isinstance(dt, (int, float)) and 1e-5 <= dt <= 0.1):
             raise InputError(f"dt must be a servo period in [1e-5, 0.1] s, got {dt!r}")
         if not (isinstance(substeps, int) and 1 <= substeps <= 1000):
@@ -473,6 +485,7 @@ class Simulator:
         self.line = None              # (point(3), direction(3))
         self.gains = default_gains(r.name) if gains is None else gains
         self.user_laws, self.user_inits = {}, {}
+        self.compiled_laws = {}       # mode -> CompiledLaw (pumasim.servostate)
         self.events = []              # (t, message) of reported problems
         self.warn = True              # also issue reported problems as RuntimeWarnings
         self._user_data = {}
@@ -494,7 +507,33 @@ class Simulator:
 
     @property
     def x(self):
-        return self.robot.x(self.q)
+        """The tip's x now, in :attr:`orientation` (names: ``sim.op_robot.x_names``)."""
+        return self.op_robot.x(self.q)
+
+    @property
+    def orientation(self):
+        """The representation of x's orientation in goals, :attr:`x` and recordings
+        (``"quaternion"``, ``"euler_zyz"``, ``"euler_zyx"``, ``"axis_angle"``: see
+        :mod:`pumasim.orientation`); the compiled loop and user laws work in quaternions."""
+        return self._orientation
+
+    @property
+    def op_robot(self):
+        """``sim.robot`` in :attr:`orientation`: its ``x``, ``jacobian``, ``x_names`` and ``m``
+        are those of the goals a user types and of the recordings."""
+        return self.robot.with_orientation(self._orientation)
+
+    def _goal_in_quaternion(self, name, goal):
+        """An op-space goal given in :attr:`orientation` -> the loop's quaternion form."""
+        if self._orientation == "quaternion" or name not in MODE_TABLE or \
+                MODE_TABLE[name].goal != "op":
+            return goal
+        xr = self.op_robot
+        if len(goal) != xr.m:
+            raise InputError(f"mode {name} takes {xr.m} goal values ({' '.join(xr.x_names)}), "
+                             f"got {len(goal)}: {goal}")
+        k = len(xr.model.position_axes)
+        return ori.x_to_quaternion(self._orientation, np.array(goal, float), k).tolist()
 
     # -- modes ------------------------------------------------------------------------------
     @property
@@ -524,6 +563,7 @@ class Simulator:
             def gain(label, v, old):
                 return old if v is None else check_gains(label, v, size, name)
             new_gains = (gain("kp", kp, okp), gain("kv", kv, okv))
+        goal = self._goal_in_quaternion(name, goal)
         plan = self._make_plan(name, goal, duration, elbow)   # checks before any change
         if new_gains is not None:
             self.gains[name] = new_gains
@@ -614,10 +654,17 @@ class Simulator:
         return _Plan(r, op=path.sample, end=path.tf, info={"path": path})
 
     # -- user controllers -------------------------------------------------------------------
-    def load_controller(self, path):
+    def load_controller(self, path, compile="auto"):
         """Load control laws from a Python file: functions named after modes (``def
         proj2(state): return tau``) replace or add modes; ``init_<mode>(state)`` runs when the
-        mode is entered. Returns the names of the laws loaded."""
+        mode is entered. Returns the names of the laws loaded.
+
+        ``compile``: "auto" (default) compiles each law numba accepts, to run inside the
+        compiled servo loop (pumasim.servostate), and runs the others in Python with one line
+        saying why (a warning, and ``sim.events``); True makes a refusal an error; False runs
+        every law in Python."""
+        if compile not in ("auto", True, False):
+            raise InputError(f"compile must be 'auto', True or False, got {compile!r}")
         path = Path(path)
         if not path.exists():
             raise InputError(f"no controller file {str(path)!r}")
@@ -643,7 +690,29 @@ class Simulator:
                 self.user_inits[nm[5:]] = fn
             else:
                 laws[nm] = fn
+        compiled, why = {}, {}
+        if compile is not False:
+            r = self.robot
+            siblings = [f for f in vars(mod).values() if callable(f) and
+                        getattr(f, "__module__", "") == mod.__name__]
+            for nm, fn in laws.items():
+                size = gain_size(nm, r) if nm in MODE_TABLE else r.dof
+                try:
+                    compiled[nm] = compile_law(fn, r, size, siblings)
+                except LawCompileError as e:
+                    if compile is True:
+                        raise InputError(f"{path}: {e}") from None
+                    why[nm] = str(e)
         self.user_laws.update(laws)
+        for nm in laws:
+            self.compiled_laws.pop(nm, None)
+        self.compiled_laws.update(compiled)
+        for nm, msg in why.items():
+            first = msg.splitlines()[0]
+            self.events.append((self.t, f"law {nm} runs in Python: {first}"))
+            if self.warn:
+                warnings.warn(f"law {nm} runs in Python: {first}", LawInPythonWarning,
+                              stacklevel=2)
         return sorted(laws) + sorted(f"init_{k}" for k in self.user_inits)
 
     def _report(self, msg):
@@ -679,15 +748,17 @@ class Simulator:
                     isinstance(e, Interrupted) or
                     signal.getsignal(signal.SIGINT) is signal.default_int_handler):
                 raise
-            tick = int(round(self.t / self.dt))
-            tb = traceback.format_exc(limit=-3)
-            msg = (f"user law {getattr(fn, '__name__', fn)} of mode {self.mode} failed "
-                   f"at tick {tick} (t = {self.t:.3f} s): {type(e).__name__}: {e}; "
-                   f"switching to float")
-            self._law_failures = (self._law_failures[0] + 1, msg)
-            self._report(f"{msg}\n{tb}")
-            self.set_mode("float")
+            self._fail_user(fn, f"{type(e).__name__}: {e}", traceback.format_exc(limit=-3))
             return None
+
+    def _fail_user(self, fn, why, tb=""):
+        """Report a user law's failure (mode, tick, why) and switch to float."""
+        tick = int(round(self.t / self.dt))
+        msg = (f"user law {getattr(fn, '__name__', fn)} of mode {self.mode} failed "
+               f"at tick {tick} (t = {self.t:.3f} s): {why}; switching to float")
+        self._law_failures = (self._law_failures[0] + 1, msg)
+        self._report(f"{msg}\n{tb}" if tb else msg)
+        self.set_mode("float")
 
     # -- running ----------------------------------------------------------------------------
     def _checked_gains(self, mode):
@@ -723,18 +794,58 @@ class Simulator:
             d = check_vec("line direction", ld, 3, batch=False)[0][0]
             if not np.linalg.norm(d) > 0:
                 raise InputError("the line's direction must not be zero")
-        fr = (self.viscous, self.coulomb, self.static, self.q_min, self.q_max)
         obst = np.array([list(c) + [rad] for c, rad in self.obstacles], float).reshape(-1, 4)
         line = np.zeros(6) if self.line is None else np.r_[self.line[0], self.line[1]].astype(float)
         lim = np.array([self.dx_max, self.w_max, self.sbound, self.rho0, self.eta])
-        jl = np.array([self.jl_q0, self.jl_kj])
+        return obst, line, lim
+
+    def _physics(self):
+        """The compiled loop's Physics record, from the (validated) settings."""
         spring = np.zeros(8)
         if self.spring is not None:
             b, pt, dest, k = self.spring
             spring = np.r_[b, pt, dest, k].astype(float)
         flags = np.array([self.friction, self.torque_limits, self.joint_stops,
                           self.joint_limit_potential, self.spring is not None], np.bool_)
-        return fr, obst, line, lim, jl, spring, flags
+        def f(a, dtype):          # one type for the compiled loop: writable, contiguous
+            return np.array(a, dtype)
+        return sk.Physics(f(self.viscous, float), f(self.coulomb, float), f(self.static, float),
+                          f(self.q_min, float), f(self.q_max, float),
+                          f(self.robot.model.tau_max, float),
+                          np.array([self.jl_q0, self.jl_kj], float), spring, flags,
+                          float(self.dt), int(self.substeps), float(self.dq_bound))
+
+    def _law(self, mode, kp, kv, compiled=None, mode_time0=0.0):
+        """The compiled loop's Law record: a built-in mode, or a compiled user law."""
+        obst, line, lim = self._arrays()
+        kp, kv = np.array(kp, float), np.array(kv, float)    # writable, contiguous: one type
+        n_off = len(sk.STATE_FIELDS)
+        if compiled is None:
+            return sk.Law(law_flags(mode), kp, kv, lim, np.array(self.dq_max, float), obst,
+                          line, 0, np.zeros(3, np.int64), np.zeros(1), np.zeros(n_off, np.int64),
+                          float(mode_time0))
+        S = self._state_buffer(compiled, mode, kp, kv)
+        return sk.Law(np.zeros(8, np.int64), kp, kv, lim, np.array(self.dq_max, float), obst,
+                      line, 1, compiled.need, S, compiled.off, float(mode_time0))
+
+    def _state_buffer(self, compiled, mode, kp, kv):
+        """The compiled law's state buffer of this mode entry: its static fields written
+        now, ``data`` kept from tick to tick (zero when the mode was entered)."""
+        key = (mode, self._mode_t0, id(compiled))
+        if getattr(self, "_state_key", None) != key:
+            self._state_key = key
+            self._state_buf = np.zeros(compiled.size)
+        S = self._state_buf
+        off = dict(zip(sk.STATE_FIELDS, compiled.off))
+        S[off["dt"]] = self.dt
+        for name, v in (("kp", kp), ("kv", kv), ("qmin", self.q_min), ("qmax", self.q_max),
+                        ("dqmax", self.dq_max), ("ddqmax", self.ddq_max),
+                        ("taumax", self.robot.model.tau_max)):
+            S[off[name]:off[name] + len(v)] = v
+        for name, v in (("dxmax", self.dx_max), ("ddxmax", self.ddx_max), ("wmax", self.w_max),
+                        ("sbound", self.sbound)):
+            S[off[name]] = v
+        return S
 
     def step(self, keep=True):
         """Advance one servo tick; returns the recording of that tick."""
@@ -791,7 +902,8 @@ class Simulator:
         run_meta = {"dt": self.dt, "substeps": self.substeps, "friction": int(self.friction),
                     "torque_limits": int(self.torque_limits)}
         stream = None if out is None else RecordingStream(
-            out, r.name, r.dof, r.m, self.modes, r.x_names, meta=run_meta)
+            out, r.name, r.dof, self.op_robot.m, self.modes, self.op_robot.x_names,
+            meta=run_meta)
         failures0 = self._law_failures[0]
         chunks, err, stop = [], None, None
         bar = None
@@ -873,17 +985,20 @@ class Simulator:
         return rec
 
     def _empty_rec(self, N):
-        r = self.robot
-        n, m = r.dof, r.m
-        return dict(t=np.empty(N), q=np.empty((N, n)), dq=np.empty((N, n)),
-                    tau=np.empty((N, n)), qd=np.empty((N, n)), x=np.empty((N, m)),
-                    dx=np.empty((N, m)), xd=np.empty((N, m)))
+        width = {"joint": self.robot.dof, "op": self.robot.m}
+        return {f: np.empty((N, width[kind]) if kind else N) for f, kind in RECORD_LAYOUT}
 
     def _rec(self, R, count, mode):
         code = self.modes.index(mode)
-        return Recording(**{k: v[:count] for k, v in R.items()}, mode=np.full(count, code),
+        R = {k: v[:count] for k, v in R.items()}
+        if self._orientation != "quaternion":      # the loop's quaternion x -> the edges'
+            o, k = self._orientation, len(self.robot.model.position_axes)
+            R["dx"] = ori.dx_from_quaternion(o, R["x"], R["dx"], k)
+            R["x"] = ori.x_from_quaternion(o, R["x"], k)
+            R["xd"] = ori.x_from_quaternion(o, R["xd"], k)
+        return Recording(**R, mode=np.full(count, code),
                          robot=self.robot.name, mode_names=tuple(self.modes),
-                         x_names=tuple(self.robot.x_names))
+                         x_names=tuple(self.op_robot.x_names))
 
     def _run_chunk(self, nt):
         r = self.robot
@@ -894,21 +1009,42 @@ class Simulator:
         sp_end = int(np.searchsorted(trel, self._plan.end, side="right")) \
             if math.isfinite(self._plan.end) else nt + 1
         first = (-k0) % every
-        fr, obst, line, lim, jl, spring, flags = self._arrays()
+        P = self._physics()
         mode = self.mode
+        compiled = None
         if mode in self.user_laws:
-            return self._run_python(nt, sp, every, k0, fr, flags, jl, spring)
-        kp, kv = self._checked_gains(mode)                          # one compiled signature
+            compiled = self.compiled_laws.get(mode)
+            if compiled is None:
+                return self._run_python(nt, sp, every, k0, P)
+            size = compiled.shapes["kp"][0]
+            kp, kv = self.gains.get(mode, (np.full(size, 400.0), np.full(size, 40.0)))
+            kp = check_gains("kp", kp, size, mode)
+            kv = check_gains("kv", kv, size, mode)
+        else:
+            kp, kv = self._checked_gains(mode)                      # one compiled signature
+        L = self._law(mode, kp, kv, compiled, self.t - self._mode_t0)
         q, dq = self.q.copy(), self.dq.copy()
         # record indexes are aligned to the global tick count
-        status, done, count = sk.run_ticks(
-            r._K, fr, r.model.tau_max, law_flags(mode), kp, kv, *sp, sp_end, lim, self.dq_max,
-            obst, line, jl, spring, q, dq, self.t, self.dt, self.substeps, flags,
-            self.dq_bound, 1, *self._scratch_rec(nt), self._work())
+        status, done, count = run_loop(
+            r._K, P, L, compiled.fn if compiled else builtin_law(),
+            sk.Setpoints(*sp, sp_end), q, dq, float(self.t), 1,
+            sk.Record(*self._scratch_rec(nt)), self._work())
         R2 = self._gather(first, every, done)
         self._q, self._dq = q, dq               # (may be non-finite after a divergence)
         self.t = self.t + done * self.dt
-        return self._rec(R2, len(R2["t"]), mode), status, done
+        rec = self._rec(R2, len(R2["t"]), mode)
+        if status >= sk.LAW_FAILED:
+            # the compiled law failed at tick `done`: run it in Python there for the real
+            # error (reported, the mode becomes float), then the rest of the chunk in float
+            spk = tuple(a[done] for a in sp)
+            if self._call_user(compiled.python, sp=spk) is not None:
+                code = status - sk.LAW_FAILED
+                self._fail_user(compiled.python, f"the compiled law "
+                                f"{FAILURES.get(code, f'failed ({code})')}")
+            more, status, kk = self._run_chunk(nt - done)
+            parts = [p for p in (rec, more) if len(p)]
+            return (Recording.concatenate(parts) if parts else rec), status, done + kk
+        return rec, status, done
 
     def _work(self):
         """The compiled loop's scratch arrays (allocated once per simulator)."""
@@ -921,19 +1057,20 @@ class Simulator:
     def _scratch_rec(self, nt):
         self._scratch = self._empty_rec(nt)
         s = self._scratch
-        return s["t"], s["q"], s["dq"], s["tau"], s["qd"], s["x"], s["dx"], s["xd"]
+        return tuple(s[f] for f in RECORD_FIELDS)
 
     def _gather(self, first, every, done):
         s = self._scratch
         return {k: v[first:done:every] for k, v in s.items()}
 
-    def _run_python(self, nt, sp, every, k0, fr, flags, jl, spring):
+    def _run_python(self, nt, sp, every, k0, P):
         r = self.robot
         fn = self.user_laws[self.mode]
         mode = self.mode
         S = self._empty_rec(nt)
         K = r._K
         taumax = r.model.tau_max
+        fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
         x = np.empty(r.m)
         dx = np.empty(r.m)
         W = self._work()
@@ -949,7 +1086,7 @@ class Simulator:
                 parts = [p for p in (rec, more) if len(p)]
                 return (Recording.concatenate(parts) if parts else rec), status, k + kk
             tau = tau.copy()
-            ok = sk.finish_torque(self.q, tau, fr, taumax, jl, flags[3], flags[1])
+            ok = sk.finish_torque(self.q, tau, fr, taumax, P.jl, P.flags[3], P.flags[1])
             st = self._last_state          # the law's state: x and dx at this tick's q
             x[:] = st.x
             dx[:] = st.dx
@@ -959,10 +1096,10 @@ class Simulator:
             if not ok:
                 return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode), \
                     sk.DIVERGED, k
-            if flags[4]:
-                sk.spring_torque(K, self.q, int(spring[0]), spring, tau, W[0])
+            if P.flags[4]:
+                sk.spring_torque(K, self.q, int(P.spring[0]), P.spring, tau, W[0])
             st = sk.physics_tick(K, fr, self.q, self.dq, tau, self.dt, self.substeps,
-                                 flags[0], flags[2], self.dq_bound, W)
+                                 P.flags[0], P.flags[2], self.dq_bound, W)
             self.t += self.dt
             if st != sk.OK:
                 return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode), st, k + 1
@@ -994,9 +1131,13 @@ def proj1_goal(robot):
 
 def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, dq0=None,
                    dt=0.002, substeps=1, friction=True, torque_limits=True, joint_stops=False,
-                   record_every=5, dq_bound=100.0):
-    """Run N simulations of one built-in mode at once (different gains and/or initial states),
-    with the same physics and laws as :class:`Simulator` (the same compiled loop).
+                   record_every=5, dq_bound=100.0, controller=None):
+    """Run N simulations of one mode at once (different gains and/or initial states), with
+    the same physics and laws as :class:`Simulator` (the same compiled loop).
+
+    ``mode``: a built-in mode, or with ``controller`` (a law file) a law of that file that
+    numba compiles (it must: a batch runs no Python per tick); a law named after a built-in
+    mode keeps that mode's plan.
 
     ``kp``, ``kv``: (N, size) or (size,); ``q0``, ``dq0``: (n,) or (N, n). Returns a dict of
     arrays with a leading run axis: t (T,), q, dq, tau, qd (N, T, n), x, dx, xd (N, T, m),
@@ -1005,8 +1146,19 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     sim = Simulator(robot, dt=dt, friction=friction, torque_limits=torque_limits,
                     joint_stops=joint_stops, substeps=substeps, dq_bound=dq_bound)
     r = sim.robot
-    if mode not in MODES:
-        raise InputError(f"simulate_batch runs built-in modes; unknown {mode!r}")
+    compiled = None
+    if controller is not None:
+        sim.warn = False
+        sim.load_controller(controller)
+        compiled = sim.compiled_laws.get(mode)
+        if compiled is None:
+            why = [m for _, m in sim.events if m.startswith(f"law {mode} runs in Python")]
+            raise InputError(f"{controller}: a batch runs compiled laws only: " +
+                             (why[0].split(": ", 1)[1] if why else
+                              f"no law {mode!r}; its laws: {', '.join(sorted(sim.user_laws))}"))
+    elif mode not in MODES:
+        raise InputError(f"simulate_batch runs built-in modes or the compiled laws of a "
+                         f"controller=FILE; unknown {mode!r}")
     size = gain_size(mode, r) if mode in MODE_TABLE else r.dof
     Q0 = np.zeros((1, r.dof)) if q0 is None else np.atleast_2d(np.asarray(q0, float))
     sizes = [len(Q0)]
@@ -1016,12 +1168,12 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     N = max(sizes)
     if any(s not in (1, N) for s in sizes):
         raise InputError(f"batch sizes disagree: {sizes}")
-    if len(Q0) > 1 and MODE_TABLE[mode].uses_start:
+    if len(Q0) > 1 and (mode not in MODE_TABLE or MODE_TABLE[mode].uses_start):
         raise InputError(f"mode {mode} plans from the initial state: give one q0 for the "
                          f"whole batch")
     sim.reset(Q0[0])
     sim.set_mode(mode, *goal)
-    dkp, dkv = sim.gains[mode]
+    dkp, dkv = sim.gains.get(mode, (np.full(size, 400.0), np.full(size, 40.0)))
 
     def rows(a, default, width, name):
         A = np.broadcast_to(default if a is None else np.asarray(a, float), (N, width))
@@ -1043,30 +1195,33 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     sp = sim._plan.setpoints(trel)
     sp_end = int(np.searchsorted(trel, sim._plan.end, side="right")) \
         if math.isfinite(sim._plan.end) else nt + 1
-    fr, obst, line, lim, jl, spring, flags = sim._arrays()
     nrec = len(range(0, nt, record_every))
     n, m = r.dof, r.m
-    out = {"t": np.empty((N, nrec)), "q": np.empty((N, nrec, n)), "dq": np.empty((N, nrec, n)),
-           "tau": np.empty((N, nrec, n)), "qd": np.empty((N, nrec, n)),
-           "x": np.empty((N, nrec, m)), "dx": np.empty((N, nrec, m)),
-           "xd": np.empty((N, nrec, m))}
+    width = {"joint": n, "op": m}
+    out = {f: np.empty((N, nrec, width[kind]) if kind else (N, nrec))
+           for f, kind in RECORD_LAYOUT}
     status = np.zeros(N, np.int64)
     done = np.zeros(N, np.int64)
-    K, taumax, code = r._K, r.model.tau_max, law_flags(mode)
+    K, P = r._K, sim._physics()
+    SP = sk.Setpoints(*sp, sp_end)
+    law = builtin_law() if compiled is None else compiled.fn
 
     def block(lo, hi):
         # the compiled loop releases the GIL: blocks of runs go in parallel on threads
         W = sk.work(n, m)
         for k in range(lo, hi):
             q, dq = Q0[k].copy(), DQ0[k].copy()
-            status[k], done[k], _ = sk.run_ticks(
-                K, fr, taumax, code, KP[k], KV[k], *sp, sp_end, lim, sim.dq_max, obst, line,
-                jl, spring, q, dq, 0.0, dt, substeps, flags, dq_bound, record_every,
-                *(out[a][k] for a in ("t", "q", "dq", "tau", "qd", "x", "dx", "xd")), W)
-    workers = max(1, min(os.cpu_count() or 1, N))
-    edges = np.linspace(0, N, workers + 1).astype(int)
-    if workers == 1:
-        block(0, N)
+            L = sim._law(mode, KP[k], KV[k], compiled)
+            if compiled is not None:                # each run its own state buffer
+                L = L._replace(state=L.state.copy())
+            status[k], done[k], _ = run_loop(
+                K, P, L, law, SP, q, dq, 0.0, record_every,
+                sk.Record(*(out[a][k] for a in RECORD_FIELDS)), W)
+    block(0, 1)                  # the first run in this thread: the loop is ready after it
+    workers = max(1, min(os.cpu_count() or 1, N - 1))
+    edges = np.linspace(1, N, workers + 1).astype(int)
+    if workers == 1 or N <= 2:
+        block(1, N)
     else:
         from concurrent.futures import ThreadPoolExecutor
         with ThreadPoolExecutor(workers) as ex:

@@ -1,0 +1,173 @@
+"""User control laws at compiled speed.
+
+A law file's functions (``def proj2(state): return tau``) that numba can compile run inside
+the compiled servo loop. The loop is compiled once (and cached); it takes the law as a
+first-class function of one fixed signature, ``int64(float64[::1] state, float64[::1] tau)``,
+so loading a law compiles only the law (a second or two), never the loop.
+
+Each tick the loop writes the servo state into one flat float64 buffer (fields and order:
+``_simkernels.STATE_FIELDS``); the wrapper generated here views that buffer as a named tuple
+with the same members as the Python :class:`~pumasim.sim.ServoState` (t, dt, mode_time, q,
+dq, qd, dqd, ddqd, x, dx, xd, dxd, ddxd, J, Jx, A, B, G, Lambda, mu, p, kp, kv, qmin, qmax,
+dqmax, ddqmax, taumax, dxmax, ddxmax, wmax, sbound and ``data``, 64 floats that the law may
+write and that persist while the mode runs), calls the user's function and copies its torque
+back. A law that raises, returns a wrong shape or a non-finite torque returns a code instead;
+the simulator then runs the same law in Python at that state to report the real error.
+
+A, B and Lambda, mu, p cost time: the loop computes them only when the law file reads them
+(``state.A`` ...), as found in the file's code.
+"""
+from __future__ import annotations
+
+import collections
+import types as pytypes
+
+import numpy as np
+
+from . import _simkernels as sk
+
+__all__ = ["CompiledLaw", "LawCompileError", "compile_law", "layout", "DATA_SIZE",
+           "builtin_law"]
+
+DATA_SIZE = 64
+CompiledState = collections.namedtuple("CompiledState", sk.STATE_FIELDS)
+FAIL_RAISED, FAIL_SHAPE, FAIL_NONFINITE = 1, 2, 3
+FAILURES = {FAIL_RAISED: "raised an exception", FAIL_SHAPE: "returned a torque of the wrong "
+            "shape", FAIL_NONFINITE: "returned a non-finite torque"}
+
+
+class LawCompileError(ValueError):
+    """numba could not compile the law (the message says why)."""
+
+
+def layout(n, m, mt, k):
+    """(offsets (int64, in STATE_FIELDS order), shapes, total size) of the state buffer for
+    n joints, m op-space coordinates, mt task rows and k gains per axis."""
+    shapes = {"t": (), "dt": (), "mode_time": (), "q": (n,), "dq": (n,), "qd": (n,),
+              "dqd": (n,), "ddqd": (n,), "x": (m,), "dx": (m,), "xd": (m,), "dxd": (mt,),
+              "ddxd": (mt,), "J": (mt, n), "Jx": (m, n), "A": (n, n), "B": (n,), "G": (n,),
+              "Lambda": (mt, mt), "mu": (mt,), "p": (mt,), "kp": (k,), "kv": (k,),
+              "qmin": (n,), "qmax": (n,), "dqmax": (n,), "ddqmax": (n,), "taumax": (n,),
+              "dxmax": (), "ddxmax": (), "wmax": (), "sbound": (), "data": (DATA_SIZE,)}
+    off, pos = [], 0
+    for name in sk.STATE_FIELDS:
+        off.append(pos)
+        pos += int(np.prod(shapes[name], dtype=int)) if shapes[name] else 1
+    return np.array(off, np.int64), shapes, pos
+
+
+def _needs(fns):
+    """Which costly members the law's file reads (its functions ``fns``): (A, B,
+    Lambda / mu / p) as 0 / 1."""
+    names = set()
+    codes = [f.__code__ for f in fns if isinstance(f, pytypes.FunctionType)]
+    while codes:
+        c = codes.pop()
+        names |= set(c.co_names)
+        codes += [k for k in c.co_consts if isinstance(k, pytypes.CodeType)]
+    ops = bool(names & {"Lambda", "mu", "p"})
+    return np.array(["A" in names, "B" in names, ops], np.int64)
+
+
+class CompiledLaw:
+    """A user law compiled for one robot and gain size: ``fn`` is the first-class function
+    the loop calls, ``need`` what it reads, ``python`` the original function."""
+
+    def __init__(self, python, fn, need, n, m, mt, k):
+        self.python, self.fn, self.need = python, fn, need
+        self.off, self.shapes, self.size = layout(n, m, mt, k)
+        self.name = getattr(python, "__name__", "law")
+
+    def __repr__(self):
+        return f"<compiled law {self.name}>"
+
+
+def compile_law(fn, robot, k, siblings=()):
+    """Compile ``fn(state) -> tau`` for the loop (robot's n, m, m_task; k gains per axis;
+    ``siblings``: the other functions of its file, which it may call). Raises
+    :class:`LawCompileError` with numba's reason when it cannot be compiled."""
+    from numba import njit
+    from numba.core.errors import NumbaError
+    n, m, mt = robot.dof, robot.m, robot.m_task
+    off, shapes, _ = layout(n, m, mt, k)
+    args = []
+    for name, o in zip(sk.STATE_FIELDS, off):
+        shp = shapes[name]
+        if not shp:
+            args.append(f"buf[{o}]")
+        elif len(shp) == 1:
+            args.append(f"buf[{o}:{o + shp[0]}]")
+        else:
+            args.append(f"buf[{o}:{o + shp[0] * shp[1]}].reshape(({shp[0]}, {shp[1]}))")
+    src = (f"def law_wrapper(buf, out):\n"
+           f"    st = CompiledState({', '.join(args)})\n"
+           f"    try:\n"
+           f"        tau = user(st)\n"
+           f"    except Exception:\n"
+           f"        return {FAIL_RAISED}\n"
+           f"    if tau.shape[0] != {n}:\n"
+           f"        return {FAIL_SHAPE}\n"
+           f"    for j in range({n}):\n"
+           f"        v = float(tau[j])\n"
+           f"        if not math.isfinite(v):\n"
+           f"            return {FAIL_NONFINITE}\n"
+           f"        out[j] = v\n"
+           f"    return 0\n")
+    try:
+        user = njit(fn)
+        ns = {"CompiledState": CompiledState, "user": user, "math": __import__("math")}
+        exec(compile(src, f"<compiled law {getattr(fn, '__name__', '?')}>", "exec"), ns)
+        wrapper = njit(LAW_SIG)(ns["law_wrapper"])
+    except NumbaError as e:
+        import re
+        first = re.sub(r"\x1b\[[0-9;]*m", "", str(e)).strip().splitlines()
+        lines = [ln.strip() for ln in first if ln.strip() and not ln.startswith("Failed in")]
+        why = " ".join(lines[:2]) if lines and lines[0].endswith(":") else \
+            (lines[0] if lines else type(e).__name__)
+        raise LawCompileError(f"numba cannot compile {getattr(fn, '__name__', fn)}: "
+                              f"{why.strip()}") from None
+    return CompiledLaw(fn, wrapper, _needs([fn, *siblings]), n, m, mt, k)
+
+
+def _signature():
+    from numba import types
+    A1 = types.float64[::1]
+    return types.int64(A1, A1)
+
+
+LAW_SIG = _signature()
+
+
+def _no_law(buf, out):
+    return 0
+
+
+_BUILTIN = None
+
+
+def builtin_law():
+    """The placeholder the loop gets with a built-in law (never called)."""
+    global _BUILTIN
+    if _BUILTIN is None:
+        from numba import njit
+        _BUILTIN = njit(LAW_SIG, cache=True)(_no_law)
+    return _BUILTIN
+
+
+_RUN_READY = []
+
+
+def run_loop(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
+    """The compiled loop (``_simkernels.run_ticks``) with the law as a first-class function:
+    compiled (or loaded from numba's cache) once for that type, then never again, whichever
+    law is passed (numba would otherwise specialise the loop on each law)."""
+    if not _RUN_READY:
+        import numba
+        from numba import types
+        args = (K, P, L, None, SP, q, dq, t0, every, R, W)
+        sig = tuple(types.FunctionType(LAW_SIG) if i == 3 else numba.typeof(a)
+                    for i, a in enumerate(args))
+        sk.run_ticks.compile(sig)
+        sk.run_ticks.disable_compile()
+        _RUN_READY.append(sig)
+    return sk.run_ticks(K, P, L, law_fn, SP, q, dq, t0, every, R, W)

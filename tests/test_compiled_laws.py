@@ -1,0 +1,138 @@
+"""User laws at compiled speed (pumasim.servostate): a law numba compiles runs inside the
+compiled loop, sees the same state as a Python law, equals the built-in law it restates, and
+fails as cleanly as a Python law; the loop itself is compiled once for every law."""
+import numpy as np
+import pytest
+
+import pumasim
+from pumasim import _simkernels as sk
+from pumasim.sim import LawInPythonWarning, proj1_goal
+
+LAWS = '''
+import numpy as np
+
+def proj2(state):
+    F = -state.kp * (state.x - state.xd) - state.kv * (state.dx - state.dxd)
+    return state.J.T @ F + state.G
+
+def jmove(state):
+    u = -state.kp * (state.q - state.qd) - state.kv * (state.dq - state.dqd)
+    return state.A @ u + state.B + state.G
+
+def jtrack(state):
+    u = -state.kp * (state.q - state.qd) - state.kv * (state.dq - state.dqd) + state.ddqd
+    return state.A @ u + state.B + state.G
+
+def track(state):
+    F = -state.kp * (state.x - state.xd) - state.kv * (state.dx - state.dxd) + state.ddxd
+    return state.J.T @ (state.Lambda @ F + state.mu + state.p)
+
+def counter(state):
+    state.data[0] += 1.0
+    state.data[1] = state.mode_time
+    state.data[2] = state.dt
+    return state.G * (1.0 + 0.0 * state.data[0])
+
+def raises(state):
+    if state.mode_time > 0.01:
+        raise ValueError("boom")
+    return state.G
+
+def short(state):
+    return state.G[:2]
+
+def nan_after(state):
+    return state.G * (np.nan if state.mode_time > 0.01 else 1.0)
+
+def usesdict(state):
+    return state.G + state.data["x"]
+'''
+
+
+@pytest.fixture(scope="module")
+def laws(tmp_path_factory):
+    p = tmp_path_factory.mktemp("laws") / "laws.py"
+    p.write_text(LAWS)
+    return p
+
+
+def run(robot, mode, laws, goal=(), compile="auto", q0=None, t=0.6):
+    sim = pumasim.Simulator(robot, torque_limits=False)
+    sim.warn = False
+    if laws is not None:
+        sim.load_controller(laws, compile=compile)
+    sim.reset(q=q0 if q0 is not None else (proj1_goal(sim.robot) if robot == "puma3" and
+                                            mode == "proj2" else
+                                            np.linspace(0.1, 0.3, sim.robot.dof)))
+    sim.set_mode(mode, *goal)
+    return sim, sim.run(t)
+
+
+@pytest.mark.parametrize("robot,mode,goal", [
+    ("puma3", "proj2", ()), ("puma3", "jmove", (0.3, 0.5, -0.4)),
+    ("puma560", "jtrack", (0.3, -0.2, 0.4, 0.1, 0.5, -0.3)),
+    ("puma3", "track", (0.5, 0.4, 0.2))])
+def test_compiled_law_equals_the_builtin_and_the_python_law(robot, mode, goal, laws):
+    sim, rec = run(robot, mode, laws, goal)
+    assert mode in sim.compiled_laws
+    _, ref = run(robot, mode, None, goal)                  # the built-in law (pinned)
+    _, py = run(robot, mode, laws, goal, compile=False)     # the same law in Python
+    for other in (ref, py):
+        np.testing.assert_allclose(rec.tau, other.tau, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(rec.q, other.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rec.x, ref.x, atol=1e-12)
+    np.testing.assert_allclose(rec.dx, ref.dx, atol=1e-10)
+
+
+def test_state_data_mode_time_and_dt(laws):
+    sim, rec = run("puma3", "counter", laws, t=0.1)
+    assert "counter" in sim.compiled_laws
+    S = sim._state_buf
+    off = dict(zip(sk.STATE_FIELDS, sim.compiled_laws["counter"].off))
+    assert S[off["data"]] == 50 and S[off["data"] + 2] == 0.002
+    assert S[off["data"] + 1] == pytest.approx(49 * 0.002)
+    np.testing.assert_allclose(rec.tau, sim.robot.gravity(rec.q), atol=1e-12)
+    sim.set_mode("counter")                       # a new entry starts from zero data
+    sim.run(0.01)
+    assert sim._state_buf[off["data"]] == 5
+
+
+@pytest.mark.parametrize("law,why", [("raises", "ValueError: boom"), ("short", "shape"),
+                                      ("nan_after", "non-finite")])
+def test_failing_compiled_law_reports_the_python_error_and_floats(law, why, laws):
+    sim, rec = run("puma3", law, laws, t=0.2)
+    assert law in sim.compiled_laws
+    assert sim.mode == "float" and why in sim.events[-1][1]
+    assert len(rec) == 100 and np.all(np.isfinite(rec.tau)) and rec.status == "law failed"
+    k = [i for i in range(len(rec)) if rec.mode_name(i) == "float"][0]
+    np.testing.assert_allclose(rec.tau[k:], sim.robot.gravity(rec.q[k:]), atol=1e-12)
+
+
+def test_auto_falls_back_to_python_and_true_refuses(laws):
+    sim = pumasim.Simulator("puma3")
+    with pytest.warns(LawInPythonWarning, match="usesdict runs in Python"):
+        sim.load_controller(laws)
+    assert "usesdict" not in sim.compiled_laws and "proj2" in sim.compiled_laws
+    with pytest.raises(ValueError, match="numba cannot compile usesdict"):
+        pumasim.Simulator("puma3").load_controller(laws, compile=True)
+    with pytest.raises(ValueError, match="compile must be"):
+        pumasim.Simulator("puma3").load_controller(laws, compile="yes")
+
+
+def test_the_loop_is_compiled_once_for_every_law(laws):
+    run("puma3", "proj2", laws, t=0.01)
+    run("puma3", "jmove", laws, (0.1, 0.2, 0.3), t=0.01)
+    run("puma3", "jmove", None, (0.1, 0.2, 0.3), t=0.01)
+    assert len(sk.run_ticks.signatures) == 1
+
+
+def test_batch_of_a_compiled_law(laws):
+    sim = pumasim.Simulator("puma3")
+    q0 = proj1_goal(sim.robot)
+    kp = np.array([[5000, 4500, 180], [2500, 2250, 90.0]])
+    out = pumasim.simulate_batch("puma3", "proj2", duration=0.5, q0=q0, kp=kp,
+                                 controller=laws)
+    ref = pumasim.simulate_batch("puma3", "proj2", duration=0.5, q0=q0, kp=kp)
+    np.testing.assert_allclose(out["q"], ref["q"], atol=1e-9)
+    with pytest.raises(ValueError, match="numba cannot compile"):
+        pumasim.simulate_batch("puma3", "usesdict", duration=0.1, controller=laws)
