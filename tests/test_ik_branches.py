@@ -74,3 +74,11 @@ def test_xtrack_reaches_a_reachable_goal(name):
     sim.set_mode("xtrack", *goal)
     sim.run(6.0)
     assert np.abs(r.x(sim.q)[:3] - goal[:3]).max() < 2e-3
+
+
+def test_wrap_is_half_open_at_minus_pi():
+    """(-pi, pi]: an angle of exactly -pi or pi comes back as pi."""
+    r = pumasim.robot("puma1")
+    assert float(r.ik([np.pi])[0, 0]) == np.pi
+    assert float(r.ik([-np.pi])[0, 0]) == np.pi
+    assert float(r.ik([3 * np.pi / 2])[0, 0]) == pytest.approx(-np.pi / 2)
