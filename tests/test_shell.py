@@ -56,7 +56,7 @@ def test_wrong_commands_explain_and_never_stop_the_simulation(sh):
                      ("njmove 1 2", "takes 3 goal values"),
                      ("njmove a b c", "'a' is not a number"),
                      ("kp 1 2", "takes 1 or 3 values"),
-                     ("kp -5", ">= 0"),
+                     ("kp -5", "in [0, 1e+09]"),
                      ("friction maybe", "on or off"),
                      ("robot nope", "unknown robot"),
                      ("speed 0.01", ">= 0.1"),
@@ -198,11 +198,12 @@ def test_completion_words(sh):
     text = _said(sh)
     assert "gather start FILE | stop" in text and "proj3" in text
     sh.execute("help njmove")
-    assert "njmove Q1 Q2 Q3" in _said(sh)
-    from pumasim.sim import MODE_HELP, MODES
-    for m in MODES:                      # every built-in mode explains its law
-        sh.execute(f"help {m}")
-        assert MODE_HELP[m] in _said(sh)
+    assert "njmove q1 q2 q3   (angles in deg)" in _said(sh)
+    from pumasim.modes import MODES
+    for name, m in MODES.items():        # every built-in mode: the table's usage and law
+        sh.execute(f"help {name}")
+        text = _said(sh)
+        assert m.help in text and m.usage(sh.sim.op_robot) in text
 
 
 def test_ctrl_c_stops_a_user_law_stuck_in_a_loop(tmp_path):

@@ -55,6 +55,11 @@ class LiveSim:
 
     def __init__(self, robot="puma3", speed=1.0, **sim_kw):
         self.lock = threading.RLock()
+        if isinstance(robot, Simulator):        # a simulator of the user's (notebooks)
+            if sim_kw:
+                raise InputError("LiveSim(simulator) takes no Simulator keywords; "
+                                 f"got {', '.join(sim_kw)}")
+            sim_kw = {"orientation": robot.orientation}
         self._sim_kw = dict(sim_kw)
         self.speed = self._check_speed(speed)
         self.paused = False
@@ -65,7 +70,7 @@ class LiveSim:
         self._thread = None
         self._stop = threading.Event()
         self._tick_event = threading.Condition(self.lock)
-        self.sim = Simulator(robot, **sim_kw)
+        self.sim = robot if isinstance(robot, Simulator) else Simulator(robot, **sim_kw)
         self.sim.warn = False            # problems reach the listeners instead
         self._new_history()
 
@@ -97,15 +102,26 @@ class LiveSim:
     def robot(self):
         return self.sim.robot
 
-    def set_robot(self, name):
-        """Switch robot: a new simulator at rest in float, with the same switches."""
+    def set_robot(self, name, orientation=None):
+        """Switch robot (a built-in name, a model file ``arm.toml`` / ``puma560.prm`` or
+        ``FILE:VARIANT``): a new simulator at rest in float, with the same switches.
+        ``orientation``: x's orientation representation for a 6-DOF arm (default: keep the
+        current one where it applies, else quaternion)."""
+        from .robot import Robot, robot as get_robot
+        r = name if isinstance(name, Robot) else get_robot(name)   # (a wrong name raises)
         with self.lock:
             old = self.sim
             kw = dict(self._sim_kw, friction=old.friction, torque_limits=old.torque_limits,
                       joint_stops=old.joint_stops, dt=old.dt)
-            sim = Simulator(name, **kw)
+            if orientation is None:
+                orientation = old.orientation
+            if r.model.opspace != "position_quaternion":
+                orientation = "quaternion"    # only a 6-DOF pose has a choice
+            kw["orientation"] = orientation
+            sim = Simulator(r, **kw)
             sim.joint_limit_potential = old.joint_limit_potential
             sim.warn = False
+            self._sim_kw["orientation"] = orientation
             if self._gather is not None:
                 self.gather_stop()          # (a failing save keeps it in self.unsaved)
             self.sim = sim
@@ -120,6 +136,7 @@ class LiveSim:
         self._hist_every = max(1, int(round(1.0 / (HISTORY_HZ * self.sim.dt))))
         self._k = len(r.model.position_axes)
         self.last_tau = np.zeros(r.dof)
+        self.last = None                 # the last servo tick (see last_tick)
 
     # -- events -----------------------------------------------------------------------------
     def emit(self, msg):
@@ -161,6 +178,10 @@ class LiveSim:
             if rec.status != "ok":              # say on reload how the gather went
                 self._gather[2][:] = [rec.status, rec.meta.get("error")]
         self.last_tau = rec.tau[-1].copy()
+        self.last = {f: np.array(getattr(rec, f)[-1]) for f in
+                     ("q", "dq", "tau", "qd", "x", "dx", "xd")}
+        self.last["t"] = float(rec.t[-1])
+        self.last["mode"] = self.sim.mode
         sel = slice((-int(round(rec.t[0] / self.sim.dt))) % self._hist_every, None,
                     self._hist_every)
         t, q, tau = rec.t[sel], rec.q[sel], rec.tau[sel]
@@ -290,7 +311,8 @@ class LiveSim:
             if self._gather is not None:
                 self.gather_stop()
             r = self.sim.robot
-            stream = RecordingStream(path, r.name, r.dof, r.m, self.sim.modes, r.x_names,
+            xr = self.sim.op_robot              # x as the recording holds it
+            stream = RecordingStream(path, r.name, r.dof, xr.m, self.sim.modes, xr.x_names,
                                      meta={"dt": self.sim.dt})
             self._gather = (path, stream, ["ok", None])
 
@@ -338,23 +360,66 @@ class LiveSim:
             return rows
 
     # -- interaction ------------------------------------------------------------------------
-    def drag(self, dest):
-        """Drag the tool tip towards ``dest`` (world, m) with the spring force springk
-        (dest - tip), as the original's mouse contact; ``None`` lets go."""
+    def drag(self, dest, body=None, point=None):
+        """The original's mouse contact: pull ``point`` (m, in the frame of moving body
+        ``body``: 0 .. n - 1 the links, n the tool tip, the default) towards ``dest`` (world,
+        m) with the force springk (dest - point); ``dest=None`` lets go."""
         with self.lock:
             if dest is None:
                 self.sim.spring = None
             else:
                 n = self.sim.robot.dof
-                self.sim.spring = (n, np.zeros(3), np.asarray(dest, float), self.springk)
+                body = n if body is None else body
+                point = np.zeros(3) if point is None else point
+                self.sim.spring = (body, point, np.asarray(dest, float), self.springk)
+
+    def grab(self, p_world, body):
+        """The point ``p_world`` (m) of moving body ``body`` in the body's frame (what
+        :meth:`drag` takes as ``point``)."""
+        with self.lock:
+            T = self.sim.robot.joint_frames(self.sim.q)[body]
+        return np.linalg.solve(T, np.r_[np.asarray(p_world, float), 1.0])[:3]
+
+    def opspace_force(self, q=None, tau=None):
+        """F, the op-space force of the last tick: the least-squares solution of
+        J^T F = tau - G (J the task Jacobian at q, G the gravity torque): the force (N; N m
+        on the angular rows) at the tip that the commanded torque adds to holding the arm."""
+        with self.lock:
+            r = self.sim.robot
+            q = self.sim.q if q is None else q
+            tau = self.last_tau if tau is None else tau
+            J = r.task_jacobian(q)
+            G = r.gravity(q)
+        return np.linalg.lstsq(J.T, np.asarray(tau) - G, rcond=None)[0]
+
+    def last_tick(self):
+        """The servo state of the last tick (t, mode, q, dq, qd, x, dx, xd, tau, F, kp, kv)
+        or, before any tick, the present state (qd, xd NaN: no setpoints computed yet)."""
+        with self.lock:
+            sim = self.sim
+            if self.last is not None:
+                d = {k: (v.copy() if isinstance(v, np.ndarray) else v)
+                     for k, v in self.last.items()}
+            else:
+                xr = sim.op_robot
+                d = {"t": sim.t, "mode": sim.mode, "q": sim.q.copy(), "dq": sim.dq.copy(),
+                     "tau": self.last_tau.copy(), "qd": np.full(sim.robot.dof, np.nan),
+                     "x": sim.x, "dx": np.zeros(xr.m),
+                     "xd": np.full(xr.m, np.nan)}
+            d["stale"] = d["mode"] != sim.mode        # the mode changed since that tick
+            d["F"] = self.opspace_force(d["q"], d["tau"])
+            kp, kv = sim.gains.get(sim.mode, (np.array([]), np.array([])))
+            d["kp"], d["kv"] = kp.copy(), kv.copy()
+            return d
 
     def snapshot(self):
         """A consistent copy of what a view draws: t, q, mode, frames, traces, history."""
         with self.lock:
             sim = self.sim
             F = sim.robot.joint_frames(sim.q)           # the last one is the tip, T_0E
-            return {"t": sim.t, "q": sim.q.copy(), "mode": sim.mode, "robot": sim.robot.name,
-                    "frames": F, "fk": F[-1],
+            return {"t": sim.t, "q": sim.q.copy(), "dq": sim.dq.copy(), "mode": sim.mode,
+                    "robot": sim.robot.name, "x": sim.x, "tau": self.last_tau.copy(),
+                    "F": self.opspace_force(), "frames": F, "fk": F[-1],
                     "trace": np.array(self.trace), "trace_d": np.array(self.trace_d),
                     "hist": {k: np.array(v) for k, v in self.hist.items()},
                     "gathering": self.gathering}

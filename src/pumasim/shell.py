@@ -22,12 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
+from . import orientation as ori
+from .ik import branch_names
 from .live import LawInterrupted, LiveSim
 from .model import available_models
+from .modes import MODES
 from .recording import Interrupted, SaveError, interrupts
 from .robot import InputError
-from .sim import (MODE_HELP, MODES, NO_GOAL, X_GOAL, goal_angles, goal_from_user, load_gains,
-                  save_gains)
+from .settings import SETTINGS, check_gains
+from .sim import goal_angles, goal_from_user, load_gains, save_gains
 
 __all__ = ["Shell", "main"]
 
@@ -58,6 +61,7 @@ def _nums(args, what):
 
 
 def _isnum(s):
+    """A number as typed (nan and inf count: the validators refuse them by name)."""
     try:
         float(s)
         return True
@@ -85,17 +89,25 @@ class Shell:
         c["gains"] = (self.c_gains, "gains save|load [FILE]",
                       "save / load every mode's gains (.json, or .txt as the original's "
                       "gains_<robot>.txt); default file gains_<robot>.json")
-        c["robot"] = (self.c_robot, "robot [NAME]", "show or switch the robot: " +
-                      ", ".join(available_models()))
-        c["friction"] = (self.c_switch, "friction on|off", "joint friction")
-        c["torque-limits"] = (self.c_switch, "torque-limits on|off", "torque saturation")
-        c["jlimit"] = (self.c_switch, "jlimit on|off", "joint-limit potential (q0, kj)")
-        c["stops"] = (self.c_switch, "stops on|off", "hard joint stops at qmin / qmax")
+        c["robot"] = (self.c_robot, "robot [NAME|FILE.toml|FILE.prm[:VARIANT]] [ORIENTATION]",
+                      "show or switch the robot: " + ", ".join(available_models()) +
+                      ", or a model file; ORIENTATION of a 6-DOF pose: " +
+                      ", ".join(ori.REPRESENTATIONS))
+        c["set"] = (self.c_set, "set NAME VALUE...",
+                    "change a setting (angles in the prompt's units; one value or one per "
+                    "joint for per-joint settings; on/off for switches): " +
+                    ", ".join(SETTINGS))
+        c["get"] = (self.c_get, "get NAME", "show one setting, its unit, range and meaning")
+        c["settings"] = (self.c_settings, "settings", "every setting with its value and unit")
+        for name, setting in SETTINGS.items():       # the switches as commands of their own
+            if setting.shape == "switch":
+                cmd = name.replace("_", "-")
+                c[cmd] = (self.c_switch, f"{cmd} on|off", setting.help)
         c["obstacle"] = (self.c_obstacle, "obstacle add X Y [Z] RADIUS | del [INDEX|all] | list",
                          "sphere obstacles for pfmove; centre in op-space position "
                          "coordinates (m), completed by the arm's plane for a planar arm")
         c["line"] = (self.c_line, "line [POINT... DIRECTION...] | show | off",
-                     f"mode line: {MODE_HELP['line']}; the line: a point and a direction in "
+                     f"mode line: {MODES['line'].help}; the line: a point and a direction in "
                      "op-space position coordinates (2 + 2 values for a planar arm, 3 + 3 "
                      "otherwise)")
         c["gather"] = (self.c_gather, "gather start FILE | stop | save FILE | discard",
@@ -108,6 +120,10 @@ class Shell:
         c["x"] = (self.c_show, "x", "op-space coordinates")
         c["tau"] = (self.c_show, "tau", "the last torque command (N m)")
         c["status"] = (self.c_status, "status", "time, mode, q, x, tau, gains, switches")
+        c["pdebug"] = (self.c_pdebug, "pdebug",
+                       "the servo state of the last tick: t, mode, q, dq, qd, x, xd, tau, F, "
+                       "gains; F is the op-space force of that tick, J^T F = tau - G solved "
+                       "in least squares (J the task Jacobian, G the gravity torque)")
         c["plot"] = (self.c_plot, "plot [FILE] [--what q,tau,x,error,xy] [--out PNG]",
                      "plot a recording file (default: the last gather) to a PNG")
         c["controller"] = (self.c_controller, "controller load FILE",
@@ -130,8 +146,50 @@ class Shell:
     def words(self):
         """Every word the completer offers."""
         return sorted(set(self._commands) | set(self.sim.modes) | set(available_models()) |
+                      set(self.live.settings.names()) | set(ori.REPRESENTATIONS) |
                       {"on", "off", "start", "stop", "save", "load", "add", "del", "list",
                        "deg", "rad", "max"})
+
+    def complete(self, before):
+        """Words that may follow ``before`` (the line up to the cursor): commands and modes
+        first, then what each command takes (setting names after set / get, robots and
+        orientations after robot, modes after kp / kv / help, on / off for switches)."""
+        part = before.split(";")[-1].lstrip()
+        words = part.split()
+        if not words or (len(words) == 1 and not part.endswith(" ")):
+            return sorted(set(self._commands) | set(self.sim.modes))
+        cmd = words[0]
+        pos = len(words) - (0 if part.endswith(" ") else 1)     # index of the word typed
+        names = self.live.settings.names()
+        if cmd in ("set", "get"):
+            if pos == 1:
+                return names
+            if cmd == "set" and pos == 2 and words[1] in SETTINGS and \
+                    SETTINGS[words[1]].shape == "switch":
+                return ["on", "off"]
+            if cmd == "set" and words[1] == "speed":
+                return ["max"]
+            return []
+        if cmd == "robot":
+            return sorted(available_models()) if pos == 1 else \
+                list(ori.REPRESENTATIONS) if pos == 2 else []
+        if cmd in ("kp", "kv"):
+            return list(self.sim.modes) if pos == 1 else []
+        if cmd == "help":
+            return sorted(set(self._commands) | set(self.sim.modes)) if pos == 1 else []
+        if cmd == "units":
+            return ["deg", "rad"]
+        if cmd == "speed":
+            return ["max"]
+        if cmd in self._commands and self._commands[cmd][0] == self.c_switch:
+            return ["on", "off"]
+        m = MODES.get(cmd)
+        if m is not None and m.plan == "ik_spline" and pos == self.sim.op_robot.m + 1:
+            return branch_names(self.sim.robot)
+        sub = {"gather": ["start", "stop", "save", "discard"], "gains": ["save", "load"],
+               "obstacle": ["add", "del", "list"], "line": ["show", "off"],
+               "controller": ["load"]}
+        return sub.get(cmd, []) if pos == 1 else []
 
     def execute(self, line):
         """Run one line (commands separated by ';', '#' starts a comment). Returns False
@@ -198,6 +256,30 @@ class Shell:
             return self._mode_usage(name)
         return None
 
+    def mode_help(self, name):
+        """A mode's law (the mode table's help line) and, for the IK modes, the elbow."""
+        m = MODES.get(name)
+        if m is None:
+            return "a user control law"
+        h = m.help
+        if m.plan == "ik_spline":
+            names = branch_names(self.sim.robot)
+            h += (f"; ELBOW (optional): the IK branch, a name ({', '.join(names)}"
+                  + (", or one part of it: up, down, left, flip ..." if "-" in names[0] else "")
+                  + f") or its number 0..{len(names) - 1} in that order (its bits: "
+                  + self._branch_bits(names) + "); default: the branch nearest the arm")
+        if m.goal == "optional":
+            h += "; without a goal it goes to its default"
+        return h
+
+    @staticmethod
+    def _branch_bits(names):
+        """The original's configuration bits: the branch number's binary digits, the first
+        part of the name the highest bit."""
+        parts = names[-1].split("-")                 # the last branch: every second choice
+        k = len(parts)
+        return ", ".join(f"{1 << (k - 1 - i)} = {p}" for i, p in enumerate(parts))
+
     # -- formatting -------------------------------------------------------------------------
     def _ang(self, v):
         return np.degrees(v) if self.deg else np.asarray(v)
@@ -210,24 +292,29 @@ class Shell:
         return "[" + ", ".join(f"{x:.{digits}f}" for x in np.ravel(v)) + "]"
 
     def _xfmt(self, x, mode="goto"):
-        mask = goal_angles(self.sim.robot, mode)
+        xr = self.sim.op_robot
+        mask = goal_angles(xr, mode)
         shown = np.where(mask, self._ang(x), x) if self.deg else np.asarray(x)
-        names = self.sim.robot.x_names
+        names = xr.x_names
         return ", ".join(f"{n} {v:.4f}{' ' + self._au if a else ' m' if n in 'xyz' else ''}"
                          for n, v, a in zip(names, shown, mask))
 
     def _mode_usage(self, name):
-        r = self.sim.robot
-        if name in NO_GOAL or (name in self.sim.user_laws and name not in MODES):
+        """The mode table's usage on this robot, with the units of this prompt."""
+        m = MODES.get(name)
+        if m is None:                    # a user's own mode: goal values as its law reads
             return name
-        if name == "proj1":
-            return "proj1 [Q1 .. Qn]   (default: the start of the course circle)"
-        if name in X_GOAL:
-            names = r.x_names
-            mask = goal_angles(r, name)
-            return f"{name} " + " ".join(f"{n.upper()}{'(' + self._au + ')' if a else ''}"
-                                         for n, a in zip(names, mask))
-        return f"{name} " + " ".join(f"Q{i + 1}" for i in range(r.dof)) + f"   ({self._au})"
+        xr = self.sim.op_robot
+        u = m.usage(xr)
+        if m.goal in ("joint", "optional"):
+            u += f"   (angles in {self._au})"
+        elif m.goal == "op":
+            if m.plan == "ik_spline":
+                u += " [ELBOW]"
+            mask = goal_angles(xr, name)
+            ang = [n for n, a in zip(xr.x_names, mask) if a]
+            u += "   (positions in m" + (f"; {', '.join(ang)} in {self._au}" if ang else "") + ")"
+        return u
 
     # -- commands ---------------------------------------------------------------------------
     def c_help(self, _, args):
@@ -236,10 +323,10 @@ class Shell:
             if u is None:
                 raise CommandError(f"no command {args[0]!r}")
             h = self._commands[args[0]][2] if args[0] in self._commands else \
-                MODE_HELP.get(args[0], "a user control law")
+                self.mode_help(args[0])
             self.out(f"{u}\n  {h}")
             return
-        self.out("modes: " + " ".join(self.sim.modes))
+        self.out("modes: " + " ".join(self.sim.modes) + "   ('help MODE' explains one)")
         self.out("commands:")
         for name, (_, usage, h) in self._commands.items():
             if name != "exit":
@@ -247,12 +334,33 @@ class Shell:
         self.out(f"angles in {self._au}; positions in m; commands may be joined with ';'")
 
     def c_mode(self, name, args):
-        goal = goal_from_user(self.sim.robot, name, _nums(args, name), self.deg)
+        elbow = None
+        m = MODES.get(name)
+        if m is not None and m.plan == "ik_spline" and args and \
+                (not _isnum(args[-1]) or len(args) == self.sim.op_robot.m + 1):
+            elbow, args = self._elbow(args[-1]), args[:-1]
+        goal = goal_from_user(self.sim.op_robot, name, _nums(args, name), self.deg)
         with self.live.lock:
-            self.sim.set_mode(name, *goal)
+            self.sim.set_mode(name, *goal, elbow=elbow)
             info = self.sim._plan.info or {}
         extra = f" (spline {info['tf']:.3f} s)" if "tf" in info else ""
         self.out(f"mode {name}{extra}")
+
+    def _elbow(self, text):
+        """An IK branch as typed: a name, a part of one, or its number (configuration bits)."""
+        names = branch_names(self.sim.robot)
+        if _isnum(text):
+            v = float(text)
+            if v != int(v) or not 0 <= v < len(names):
+                raise CommandError(f"ELBOW number must be an integer 0..{len(names) - 1} "
+                                   f"({', '.join(f'{i} {n}' for i, n in enumerate(names))}), "
+                                   f"got {text!r}")
+            return names[int(v)]
+        parts = {p for n in names for p in n.split("-")}
+        if text not in names and text not in parts:
+            raise CommandError(f"ELBOW must be one of {', '.join(names)} (or its number), got "
+                               f"{text!r}")
+        return text
 
     def c_gain(self, which, args):
         sim = self.sim
@@ -264,13 +372,7 @@ class Shell:
         with self.live.lock:
             kp, kv = sim.gains[mode]
             if args:
-                vals = np.asarray(_nums(args, which))
-                if vals.size not in (1, kp.size):
-                    raise CommandError(f"{which} of {mode} takes 1 or {kp.size} values, got "
-                                       f"{vals.size}")
-                if np.any(vals < 0):
-                    raise CommandError(f"gains must be >= 0, got {vals.tolist()}")
-                new = np.broadcast_to(vals, kp.shape).astype(float).copy()
+                new = check_gains(which, _nums(args, which), kp.size, mode)
                 sim.gains[mode] = (new, kv) if which == "kp" else (kp, new)
             kp, kv = sim.gains[mode]
         self.out(f"{mode}: {which} = {self._fmt(kp if which == 'kp' else kv, 2)}")
@@ -292,23 +394,128 @@ class Shell:
 
     def c_robot(self, _, args):
         if not args:
-            self.out(f"robot {self.sim.robot.name} ({self.sim.robot.dof} joints)")
+            r = self.sim.robot
+            o = self.sim.orientation
+            self.out(f"robot {r.name} ({r.dof} joints), x = ({', '.join(self.sim.op_robot.x_names)})"
+                     + (f", orientation {o}" if r.model.opspace == "position_quaternion" else ""))
             return
-        if args[0] not in available_models():
-            raise CommandError(f"unknown robot {args[0]!r}; robots: "
-                               f"{', '.join(available_models())}")
+        if len(args) > 2:
+            raise CommandError("robot takes a name (or model file) and an orientation")
+        name = args[0]
+        orientation = ori.check(args[1]) if len(args) > 1 else None
+        import warnings
+        from .robot import robot as get_robot
+        try:
+            with warnings.catch_warnings(record=True) as notes:
+                warnings.simplefilter("always")
+                r = get_robot(name)
+            for w in notes:                  # a model file's corrections, one line each
+                self.out(f"note: {w.message}")
+        except (InputError, ValueError, OSError) as e:
+            raise CommandError(f"robot {name!r}: {e}") from None
+        except Exception as e:               # a model file that breaks the loader
+            raise CommandError(f"robot {name!r}: {type(e).__name__}: {e}") from None
+        if orientation not in (None, "quaternion") and r.model.opspace != "position_quaternion":
+            raise CommandError(f"{r.name} has no 6-DOF pose: the orientation choice is for "
+                               f"puma560 (x of {r.name}: {', '.join(r.x_names)})")
         was = self.live.gathering
-        self.live.set_robot(args[0])
+        self.live.set_robot(r, orientation)
         if was:
             self.out(f"gather saved to {was} (a new robot starts a new recording)")
-        self.out(f"robot {args[0]} ({self.sim.robot.dof} joints), float")
+        r = self.sim.robot
+        self.out(f"robot {r.name} ({r.dof} joints), x = ({', '.join(self.sim.op_robot.x_names)}), "
+                 "float")
+
+    # -- settings ---------------------------------------------------------------------------
+    def _setting(self, name):
+        if name not in SETTINGS:
+            near = [n for n in SETTINGS if n.startswith(name[:2])]
+            raise CommandError(f"unknown setting {name!r}" +
+                               (f" (did you mean {', '.join(near)}?)" if near else "") +
+                               f"; settings: {', '.join(self.live.settings.names())}")
+        return SETTINGS[name]
+
+    def _sunit(self, s):
+        """A setting's unit at this prompt (degrees for angles when the prompt is in deg)."""
+        return s.unit.replace("rad", "deg") if s.angle and self.deg else s.unit
+
+    def _srange(self, s):
+        if s.shape == "switch" or not (s.angle and self.deg):
+            return s.range
+        lo, hi = math.degrees(s.lo), math.degrees(s.hi)
+        unit = f" {self._sunit(s)}"
+        if math.isinf(s.hi):
+            return (">" if s.lo_open else ">=") + f" {lo:g}{unit}"
+        return f"{'(' if s.lo_open else '['}{lo:g}, {hi:g}]{unit}"
+
+    def _sval(self, s, v):
+        if s.shape == "switch":
+            return "on" if v else "off"
+        if s.name == "speed" and math.isinf(v):
+            return "max"
+        a = np.degrees(v) if s.angle and self.deg else np.asarray(v)
+        if np.ndim(a):
+            return "[" + ", ".join(f"{x:.6g}" for x in a) + "]"
+        return f"{float(a):.6g}"
+
+    def c_set(self, _, args):
+        if len(args) < 2:
+            raise CommandError("set takes a setting's name and its value(s)")
+        s = self._setting(args[0])
+        vals = args[1:]
+        if s.shape == "switch":
+            if len(vals) != 1:
+                raise CommandError(f"{s.name} takes on or off")
+            value = vals[0]
+        elif s.name == "speed" and len(vals) == 1 and vals[0].lower() in ("max", "inf"):
+            value = "max"
+        else:
+            bad = [v for v in vals if not _isnum(v)]
+            if bad:
+                raise CommandError(f"{s.name}: {bad[0]!r} is not a number")
+            x = np.array([float(v) for v in vals])
+            if s.angle and self.deg:
+                x = np.radians(x)
+            if s.shape == "scalar":
+                if len(vals) != 1:
+                    raise CommandError(f"{s.name} takes one value")
+                value = float(x[0])
+            else:
+                value = x.tolist()
+        try:
+            with self.live.lock:
+                self.live.settings.set(s.name, value)
+        except (InputError, ValueError, TypeError, AttributeError) as e:
+            typed = f" (typed {' '.join(vals)} {self._sunit(s)})" if s.angle and self.deg \
+                else ""
+            raise CommandError(f"{e}{typed}") from None
+        self.c_get("get", [s.name])
+
+    def c_get(self, _, args):
+        if len(args) != 1:
+            raise CommandError("get takes one setting's name")
+        s = self._setting(args[0])
+        try:
+            v = self.live.settings.get(s.name)
+        except AttributeError as e:
+            raise CommandError(str(e)) from None
+        unit = self._sunit(s)
+        self.out(f"{s.name} = {self._sval(s, v)}{' ' + unit if unit and s.shape != 'switch' else ''}"
+                 f"   ({self._srange(s)}; {s.help})")
+
+    def c_settings(self, _, args):
+        with self.live.lock:
+            rows = self.live.settings.rows()
+        for s, v in rows:
+            unit = self._sunit(s) if s.shape != "switch" else ""
+            self.out(f"  {s.name:<14} {self._sval(s, v) + ' ' + unit:<36} {s.help}")
+        self.out(f"angles in {self._au}; 'set NAME VALUE...' changes one, 'get NAME' shows its "
+                 "range")
 
     def c_switch(self, name, args):
         v = _onoff(args, name)
-        attr = {"friction": "friction", "torque-limits": "torque_limits",
-                "jlimit": "joint_limit_potential", "stops": "joint_stops"}[name]
         with self.live.lock:
-            setattr(self.sim, attr, v)
+            self.live.settings.set(name.replace("-", "_"), v)
         self.out(f"{name} {'on' if v else 'off'}")
 
     def _pos(self, vals):
@@ -428,13 +635,38 @@ class Shell:
             self.out(f"q = {self._fmt(self._ang(sim.q))} {self._au}   dq = "
                      f"{self._fmt(self._ang(sim.dq))} {self._au}/s")
             self.out(f"x: {self._xfmt(sim.x)}")
-            self.out(f"tau = {self._fmt(self.live.last_tau, 3)} N m   kp = {self._fmt(kp, 1)}  "
+            self.out(f"tau = {self._fmt(self.live.last_tau, 3)} N m   F = "
+                     f"{self._fmt(self.live.opspace_force(), 3)}   kp = {self._fmt(kp, 1)}  "
                      f"kv = {self._fmt(kv, 1)}")
             self.out(f"friction {'on' if sim.friction else 'off'}, torque limits "
                      f"{'on' if sim.torque_limits else 'off'}, joint-limit potential "
                      f"{'on' if sim.joint_limit_potential else 'off'}, stops "
                      f"{'on' if sim.joint_stops else 'off'}, obstacles {len(sim.obstacles)}"
                      + (f", gathering to {self.live.gathering}" if self.live.gathering else ""))
+
+    def c_pdebug(self, _, args):
+        """The original's dump of the servo state (of the last tick)."""
+        d = self.live.last_tick()
+        sim = self.sim
+        au = self._au
+        when = "no servo tick yet: the state now" if np.isnan(d["qd"]).all() and \
+            np.isnan(d["xd"]).all() else f"last servo tick, mode {d['mode']}"
+        if d["stale"]:
+            when += f" (before the switch to {sim.mode})"
+        mt = sim.robot.m_task
+        k = len(sim.robot.model.position_axes)
+        Fu = ["N"] * k + ["N m"] * (mt - k)
+        self.out(f"t    = {d['t']:.4f} s   mode {sim.mode}   robot {sim.robot.name}   ({when})")
+        self.out(f"q    = {self._fmt(self._ang(d['q']))} {au}")
+        self.out(f"dq   = {self._fmt(self._ang(d['dq']))} {au}/s")
+        self.out(f"qd   = {self._fmt(self._ang(d['qd']))} {au}")
+        self.out(f"x    = {self._xfmt(d['x'])}")
+        self.out(f"xd   = {self._xfmt(d['xd'])}")
+        self.out(f"tau  = {self._fmt(d['tau'], 3)} N m")
+        self.out(f"F    = {self._fmt(d['F'], 3)} ({', '.join(Fu)}; J^T F = tau - G, least "
+                 f"squares)")
+        self.out(f"kp   = {self._fmt(d['kp'], 1)}   kv = {self._fmt(d['kv'], 1)}"
+                 f"   ({MODES[sim.mode].gains if sim.mode in MODES else 'joint'} space)")
 
     def c_plot(self, _, args):
         from .plots import plot_recording
@@ -507,7 +739,17 @@ class Shell:
 # -- the program ------------------------------------------------------------------------------
 def _interactive(shell, live, pt_input=None, pt_output=None):
     from prompt_toolkit import PromptSession
-    from prompt_toolkit.completion import WordCompleter
+    from prompt_toolkit.completion import Completer, Completion
+
+    class _Words(Completer):
+        """What may follow the text before the cursor (Shell.complete)."""
+        def get_completions(self, document, complete_event):
+            before = document.text_before_cursor
+            word = "" if before.endswith((" ", ";")) else before.split()[-1].split(";")[-1] \
+                if before.split() else ""
+            for w in shell.complete(before):
+                if w.startswith(word):
+                    yield Completion(w, start_position=-len(word))
     from prompt_toolkit.history import FileHistory, InMemoryHistory
     from prompt_toolkit.patch_stdout import patch_stdout
     try:
@@ -520,7 +762,7 @@ def _interactive(shell, live, pt_input=None, pt_output=None):
     with patch_stdout(raw=True):
         while not shell.done:
             try:
-                line = session.prompt(PROMPT, completer=WordCompleter(shell.words()))
+                line = session.prompt(PROMPT, completer=_Words())
                 interrupts = 0
             except KeyboardInterrupt as e:
                 if isinstance(e, Interrupted) and e.signum != 2:
