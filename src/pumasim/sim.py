@@ -1131,7 +1131,7 @@ def proj1_goal(robot):
 
 def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, dq0=None,
                    dt=0.002, substeps=1, friction=True, torque_limits=True, joint_stops=False,
-                   record_every=5, dq_bound=100.0, controller=None):
+                   record_every=5, dq_bound=100.0, controller=None, client=None):
     """Run N simulations of one mode at once (different gains and/or initial states), with
     the same physics and laws as :class:`Simulator` (the same compiled loop).
 
@@ -1142,7 +1142,15 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     ``kp``, ``kv``: (N, size) or (size,); ``q0``, ``dq0``: (n,) or (N, n). Returns a dict of
     arrays with a leading run axis: t (T,), q, dq, tau, qd (N, T, n), x, dx, xd (N, T, m),
     status (N,) (0 ok, 1 diverged) and ticks (N,) completed.
+
+    ``client``: a ``dask.distributed.Client``: the runs go in chunks to its workers, each
+    chunk one call of this function there; the result is the same, in the same order
+    (pumasim._dask; needs the ``dask`` extra).
     """
+    if client is not None:
+        kw = {k: v for k, v in locals().items() if k not in ("robot", "mode", "goal", "client")}
+        from ._dask import simulate_batch_dask
+        return simulate_batch_dask(client, robot, mode, goal, kw)
     sim = Simulator(robot, dt=dt, friction=friction, torque_limits=torque_limits,
                     joint_stops=joint_stops, substeps=substeps, dq_bound=dq_bound)
     r = sim.robot

@@ -1,0 +1,127 @@
+"""simulate_batch(..., client=) on a local Dask cluster (two worker processes, one thread each):
+the same arrays as a local call, bit for bit and in the same order, for built-in laws and a
+compiled user law; the same errors."""
+import numpy as np
+import pytest
+
+import pumasim
+from pumasim._dask import batch_size, chunk_edges
+from pumasim.sim import proj1_goal
+
+distributed = pytest.importorskip("distributed")
+
+LAW = '''
+import numpy as np
+
+def proj2(state):
+    F = -state.kp * (state.x - state.xd) - state.kv * (state.dx - state.dxd)
+    return state.J.T @ F + state.G
+
+def hold(state):
+    return -state.kp * state.q - state.kv * state.dq + state.G
+'''
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
+    c = distributed.Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def law(tmp_path_factory):
+    p = tmp_path_factory.mktemp("dask_law") / "sweep_laws.py"
+    p.write_text(LAW)
+    return p
+
+
+def same(a, b, every=5):
+    """Equal bit for bit. A diverged run's rows after its last recorded tick are left
+    unwritten by simulate_batch (np.empty), so only its recorded rows are compared."""
+    assert a.keys() == b.keys()
+    rows = -(-b["ticks"] // every)
+    for k in a:
+        assert a[k].shape == b[k].shape, k
+        assert a[k].dtype == b[k].dtype, k
+        if a[k].ndim >= 2:
+            for i in np.flatnonzero(b["status"] != 0):
+                a[k][i, rows[i]:] = b[k][i, rows[i]:] = 0.0
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)   # exact (NaN == NaN)
+
+
+def gains(n, seed=0):
+    rng = np.random.default_rng(seed)
+    kp = rng.uniform(0.5, 1.5, (n, 3)) * [5000, 4500, 180]
+    kv = rng.uniform(0.5, 1.5, (n, 3)) * [100, 90, 3.6]
+    return kp, kv
+
+
+def test_chunks_cover_the_runs_in_order():
+    for N, w, c in [(1, 2, None), (7, 2, 3), (100, 2, None), (1000, 8, None), (5, 1, 100)]:
+        e = chunk_edges(N, w, c)
+        assert e[0] == 0 and e[-1] == N and all(a < b for a, b in zip(e, e[1:]))
+    assert batch_size(None, None, np.ones((4, 3)), None) == 4
+    with pytest.raises(ValueError, match="batch sizes disagree"):
+        batch_size(np.zeros((2, 3)), None, np.ones((4, 3)), None)
+
+
+def test_builtin_sweep_equals_a_local_call(client):
+    """proj2 with friction and torque limits, a different kp / kv per run, in several chunks
+    (some runs of the local call's thread pool, some of its first thread)."""
+    kp, kv = gains(37)
+    q0 = proj1_goal(pumasim.robot("puma3"))
+    kw = dict(duration=0.3, kp=kp, kv=kv, q0=q0, record_every=3)
+    ref = pumasim.simulate_batch("puma3", "proj2", **kw)
+    from pumasim._dask import simulate_batch_dask
+    out = simulate_batch_dask(client, "puma3", "proj2", (), dict(kw), chunk_size=10,
+                              progress=False)
+    same(out, ref, every=3)
+    same(pumasim.simulate_batch("puma3", "proj2", client=client, **kw), ref, every=3)
+
+
+def test_per_run_initial_states_and_a_goal(client):
+    """njhold with one q0 and dq0 per run (a mode that does not plan from the start), and a
+    goal argument; one diverging run keeps its status and ticks."""
+    rng = np.random.default_rng(1)
+    q0 = rng.uniform(-0.5, 0.5, (9, 3))
+    dq0 = rng.uniform(-1, 1, (9, 3))
+    dq0[4] = 200.0                                   # over dq_bound: diverges at once
+    kw = dict(duration=0.2, q0=q0, dq0=dq0, friction=False, substeps=2)
+    ref = pumasim.simulate_batch("puma3", "njgoto", 0.1, 0.2, 0.3, **kw)
+    out = pumasim.simulate_batch("puma3", "njgoto", 0.1, 0.2, 0.3, client=client, **kw)
+    same(out, ref)
+    assert out["status"][4] != 0 and (out["status"] == 0).sum() == 8
+
+
+def test_compiled_user_law_equals_a_local_call(client, law):
+    """A controller file runs compiled on the workers (its text is shipped, not its path)."""
+    kp, kv = gains(21, seed=2)
+    q0 = proj1_goal(pumasim.robot("puma3"))
+    kw = dict(duration=0.3, kp=kp, kv=kv, q0=q0, controller=law)
+    ref = pumasim.simulate_batch("puma3", "proj2", **kw)
+    out = pumasim.simulate_batch("puma3", "proj2", client=client, **kw)
+    same(out, ref)
+    builtin = pumasim.simulate_batch("puma3", "proj2", duration=0.3, kp=kp, kv=kv, q0=q0)
+    np.testing.assert_allclose(out["q"], builtin["q"], atol=1e-9)
+    # a law that is not a built-in mode, one q0 per run
+    q0s = np.random.default_rng(3).uniform(-0.3, 0.3, (5, 3))
+    with pytest.raises(ValueError, match="plans from the initial state"):
+        pumasim.simulate_batch("puma3", "hold", duration=0.1, q0=q0s, controller=law,
+                               client=client)
+
+
+def test_errors_are_the_local_ones(client, law):
+    with pytest.raises(ValueError, match="batch sizes disagree"):
+        pumasim.simulate_batch("puma3", "proj2", kp=np.ones((3, 3)), kv=np.ones((2, 3)),
+                               client=client)
+    with pytest.raises(ValueError, match="unknown 'nomode'"):
+        pumasim.simulate_batch("puma3", "nomode", client=client)
+    with pytest.raises(ValueError, match="no law 'nolaw'"):     # raised on a worker
+        pumasim.simulate_batch("puma3", "nolaw", duration=0.1, controller=law, client=client)
+    with pytest.raises(ValueError, match="kp"):                 # a gain check on a worker
+        pumasim.simulate_batch("puma3", "proj2", duration=0.1, kp=[-1.0, 1, 1],
+                               client=client)
