@@ -144,3 +144,18 @@ def test_simulated_recording_fields_mean_what_they_say():
     dx = np.einsum("kij,kj->ki", r.jacobian(rec.q), rec.dq)
     np.testing.assert_allclose(rec.dx, dx, atol=1e-13)
     np.testing.assert_allclose(rec.qd, np.broadcast_to([0.1, 0.9, -0.8], rec.qd.shape))
+
+
+def test_a_log_saved_as_data_mat_loads_by_its_content(tmp_path):
+    """The original saves its tab-separated gather text as data.mat: loaded by content."""
+    target = tmp_path / "data.mat"
+    target.write_bytes(SAMPLE.read_bytes())
+    rec = load_recording(target)
+    np.testing.assert_array_equal(rec.q, np.loadtxt(SAMPLE)[:, 1:4])
+    # and every format is recognised by its first bytes, whatever its name
+    r = distinct_recording()
+    for ext in (".csv", ".npz", ".mat", ".txt"):
+        saved = r.save(tmp_path / f"run{ext}")
+        renamed = saved.rename(tmp_path / f"renamed{ext}.dat")
+        back = load_recording(renamed, robot="puma3")
+        np.testing.assert_allclose(back.tau, r.tau, atol=5e-7, err_msg=ext)

@@ -517,7 +517,7 @@ def load_recording(path, robot=None) -> Recording:
         raise FileNotFoundError(f"no recording at {str(path)!r}")
     if path.is_dir():
         raise ValueError(f"{str(path)!r} is a folder, not a recording")
-    kind = _fmt(path)
+    kind = _sniff(path) or _fmt(path)
     try:
         rec = _load(path, kind, robot)
     except (FileNotFoundError, MemoryError):
@@ -531,6 +531,38 @@ def load_recording(path, robot=None) -> Recording:
         raise _not_a_recording(path, f"{type(e).__name__}: {e}") from None
     _check_consistent(path, rec)
     return rec
+
+
+def _sniff(path):
+    """The format of a recording file from its first bytes (the content, not the name: the
+    original saves its tab-separated gather text as ``data.mat``); None if unclear."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(512)
+    except OSError:
+        return None
+    if head.startswith(b"MATLAB") or head.startswith(b"\x89HDF"):
+        return "mat"
+    if head.startswith(b"PK\x03\x04"):
+        return "npz"
+    if head.startswith(PART_MAGIC):
+        return "part"
+    if head.startswith(b"# pumasim recording"):
+        return "csv"
+    text = head.decode("ascii", errors="replace")
+    first = next((ln for ln in text.splitlines() if ln.strip() and not ln.startswith("%")), "")
+    if "\t" in first or (first and "," not in first and
+                         all(_is_number(tok) for tok in first.split())):
+        return "gather"
+    return None
+
+
+def _is_number(tok):
+    try:
+        float(tok)
+        return True
+    except ValueError:
+        return False
 
 
 def _check_consistent(path, rec):
