@@ -64,6 +64,64 @@ def _cmd_export(a):
         sys.stdout.write(text)
 
 
+DEFAULT_DURATION = 5.0      # s, for a mode whose plan has no end
+SETTLE = 1.0                # s after a spline's end, to see the arm settle
+FAR_FROM_START = 0.05       # m from the circle's start: a course mode starts saturated
+
+
+def _mode_duration(sim, mode):
+    """The default duration of ``mode`` just entered on ``sim``: its plan's end where it has
+    one (proj3: its 20 s; a spline: its duration plus SETTLE s), one revolution for proj2,
+    else DEFAULT_DURATION."""
+    from .modes import MODES
+    from .sim import CIRCLE
+    m = MODES.get(mode)
+    end = getattr(getattr(sim, "_plan", None), "end", math.inf)   # (no public name yet)
+    if m is not None and m.plan == "circle":
+        return float(end) if math.isfinite(end) else 2 * math.pi / CIRCLE["rate"]
+    if math.isfinite(end) and end > 0:
+        return float(end) + SETTLE
+    return DEFAULT_DURATION
+
+
+def _run_warnings(sim, mode, goal, deg):
+    """One line each: a joint goal in radians that lies outside the joint limits (degrees
+    typed without --deg?); a course mode that starts far from the circle's start."""
+    import numpy as np
+    from .modes import MODES
+    from .sim import CIRCLE
+    m = MODES.get(mode)
+    out = []
+    if m is None:
+        return out
+    r = sim.robot
+    if m.goal in ("joint", "optional") and len(goal) == r.dof and not deg:
+        g = np.asarray(goal)
+        bad = (g < sim.q_min) | (g > sim.q_max)
+        if np.any(bad):
+            out.append(f"warning: the goal {np.round(g, 4).tolist()} rad lies outside the joint "
+                       f"limits on joint(s) {', '.join(str(j + 1) for j in np.flatnonzero(bad))} "
+                       f"([{', '.join(f'{v:.3g}' for v in sim.q_min)}] .. "
+                       f"[{', '.join(f'{v:.3g}' for v in sim.q_max)}] rad): degrees meant? "
+                       "add --deg")
+    if m.course and m.plan == "circle" and r.model.opspace == "planar":
+        c = CIRCLE
+        start = np.array(c["centre"]) + c["radius"] * np.array([math.cos(c["start_angle"]),
+                                                                math.sin(c["start_angle"])])
+        d = float(np.linalg.norm(sim.x[:2] - start))
+        if d > FAR_FROM_START:
+            out.append(f"hint: {mode} starts {d:.3f} m from the circle's start "
+                       f"({start[0]:.2f}, {start[1]:.2f}) m, so it begins saturated; run "
+                       f"proj1 first (pumasim shell -c \"proj1; wait 3; {mode}; ...\") or start "
+                       f"there with --q0 {','.join(f'{v:.4f}' for v in _proj1_q(r))}")
+    return out
+
+
+def _proj1_q(r):
+    from .sim import proj1_goal
+    return proj1_goal(r)
+
+
 def _cmd_run(a):
     import numpy as np
     from .recording import Interrupted
@@ -80,15 +138,23 @@ def _cmd_run(a):
     if a.q0:
         sim.reset(_floats(a.q0.replace(",", " ").split(), a.deg, "--q0"))
     r = sim.robot
-    goal = goal_from_user(r, a.mode, _floats(a.args, False, "goal value"), a.deg)
+    goal = goal_from_user(sim.op_robot, a.mode, _floats(a.args, False, "goal value"), a.deg)
     kw = {}
     if a.kp:
         kw["kp"] = _floats(a.kp.replace(",", " ").split(), False, "--kp")
     if a.kv:
         kw["kv"] = _floats(a.kv.replace(",", " ").split(), False, "--kv")
     sim.set_mode(a.mode, *goal, **kw)
+    for line in _run_warnings(sim, a.mode, goal, a.deg):
+        print(line, file=sys.stderr)
+    duration = a.duration
+    if duration is None:
+        duration = _mode_duration(sim, a.mode)
+        if not a.quiet:
+            print(f"{a.mode}: {duration:g} s (its default; --duration changes it)",
+                  file=sys.stderr)
     try:
-        rec = sim.run(a.duration, progress=not a.quiet, out=a.out)
+        rec = sim.run(duration, progress=not a.quiet, out=a.out)
     except SimulationError as e:
         print(f"pumasim run: error: {e}", file=sys.stderr)
         if a.out:
@@ -108,7 +174,7 @@ def _cmd_run(a):
         text = msg if os.environ.get("PUMASIM_DEBUG") else msg.strip().splitlines()[0]
         print(f"[t = {t:.3f} s] {text}", file=sys.stderr)
     if not len(rec):
-        print(f"{a.mode} on {r.name}: 0 ticks (duration {a.duration:g} s)")
+        print(f"{a.mode} on {r.name}: 0 ticks (duration {duration:g} s)")
     else:
         print(f"{a.mode} on {r.name}: {len(rec)} ticks, final q = "
               f"{np.round(rec.q[-1], 5).tolist()} rad, x = {np.round(rec.x[-1], 5).tolist()}")
@@ -167,17 +233,10 @@ def _cmd_traj(a):
         print(f"tf = {prof.tf:.6g} s, tb = {np.round(prof.tb, 6).tolist()} s, cruise v = "
               f"{np.round(prof.v, 6).tolist()} rad/s, a = {np.round(prof.a, 6).tolist()}")
     if a.plot:
-        from .plots import figure, save
-        t = np.linspace(prof.t0, prof.tf, 600)
-        vals = prof.sample(t)
-        fig, ax = figure(3, 1, f"{a.kind} profile", size=(8, 7))
-        unit = "deg" if a.deg else "rad"
-        for axk, v, lab in zip(ax[:, 0], vals, ("position", "velocity", "acceleration")):
-            axk.plot(t, np.degrees(v) if a.deg else v)
-            axk.set_ylabel(f"{lab} ({unit}{'' if lab == 'position' else '/s' if lab == 'velocity' else '/s^2'})")
-            axk.set_xlabel("time (s)")
-            axk.grid(alpha=0.3)
-        save(fig, a.plot)
+        from .plots import plot_trajectory
+        title = {"cubic": "cubic", "cubic-via": "cubic through via points",
+                 "lspb": "LSPB (parabolic blends)"}[a.kind] + " profile"
+        plot_trajectory(prof, a.plot, title=title, deg=a.deg)
         print(f"wrote {a.plot}")
 
 
@@ -218,6 +277,23 @@ def _cmd_bench(a):
     runpy.run_module("benchmarks", run_name="__main__")
 
 
+def _run_epilog():
+    """``run --help``'s table of modes (from pumasim.modes) and robots."""
+    from .model import available_models
+    from .modes import MODES
+    lines = ["modes (goal values after the mode; see pumasim.modes):"]
+    for m in MODES.values():
+        goal = {"joint": "q1..qn", "op": "x (op-space)", "none": "no goal",
+                "optional": "[q1..qn]"}[m.goal]
+        lines.append(f"  {m.name:<10} {goal:<14} {m.help}")
+    lines.append("")
+    lines.append("robots: " + ", ".join(available_models()) + ", or a model file "
+                 "(arm.toml, puma560.prm, FILE:VARIANT)")
+    lines.append("defaults: puma3, friction and torque limits on, joint stops off, gains "
+                 "from the robot's gains file")
+    return "\n".join(lines)
+
+
 def build_parser():
     from . import __version__
     p = argparse.ArgumentParser(prog="pumasim", description="The Stanford Puma Simulator, in "
@@ -232,26 +308,41 @@ def build_parser():
     s.add_argument("name")
     s.add_argument("--out")
     s.set_defaults(fn=_cmd_export)
-    s = sub.add_parser("run", help="run one control mode and save the recording")
-    s.add_argument("mode")
-    s.add_argument("args", nargs="*", help="the mode's goal values")
-    s.add_argument("--robot", default="puma3")
-    s.add_argument("--duration", type=_finite, default=5.0)
-    s.add_argument("--dt", type=_finite, default=0.002)
-    s.add_argument("--q0", help="initial joint angles, comma separated")
+    s = sub.add_parser("run", help="run one control mode and save the recording",
+                       description="Run one control mode from rest and save what it did.",
+                       epilog=_run_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    s.add_argument("mode", help="a control mode (listed below) or a user law's name")
+    s.add_argument("args", nargs="*", help="the mode's goal values (radians and metres; "
+                   "degrees for the angles with --deg)")
+    s.add_argument("--robot", default="puma3", help="a robot (listed below) or a model file "
+                   "(.toml, .prm) (default: %(default)s)")
+    s.add_argument("--duration", type=_finite, default=None,
+                   help="simulated seconds (default: the mode's plan: a spline's duration "
+                   f"+ {SETTLE:g} s, proj2 one revolution (5 s), proj3 20 s; else "
+                   f"{DEFAULT_DURATION:g} s)")
+    s.add_argument("--dt", type=_finite, default=0.002, help="servo period, s (default: "
+                   "%(default)s, the original's 500 Hz)")
+    s.add_argument("--q0", help="initial joint angles, comma separated (default: all 0)")
     s.add_argument("--deg", action="store_true", help="angles in degrees")
-    s.add_argument("--kp")
-    s.add_argument("--kv")
+    s.add_argument("--kp", help="the mode's kp: one value or one per axis, comma separated "
+                   "(default: the robot's gains for the mode; 'pumasim shell -c \"kp MODE\"' "
+                   "shows them)")
+    s.add_argument("--kv", help="the mode's kv, as --kp")
     s.add_argument("--out", help="recording file (.npz, .csv, .mat, .txt)")
     s.add_argument("--controller", help="Python file with user control laws")
-    s.add_argument("--no-friction", action="store_true")
-    s.add_argument("--no-torque-limits", action="store_true")
+    s.add_argument("--no-friction", action="store_true", help="friction off (default: on)")
+    s.add_argument("--no-torque-limits", action="store_true",
+                   help="torque limits off (default: on)")
     s.add_argument("--joint-stops", action="store_true", help="hard stops at q_min / q_max")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(fn=_cmd_run)
+    from .plots import WHAT
     s = sub.add_parser("plot", help="plot a recording")
     s.add_argument("recording")
-    s.add_argument("--what", default="q,tau,x,error,xy")
+    s.add_argument("--what", default="q,tau,x,error,xy",
+                   help="panels, comma separated, among: " + ", ".join(WHAT) +
+                   " (q, dq, tau against time; x and error per unit, metres and radians; xy "
+                   "the tip's path) (default: %(default)s)")
     s.add_argument("--out")
     s.add_argument("--robot", help="robot of an original gather file (default: by columns)")
     s.set_defaults(fn=_cmd_plot)

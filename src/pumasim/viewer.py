@@ -12,11 +12,17 @@ thread runs at its own rate; every browser that connects (or reconnects) sees th
 What is drawn (world frame, z up, metres): the arm as its DH skeleton (links along a_{i-1}
 and d_i, joints as spheres, the tool tip), the DH frames on demand, the actual (orange) and
 desired (blue) tip traces, the course circle of proj2/proj3, the line of mode 'line',
-obstacles and the floor plane. Controls: mode picker with its goal (degrees for angles),
-Start, FLOAT, gains of the picked mode, joint sliders (teach pendant: moving one sends the arm
-there in jgoto), friction / torque-limit switches, sim speed, record start/stop, and live plots
-of q, tau and the tracking error. "Drag the tip" attaches the original's spring contact force
-springk (dest - tip) to a handle you move with the mouse.
+obstacles and the floor plane. Controls: a robot picker (and, for the 6-DOF pose, its
+orientation representation), the mode picker with its usage, law and goal field from the mode
+table (no goal field for a mode without a goal; an empty one for proj1, whose goal is
+optional: Start then goes to the circle's start), Start, FLOAT, gains of the picked mode, joint
+sliders (teach pendant: moving one sends the arm there in jgoto), the Settings folder
+generated from the settings table (every setting; Enter or Apply validates, a refused value
+is named with the validator's message), record start/stop, live plots of q, tau and the
+tracking error, and a status of t, mode, q, dq, tau, x and F. With "drag" on, a click on any
+link grabs it at the point clicked and a handle appears there: moving the handle pulls that
+point with the original's spring force springk (handle - point). In a notebook,
+:func:`view` shows the live view inline.
 """
 from __future__ import annotations
 
@@ -39,12 +45,16 @@ from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
+from . import orientation as ori
 from .live import LiveSim
+from .model import available_models
+from .modes import MODES
 from .recording import _fmt
 from .robot import InputError
-from .sim import MODE_HELP, MODES, NO_GOAL, X_GOAL, goal_angles, goal_from_user
+from .settings import SETTINGS, check_gains
+from .sim import CIRCLE, goal_angles, goal_from_user
 
-__all__ = ["Viewer", "AccessGuard", "main"]
+__all__ = ["Viewer", "AccessGuard", "main", "view"]
 
 log = logging.getLogger("pumasim.view")
 
@@ -54,7 +64,43 @@ TRACE_COLOR = (235, 130, 30)
 DESIRED_COLOR = (40, 110, 230)
 FLOOR_Z = -0.67            # the floor, below the shoulder (the Puma's pedestal height)
 PLOT_COLORS = ("#e8821e", "#2a6ee6", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
-SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "5", "10", "max")
+
+
+def skeleton_bodies(robot):
+    """The moving body (0 .. n - 1; -1 the base) that carries each segment of
+    :func:`skeleton` (the segments from DH frame i - 1 to frame i are rigid with frame i - 1);
+    the same shape logic as skeleton, from the frames at q = 0 and a generic q."""
+    q = np.linspace(0.3, 0.9, robot.dof)           # no zero-length segment appears by chance
+    F = robot.frames(q)
+    par = np.asarray(robot.model.frame_parent)
+    out = []
+    for i in range(1, F.shape[-3]):
+        p0, p1 = F[i - 1, :3, 3], F[i, :3, 3]
+        x0 = F[i - 1, :3, 0]
+        mid = p0 + float(np.dot(p1 - p0, x0)) * x0
+        for u, v in ((p0, mid), (mid, p1)):
+            if np.linalg.norm(v - u) > 1e-9:
+                out.append(int(par[i - 1]))
+    return np.array(out, int)
+
+
+def nearest_on_segments(segs, origin, direction):
+    """The point of segments (S, 2, 3) nearest the ray origin + s direction (s >= 0):
+    (segment index, point (3,), distance to the ray)."""
+    o = np.asarray(origin, float)
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    best = (None, None, math.inf)
+    for i, (a, b) in enumerate(np.asarray(segs, float)):
+        u = b - a
+        # minimise |a + t u - (o + s d)| over t in [0, 1], s >= 0 (a small 2x2 solve, clipped)
+        for t in np.linspace(0.0, 1.0, 41):
+            p = a + t * u
+            s_ = max(0.0, float(np.dot(p - o, d)))
+            dist = float(np.linalg.norm(p - (o + s_ * d)))
+            if dist < best[2]:
+                best = (i, p, dist)
+    return best
 
 
 def skeleton(frames):
@@ -78,6 +124,41 @@ def _quat_wxyz(R):
     from ._kernels import _quat
     R = np.ascontiguousarray(np.asarray(R, float).reshape(-1, 3, 3))
     return np.array([_quat(R, i) for i in range(R.shape[0])]).reshape(-1, 4)
+
+
+def _val_text(setting, value):
+    """A setting's value as the page shows it (degrees for angles)."""
+    if setting.shape == "switch":
+        return bool(value)
+    if setting.name == "speed" and math.isinf(value):
+        return "max"
+    a = np.degrees(value) if setting.angle else np.asarray(value)
+    return " ".join(f"{v:.6g}" for v in np.ravel(a))
+
+
+def _label(setting):
+    unit = setting.unit.replace("rad", "deg") if setting.angle else setting.unit
+    return f"{setting.name} ({unit})" if unit else setting.name
+
+
+def _parse_setting(setting, text):
+    """A value typed in the page -> what the validator takes (radians for angles)."""
+    words = str(text).replace(",", " ").split()
+    if setting.name == "speed" and len(words) == 1 and words[0].lower() in ("max", "inf"):
+        return "max"
+    try:
+        vals = [float(w) for w in words]
+    except ValueError:
+        raise InputError(f"setting {setting.name}: {text!r} must be numbers "
+                         f"({setting.range})") from None
+    if setting.angle:
+        vals = [math.radians(v) for v in vals]
+    if setting.shape == "scalar":
+        if len(vals) != 1:
+            raise InputError(f"setting {setting.name} takes one value ({setting.range}), got "
+                             f"{text!r}")
+        return vals[0]
+    return vals
 
 
 # -- access -------------------------------------------------------------------------------------
@@ -135,9 +216,11 @@ class AccessGuard:
 
     - a page request must carry it as ``?token=...`` (the printed URL) or in the cookie that
       the first such request sets (HttpOnly, SameSite=Strict, named after the token's hash so
-      views on several ports do not clash);
-    - a WebSocket upgrade must carry it (cookie, ``?token=`` or ``Authorization: token ...``)
-      and an ``Origin`` equal to the page's own (``http://`` + its ``Host``), so no other web
+      views on several ports do not clash), or come from the page opened with it (a Referer
+      on this host whose query carries the token: the page embedded in a notebook, where
+      the browser sends no cookie to a frame of another site);
+    - a WebSocket upgrade must carry it (cookie, ``?token=`` or ``Authorization: token ...``;
+      never the Referer) and an ``Origin`` equal to the page's own (``http://`` + its ``Host``), so no other web
       page open in the user's browser can drive the arm;
     - when served on loopback, the ``Host`` must name this machine (no DNS rebinding).
 
@@ -155,8 +238,9 @@ class AccessGuard:
     def _token_ok(self, value):
         return isinstance(value, str) and hmac.compare_digest(value.encode(), self.token.encode())
 
-    def _presented(self, request):
-        """Tokens the request carries: query, cookie, Authorization header."""
+    def _presented(self, request, referer=False):
+        """Tokens the request carries: query, cookie, Authorization header (and, with
+        ``referer``, the query of a Referer on this host)."""
         found = []
         q = parse_qs(urlsplit(request.path).query)
         found += q.get("token", [])
@@ -171,6 +255,14 @@ class AccessGuard:
         auth = request.headers.get("Authorization", "")
         if auth.lower().startswith("token "):
             found.append(auth[6:].strip())
+        # a page's own files (scripts, styles) requested by the page opened with the token,
+        # when its cookie is not sent (the page embedded in a notebook of another site): the
+        # Referer is that page's URL on this very host (not a WebSocket: see check)
+        hosts = request.headers.get_all("Host")
+        for ref in (request.headers.get_all("Referer") if referer else ()):
+            r = urlsplit(ref)
+            if r.scheme == "http" and len(hosts) == 1 and r.netloc.lower() == hosts[0].lower():
+                found += parse_qs(r.query).get("token", [])
         return found
 
     def check(self, request):
@@ -181,9 +273,10 @@ class AccessGuard:
         host = hosts[0]
         if self.loopback and not is_loopback(_split_host(host)):
             return f"Host {host!r} is not this machine"
-        if not any(self._token_ok(t) for t in self._presented(request)):
+        upgrade = any(u.lower() == "websocket" for u in request.headers.get_all("Upgrade"))
+        if not any(self._token_ok(t) for t in self._presented(request, referer=not upgrade)):
             return "missing or wrong token"
-        if any(u.lower() == "websocket" for u in request.headers.get_all("Upgrade")):
+        if upgrade:
             origins = request.headers.get_all("Origin")
             if len(origins) > 1:
                 return "several Origin headers"
@@ -270,6 +363,27 @@ def guarded_viser_server(guard, host, port):
     return server
 
 
+def status_text(live, snap):
+    """The status line of the view: t, mode, q, dq, tau, x and F (the original's status)."""
+    sim = live.sim
+    xr = sim.op_robot
+    mask = goal_angles(xr, "goto")
+    k = len(sim.robot.model.position_axes)
+
+    def row(v, digits=1):
+        return ", ".join(f"{x:.{digits}f}" for x in v)
+    x = ", ".join(f"{n} {np.degrees(v):.1f}°" if a else f"{n} {v:.3f}"
+                  for n, v, a in zip(xr.x_names, snap["x"], mask))
+    Fu = "N" if len(snap["F"]) == k else "N; N m"
+    return (f"**{snap['robot']}** &nbsp; t = {snap['t']:.2f} s &nbsp; mode **{snap['mode']}**"
+            + (f" &nbsp; recording to `{snap['gathering']}`" if snap["gathering"] else "")
+            + f"  \nq = {row(np.degrees(snap['q']))} deg"
+            + f"  \ndq = {row(np.degrees(snap['dq']))} deg/s"
+            + f"  \ntau = {row(snap['tau'])} N m"
+            + f"  \nx: {x} (m)"
+            + f"  \nF = {row(snap['F'])} ({Fu})")
+
+
 def check_address(host, port):
     """A host and port to serve on, checked before viser tries (it would retry forever)."""
     if isinstance(port, bool) or not isinstance(port, (int, np.integer)) or \
@@ -325,6 +439,8 @@ class Viewer:
                             "its token can drive the arm" +
                             (f"; from elsewhere: {' '.join(urls)}" if urls else ""))
         self.frames_drawn = 0
+        self.height = 520                # of the notebook frame (show, _repr_html_)
+        self._owns_live = False
         self.messages = []
         self._robot_name = None
         self._pendant_touched = -math.inf
@@ -333,6 +449,8 @@ class Viewer:
         live.listeners.append(self._on_message)
         self._build_gui()
         self._build_scene()
+        # a click anywhere in the scene (drag on) grabs the link point nearest its ray
+        self.server.scene.on_click()(lambda e: self._guard(lambda: self._clicked(e)))
         self._thread = threading.Thread(target=self._draw_loop, name="pumasim-view", daemon=True)
         self._thread.start()
         if open_browser:
@@ -352,6 +470,13 @@ class Viewer:
         sim = live.sim
         self.g_status = gui.add_markdown("")
         with gui.add_folder("Control"):
+            robots = list(available_models())
+            if sim.robot.name not in robots:
+                robots.append(sim.robot.name)
+            self.g_robot = gui.add_dropdown("robot", robots, initial_value=sim.robot.name)
+            self.g_orient = gui.add_dropdown("orientation", ori.REPRESENTATIONS,
+                                             initial_value=sim.orientation,
+                                             visible=self._has_pose())
             self.g_mode = gui.add_dropdown("mode", list(sim.modes), initial_value="njgoto")
             self.g_law = gui.add_markdown("")
             self.g_goal = gui.add_text("goal", "0 0 0", hint="goal values: degrees for "
@@ -363,13 +488,15 @@ class Viewer:
             self.g_setgains = gui.add_button("Set gains")
         self._pendant_folder = gui.add_folder("Teach pendant (deg, jgoto)")
         self.g_joints = []
-        with gui.add_folder("Settings"):
-            self.g_friction = gui.add_checkbox("friction", sim.friction)
-            self.g_tlim = gui.add_checkbox("torque limits", sim.torque_limits)
+        with gui.add_folder("View"):
             self.g_frames = gui.add_checkbox("show frames", False)
-            self.g_speed = gui.add_dropdown("sim speed", SPEEDS, initial_value=self._speed_str())
-            self.g_drag = gui.add_checkbox("drag the tip (spring)", False)
-            self.g_springk = gui.add_number("springk (N/m)", live.springk, min=0.0, step=10.0)
+            self.g_drag = gui.add_checkbox("drag (click a link, move the handle)", False,
+                                           hint="the original's mouse contact: the force "
+                                           "springk (handle - grabbed point) at the point of "
+                                           "the link you clicked (the tip until you click)")
+        self.g_settings = {}
+        self._settings_folder = None
+        self._build_settings()
         with gui.add_folder("Record"):
             self.g_file = gui.add_text("file", "run.csv")
             self.g_record = gui.add_button("Record start")
@@ -381,18 +508,89 @@ class Viewer:
         self.g_start.on_click(lambda e: self._guard(self._start))
         self.g_float.on_click(lambda e: self._guard(lambda: self._set_mode("float", [])))
         self.g_mode.on_update(lambda e: self._guard(self._mode_picked))
+        self.g_robot.on_update(lambda e: self._guard(lambda: self._robot_picked(e)))
+        self.g_orient.on_update(lambda e: self._guard(lambda: self._robot_picked(e)))
         self.g_setgains.on_click(lambda e: self._guard(self._set_gains))
-        self.g_friction.on_update(lambda e: setattr(live.sim, "friction", self.g_friction.value))
-        self.g_tlim.on_update(lambda e: setattr(live.sim, "torque_limits", self.g_tlim.value))
-        self.g_speed.on_update(lambda e: self._guard(lambda: live.set_speed(self.g_speed.value)))
         self.g_drag.on_update(lambda e: self._guard(self._drag_toggled))
-        self.g_springk.on_update(lambda e: setattr(live, "springk", float(self.g_springk.value)))
         self.g_record.on_click(lambda e: self._guard(lambda: self._record(e.client)))
         self._mode_picked()
 
+    def _has_pose(self):
+        return self.live.robot.model.opspace == "position_quaternion"
+
+    # -- settings: one field per row of pumasim.settings.SETTINGS ---------------------------
+    def _build_settings(self):
+        """The Settings folder, generated from the settings table: a checkbox per switch, a
+        text field per number (one value, or one per joint; degrees for angles). Enter or
+        Apply validates the edited fields; a refused value is named in the messages and its
+        field shows the setting's value again."""
+        gui = self.server.gui
+        if self._settings_folder is not None:
+            self._settings_folder.remove()
+        self.g_settings = {}
+        self._settings_shown = {}
+        live = self.live
+        with gui.add_form("Settings", expand_by_default=False) as form:
+            self._settings_folder = form
+            for s, v in live.settings.rows():
+                shown = _val_text(s, v)
+                hint = f"{s.help} ({s.range if not s.angle else 'in degrees'})"
+                if s.shape == "switch":
+                    h = gui.add_checkbox(_label(s), shown, hint=hint)
+                    h.on_update(lambda e, s=s: self._guard(lambda: self._switch(s, e)))
+                else:
+                    h = gui.add_text(_label(s), shown, hint=hint)
+                self.g_settings[s.name] = h
+                self._settings_shown[s.name] = shown
+            apply = gui.add_button("Apply settings")
+        apply.on_click(lambda e: form.submit())
+        form.on_submit(lambda e: self._guard(self.apply_settings))
+
+    def _switch(self, s, event):
+        if event.client is None:                  # set by us (sync), not by a user
+            return
+        with self.live.lock:
+            self.live.settings.set(s.name, bool(self.g_settings[s.name].value))
+        self._settings_shown[s.name] = bool(self.g_settings[s.name].value)
+
+    def apply_settings(self):
+        """Validate and assign every edited setting field; a refused one is reported with the
+        validator's message and shows the current value again."""
+        live = self.live
+        errors = []
+        for name, h in self.g_settings.items():
+            s = SETTINGS[name]
+            if s.shape == "switch" or h.value == self._settings_shown.get(name):
+                continue
+            try:
+                value = _parse_setting(s, h.value)
+                with live.lock:
+                    live.settings.set(name, value)
+            except (InputError, ValueError, TypeError) as e:
+                errors.append(str(e))
+            shown = _val_text(s, live.settings.get(name))
+            self._settings_shown[name] = shown
+            h.value = shown
+        for msg in errors:
+            self._on_message(f"refused: {msg}")
+
+    def _sync_settings(self):
+        """Fields the user has not edited follow the settings (changed at the prompt too)."""
+        if self.frames_drawn % 20:
+            return
+        live = self.live
+        for s, v in live.settings.rows():
+            h = self.g_settings.get(s.name)
+            if h is None:
+                continue
+            shown = _val_text(s, v)
+            if h.value == self._settings_shown.get(s.name) and shown != h.value:
+                h.value = shown
+                self._settings_shown[s.name] = shown
+
     def _speed_str(self):
         s = self.live.speed
-        return "max" if math.isinf(s) else min(SPEEDS[:-1], key=lambda v: abs(float(v) - s))
+        return "max" if math.isinf(s) else f"{s:g}"
 
     def _guard(self, fn):
         """Run a GUI action; a wrong input is shown, never raised into viser's thread."""
@@ -401,36 +599,63 @@ class Viewer:
         except (InputError, ValueError) as e:
             self._on_message(f"error: {e}")
 
+    def _robot_picked(self, event):
+        if event.client is None:                  # the view following a switch elsewhere
+            return
+        live = self.live
+        name = self.g_robot.value
+        live.set_robot(live.robot if name == live.robot.name else name, self.g_orient.value)
+
     def _set_mode(self, name, values):
         live = self.live
         with live.lock:
-            goal = goal_from_user(live.sim.robot, name, values, deg=True)
+            goal = goal_from_user(live.sim.op_robot, name, values, deg=True)
             live.sim.set_mode(name, *goal)
 
     def _start(self):
-        text = self.g_goal.value.replace(",", " ").split()
+        name = self.g_mode.value
+        m = MODES.get(name)
+        text = self.g_goal.value.replace(",", " ").split() \
+            if m is None or m.goal != "none" else []
         try:
             vals = [float(v) for v in text]
         except ValueError:
             raise InputError(f"goal {self.g_goal.value!r} must be numbers") from None
-        self._set_mode(self.g_mode.value, vals)
+        self._set_mode(name, vals)
 
     def _mode_picked(self):
-        """Show the picked mode's law, gains and a goal to start from (the current state)."""
+        """The picked mode's law and gains from the mode table, and its goal field: none for
+        a mode without a goal, empty for one whose goal is optional (proj1: the circle's
+        start), else the present state to start from."""
         live = self.live
         name = self.g_mode.value
-        self.g_law.content = f"*{MODE_HELP.get(name, 'a user control law')}*"
+        m = MODES.get(name)
         with live.lock:
             sim = live.sim
+            xr = sim.op_robot
             if name in sim.gains:
                 kp, kv = sim.gains[name]
                 self.g_kp.value = " ".join(f"{v:g}" for v in kp)
                 self.g_kv.value = " ".join(f"{v:g}" for v in kv)
-            cur = sim.x if name in X_GOAL else sim.q
-            mask = goal_angles(sim.robot, name)
-            shown = [] if name in NO_GOAL or name not in MODES else \
-                np.where(mask, np.degrees(cur), cur)
-        self.g_goal.value = " ".join(f"{v:.4g}" for v in shown)
+            goal = "joint" if m is None else m.goal
+            usage = name if m is None else m.usage(xr)
+            cur = sim.x if goal == "op" else sim.q
+            mask = goal_angles(xr, name)
+            shown = np.where(mask, np.degrees(cur), cur) if len(mask) == len(cur) else cur
+        law = "a user control law" if m is None else m.help
+        self.g_law.content = f"`{usage}`  \n*{law}*"
+        self.g_goal.visible = goal != "none"
+        if goal == "op":
+            names = [f"{n}{' (deg)' if a else ''}" for n, a in zip(xr.x_names, mask)]
+            self.g_goal.hint = "goal: " + ", ".join(names) + " (m for positions)"
+        elif goal == "optional":
+            self.g_goal.hint = "goal (deg), optional: empty for the mode's own (proj1: the " \
+                "course circle's start)"
+        else:
+            self.g_goal.hint = "goal: " + ", ".join(f"q{i + 1}" for i in range(len(cur))) + \
+                " (deg)"
+        self.g_goal.value = "" if goal in ("none", "optional") else \
+            " ".join(f"{v:.4g}" for v in shown)
 
     def _set_gains(self):
         live = self.live
@@ -440,23 +665,57 @@ class Viewer:
             vals = []
             for label, text, old in (("kp", self.g_kp.value, kp0), ("kv", self.g_kv.value, kv0)):
                 try:
-                    v = np.array([float(s) for s in text.replace(",", " ").split()])
+                    v = [float(s) for s in text.replace(",", " ").split()]
                 except ValueError:
                     raise InputError(f"{label} {text!r} must be numbers") from None
-                if v.size not in (1, old.size) or np.any(v < 0):
-                    raise InputError(f"{label} of {name} takes 1 or {old.size} values >= 0, "
-                                     f"got {text!r}")
-                vals.append(np.broadcast_to(v, old.shape).astype(float).copy())
+                vals.append(check_gains(label, v, old.size, name))
             live.sim.gains[name] = tuple(vals)
 
+    # -- dragging: the original's mouse contact at any link ---------------------------------
     def _drag_toggled(self):
         if self.g_drag.value:
             tip = self.live.snapshot()["fk"][:3, 3]
-            self.h_drag.position = tip
-            self.h_drag.visible = True
+            self.grab(tip, self.live.robot.dof)
         else:
             self.h_drag.visible = False
+            self._grabbed = None
             self.live.drag(None)
+
+    def grab(self, p_world, body):
+        """Attach the spring to the point ``p_world`` of moving body ``body`` (n: the tip),
+        with the handle there (no force until the handle moves)."""
+        live = self.live
+        point = live.grab(p_world, body)
+        self._grabbed = (body, point)
+        self.h_drag.position = tuple(np.asarray(p_world, float))
+        self.h_drag.visible = True
+        live.drag(np.asarray(p_world, float), body, point)
+
+    def _clicked(self, event):
+        """A click on the arm (drag on): grab the link point nearest the click's ray."""
+        if not self.g_drag.value:
+            return
+        self.grab_ray(event.ray_origin, event.ray_direction)
+
+    def grab_ray(self, origin, direction):
+        """Grab the arm where the ray (a click) passes nearest: (body, point in the body
+        frame), or None when the ray misses the arm by more than 5 cm."""
+        r = self.live.robot
+        segs = skeleton(r.frames(self.live.snapshot()["q"]))
+        bodies = self._seg_bodies
+        i, p, dist = nearest_on_segments(segs, origin, direction)
+        if i is None or dist > 0.05:
+            return None
+        body = int(bodies[i]) if i < len(bodies) else r.dof
+        if body < 0:                       # the base does not move
+            return None
+        self.grab(p, body)
+        return self._grabbed
+
+    def drag_to(self, dest):
+        """Move the spring's end (the handle) to ``dest`` (world, m)."""
+        self.h_drag.position = tuple(np.asarray(dest, float))
+        self._dragged()
 
     def record_path(self, text):
         """The file a name typed in the page means: relative, inside ``workdir`` (no '..',
@@ -548,7 +807,7 @@ class Viewer:
         sc = self.server.scene
         live = self.live
         snap = live.snapshot()
-        self._robot_name = snap["robot"]
+        self._robot_name = (snap["robot"], live.sim.orientation, id(live.sim))
         r = live.robot
         sc.set_up_direction("+z")
         sc.add_grid("/floor", width=2.0, height=2.0, cell_size=0.1, section_size=0.5,
@@ -558,6 +817,7 @@ class Viewer:
         F = r.frames(snap["q"])
         self.h_links = sc.add_line_segments("/arm/links", skeleton(F), LINK_COLOR,
                                             thickness=0.035)
+        self._seg_bodies = skeleton_bodies(r)
         self.h_joints = [sc.add_icosphere(f"/arm/joint{j}", radius=0.035, color=JOINT_COLOR)
                          for j in range(r.dof + 1)]
         self.h_frames = sc.add_batched_axes("/arm/frames", _quat_wxyz(F[:, :3, :3]),
@@ -573,9 +833,29 @@ class Viewer:
         self._scene_extras(snap)
         self._build_pendant()
 
+    def _robot_switched(self):
+        """A new robot (or orientation): the scene, the pickers, the settings and the goal."""
+        live = self.live
+        self.server.scene.reset()
+        self._build_scene()
+        self._grabbed = None
+        self.g_drag.value = False
+        name = live.robot.name
+        if name not in self.g_robot.options:
+            self.g_robot.options = list(self.g_robot.options) + [name]
+        if self.g_robot.value != name:
+            self.g_robot.value = name
+        self.g_orient.visible = self._has_pose()
+        if self.g_orient.value != live.sim.orientation:
+            self.g_orient.value = live.sim.orientation
+        self.g_mode.options = list(live.sim.modes)
+        self._build_settings()
+        self._mode_picked()
+
     def _dragged(self):
-        if self.g_drag.value:
-            self.live.drag(np.asarray(self.h_drag.position, float))
+        if self.g_drag.value and getattr(self, "_grabbed", None) is not None:
+            body, point = self._grabbed
+            self.live.drag(np.asarray(self.h_drag.position, float), body, point)
 
     def _scene_extras(self, snap):
         """The circle of the course (planar arms), line, obstacles: redrawn when changed."""
@@ -583,7 +863,6 @@ class Viewer:
         live = self.live
         r = live.robot
         if r.model.opspace == "planar":
-            from .sim import CIRCLE
             phi = np.linspace(0, 2 * np.pi, 121)
             xs = np.asarray(CIRCLE["centre"]) + CIRCLE["radius"] * np.c_[np.cos(phi),
                                                                          np.sin(phi)]
@@ -619,10 +898,9 @@ class Viewer:
     def _draw(self):
         live = self.live
         snap = live.snapshot()
-        if snap["robot"] != self._robot_name:       # robot switched: rebuild the arm
-            self.server.scene.reset()
-            self._build_scene()
-            self.g_mode.options = list(live.sim.modes)
+        key = (snap["robot"], live.sim.orientation, id(live.sim))
+        if key != self._robot_name:                 # robot switched: rebuild the arm
+            self._robot_switched()
             snap = live.snapshot()
         r = live.robot
         F = r.frames(snap["q"])
@@ -641,6 +919,7 @@ class Viewer:
             self.h_drag.position = tuple(snap["fk"][:3, 3])
         self._update_extras()
         self._sync_pendant(snap)
+        self._sync_settings()
         if snap["mode"] != self._last_mode:         # the picker follows mode changes made
             self._last_mode = snap["mode"]          # elsewhere (shell, a failing law)
             if self.g_mode.value != snap["mode"] and snap["mode"] in self.g_mode.options:
@@ -652,10 +931,7 @@ class Viewer:
         r = self.live.robot
         if self.frames_drawn % 3:               # text at ~13 Hz is plenty; frames stay cheap
             return
-        self.g_status.content = (
-            f"**{snap['robot']}** &nbsp; t = {snap['t']:.2f} s &nbsp; mode **{snap['mode']}**"
-            + (f" &nbsp; recording to `{snap['gathering']}`" if snap["gathering"] else "")
-            + "  \nq = " + ", ".join(f"{v:.1f}" for v in np.degrees(snap["q"])) + " deg")
+        self.g_status.content = status_text(self.live, snap)
         if self.frames_drawn % 6:
             return
         h = snap["hist"]
@@ -697,10 +973,62 @@ class Viewer:
                 time.sleep(0.5)
             time.sleep(max(0.0, period - (time.perf_counter() - t0)))
 
+    # -- notebooks --------------------------------------------------------------------------
+    @property
+    def embed_url(self):
+        """The page's URL for a frame in a notebook: it also tells the page to open its
+        WebSocket with the token (a frame of another site gets no cookie)."""
+        from urllib.parse import quote
+        ws = "ws" + self.url[len("http"):]
+        return f"{self.url}&websocket={quote(ws, safe='')}"
+
+    def _repr_html_(self, height=None):
+        h = int(height or self.height)
+        return (f'<iframe src="{self.embed_url}" width="100%" height="{h}" '
+                f'style="border:1px solid #ddd" allow="fullscreen"></iframe>'
+                f'<div style="font-size:smaller">pumasim view of {self.live.robot.name}: '
+                f'<a href="{self.url}" target="_blank">open in a tab</a>; '
+                f'<code>.close()</code> stops it</div>')
+
+    def show(self, height=None):
+        """Display the live view: inline in a Jupyter notebook, else in the browser."""
+        try:
+            from IPython import get_ipython
+            from IPython.display import HTML, display
+            if get_ipython() is not None:
+                display(HTML(self._repr_html_(height)))
+                return
+        except ImportError:
+            pass
+        webbrowser.open(self.url)
+
+    def __repr__(self):
+        return f"<pumasim.Viewer of {self.live.robot.name} on {self.url.split('?')[0]}>"
+
     def close(self):
         self._stop.set()
         self._thread.join(timeout=2)
         self.server.stop()
+        if self._owns_live:
+            self.live.stop()
+
+
+def view(target="puma3", *, port=0, host="127.0.0.1", height=520, speed=1.0):
+    """The live 3D view of a simulation, for notebooks: ``pumasim.view(sim)`` (a
+    :class:`~pumasim.sim.Simulator`, a :class:`~pumasim.live.LiveSim`, or a robot name)
+    starts the simulation running in real time times ``speed`` and returns a
+    :class:`Viewer`, which a notebook cell shows inline (``viewer.show()`` shows it again;
+    ``viewer.close()`` stops it). The view is served on ``port`` (0: a free one) of this
+    machine with its per-launch token."""
+    if isinstance(target, LiveSim):
+        live, owns = target, False
+    else:
+        live, owns = LiveSim(target, speed=speed), True
+    v = Viewer(live, port=port, host=host, open_browser=False)
+    v._owns_live = owns
+    v.height = height
+    live.start()
+    return v
 
 
 def main(a):
