@@ -367,7 +367,10 @@ class Simulator:
     Parameters: robot name or :class:`Robot`; ``dt`` servo period (s, default 2 ms as the
     original); ``substeps`` RK4 sub-steps per tick; ``friction``, ``torque_limits``,
     ``joint_stops`` switches; ``record_every`` k-th tick recorded; ``dq_bound`` joint speed
-    (rad/s) beyond which the run counts as diverged.
+    (rad/s) beyond which the run counts as diverged; ``orientation`` the representation of
+    x's orientation in op-space goals, ``sim.x`` and recordings (puma560: ``"quaternion"``,
+    ``"euler_zyz"``, ``"euler_zyx"``, ``"axis_angle"``, see :mod:`pumasim.orientation`;
+    default: the robot's); the compiled loop works in quaternions whichever is chosen.
 
     Every attribute the compiled loop reads is validated when set (shape, finite, range;
     InputError names it and the accepted range), so nothing unchecked reaches compiled code.
