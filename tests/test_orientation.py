@@ -373,3 +373,27 @@ def test_recordings_saved_and_reloaded_with_the_representations_columns(name, tm
     names, _ = rec.columns()
     assert names[-19:-1] == [*rec.x_names, *[f"d{n}" for n in rec.x_names],
                              *[f"{n}_d" for n in rec.x_names]]
+
+
+def test_switching_the_representation_rewrites_the_kept_recording():
+    sim = pumasim.Simulator("puma560", record_every=25)
+    sim.set_mode("goto", *pumasim.robot("puma560").x(GOAL_Q))
+    sim.run(0.3)
+    quat = sim.recording
+    for name in REPS + ("quaternion",):
+        sim.orientation = name
+        rec = sim.recording
+        assert sim.orientation == name and rec.x_names == tuple(sim.op_robot.x_names)
+        assert np.allclose(ori.x_to_quaternion(name, rec.x), quat.x, atol=1e-12)
+        assert np.allclose(ori.x_to_quaternion(name, rec.xd), quat.xd, atol=1e-12)
+        assert np.allclose(rec.dx, sim.op_robot.dx(rec.q, rec.dq), atol=1e-12)
+    sim.orientation = "axis_angle"
+    sim.set_mode("goto", *sim.op_robot.x(GOAL_Q))
+    sim.run(0.1)                                   # appended rows are of the same kind
+    assert sim.recording.x_names == tuple(sim.op_robot.x_names)
+    assert np.allclose(sim.recording.x, sim.op_robot.x(sim.recording.q), atol=1e-12)
+    with pytest.raises(InputError, match="orientation must be one of"):
+        sim.orientation = "rpy"
+    assert sim.orientation == "axis_angle"
+    with pytest.raises(InputError, match="needs a robot whose x holds a 3D orientation"):
+        pumasim.Simulator("puma3").orientation = "euler_zyx"

@@ -517,8 +517,26 @@ class Simulator:
     def orientation(self):
         """The representation of x's orientation in goals, :attr:`x` and recordings
         (``"quaternion"``, ``"euler_zyz"``, ``"euler_zyx"``, ``"axis_angle"``: see
-        :mod:`pumasim.orientation`); the compiled loop and user laws work in quaternions."""
+        :mod:`pumasim.orientation`); the compiled loop and user laws work in quaternions.
+        Assigning it (e.g. from the prompt) also rewrites the kept ``sim.recording``'s x, dx
+        and xd in the new representation, so its columns stay of one kind."""
         return self._orientation
+
+    @orientation.setter
+    def orientation(self, value):
+        new = self.robot.with_orientation(value)          # InputError for a bad value
+        old, rec = self._orientation, self.recording
+        if rec is not None and new.orientation != old:
+            k = len(self.robot.model.position_axes)
+
+            def conv(a):
+                return ori.x_from_quaternion(new.orientation, ori.x_to_quaternion(old, a, k), k)
+            ok = np.all(np.isfinite(rec.q) & np.isfinite(rec.dq), axis=1)
+            dx = np.full((len(rec), new.m), np.nan)
+            dx[ok] = new.dx(rec.q[ok], rec.dq[ok])      # = the loop's J_x dq, converted
+            self.recording = dataclasses.replace(rec, x=conv(rec.x), dx=dx, xd=conv(rec.xd),
+                                                 x_names=tuple(new.x_names))
+        self._orientation = new.orientation
 
     @property
     def op_robot(self):
