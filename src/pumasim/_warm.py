@@ -1,21 +1,100 @@
-"""Compile (into numba's on-disk cache) the servo loop in other processes.
+"""The first run: say that it compiles, and compile the servo loop's parts in other processes.
 
-The first run on a fresh machine spends most of its time compiling. ``pumasim report`` starts
-two processes at once: one compiles the control laws, the other the physics step, on the
-second core and in between, while the report's kinematics sections compile and draw; the
-servo loop around them then compiles in the report's process, loading both from the cache.
-With a warm cache they only load and exit. A failure here only means compiling later.
+pumasim's kernels are compiled by numba on first use and cached on disk (numba's cache: next to
+the package, or ``NUMBA_CACHE_DIR``). :func:`announce` is the one place that finds out whether
+that cache holds them (numba's own index files, checked against this source and this CPU) and,
+when it does not, prints one line to stderr before the first compile, so that no command sits
+silent for half a minute. Commands call it where they are about to compile (``pumasim
+report``, the Simulator's first run; the shell, the view and ``pumasim run`` should too).
+
+``pumasim report`` also starts processes (:func:`start`) that compile the servo loop's parts
+(the control laws, the physics step, the compiled-law state) on the second core while the
+report's kinematics sections compile and draw; the loop around them then compiles in the
+report's process, loading its parts from the cache. With a warm cache they only load and exit.
+A failure here only means compiling later.
 """
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
-PARTS = ("control", "physics")
+PARTS = ("control", "physics", "state")
+
+# CPU seconds each kernel group takes to compile (measured cold on the 2-core machine of
+# benchmarks/: the servo loop with its parts 24 s, the Robot's kernels 10 s)
+COMPILE_S = {"loop": 24.0, "robot": 10.0}
+
+_announced = []
+
+
+def _cached(dispatcher):
+    """True when numba's cache holds a compiled version of ``dispatcher`` valid for this
+    source and this CPU, False when it does not, None when it cannot tell."""
+    try:
+        c = dispatcher._cache
+        cg = dispatcher.targetctx.codegen()
+        magic = cg.magic_tuple()
+        index = c._cache_file._load_index()       # {} when the source changed
+        return any(k[1] == magic and k[2] == c._index_key(k[0], cg)[2] for k in index)
+    except Exception:
+        return None
+
+
+def cold():
+    """The kernel groups ("loop", "robot") that are not in numba's cache yet."""
+    from . import _kernels as kn
+    from . import _simkernels as sk
+    groups = {"loop": (sk.run_ticks, sk.physics_tick, sk.control),
+              "robot": (kn.b_xj, kn.b_frames)}
+    return [g for g, fns in groups.items() if any(_cached(f) is False for f in fns)]
+
+
+def cache_dir():
+    """Where numba keeps pumasim's compiled kernels."""
+    from numba.core.config import CACHE_DIR
+    if CACHE_DIR:
+        return CACHE_DIR
+    return os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__")
+
+
+def estimate(groups, parallel=1):
+    """Seconds the compile of ``groups`` takes, with ``parallel`` processes on this machine's
+    cores."""
+    ncpu = os.cpu_count() or 1
+    cores = max(1, min(parallel, ncpu))
+    try:                                  # a busy machine gives each process less of a core
+        busy = max(1.0, os.getloadavg()[0] / ncpu)
+    except (OSError, AttributeError):
+        busy = 1.0
+    return sum(COMPILE_S[g] for g in groups) / cores * busy
+
+
+def announce(parallel=1, stream=None):
+    """Print "compiling pumasim's kernels once, about N s" to stderr when numba's cache lacks
+    them (once per process; nothing when they are cached). Returns the line, or None."""
+    if _announced:
+        return None
+    _announced.append(True)
+    groups = cold()
+    if not groups:
+        return None
+    n = estimate(groups, parallel)
+    line = (f"pumasim: compiling pumasim's kernels once, about {n:.0f} s "
+            f"(numba, cached in {cache_dir()})")
+    stream = sys.stderr if stream is None else stream
+    try:
+        print(line, file=stream, flush=True)
+    except (OSError, ValueError):
+        pass
+    return line
 
 
 def start():
-    """Start the warm-up processes; returns them (an empty list if they could not start)."""
+    """Start the warm-up processes; returns them (an empty list if they could not start, or
+    when the servo loop is already cached)."""
+    if "loop" not in cold():
+        return []
     procs = []
     for part in PARTS:
         try:
@@ -43,39 +122,45 @@ def _setup():
     sim = Simulator("puma3")
     sim.set_mode("proj2")
     sp = sim._plan.setpoints(sim.dt * np.arange(2))
-    arrays = sim._arrays()
     kp, kv = (np.array(g, float) for g in sim.gains["proj2"])
-    return sim, sp, arrays, kp, kv, sim._work()
+    return sim, sp, kp, kv, sim._work()
 
 
 def control():
     from . import _simkernels as sk
-    from .modes import law_flags
-    sim, sp, _, kp, kv, W = _setup()
-    obst, line, lim = sim._arrays()
-    sk.control(sim.robot._K, law_flags("proj2"), sim.q.copy(), sim.dq.copy(), kp, kv,
-               *(a[0] for a in sp), lim, sim.dq_max, obst, line, False, W[22][0], W[23][0],
-               W[23][1], W[24], W)
+    sim, sp, kp, kv, W = _setup()
+    L = sim._law("proj2", kp, kv)
+    sk.control(sim.robot._K, L.flags, sim.q.copy(), sim.dq.copy(), L.kp, L.kv,
+               *(a[0] for a in sp), L.lim, L.dq_max, L.obst, L.line, False, W[22][0],
+               W[23][0], W[23][1], W[24], W)
 
 
 def physics():
     from . import _simkernels as sk
-    sim, sp, _, kp, kv, W = _setup()
+    sim, sp, kp, kv, W = _setup()
     P = sim._physics()
     fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
     q, dq, tau = sim.q.copy(), sim.dq.copy(), W[22][1]
     tau[:] = 0.0
-    sk.physics_tick(sim.robot._K, fr, q, dq, tau, sim.dt, sim.substeps, bool(P.flags[0]),
-                    bool(P.flags[2]), sim.dq_bound, W)
-    sk.finish_torque(q, tau, fr, P.tau_max, P.jl, bool(P.flags[3]), bool(P.flags[1]))
-    sk.spring_torque(sim.robot._K, q, 3, P.spring, tau, W[0])
+    sk.physics_tick(sim.robot._K, fr, q, dq, tau, P.dt, P.nsub, P.flags[0], P.flags[2],
+                    P.dq_bound, W)
+    sk.finish_torque(q, tau, fr, P.tau_max, P.jl, P.flags[3], P.flags[1])
+    sk.spring_torque(sim.robot._K, q, int(P.spring[0]), P.spring, tau, W[0])
+
+
+def state():
+    """The compiled user law's state (sk.servo_state), with the types the loop passes."""
+    from . import _simkernels as sk
+    sim, sp, kp, kv, W = _setup()
+    L = sim._law("proj2", kp, kv)
+    SP = sk.Setpoints(*sp, 3)
+    sk.servo_state(sim.robot._K, L, sim.q.copy(), sim.dq.copy(), 0.0, 0.0, SP, 0, W)
 
 
 def main(part="all"):
-    if part in ("control", "all"):
-        control()
-    if part in ("physics", "all"):
-        physics()
+    for name, fn in (("control", control), ("physics", physics), ("state", state)):
+        if part in (name, "all"):
+            fn()
 
 
 if __name__ == "__main__":

@@ -1002,10 +1002,11 @@ def generate(out="pumasim-report", progress=True):
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     bar = None
+    from . import _warm
+    _warm.announce(parallel=2)          # a cold cache says so: one line, with how long
     if progress:
         from tqdm.auto import tqdm
         bar = tqdm(total=len(SECTIONS) + 1, desc="pumasim report", unit="step")
-    from . import _warm
     ctx = _Ctx(out)
     ctx.warm = _warm.start()            # the servo loop compiles on the other core meanwhile
     sections, checks = [], []

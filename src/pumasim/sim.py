@@ -926,6 +926,8 @@ class Simulator:
             out, r.name, r.dof, self.op_robot.m, self.modes, self.op_robot.x_names,
             meta=run_meta)
         failures0 = self._law_failures[0]
+        from ._warm import announce
+        announce()                  # the first compile says so (once a process, if cold)
         chunks, err, stop = [], None, None
         bar = None
         done = 0

@@ -1,0 +1,45 @@
+"""The first run says that it compiles (pumasim._warm): numba's cache is read, not guessed."""
+import io
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+import pumasim
+from pumasim import _warm
+
+
+def test_an_empty_cache_is_cold_and_says_so_once(tmp_path):
+    code = ("from pumasim import _warm\n"
+            "print(_warm.cold())\n"
+            "assert _warm.announce(parallel=2)\n"
+            "assert _warm.announce() is None\n")            # once a process
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "['loop', 'robot']"
+    lines = [ln for ln in p.stderr.splitlines() if "compiling" in ln]
+    assert len(lines) == 1
+    assert lines[0].startswith("pumasim: compiling pumasim's kernels once, about ")
+    assert str(tmp_path) in lines[0]
+    assert not list(tmp_path.iterdir()) or all(  # checking compiled nothing
+        not f.name.endswith(".nbc") for f in tmp_path.rglob("*"))
+
+
+def test_a_warm_cache_is_silent(monkeypatch):
+    r = pumasim.robot("puma3")
+    r.x(np.zeros(3))
+    r.fk(np.zeros(3))
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("proj2")
+    sim.run(0.01)                       # compiled (or loaded) and cached by now
+    assert _warm.cold() == []
+    monkeypatch.setattr(_warm, "_announced", [])
+    buf = io.StringIO()
+    assert _warm.announce(stream=buf) is None and buf.getvalue() == ""
+    monkeypatch.setattr(_warm, "_announced", [])
+    monkeypatch.setattr(_warm, "cold", lambda: ["loop"])
+    assert "about" in _warm.announce(stream=buf) and buf.getvalue().count("\n") == 1
+    assert _warm.estimate(["loop", "robot"], parallel=2) >= sum(_warm.COMPILE_S.values()) / 2
