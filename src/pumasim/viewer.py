@@ -442,6 +442,7 @@ class Viewer:
         self.height = 520                # of the notebook frame (show, _repr_html_)
         self._owns_live = False
         self.messages = []
+        self.refusals = []               # settings refused in the page (the validator's words)
         self._robot_name = None
         self._pendant_touched = -math.inf
         self._last_mode = live.sim.mode
@@ -572,6 +573,7 @@ class Viewer:
             self._settings_shown[name] = shown
             h.value = shown
         for msg in errors:
+            self.refusals.append(msg)
             self._on_message(f"refused: {msg}")
 
     def _sync_settings(self):
@@ -693,6 +695,7 @@ class Viewer:
 
     def _clicked(self, event):
         """A click on the arm (drag on): grab the link point nearest the click's ray."""
+        self.last_click = (event.ray_origin, event.ray_direction)
         if not self.g_drag.value:
             return
         self.grab_ray(event.ray_origin, event.ray_direction)
