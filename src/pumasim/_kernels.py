@@ -32,12 +32,15 @@ def pack(model):
     optype = OP_POSITION_QUATERNION if model.opspace == "position_quaternion" else \
         OP_POSITION_ANGLE
     has_angle = 1 if model.opspace in ("planar", "angle", "position_angle") else 0
-    w = np.ascontiguousarray(model.angle_weights if has_angle else np.zeros(model.dof))
-    return (np.ascontiguousarray(model.placement), np.ascontiguousarray(model.tool),
-            np.ascontiguousarray(model.mass), np.ascontiguousarray(model.com),
-            np.ascontiguousarray(model.inertia), np.ascontiguousarray(model.armature),
-            np.ascontiguousarray(model.gravity), np.ascontiguousarray(model.selection, float),
-            w, optype, has_angle)
+    w = model.angle_weights if has_angle else np.zeros(model.dof)
+
+    def ro(a):              # every model the same kernel types: read-only contiguous float64
+        a = np.array(a, np.float64, order="C")
+        a.setflags(write=False)
+        return a
+    return (ro(model.placement), ro(model.tool), ro(model.mass), ro(model.com),
+            ro(model.inertia), ro(model.armature), ro(model.gravity), ro(model.selection),
+            ro(w), optype, has_angle)
 
 
 # --------------------------------------------------------------------------------------------
@@ -553,19 +556,79 @@ def dyn_work(n):
 
 
 # --------------------------------------------------------------------------------------------
-# batch wrappers (leading axis N)
+# batch wrappers (leading axis N): the Robot's entry points
+
+def pack_flat(K):
+    """The model tuple ``K`` (:func:`pack`) as one read-only float64 array, which is what the
+    Robot's calls pass across the Python-to-compiled boundary (one array is unboxed in about
+    a fifth of the time of the eleven members): a header (n, rows of the selection, optype,
+    has_angle, placements, columns of the selection), then the arrays of K in its order;
+    :func:`unpack` rebuilds K, with the same types, inside the kernel."""
+    P, tool, mass, com, inertia, arm, g, sel, w, optype, has_angle = K
+    head = np.array([mass.shape[0], sel.shape[0], optype, has_angle, P.shape[0],
+                     sel.shape[1], 0, 0], float)
+    Kf = np.concatenate([head] + [np.ravel(np.asarray(a, float)) for a in K[:9]])
+    Kf.setflags(write=False)
+    return Kf
+
+
+@njit(**_INL)
+def unpack(Kf):
+    """The model tuple K from :func:`pack_flat`'s array (views, no copies)."""
+    n, k, npl, kc = int(Kf[0]), int(Kf[1]), int(Kf[4]), int(Kf[5])
+    o = 8
+    P = Kf[o:o + 16 * npl].reshape((npl, 4, 4))
+    o += 16 * npl
+    tool = Kf[o:o + 16].reshape((4, 4))
+    o += 16
+    mass = Kf[o:o + n]
+    o += n
+    com = Kf[o:o + 3 * n].reshape((n, 3))
+    o += 3 * n
+    inertia = Kf[o:o + 9 * n].reshape((n, 3, 3))
+    o += 9 * n
+    arm = Kf[o:o + n]
+    o += n
+    g = Kf[o:o + 3]
+    o += 3
+    sel = Kf[o:o + k * kc].reshape((k, kc))
+    o += k * kc
+    w = Kf[o:o + n]
+    return (P, tool, mass, com, inertia, arm, g, sel, w, int(Kf[2]), int(Kf[3]))
+
+
+@njit(**_INL)
+def _finite(A):
+    """Every entry of the 2-D array A finite (the Robot's fast path leaves this check to the
+    kernel: a kernel returns 1 without computing when it fails, and the Robot then validates
+    in Python for the error message)."""
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            if not math.isfinite(A[i, j]):
+                return False
+    return True
+
 
 @njit(**_OPT)
-def b_frames(K, Q, out):
+def b_frames(Kf, Q, out):
+    if not _finite(Q):
+        return 1
+    K = unpack(Kf)
     N, n = Q.shape
     for k in range(N):
         chain(K, Q[k], out[k])
+    return 0
 
 
 @njit(**_OPT)
-def b_xj(K, Q, X, J, want_x, want_j, geometric):
+def b_xj(Kf, Q, X, J, want_x, want_j, geometric):
+    if not _finite(Q):
+        return 1
     n = Q.shape[1]
-    _b_xj(K, Q, X, J, want_x, want_j, geometric, np.empty((n + 1, 4, 4)), np.empty((6, n)))
+    buf = np.empty(16 * (n + 1) + 6 * n)
+    _b_xj(unpack(Kf), Q, X, J, want_x, want_j, geometric,
+          buf[:16 * (n + 1)].reshape((n + 1, 4, 4)), buf[16 * (n + 1):].reshape((6, n)))
+    return 0
 
 
 @njit(**_RAW)
@@ -584,48 +647,68 @@ def _b_xj(K, Q, X, J, want_x, want_j, geometric, T, Jg):
 
 
 @njit(**_OPT)
-def b_task_jac(K, Q, J):
+def b_task_jac(Kf, Q, J):
+    if not _finite(Q):
+        return 1
+    K = unpack(Kf)
     N, n = Q.shape
-    T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
+    T = np.empty((n + 1, 4, 4))
     Jg = np.empty((6, n))
     for k in range(N):
         chain(K, Q[k], T)
         jac_geo(T, n, Jg)
         task_jac(K, Jg, J[k])
+    return 0
 
 
 @njit(**_OPT)
-def b_rnea(K, Q, DQ, DDQ, gscale, out):
+def b_rnea(Kf, Q, DQ, DDQ, gscale, out):
+    if not (_finite(Q) and _finite(DQ) and _finite(DDQ)):
+        return 1
+    K = unpack(Kf)
     N, n = Q.shape
-    T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
+    T, S6, Iw = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10))
+    vel, acc, f = np.empty((n, 6)), np.empty((n, 6)), np.empty((n + 2, 6))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
         rnea(K, S6, Iw, DQ[k], DDQ[k], gscale, out[k], vel, acc, f)
+    return 0
 
 
 @njit(**_OPT)
-def b_crba(K, Q, out):
+def b_crba(Kf, Q, out):
+    if not _finite(Q):
+        return 1
+    K = unpack(Kf)
     N, n = Q.shape
-    T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
+    T, S6, Iw, Ic = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10)), np.empty((n + 1, 10))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
         crba(K, S6, Iw, out[k], Ic)
+    return 0
 
 
 @njit(**_OPT)
-def b_coriolis(K, Q, DQ, out):
+def b_coriolis(Kf, Q, DQ, out):
+    if not (_finite(Q) and _finite(DQ)):
+        return 1
+    K = unpack(Kf)
     N, n = Q.shape
-    T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
+    T, S6, Iw = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
         coriolis(S6, Iw, DQ[k], out[k])
+    return 0
 
 
 @njit(**_OPT)
-def b_forward(K, Q, DQ, TAU, out):
+def b_forward(Kf, Q, DQ, TAU, out):
+    if not (_finite(Q) and _finite(DQ) and _finite(TAU)):
+        return 1
+    K = unpack(Kf)
     N, n = Q.shape
     T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
     for k in range(N):
@@ -636,14 +719,19 @@ def b_forward(K, Q, DQ, TAU, out):
         for i in range(n):
             rhs[i] = TAU[k, i] - h[i]
         chol_solve(A, rhs, out[k], L)
+    return 0
 
 
 @njit(**_OPT)
-def b_energy(K, Q, DQ, out):
+def b_energy(Kf, Q, DQ, out):
     """out[k] = (kinetic, potential); potential = -sum m g . c (zero at the world origin)."""
+    if not (_finite(Q) and _finite(DQ)):
+        return 1
+    K = unpack(Kf)
     N, n = Q.shape
     mass, com, g = K[2], K[3], K[6]
-    T, S6, Iw, Ic, A, h, vel, acc, f, zero, rhs, L = dyn_work(n)
+    T, S6, Iw, Ic = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10)), np.empty((n + 1, 10))
+    A = np.empty((n, n))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
@@ -660,10 +748,14 @@ def b_energy(K, Q, DQ, out):
                 pe -= mass[j] * g[r] * c
         out[k, 0] = ke
         out[k, 1] = pe
+    return 0
 
 
 @njit(**_OPT)
-def b_opspace(K, Q, DQ, damping, LAM, MU, PP, SMIN):
+def b_opspace(Kf, Q, DQ, damping, LAM, MU, PP, SMIN):
+    if not (_finite(Q) and _finite(DQ)):
+        return 1
+    K = unpack(Kf)
     N, n = Q.shape
     m = LAM.shape[1]
     P = max(n, m) + 1
@@ -685,3 +777,4 @@ def b_opspace(K, Q, DQ, damping, LAM, MU, PP, SMIN):
         task_jac(K, Jg, J)
         tip_bias(K, T, n, vel, acc, Jd)
         SMIN[k] = opspace(J, A, B, G, Jd, damping, LAM[k], MU[k], PP[k], OM, OV)
+    return 0

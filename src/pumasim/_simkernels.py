@@ -21,6 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .recording import RECORD_FIELDS
 from ._kernels import (OP_POSITION_QUATERNION, chain, chol_solve, crba, dyn_work, jac_geo,
                        opspace, opspace_jac, opspace_x, rnea, spatial, task_jac, tip_bias)
 
@@ -461,17 +462,9 @@ class Setpoints(NamedTuple):
     end: int                    # first tick after the plan's end
 
 
-class Record(NamedTuple):
-    """The recording buffers: one row per recorded tick (pumasim.recording.RECORD_LAYOUT:
-    a test keeps the two in the same order)."""
-    t: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    tau: np.ndarray
-    qd: np.ndarray
-    x: np.ndarray
-    dx: np.ndarray
-    xd: np.ndarray
+# the recording buffers, one row per recorded tick: the fields of pumasim.recording's
+# RECORD_LAYOUT, the one definition of what a recording holds
+Record = NamedTuple("Record", [(f, np.ndarray) for f in RECORD_FIELDS])
 
 
 @njit(**_RAW)

@@ -154,20 +154,43 @@ def builtin_law():
     return _BUILTIN
 
 
-_RUN_READY = []
+_RUN = {}
+_RUN_LOCK = __import__("threading").Lock()
+
+
+def _signature_of(args):
+    import numba
+    from numba import types
+    return tuple(types.FunctionType(LAW_SIG) if i == 3 else numba.typeof(a)
+                 for i, a in enumerate(args))
 
 
 def run_loop(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
-    """The compiled loop (``_simkernels.run_ticks``) with the law as a first-class function:
-    compiled (or loaded from numba's cache) once for that type, then never again, whichever
-    law is passed (numba would otherwise specialise the loop on each law)."""
-    if not _RUN_READY:
-        import numba
-        from numba import types
-        args = (K, P, L, None, SP, q, dq, t0, every, R, W)
-        sig = tuple(types.FunctionType(LAW_SIG) if i == 3 else numba.typeof(a)
-                    for i, a in enumerate(args))
-        sk.run_ticks.compile(sig)
-        sk.run_ticks.disable_compile()
-        _RUN_READY.append(sig)
-    return sk.run_ticks(K, P, L, law_fn, SP, q, dq, t0, every, R, W)
+    """The compiled loop (``_simkernels.run_ticks``) with the law as a first-class function.
+
+    The loop is compiled (or loaded from numba's cache) once, for the argument types with the
+    law typed as ``FunctionType(LAW_SIG)``, and then called through that overload's entry
+    point: numba's dispatcher would otherwise specialise the loop on each law, and its type
+    dispatch of these records costs milliseconds a call. The entry point trusts the types, so
+    every record is built with fixed dtypes and layouts (``Simulator._physics``, ``_law``,
+    ``_setpoints``, ``pack``, ``work``); with ``PUMASIM_CHECK_TYPES=1`` (the test suite sets
+    it) every call is checked against the compiled signature."""
+    args = (K, P, L, None, SP, q, dq, t0, every, R, W)
+    ep = _RUN.get("ep")
+    if ep is None:
+        with _RUN_LOCK:
+            if "ep" not in _RUN:
+                sig = _signature_of(args)
+                sk.run_ticks.compile(sig)
+                _RUN["sig"] = sig
+                _RUN["ep"] = sk.run_ticks.overloads[sig].entry_point
+            ep = _RUN["ep"]
+    if _CHECK:
+        got = _signature_of(args)
+        if got != _RUN["sig"]:
+            bad = [(i, a, b) for i, (a, b) in enumerate(zip(got, _RUN["sig"])) if a != b]
+            raise TypeError(f"run_ticks argument types changed: {bad}")
+    return ep(K, P, L, law_fn, SP, q, dq, t0, every, R, W)
+
+
+_CHECK = __import__("os").environ.get("PUMASIM_CHECK_TYPES", "") == "1"

@@ -226,6 +226,11 @@ def _joint_vec(name, positive=False, doc=""):
     return property(get, set_, doc=doc)
 
 
+def _setpoints(sp, end):
+    """The compiled loop's Setpoints record: writable contiguous float64 rows (fixed types)."""
+    return sk.Setpoints(*(np.require(a, np.float64, ["C", "W"]) for a in sp), int(end))
+
+
 class _Plan:
     """Setpoints of a mode as functions of the time since the mode started."""
 
@@ -1050,7 +1055,7 @@ class Simulator:
         # record indexes are aligned to the global tick count
         status, done, count = run_loop(
             r._K, P, L, compiled.fn if compiled else builtin_law(),
-            sk.Setpoints(*sp, sp_end), q, dq, float(self.t), 1,
+            _setpoints(sp, sp_end), q, dq, float(self.t), 1,
             sk.Record(*self._scratch_rec(nt)), self._work())
         R2 = self._gather(first, every, done)
         self._q, self._dq = q, dq               # (may be non-finite after a divergence)
@@ -1234,7 +1239,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     status = np.zeros(N, np.int64)
     done = np.zeros(N, np.int64)
     K, P = r._K, sim._physics()
-    SP = sk.Setpoints(*sp, sp_end)
+    SP = _setpoints(sp, sp_end)
     law = builtin_law() if compiled is None else compiled.fn
 
     def block(lo, hi):
