@@ -30,8 +30,10 @@ sys.path.insert(0, str(ROOT / "tools"))
 from mutants import MUTANTS  # noqa: E402
 
 KERNEL_FILES = {"src/pumasim/_kernels.py", "src/pumasim/_simkernels.py"}
-FIRST = ["tests/test_pins_laws.py", "tests/test_pins_physics.py", "tests/test_pins_model.py",
-         "tests/test_pins_formats.py"]
+# the fast, sharp tests first: a killed mutant usually stops in seconds
+FIRST = ["tests/test_pins_model.py", "tests/test_pins_formats.py", "tests/test_pins_physics.py",
+         "tests/test_modes.py", "tests/test_settings.py", "tests/test_ik_branches.py",
+         "tests/test_compiled_laws.py", "tests/test_pins_laws.py"]
 
 
 def apply(text, mutant):
@@ -54,7 +56,8 @@ def run_suite(tree, cache, timeout, tests):
     env = dict(os.environ, PYTHONPATH=str(tree / "src") + os.pathsep + str(tree / "tests"),
                NUMBA_CACHE_DIR=str(cache), PYTHONDONTWRITEBYTECODE="1", MPLBACKEND="Agg")
     env.pop("PUMASIM_REQUIRE_BROWSER", None)
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p",
+           "no:randomly",
            "--import-mode=importlib", *tests]
     t0 = time.time()
     try:
