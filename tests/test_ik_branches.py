@@ -82,3 +82,14 @@ def test_wrap_is_half_open_at_minus_pi():
     assert float(r.ik([np.pi])[0, 0]) == np.pi
     assert float(r.ik([-np.pi])[0, 0]) == np.pi
     assert float(r.ik([3 * np.pi / 2])[0, 0]) == pytest.approx(-np.pi / 2)
+
+
+def test_xtrack_with_an_elbow_stays_put_when_unreachable():
+    sim = pumasim.Simulator("puma3")
+    sim.warn = False
+    q0 = np.array([0.1, 0.9, -1.0])
+    sim.reset(q=q0)
+    sim.set_mode("xtrack", 5.0, 0.0, 0.0, elbow="down")
+    assert "unreachable" in sim.events[-1][1]
+    np.testing.assert_allclose(sim.run(0.1).qd, np.broadcast_to(q0, (50, 3)))
+    assert sim.plan_end == np.inf and "Simulator 'puma3'" in repr(sim)

@@ -76,7 +76,7 @@ def _mode_duration(sim, mode):
     from .modes import MODES
     from .sim import CIRCLE
     m = MODES.get(mode)
-    end = getattr(getattr(sim, "_plan", None), "end", math.inf)   # (no public name yet)
+    end = sim.plan_end
     if m is not None and m.plan == "circle":
         return float(end) if math.isfinite(end) else 2 * math.pi / CIRCLE["rate"]
     if math.isfinite(end) and end > 0:

@@ -342,7 +342,7 @@ class Shell:
         goal = goal_from_user(self.sim.op_robot, name, _nums(args, name), self.deg)
         with self.live.lock:
             self.sim.set_mode(name, *goal, elbow=elbow)
-            info = self.sim._plan.info or {}
+            info = self.sim.plan_info
         extra = f" (spline {info['tf']:.3f} s)" if "tf" in info else ""
         self.out(f"mode {name}{extra}")
 

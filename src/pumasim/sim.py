@@ -563,6 +563,20 @@ class Simulator:
 
     # -- modes ------------------------------------------------------------------------------
     @property
+    def plan_end(self):
+        """Time (s, since the mode started) at which the mode's plan ends (inf: never)."""
+        return self._plan.end
+
+    @property
+    def plan_info(self):
+        """What the mode's plan knows: its duration "tf", joint goal "qd", or "path"."""
+        return dict(self._plan.info)
+
+    def __repr__(self):
+        return (f"<pumasim.Simulator {self.robot.name!r}: mode {self.mode}, t = {self.t:.3f} s, "
+                f"{self.robot.dof} joints>")
+
+    @property
     def modes(self):
         return list(MODES) + [m for m in self.user_laws if m not in MODES]
 
@@ -646,7 +660,8 @@ class Simulator:
 
     def _plan_ik_spline(self, name, xg, q0, x0, duration, elbow):
         r = self.robot
-        sols = r.ik(xg, nan_unreachable=True) if elbow is None else r.ik(xg, elbow=elbow)[None]
+        sols = r.ik(xg, nan_unreachable=True) if elbow is None else \
+            r.ik(xg, elbow=elbow, nan_unreachable=True)[None]
         ok = np.all(np.isfinite(sols), axis=-1)
         if not np.any(ok):
             self.events.append((self.t, f"{name}: goal {xg.tolist()} is unreachable; "
