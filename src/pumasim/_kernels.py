@@ -682,7 +682,8 @@ def b_crba(Kf, Q, out):
         return 1
     K = unpack(Kf)
     N, n = Q.shape
-    T, S6, Iw, Ic = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10)), np.empty((n + 1, 10))
+    T, S6, Iw = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10))
+    Ic = np.empty((n + 1, 10))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
@@ -730,7 +731,8 @@ def b_energy(Kf, Q, DQ, out):
     K = unpack(Kf)
     N, n = Q.shape
     mass, com, g = K[2], K[3], K[6]
-    T, S6, Iw, Ic = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10)), np.empty((n + 1, 10))
+    T, S6, Iw = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10))
+    Ic = np.empty((n + 1, 10))
     A = np.empty((n, n))
     for k in range(N):
         chain(K, Q[k], T)

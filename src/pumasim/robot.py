@@ -28,35 +28,44 @@ _F64 = np.dtype(np.float64)
 _pool = None
 
 
-_entry = {}
+class _EntryPoints:
+    """The compiled entry points of the batch kernels, by name (``_ep.rnea`` is
+    ``_kernels.b_rnea``'s), skipping numba's per-call type dispatch (half of a single call's
+    cost): the Robot always passes the same types (the model's flat read-only array, float64
+    C arrays, Python scalars), so the overload compiled on the first call serves them all.
+    The first call goes through the dispatcher (it compiles or loads from the cache) and then
+    puts the entry point in its place; if anything about it is unexpected the dispatcher
+    stays. Each returns the kernel's status (0 done, 1 a non-finite input)."""
+
+    def __getattr__(self, name):
+        kernel = getattr(kn, "b_" + name)
+
+        def first(*args):
+            status = kernel(*args)
+            try:
+                (cres,) = kernel.overloads.values()
+                ep = cres.entry_point
+            except (AttributeError, ValueError):    # several overloads, or another numba
+                ep = kernel
+            setattr(self, name, ep)
+            return status
+        return first
 
 
-def _compiled(kernel, K, args):
-    """The compiled entry point of a batch kernel, skipping numba's per-call type dispatch
-    (half of a single call's cost). Robot always passes the same types (float64 C arrays
-    made here, Python scalars), so the overload compiled on the first call serves them all;
-    if anything about it is unexpected we keep calling through the dispatcher."""
-    ep = _entry.get(kernel)
-    if ep is None:
-        kernel(K, *args)                       # compiles or loads from the cache
-        try:
-            (cres,) = kernel.overloads.values()
-            ep = cres.entry_point
-        except (AttributeError, ValueError):    # several overloads, or another numba
-            ep = kernel
-        _entry[kernel] = ep
-        return None
-    return ep
+_ep = _EntryPoints()
+
+
+def _call(kernel, K, *args):
+    """Call a batch kernel (``_kernels.b_<name>``) through its entry point."""
+    return getattr(_ep, kernel.__name__[2:])(K, *args)
 
 
 def _batched(kernel, K, N, *args):
-    """Run a batch kernel over N configurations, split across threads for large N (the
-    compiled kernels release the GIL; arrays with a leading axis of N are split)."""
+    """Run a batch kernel over N (validated) configurations, split across threads for large
+    N (the compiled kernels release the GIL; arrays with a leading axis of N are split)."""
     global _pool
     if N < 2 * _PAR_MIN or _CPUS == 1:
-        ep = _compiled(kernel, K, args)
-        if ep is not None:
-            ep(K, *args)
+        _call(kernel, K, *args)
         return
     workers = min(_CPUS, N // _PAR_MIN)
     if _pool is None:
@@ -135,7 +144,10 @@ class Robot:
     def __init__(self, model: Model):
         self.model = model
         self._K = kn.pack(model)
-        self._shape1 = (model.dof,)
+        self._Kf = kn.pack_flat(self._K)  # what the Robot's kernels take (one array to unbox)
+        n = model.dof
+        self._shape1, self._row = (n,), (1, n)
+        self._zero = np.zeros((1, n))     # dq = ddq = 0 of gravity (never written)
         self.orientation = "quaternion"   # of x's orientation part (see with_orientation)
         self._base = self                 # the quaternion Robot the kernels work for
 
@@ -175,23 +187,19 @@ class Robot:
 
     # -- helpers -----------------------------------------------------------------------------
     def _fast(self, q):
-        """A single finite float64 configuration (n,) as a (1, n) view, else None (the
-        common case of one call per servo tick skips the general validation)."""
+        """A single contiguous float64 configuration (n,) as a (1, n) view, else None: the
+        fast path of one call per servo tick. Its finiteness is checked by the kernel, which
+        returns 1 instead of computing; the method then takes the general path, whose
+        validation raises the error (so every input is validated as before)."""
         if type(q) is np.ndarray and q.shape == self._shape1 and q.dtype is _F64 and \
-                all(map(math.isfinite, q.tolist())):
-            return (q if q.flags.c_contiguous else q.copy())[None]
+                q.flags.c_contiguous:
+            return q[None]
         return None
 
     def _q(self, q, name="q"):
-        Q = self._fast(q)
-        if Q is not None:
-            return Q, ()
         return check_vec(name, q, self.dof)
 
     def _q_pair(self, q, dq):
-        Q, DQ = self._fast(q), self._fast(dq)
-        if Q is not None and DQ is not None:
-            return Q, DQ, ()
         Q, bs = self._q(q)
         DQ, bs2 = check_vec("dq", dq, self.dof)
         try:
@@ -211,7 +219,7 @@ class Robot:
         tool tip "E"."""
         Q, bs = self._q(q)
         T = np.empty((Q.shape[0], self.dof + 1, 4, 4))
-        _batched(kn.b_frames, self._K, Q.shape[0], Q, T)
+        _batched(kn.b_frames, self._Kf, Q.shape[0], Q, T)
         par, off = self.model.frame_parent, self.model.frame_offset
         base = np.where(par[None, :, None, None] >= 0, T[:, np.maximum(par, 0)], np.eye(4))
         out = base @ off
@@ -219,13 +227,23 @@ class Robot:
 
     def joint_frames(self, q):
         """Poses of the moving joints' frames and the tip (..., n + 1, 4, 4)."""
+        Q = self._fast(q)
+        if Q is not None:
+            T = np.empty((1, self.dof + 1, 4, 4))
+            if _ep.frames(self._Kf, Q, T) == 0:
+                return T[0]
         Q, bs = self._q(q)
         T = np.empty((Q.shape[0], self.dof + 1, 4, 4))
-        _batched(kn.b_frames, self._K, Q.shape[0], Q, T)
+        _batched(kn.b_frames, self._Kf, Q.shape[0], Q, T)
         return T.reshape(bs + T.shape[1:])
 
     def fk(self, q):
         """T_0E: pose of the tool tip frame E in the base frame (..., 4, 4)."""
+        Q = self._fast(q)
+        if Q is not None:
+            T = np.empty((1, self.dof + 1, 4, 4))
+            if _ep.frames(self._Kf, Q, T) == 0:
+                return T[0, -1]
         return self.joint_frames(q)[..., -1, :, :]
 
     def with_orientation(self, orientation):
@@ -264,12 +282,18 @@ class Robot:
     def _xj(self, q, want_x, want_j, geometric=False):
         if self.orientation != "quaternion" and not geometric:
             return self._xj_rep(q, want_x, want_j)
+        Q = self._fast(q)
+        if Q is not None:
+            X = np.empty((1, self.m))
+            J = np.empty((1, 6 if geometric else self.m, self.dof))
+            if _ep.xj(self._Kf, Q, X, J, want_x, want_j, geometric) == 0:
+                return X[0] if want_x else None, J[0] if want_j else None
         Q, bs = self._q(q)
         N, n = Q.shape
         X = np.empty((N, self.m)) if want_x else np.empty((1, self.m))
         rows = 6 if geometric else self.m
         J = np.empty((N, rows, n)) if want_j else np.empty((1, rows, n))
-        _batched(kn.b_xj, self._K, Q.shape[0], Q, X, J, want_x, want_j, geometric)
+        _batched(kn.b_xj, self._Kf, Q.shape[0], Q, X, J, want_x, want_j, geometric)
         return X.reshape(bs + X.shape[1:]) if want_x else None, \
             J.reshape(bs + J.shape[1:]) if want_j else None
 
@@ -293,9 +317,14 @@ class Robot:
     def task_jacobian(self, q):
         """The Jacobian the op-space controllers use (..., m_task, n): dx/dq for planar and
         angle coordinates; (J_v; J_w) for quaternion coordinates."""
+        Q = self._fast(q)
+        if Q is not None:
+            J = np.empty((1, self.m_task, self.dof))
+            if _ep.task_jac(self._Kf, Q, J) == 0:
+                return J[0]
         Q, bs = self._q(q)
         J = np.empty((Q.shape[0], self.m_task, self.dof))
-        _batched(kn.b_task_jac, self._K, Q.shape[0], Q, J)
+        _batched(kn.b_task_jac, self._Kf, Q.shape[0], Q, J)
         return J.reshape(bs + J.shape[1:])
 
     def dx(self, q, dq):
@@ -307,29 +336,38 @@ class Robot:
     # -- dynamics ----------------------------------------------------------------------------
     def _third(self, name, v, shape):
         """A third per-joint argument (ddq, tau) as (N, n) for the batch shape of q and dq."""
-        V = self._fast(v) if shape == () else None
-        if V is None:
-            n = self.dof
-            V, bv = check_vec(name, v, n)
-            try:
-                V = np.broadcast_to(V.reshape(bv + (n,)), shape + (n,))
-            except ValueError:
-                raise InputError(f"{name} batch shape {bv} does not match {shape}") from None
-            V = np.ascontiguousarray(V.reshape(-1, n))
-        return V
+        n = self.dof
+        V, bv = check_vec(name, v, n)
+        try:
+            V = np.broadcast_to(V.reshape(bv + (n,)), shape + (n,))
+        except ValueError:
+            raise InputError(f"{name} batch shape {bv} does not match {shape}") from None
+        return np.ascontiguousarray(V.reshape(-1, n))
 
     def _rnea(self, q, dq, ddq, gscale):
+        Q, DQ = self._fast(q), self._fast(dq)
+        if Q is not None and DQ is not None:
+            DDQ = self._zero if ddq is None else self._fast(ddq)
+            if DDQ is not None:
+                out = np.empty(self._row)
+                if _ep.rnea(self._Kf, Q, DQ, DDQ, gscale, out) == 0:
+                    return out[0]
         Q, DQ, shape = self._q_pair(q, dq)
         DDQ = np.zeros_like(Q) if ddq is None else self._third("ddq", ddq, shape)
         out = np.empty_like(Q)
-        _batched(kn.b_rnea, self._K, Q.shape[0], Q, DQ, DDQ, gscale, out)
+        _batched(kn.b_rnea, self._Kf, Q.shape[0], Q, DQ, DDQ, gscale, out)
         return out.reshape(shape + (self.dof,))
 
     def mass_matrix(self, q):
         """Joint-space mass matrix A(q) (..., n, n), motor inertia included."""
+        Q = self._fast(q)
+        if Q is not None:
+            out = np.empty((1, self.dof, self.dof))
+            if _ep.crba(self._Kf, Q, out) == 0:
+                return out[0]
         Q, bs = self._q(q)
         out = np.empty((Q.shape[0], self.dof, self.dof))
-        _batched(kn.b_crba, self._K, Q.shape[0], Q, out)
+        _batched(kn.b_crba, self._Kf, Q.shape[0], Q, out)
         return out.reshape(bs + out.shape[1:])
 
     def bias(self, q, dq):
@@ -338,10 +376,15 @@ class Robot:
 
     def gravity(self, q):
         """Gravity torques G(q) (..., n): the torque that holds the arm still (float: tau = G)."""
+        Q = self._fast(q)
+        if Q is not None:
+            out = np.empty(self._row)
+            if _ep.rnea(self._Kf, Q, self._zero, self._zero, 1.0, out) == 0:
+                return out[0]
         Q, bs = self._q(q)
         Z = np.zeros_like(Q)
         out = np.empty_like(Q)
-        _batched(kn.b_rnea, self._K, Q.shape[0], Q, Z, Z, 1.0, out)
+        _batched(kn.b_rnea, self._Kf, Q.shape[0], Q, Z, Z, 1.0, out)
         return out.reshape(bs + (self.dof,))
 
     def coriolis_matrix(self, q, dq, form="spatial"):
@@ -377,7 +420,7 @@ class Robot:
             raise InputError(f"form must be 'spatial' or 'christoffel', got {form!r}")
         Q, DQ, shape = self._q_pair(q, dq)
         out = np.empty((Q.shape[0], self.dof, self.dof))
-        _batched(kn.b_coriolis, self._K, Q.shape[0], Q, DQ, out)
+        _batched(kn.b_coriolis, self._Kf, Q.shape[0], Q, DQ, out)
         return out.reshape(shape + out.shape[1:])
 
     def inverse_dynamics(self, q, dq, ddq):
@@ -386,18 +429,28 @@ class Robot:
 
     def forward_dynamics(self, q, dq, tau):
         """ddq = A^-1 (tau - B - G)."""
+        Q, DQ, TAU = self._fast(q), self._fast(dq), self._fast(tau)
+        if Q is not None and DQ is not None and TAU is not None:
+            out = np.empty(self._row)
+            if _ep.forward(self._Kf, Q, DQ, TAU, out) == 0:
+                return out[0]
         Q, DQ, shape = self._q_pair(q, dq)
         TAU = self._third("tau", tau, shape)
         out = np.empty_like(Q)
-        _batched(kn.b_forward, self._K, Q.shape[0], Q, DQ, TAU, out)
+        _batched(kn.b_forward, self._Kf, Q.shape[0], Q, DQ, TAU, out)
         return out.reshape(shape + (self.dof,))
 
     def energy(self, q, dq):
         """(kinetic, potential) in J, each (...). Kinetic includes the motors' rotors;
         potential is -sum m g . c_com, zero with every COM at the base origin."""
+        Q, DQ = self._fast(q), self._fast(dq)
+        if Q is not None and DQ is not None:
+            out = np.empty((1, 2))
+            if _ep.energy(self._Kf, Q, DQ, out) == 0:
+                return out[0, ..., 0], out[0, ..., 1]
         Q, DQ, shape = self._q_pair(q, dq)
         out = np.empty((Q.shape[0], 2))
-        _batched(kn.b_energy, self._K, Q.shape[0], Q, DQ, out)
+        _batched(kn.b_energy, self._Kf, Q.shape[0], Q, DQ, out)
         out = out.reshape(shape + (2,))
         return out[..., 0], out[..., 1]
 
@@ -406,14 +459,21 @@ class Robot:
         p (..., m_task)) for the task Jacobian, so that the tip obeys
         Lambda (d/dt)(J dq) + mu + p = F with tau = J^T F. Near a singularity Lambda is damped
         (see docs/simulator.md, "Singularities"); ``damping`` defaults to the model's sbound."""
+        d = self.model.limits["sbound"] if damping is None else _nonneg("damping", damping)
+        Q, DQ = self._fast(q), self._fast(dq)
+        if Q is not None and DQ is not None:
+            m = self.m_task
+            L, mu, p, smin = np.empty((1, m, m)), np.empty((1, m)), np.empty((1, m)), \
+                np.empty(1)
+            if _ep.opspace(self._Kf, Q, DQ, d, L, mu, p, smin) == 0:
+                return L[0], mu[0], p[0]
         Q, DQ, shape = self._q_pair(q, dq)
         N, m = Q.shape[0], self.m_task
         L = np.empty((N, m, m))
         mu = np.empty((N, m))
         p = np.empty((N, m))
         smin = np.empty(N)
-        d = self.model.limits["sbound"] if damping is None else _nonneg("damping", damping)
-        _batched(kn.b_opspace, self._K, Q.shape[0], Q, DQ, d, L, mu, p, smin)
+        _batched(kn.b_opspace, self._Kf, Q.shape[0], Q, DQ, d, L, mu, p, smin)
         return L.reshape(shape + (m, m)), mu.reshape(shape + (m,)), p.reshape(shape + (m,))
 
     # -- analysis ----------------------------------------------------------------------------
