@@ -387,18 +387,28 @@ def case_proj3(B):
           agree=agreement(sim, ref_q, ref_rows), agree_on=on,
           note="peers: the same law in Python, the same precomputed setpoints, one RK4 step "
                "per 2 ms tick" + (f"; {sub}" if sub else ""))
-    # the same law written as a plain Python user controller
+    # the same law written as a user controller file: compiled into the loop (the default,
+    # load_controller(compile="auto")), and in Python (compile=False)
     with tempfile.TemporaryDirectory() as tmp:
         f = Path(tmp) / "laws.py"
         f.write_text(USER_LAW)
-        simu = pumasim.Simulator("puma3", friction=False, torque_limits=False,
-                                 record_every=every)
-        simu.load_controller(f)
-    t_u, (u_q, u_rows) = B.timeit(lambda: run(simu))
-    B.add(f"proj3 closed loop {dur:g} s, Python user law (puma3)", "proj3", t_u, times,
-          agree=agreement(simu, u_q, u_rows), agree_on=on,
-          note="pumasim calls the law (ServoState: x, J, dx, G) each tick, then its compiled "
-               "RK4 step; the peers: as in the row above")
+        sims = {}
+        for how in (True, False):
+            sims[how] = pumasim.Simulator("puma3", friction=False, torque_limits=False,
+                                          record_every=every)
+            sims[how].load_controller(f, compile=how)
+    assert "proj3" in sims[True].compiled_laws and not sims[False].compiled_laws
+    t_c, (c_q, c_rows) = B.timeit(lambda: run(sims[True]))
+    B.add(f"proj3 closed loop {dur:g} s, compiled user law (puma3)", "proj3", t_c, times,
+          agree=agreement(sims[True], c_q, c_rows), agree_on=on,
+          vs_builtin=t_c / t_ps,
+          note=f"the law file compiled into the servo loop (load_controller, compile='auto'): "
+               f"{t_c / t_ps:.2f}x the built-in law's time; the peers: as in the row above")
+    t_u, (u_q, u_rows) = B.timeit(lambda: run(sims[False]))
+    B.add(f"proj3 closed loop {dur:g} s, Python user law, compile=False (puma3)", "proj3",
+          t_u, times, agree=agreement(sims[False], u_q, u_rows), agree_on=on,
+          note="pumasim calls the law in Python each tick (a ServoState built in Python: x, J, "
+               "dx, G), then its compiled RK4 step; the peers: as in the row above")
 
 
 def case_sweep(B):
@@ -410,7 +420,7 @@ def case_sweep(B):
     nt = int(round(dur / dt))
     rng = np.random.default_rng(1)
     KP = np.array([5000, 4500, 180]) * rng.uniform(0.5, 1.5, (N, 3))
-    KV = np.broadcast_to([150.0, 40.0, 11.0], (N, 3)).copy()
+    KV = np.array([150.0, 40.0, 11.0]) * rng.uniform(0.5, 1.5, (N, 3))
 
     def run():
         return pumasim.simulate_batch("puma3", "proj2", duration=dur, q0=q0, kp=KP, kv=KV,
@@ -443,11 +453,163 @@ def case_sweep(B):
         notes.append(f"{p.name} {nr} run{'s' * (nr > 1)}" +
                      (f" of {k} of {nt} ticks" if k < nt else ""))
     B.add(f"proj2 gain sweep, {N} runs of {dur:g} s (puma3)", "sweep", t_ps, times, t_1t=t_1t,
-          threads=th, agree=agree,
+          threads=th, agree=agree, **_per_tick(t_1t if t_1t is not None else t_ps, N * nt),
           agree_on=f"q at every recorded tick (every {every}) and at the last, of the runs "
                    f"the peers ran (the slow peers: over the ticks they ran)",
           note="peers: one run after another with the setpoints computed once; timed on " +
                ", ".join(notes) + f", scaled to {N} runs")
+
+
+# the machine's limit for a servo run-tick (puma3, proj2, RK4, one step per tick), counted:
+# the law (chain, geometric Jacobian, gravity RNEA, J^T F) about 350 floating-point
+# operations; each of the 4 RK4 stages chain + spatial inertias + CRBA + RNEA + a 3x3
+# Cholesky solve about 850; friction, limits and the update about 50: about 3,800 in all,
+# with sin/cos counted as 20. At 2 scalar operations a cycle (one FMA port busy, no SIMD
+# across runs) and this machine's 2 to 3 GHz: about 0.7 us a run-tick a core.
+LIMIT_FLOPS = 3800
+LIMIT_FLOPS_PER_S = 2 * 2.5e9
+
+
+def _per_tick(t_one_core, run_ticks):
+    """The cost per run-tick on one core, next to the counted limit."""
+    per = t_one_core / run_ticks
+    lim = LIMIT_FLOPS / LIMIT_FLOPS_PER_S
+    return {"per_run_tick_1core_s": per, "limit_per_run_tick_s": lim,
+            "per_tick_note": f"{per * 1e6:.2f} us a run-tick on one core; the counted limit "
+                             f"about {lim * 1e6:.2f} us ({LIMIT_FLOPS} operations at "
+                             f"{LIMIT_FLOPS_PER_S / 1e9:.0f} G/s): {per / lim:.1f}x from it"}
+
+
+V_STICK = 1e-3        # pumasim._simkernels.V_STICK
+
+
+def friction_loop(peer, q0, dt, nt, law, every, visc, coul, taumax):
+    """A peer's closed loop with pumasim's torque limits (tau clipped to +-taumax), viscous
+    and Coulomb friction inside every RK4 stage, and the zero-crossing stop (a joint whose
+    speed changes sign in a tick stops at its end). Not reproduced: pumasim's static friction
+    (the stick test of joints slower than 1 mm/s at a tick's start)."""
+    q, dq = np.array(q0, float), np.zeros(len(q0))
+    rows = []
+    kin, grav, fd = peer.kin, peer.grav, peer.fwddyn
+
+    def fdf(q, dq, tau):
+        return fd(q, dq, tau - visc * dq - coul * np.sign(dq))
+    for k in range(nt):
+        if k % every == 0:
+            rows.append(q)
+        p, J = kin(q)
+        tau = np.clip(law(k, p, J, grav(q), q, dq), -taumax, taumax)
+        s0 = np.sign(dq)
+        q, dq = peer_mod._rk4(q, dq, tau, dt, fdf)
+        dq = np.where((s0 != 0) & (np.sign(dq) == -s0), 0.0, dq)
+    return q, np.array(rows)
+
+
+def _friction_sweep_inputs(N, seed=2):
+    rng = np.random.default_rng(seed)
+    KP = np.array([5000, 4500, 180]) * rng.uniform(0.5, 1.5, (N, 3))
+    KV = np.array([150.0, 40.0, 11.0]) * rng.uniform(0.5, 1.5, (N, 3))
+    return KP, KV
+
+
+def case_sweep_friction(B):
+    """proj2 with friction and torque limits on, a different kp and kv per run."""
+    from pumasim.sim import course_circle, proj1_goal
+    z = B.z
+    r = pumasim.robot("puma3")
+    md = r.model
+    q0 = proj1_goal(r)
+    N, dur, dt, every = z["sweep"], z["sweep_dur"], 0.002, z["every"]
+    nt = int(round(dur / dt))
+    KP, KV = _friction_sweep_inputs(N)
+
+    def run():
+        return pumasim.simulate_batch("puma3", "proj2", duration=dur, q0=q0, kp=KP, kv=KV,
+                                      friction=True, torque_limits=True, record_every=every)
+    th = max(1, min(os.cpu_count() or 1, N))
+    t_ps, out = B.timeit(run)
+    t_1t = None
+    if th > 1:
+        with one_thread():
+            t_1t, out1 = B.timeit(run)
+        assert _maxdiff(out1["q"], out["q"]) == 0.0
+    path = course_circle("proj2")
+    times, diffs, notes = {}, {}, []
+    runs = min(N, z["sweep_runs"])
+    for p in B.peers("puma3"):
+        if p.name in SLOW:
+            continue
+        t_sp, (xd, dxd, _) = B.timeit(lambda: path.sample(dt * np.arange(nt)))
+
+        def peer_runs(p=p, xd=xd, dxd=dxd):
+            return [friction_loop(p, q0, dt, nt, course_law(xd, dxd, KP[i], KV[i]), every,
+                                  md.viscous, md.coulomb, md.tau_max) for i in range(runs)]
+        t, res = B.timeit(peer_runs)
+        times[p.name] = t_sp + t / runs * N
+        diffs[p.name] = max(_maxdiff(rows, out["q"][i][:len(rows)])
+                            for i, (_, rows) in enumerate(res))
+        notes.append(f"{p.name} {runs} runs")
+    dtext = ", ".join(f"{k} {v:.1e} rad" for k, v in diffs.items())
+    B.add(f"proj2 sweep with friction and torque limits, a kp and kv per run, {N} runs of "
+          f"{dur:g} s (puma3)", "friction", t_ps, times, t_1t=t_1t, threads=th,
+          no_agree=f"the peers do less: torque limits, viscous and Coulomb friction in every "
+                   f"RK4 stage and the zero-crossing stop, but not pumasim's static friction "
+                   f"(the stick test at rest, which starts every run): q differs by {dtext} "
+                   f"(the largest over the recorded ticks)",
+          diff_without_stiction=diffs, **_per_tick(t_1t if t_1t is not None else t_ps, N * nt),
+          note="peers: one run after another, the setpoints computed once; timed on " +
+               ", ".join(notes) + f", scaled to {N} runs; Robotics Toolbox and Modern "
+               "Robotics not run (minutes a run)")
+    return KP, KV, q0, dur, every, out
+
+
+def case_dask(B):
+    """The friction sweep on a local Dask cluster of 1 and 2 worker processes (one thread
+    each): simulate_batch(..., client=), equal to the local call."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        B.notes.append("dask not installed: no Dask rows (pip install 'pumasim[dask]')")
+        return
+    from pumasim.sim import proj1_goal
+    z = B.z
+    N, dur, every = z["sweep"], z["sweep_dur"], z["every"]
+    KP, KV = _friction_sweep_inputs(N)
+    q0 = proj1_goal(pumasim.robot("puma3"))
+    kw = dict(duration=dur, q0=q0, kp=KP, kv=KV, friction=True, torque_limits=True,
+              record_every=every)
+    local = pumasim.simulate_batch("puma3", "proj2", **kw)
+    t1 = None
+    for w in (1, 2):
+        with LocalCluster(n_workers=w, threads_per_worker=1, processes=True,
+                          dashboard_address=None) as cl, Client(cl) as c:
+            t, out = B.timeit(lambda: pumasim.simulate_batch("puma3", "proj2", client=c, **kw))
+        same = all(np.array_equal(out[k], local[k]) for k in ("q", "dq", "tau", "status"))
+        assert same, "the Dask sweep differs from the local call"
+        t1 = t if w == 1 else t1
+        B.add(f"the friction sweep on a local Dask cluster, {w} worker{'s' * (w > 1)} "
+              f"({N} runs)", "dask", t, threads=w,
+              no_agree="no peer does this; the result equals the local simulate_batch call "
+                       "bit for bit (checked)",
+              note=(f"{t1 / t:.2f}x the 1-worker time" if w == 2 else
+                    "one process, one thread; the warm-up call starts the worker's numba "
+                    "(loads the cache) and is not timed"), workers=w)
+
+
+def case_report_cold(B):
+    """A first ``pumasim report`` on a fresh machine: an empty NUMBA_CACHE_DIR, so every
+    kernel compiles (in the report's process and its warm-up processes)."""
+    import subprocess
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as out:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        t0 = time.perf_counter()
+        p = subprocess.run([sys.executable, "-m", "pumasim.cli", "report", "--out", out,
+                            "--quiet"], env=env, capture_output=True, text=True, timeout=900)
+        t = time.perf_counter() - t0
+    assert p.returncode == 0, p.stderr[-2000:]
+    line = next((ln for ln in p.stderr.splitlines() if "compiling" in ln), "")
+    B.add("pumasim report, first run (empty numba cache: every kernel compiles)", "report", t,
+          note=f"one run; it printed: {line.strip()!r}" if line else "one run")
 
 
 # -- trajectories ---------------------------------------------------------------------------
@@ -572,7 +734,8 @@ def machine():
     return info
 
 
-GROUPS = ("single", "batch", "proj3", "sweep", "trajectory", "report", "view")
+GROUPS = ("single", "batch", "proj3", "sweep", "friction", "dask", "trajectory", "report",
+          "view")
 
 
 def run_groups(B, only=None, groups=GROUPS):
@@ -581,8 +744,10 @@ def run_groups(B, only=None, groups=GROUPS):
         "batch": lambda: [case_batch(B, nm, N, o) for nm, N, o in B.z["batch"]],
         "proj3": lambda: case_proj3(B),
         "sweep": lambda: case_sweep(B),
+        "friction": lambda: case_sweep_friction(B),
+        "dask": lambda: case_dask(B),
         "trajectory": lambda: case_trajectories(B),
-        "report": lambda: case_report(B),
+        "report": lambda: (case_report(B), case_report_cold(B)),
         "view": lambda: case_view(B)}
     for name in groups:
         if only and only not in name:
@@ -632,6 +797,8 @@ def markdown(doc):
                        " | ".join(f"{ag[p]:.1e}" if p in ag else "-" for p in PEERS) + " |")
     notes = [f"- {r['case']}: {r['note']}" for r in doc["rows"]
              if r.get("note") and not r["note"].startswith("peers timed on")]
+    notes += [f"- {r['case']}, cost per run-tick: {r['per_tick_note']}" for r in doc["rows"]
+              if r.get("per_tick_note")]
     if notes:
         out += ["", "Notes:"] + notes
     m = doc["machine"]
@@ -640,10 +807,30 @@ def markdown(doc):
     load = doc.get("loadavg")
     ld = (f" Load average (1 min) {load[0]:.1f} at the start, {load[1]:.1f} at the end."
           if load else "")
+    smp = doc.get("load_samples")
+    if smp:
+        ld += (f" Sampled every 10 s during the run: median {statistics.median(smp):.1f}, "
+               f"{min(smp):.1f} to {max(smp):.1f} (on {m.get('cores', '?')} cores; above "
+               f"{m.get('cores', '?')} other jobs shared them).")
     out.append("Machine: " + ", ".join(f"{k} {v}" for k, v in m.items()) +
                f"; {'--quick' if doc['quick'] else 'full'} run, {doc['total_s']:.0f} s."
                + ld + cond)
     return "\n".join(out)
+
+
+def _sample_load(samples, every=10.0):
+    """Record the 1-minute load average every ``every`` s in a thread; returns its stop."""
+    import threading
+    if not hasattr(os, "getloadavg"):
+        return lambda: None
+    ev = threading.Event()
+
+    def loop():
+        while not ev.wait(every):
+            samples.append(os.getloadavg()[0])
+    th = threading.Thread(target=loop, daemon=True)
+    th.start()
+    return ev.set
 
 
 def main(argv=None):
@@ -666,7 +853,10 @@ def main(argv=None):
     info = machine()
     print("machine: " + ", ".join(f"{k} {v}" for k, v in info.items()))
     print(HEADER)
+    samples = []
+    stop = _sample_load(samples)
     run_groups(B, a.only)
+    stop()
     for n in B.notes:
         print("note:", n)
     total = time.perf_counter() - t0
@@ -676,7 +866,8 @@ def main(argv=None):
         Path(a.json).write_text(json.dumps({"machine": info, "quick": a.quick,
                                             "total_s": total, "rows": B.rows,
                                             "loadavg": [load0, load1] if load0 is not None
-                                            else None, "conditions": a.conditions,
+                                            else None, "load_samples": samples,
+                                            "conditions": a.conditions,
                                             "notes": B.notes}, indent=1))
         print(f"wrote {a.json}")
     return 0

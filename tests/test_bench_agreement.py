@@ -16,7 +16,7 @@ bench = pytest.importorskip("benchmarks.__main__")
 
 MODULES = {"pinocchio": "pinocchio", "mujoco": "mujoco", "rtb": "roboticstoolbox",
            "mr": "modern_robotics"}
-GROUPS = ("single", "batch", "proj3", "sweep", "trajectory")
+GROUPS = ("single", "batch", "proj3", "sweep", "friction", "trajectory")
 # the groups in which every installed peer must be timed and checked
 ALL_PEERS = ("single", "batch", "proj3", "sweep")
 
