@@ -39,6 +39,7 @@ STATE_FIELDS = ("t", "dt", "mode_time", "q", "dq", "qd", "dqd", "ddqd", "x", "dx
 (F_T, F_DT, F_MT, F_Q, F_DQ, F_QD, F_DQD, F_DDQD, F_X, F_DX, F_XD, F_DXD, F_DDXD, F_J, F_JX,
  F_A, F_B, F_G, F_LAM, F_MU, F_P) = range(21)
 OK, DIVERGED, LAW_FAILED = 0, 1, 16      # LAW_FAILED + the law's own code
+TAU_NONFINITE = 3                        # python_tick: the torque was not finite
 
 @njit(**_OPT)
 def work(n, m):
@@ -586,3 +587,40 @@ def servo_state(K, L, q, dq, t, mode_time, SP, k, W):
             S[o[F_P] + i] = pp[i]
             for c in range(mt):
                 S[o[F_LAM] + i * mt + c] = Lam[i, c]
+
+
+@njit(**_RAW)
+def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
+    """The rest of tick k after a Python law returned ``tau`` for the state in L.state: the
+    joint-limit potential and torque limits, row k of the recording, the drag spring and the
+    physics, then the state of tick k + 1 into L.state (one compiled call a tick). Returns OK,
+    TAU_NONFINITE (row k recorded, no physics) or DIVERGED (after the physics)."""
+    n = q.shape[0]
+    m = R.x.shape[1]
+    fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
+    flags = P.flags
+    ok = finish_torque(q, tau, fr, P.tau_max, P.jl, flags[3], flags[1])
+    o = L.off
+    R.t[k] = t
+    for j in range(n):
+        R.q[k, j] = q[j]
+        R.dq[k, j] = dq[j]
+        R.tau[k, j] = tau[j]
+        R.qd[k, j] = SP.q[k, j]
+    for i in range(m):
+        R.x[k, i] = L.state[o[F_X] + i]
+        R.dx[k, i] = L.state[o[F_DX] + i]
+        R.xd[k, i] = SP.x[k, i]
+    if not ok:
+        return TAU_NONFINITE
+    ext = W[22][1]
+    for j in range(n):
+        ext[j] = tau[j]
+    if flags[4]:
+        spring_torque(K, q, int(P.spring[0]), P.spring, ext, W[0])
+    st = physics_tick(K, fr, q, dq, ext, P.dt, P.nsub, flags[0], flags[2], P.dq_bound, W)
+    if st != OK:
+        return DIVERGED
+    if k + 1 < SP.q.shape[0]:
+        servo_state(K, L, q, dq, t + P.dt, L.mode_time0 + (k + 1) * P.dt, SP, k + 1, W)
+    return OK

@@ -154,43 +154,75 @@ def builtin_law():
     return _BUILTIN
 
 
-_RUN = {}
+_ENTRIES = {}
 _RUN_LOCK = __import__("threading").Lock()
 
 
-def _signature_of(args):
+def _signature_of(args, law_slot):
     import numba
     from numba import types
-    return tuple(types.FunctionType(LAW_SIG) if i == 3 else numba.typeof(a)
+    return tuple(types.FunctionType(LAW_SIG) if i == law_slot else numba.typeof(a)
                  for i, a in enumerate(args))
 
 
-def run_loop(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
-    """The compiled loop (``_simkernels.run_ticks``) with the law as a first-class function.
+def entry(kernel, args, law_slot=None):
+    """Call a compiled kernel of the servo loop through its overload's entry point.
 
-    The loop is compiled (or loaded from numba's cache) once, for the argument types with the
-    law typed as ``FunctionType(LAW_SIG)``, and then called through that overload's entry
-    point: numba's dispatcher would otherwise specialise the loop on each law, and its type
-    dispatch of these records costs milliseconds a call. The entry point trusts the types, so
-    every record is built with fixed dtypes and layouts (``Simulator._physics``, ``_law``,
-    ``_setpoints``, ``pack``, ``work``); with ``PUMASIM_CHECK_TYPES=1`` (the test suite sets
-    it) every call is checked against the compiled signature."""
-    args = (K, P, L, None, SP, q, dq, t0, every, R, W)
-    ep = _RUN.get("ep")
-    if ep is None:
+    The kernel is compiled (or loaded from numba's cache) once, for the types of the first
+    call (a first-class law argument typed ``FunctionType(LAW_SIG)``), then called without
+    numba's type dispatch: that would specialise the loop on each law, and dispatching these
+    records costs milliseconds a call. The entry point trusts the types, so every record is
+    built with fixed dtypes and layouts (``Simulator._physics``, ``_law``, ``_setpoints``,
+    ``pack``, ``work``); with ``PUMASIM_CHECK_TYPES=1`` (the test suite sets it) every call is
+    checked against the compiled signature."""
+    name = kernel.__name__
+    got = _ENTRIES.get(name)
+    if got is None:
         with _RUN_LOCK:
-            if "ep" not in _RUN:
-                sig = _signature_of(args)
-                sk.run_ticks.compile(sig)
-                _RUN["sig"] = sig
-                _RUN["ep"] = sk.run_ticks.overloads[sig].entry_point
-            ep = _RUN["ep"]
+            if name not in _ENTRIES:
+                sig = _signature_of(args, law_slot)
+                kernel.compile(sig)
+                _ENTRIES[name] = (sig, kernel.overloads[sig].entry_point)
+            got = _ENTRIES[name]
     if _CHECK:
-        got = _signature_of(args)
-        if got != _RUN["sig"]:
-            bad = [(i, a, b) for i, (a, b) in enumerate(zip(got, _RUN["sig"])) if a != b]
-            raise TypeError(f"run_ticks argument types changed: {bad}")
-    return ep(K, P, L, law_fn, SP, q, dq, t0, every, R, W)
+        want = _signature_of(args, law_slot)
+        if want != got[0]:
+            bad = [(i, a, b) for i, (a, b) in enumerate(zip(want, got[0])) if a != b]
+            raise TypeError(f"{name} argument types changed: {bad}")
+    return got[1](*args)
+
+
+def run_loop(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
+    """``_simkernels.run_ticks`` with the law as a first-class function (see :func:`entry`)."""
+    return entry(sk.run_ticks, (K, P, L, law_fn, SP, q, dq, t0, every, R, W), law_slot=3)
+
+
+def fill_state(K, L, q, dq, t, mode_time, SP, k, W):
+    """``_simkernels.servo_state``: the state of tick k into L.state (one compiled call)."""
+    return entry(sk.servo_state, (K, L, q, dq, t, mode_time, SP, k, W))
+
+
+def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
+    """``_simkernels.python_tick``: the rest of a Python law's tick (one compiled call)."""
+    return entry(sk.python_tick, (K, P, L, SP, k, q, dq, t, tau, R, W))
+
+
+class PythonLawLayout:
+    """The state buffer's layout for a Python law (what it reads is computed in one compiled
+    call a tick, the rest on demand)."""
+
+    def __init__(self, fns, robot, k):
+        self.off, self.shapes, self.size = layout(robot.dof, robot.m, robot.m_task, k)
+        self.need = _needs(fns)
+        self.field = dict(zip(sk.STATE_FIELDS, self.off))
+
+    def view(self, buf, name):
+        o, shp = self.field[name], self.shapes[name]
+        if not shp:
+            return buf[o]
+        if len(shp) == 1:
+            return buf[o:o + shp[0]]
+        return buf[o:o + shp[0] * shp[1]].reshape(shp)
 
 
 _CHECK = __import__("os").environ.get("PUMASIM_CHECK_TYPES", "") == "1"

@@ -28,7 +28,8 @@ import numpy as np
 from . import _simkernels as sk
 from . import orientation as ori
 from .modes import MODES as MODE_TABLE, NAMES, gain_size, law_flags
-from .servostate import FAILURES, LawCompileError, builtin_law, compile_law, run_loop
+from .servostate import (FAILURES, LawCompileError, PythonLawLayout, builtin_law, compile_law,
+                         fill_state, python_tick, run_loop)
 from .settings import Settings, check_gains, setting_property, validate
 from .recording import RECORD_FIELDS, RECORD_LAYOUT, Recording
 from .robot import InputError, Robot, check_vec, robot as get_robot
@@ -309,14 +310,21 @@ class ServoState:
     """What a control law sees each tick (PumaSim's "global variables"). Members that cost
     something (A, B, G, J, Lambda, mu, p, singularity) are computed on first use and cached."""
 
-    def __init__(self, sim, qd, dqd, ddqd, xd, dxd, ddxd, kp, kv):
+    def __init__(self, sim, qd, dqd, ddqd, xd, dxd, ddxd, kp, kv, buf=None, layout=None):
         self._sim = sim
         self._r = sim.robot
         self.t = sim.t
-        self.q = sim.q.copy()
-        self.dq = sim.dq.copy()
-        self.qd, self.dqd, self.ddqd = qd, dqd, ddqd
-        self.xd, self.dxd, self.ddxd = xd, dxd, ddxd
+        self._cache = {}
+        self._b = None
+        if buf is not None:
+            # this tick's state, computed in one compiled call (pumasim.servostate): views of
+            # a copy (so that what the law keeps stays as it was), made when first read
+            self._b, self._lay = buf.copy(), layout
+        else:
+            self.q = sim.q.copy()
+            self.dq = sim.dq.copy()
+            self.qd, self.dqd, self.ddqd = qd, dqd, ddqd
+            self.xd, self.dxd, self.ddxd = xd, dxd, ddxd
         self.kp, self.kv = kp, kv
         self.mode = sim.mode
         r = self._r
@@ -329,12 +337,32 @@ class ServoState:
         self.line = sim.line
         self.mode_time = sim.t - sim._mode_t0
         self.data = sim._user_data
-        self._cache = {}
+
+    _BUF_FIELDS = frozenset(("q", "dq", "qd", "dqd", "ddqd", "xd", "dxd", "ddxd"))
+    # members the compiled call computed: (the layout's need flag that says so, or None)
+    _FROM_BUF = {"xJ": (None, ("x", "Jx")), "J": (None, "J"), "dx": (None, "dx"),
+                 "G": (None, "G"), "A": ((0, 2), "A"), "B": ((1, 2), "B"),
+                 "ops": ((2,), ("Lambda", "mu", "p"))}
+
+    def __getattr__(self, name):          # the buffer's q, dq, setpoints: views, once
+        b = self.__dict__.get("_b")
+        if b is None or name not in ServoState._BUF_FIELDS:
+            raise AttributeError(name)
+        v = self._lay.view(b, name)
+        setattr(self, name, v)
+        return v
 
     def _get(self, key, fn):
-        if key not in self._cache:
-            self._cache[key] = fn()
-        return self._cache[key]
+        c = self._cache
+        if key not in c:
+            src = ServoState._FROM_BUF.get(key) if self._b is not None else None
+            if src is not None and (src[0] is None or any(self._lay.need[i] for i in src[0])):
+                names = src[1]
+                c[key] = tuple(self._lay.view(self._b, n) for n in names) \
+                    if isinstance(names, tuple) else self._lay.view(self._b, names)
+            else:
+                c[key] = fn()
+        return c[key]
 
     def _xJ(self):
         return self._get("xJ", lambda: self._r.x_and_jacobian(self.q))
@@ -494,6 +522,7 @@ class Simulator:
         self.gains = default_gains(r.name) if gains is None else gains
         self.user_laws, self.user_inits = {}, {}
         self.compiled_laws = {}       # mode -> CompiledLaw (pumasim.servostate)
+        self._py_layouts, self._law_siblings = {}, {}
         self.events = []              # (t, message) of reported problems
         self.warn = True              # also issue reported problems as RuntimeWarnings
         self._user_data = {}
@@ -732,10 +761,12 @@ class Simulator:
             else:
                 laws[nm] = fn
         compiled, why = {}, {}
+        siblings = [f for f in vars(mod).values() if callable(f) and
+                    getattr(f, "__module__", "") == mod.__name__]
+        for nm in laws:
+            self._law_siblings[nm] = siblings
         if compile is not False:
             r = self.robot
-            siblings = [f for f in vars(mod).values() if callable(f) and
-                        getattr(f, "__module__", "") == mod.__name__]
             for nm, fn in laws.items():
                 size = gain_size(nm, r) if nm in MODE_TABLE else r.dof
                 try:
@@ -761,13 +792,14 @@ class Simulator:
         if self.warn:
             warnings.warn(msg, RuntimeWarning, stacklevel=3)
 
-    def _call_user(self, fn, init=False, sp=None):
+    def _call_user(self, fn, init=False, sp=None, buf=None, layout=None):
         r = self.robot
         if sp is None:
             sp = self._plan.setpoints(np.array([self.t - self._mode_t0]))
             sp = tuple(a[0] for a in sp)
-        kp, kv = self.gains.get(self.mode, (np.full(r.dof, 400.0), np.full(r.dof, 40.0)))
-        st = ServoState(self, *sp, kp, kv)
+        g = self.gains.get(self.mode)
+        kp, kv = g if g is not None else (np.full(r.dof, 400.0), np.full(r.dof, 40.0))
+        st = ServoState(self, *sp, kp, kv, buf=buf, layout=layout)
         self._last_state = st
         try:
             out = fn(st)
@@ -1106,48 +1138,61 @@ class Simulator:
         s = self._scratch
         return {k: v[first:done:every] for k, v in s.items()}
 
+    def _python_layout(self, mode):
+        """The state layout of a Python law (cached per law)."""
+        fn = self.user_laws[mode]
+        lay = self._py_layouts.get(mode)
+        if lay is None or lay[0] is not fn:
+            size = gain_size(mode, self.robot) if mode in MODE_TABLE else self.robot.dof
+            lay = (fn, PythonLawLayout([fn, *self._law_siblings.get(mode, ())], self.robot,
+                                       size))
+            self._py_layouts[mode] = lay
+        return lay[1]
+
     def _run_python(self, nt, sp, every, k0, P):
+        """A chunk of a Python law: per tick, the law on a state computed in one compiled
+        call, then one compiled call for the torque limits, the record, the physics and the
+        next tick's state (pumasim.servostate)."""
         r = self.robot
         fn = self.user_laws[self.mode]
         mode = self.mode
+        lay = self._python_layout(mode)
+        size = lay.shapes["kp"][0]
+        try:          # the buffer's copy (the law reads sim.gains through its state)
+            kp, kv = (check_gains(g, self.gains[mode][i], size, mode)
+                      for i, g in enumerate(("kp", "kv")))
+        except (InputError, KeyError, TypeError, IndexError):
+            kp = kv = np.zeros(size)
+        L = self._law(mode, kp, kv, lay, self.t - self._mode_t0)
+        SP = _setpoints(sp, nt + 1)
         S = self._empty_rec(nt)
-        K = r._K
-        taumax = r.model.tau_max
-        fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
-        x = np.empty(r.m)
-        dx = np.empty(r.m)
-        W = self._work()
+        R = sk.Record(*(S[f] for f in RECORD_FIELDS))
+        K, W = r._K, self._work()
+        t0, dt = self.t, self.dt
+        fill_state(K, L, self._q, self._dq, float(t0), float(t0 - self._mode_t0), SP, 0, W)
+
+        def part(rows):
+            sel = slice((-k0) % every, rows, every)
+            return self._rec({a: v[sel] for a, v in S.items()}, len(S["t"][sel]), mode)
         for k in range(nt):
-            spk = tuple(a[k] for a in sp)
-            tau = self._call_user(fn, sp=spk)
+            self._t = t0 + k * dt
+            tau = self._call_user(fn, sp=tuple(a[k] for a in sp), buf=L.state, layout=lay)
             if tau is None:
                 # the law failed at this tick (reported; the mode is now float): keep the
                 # ticks recorded so far and run the rest of the chunk in float
-                sel = slice((-k0) % every, k, every)
-                rec = self._rec({a: v[sel] for a, v in S.items()}, len(S["t"][sel]), mode)
+                rec = part(k)
                 more, status, kk = self._run_chunk(nt - k)
                 parts = [p for p in (rec, more) if len(p)]
                 return (Recording.concatenate(parts) if parts else rec), status, k + kk
-            tau = tau.copy()
-            ok = sk.finish_torque(self.q, tau, fr, taumax, P.jl, P.flags[3], P.flags[1])
-            st = self._last_state          # the law's state: x and dx at this tick's q
-            x[:] = st.x
-            dx[:] = st.dx
-            for a, v in (("t", self.t), ("q", self.q), ("dq", self.dq), ("tau", tau),
-                         ("qd", spk[0]), ("x", x), ("dx", dx), ("xd", spk[3])):
-                S[a][k] = v
-            if not ok:
+            code = python_tick(K, P, L, SP, k, self._q, self._dq, float(self._t),
+                               np.array(tau, float), R, W)
+            if code == sk.TAU_NONFINITE:
                 return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode), \
                     sk.DIVERGED, k
-            if P.flags[4]:
-                sk.spring_torque(K, self.q, int(P.spring[0]), P.spring, tau, W[0])
-            st = sk.physics_tick(K, fr, self.q, self.dq, tau, self.dt, self.substeps,
-                                 P.flags[0], P.flags[2], self.dq_bound, W)
-            self.t += self.dt
-            if st != sk.OK:
-                return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode), st, k + 1
-        sel = slice((-k0) % every, nt, every)
-        return self._rec({a: v[sel] for a, v in S.items()}, len(S["t"][sel]), mode), sk.OK, nt
+            self._t = t0 + (k + 1) * dt
+            if code != sk.OK:
+                return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode), code, k + 1
+        return part(nt), sk.OK, nt
 
 
 def course_circle(mode="proj2"):
