@@ -59,15 +59,16 @@ def cache_dir():
 
 
 def estimate(groups, parallel=1):
-    """Seconds the compile of ``groups`` takes, with ``parallel`` processes on this machine's
-    cores."""
+    """Seconds the compile of ``groups`` takes on this machine. ``parallel``: processes
+    compiling at once; measured, they shorten a cold ``pumasim report`` little (its own
+    process compiles the Robot's kernels and then the loop, in turn: 59 s wall for 34 CPU-s
+    at a load of 2.3 on 2 cores), so the estimate is the CPU time, stretched by the load."""
     ncpu = os.cpu_count() or 1
-    cores = max(1, min(parallel, ncpu))
     try:                                  # a busy machine gives each process less of a core
         busy = max(1.0, os.getloadavg()[0] / ncpu)
     except (OSError, AttributeError):
         busy = 1.0
-    return sum(COMPILE_S[g] for g in groups) / cores * busy
+    return sum(COMPILE_S[g] for g in groups) * busy
 
 
 def announce(parallel=1, stream=None):
