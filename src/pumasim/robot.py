@@ -372,6 +372,13 @@ class Robot:
 
     def bias(self, q, dq):
         """Coriolis and centrifugal torques B(q, dq) (..., n) (PumaSim's B)."""
+        s1 = self._shape1                                 # the single call, inline
+        if type(q) is np.ndarray and type(dq) is np.ndarray and q.shape == s1 and \
+                dq.shape == s1 and q.dtype is _F64 and dq.dtype is _F64 and \
+                q.flags.c_contiguous and dq.flags.c_contiguous:
+            out = np.empty(self._row)
+            if _ep.rnea(self._Kf, q[None], dq[None], self._zero, 0.0, out) == 0:
+                return out[0]
         return self._rnea(q, dq, None, 0.0)
 
     def gravity(self, q):
