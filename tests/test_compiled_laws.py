@@ -136,3 +136,13 @@ def test_batch_of_a_compiled_law(laws):
     np.testing.assert_allclose(out["q"], ref["q"], atol=1e-9)
     with pytest.raises(ValueError, match="numba cannot compile"):
         pumasim.simulate_batch("puma3", "usesdict", duration=0.1, controller=laws)
+
+
+def test_a_diverged_batch_run_leaves_nan_not_garbage():
+    out = pumasim.simulate_batch("puma3", "njmove", 0.3, 0.3, 0.3, duration=1.0,
+                                 kp=[[400, 400, 400], [1e6, 1e6, 1e6]], kv=[[40] * 3, [0] * 3],
+                                 torque_limits=False, friction=False, dq_bound=20, record_every=1)
+    assert list(out["status"]) == [0, 1]
+    k = out["ticks"][1]
+    assert np.all(np.isnan(out["q"][1, k + 1:])) and np.all(np.isfinite(out["q"][1, :k]))
+    assert np.all(np.isfinite(out["q"][0]))

@@ -172,14 +172,16 @@ def entry(kernel, args, law_slot=None):
     call (a first-class law argument typed ``FunctionType(LAW_SIG)``), then called without
     numba's type dispatch: that would specialise the loop on each law, and dispatching these
     records costs milliseconds a call. The entry point trusts the types, so every record is
-    built with fixed dtypes and layouts (``Simulator._physics``, ``_law``, ``_setpoints``,
-    ``pack``, ``work``); with ``PUMASIM_CHECK_TYPES=1`` (the test suite sets it) every call is
+    built with fixed dtypes and layouts (``Simulator.physics_record``, ``law_record``,
+    ``_setpoints``, ``pack``, ``work``); with ``PUMASIM_CHECK_TYPES=1`` (the test suite sets it) every call is
     checked against the compiled signature."""
     name = kernel.__name__
     got = _ENTRIES.get(name)
     if got is None:
         with _RUN_LOCK:
             if name not in _ENTRIES:
+                from ._warm import announce
+                announce()          # a cold cache says so, once a process (batches too)
                 sig = _signature_of(args, law_slot)
                 kernel.compile(sig)
                 _ENTRIES[name] = (sig, kernel.overloads[sig].entry_point)

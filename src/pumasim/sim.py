@@ -389,7 +389,7 @@ class ServoState:
     def x_error(self, x=None, xd=None):
         """E^-1 (x - xd) in task coordinates (quaternion -> rotation vector)."""
         e = np.empty(self._r.m_task)
-        sk.task_error(self._r._K, np.asarray(self.x if x is None else x, float),
+        sk.task_error(self._r.kernel_model, np.asarray(self.x if x is None else x, float),
                       np.asarray(self.xd if xd is None else xd, float), e)
         return e
 
@@ -600,6 +600,11 @@ class Simulator:
     def plan_info(self):
         """What the mode's plan knows: its duration "tf", joint goal "qd", or "path"."""
         return dict(self._plan.info)
+
+    def plan_setpoints(self, t):
+        """The mode's plan at times ``t`` (s since the mode started): its setpoints (qd, dqd,
+        ddqd, xd, dxd, ddxd, each one row per time), as the compiled loop takes them."""
+        return self._plan.setpoints(np.asarray(t, float))
 
     def __repr__(self):
         return (f"<pumasim.Simulator {self.robot.name!r}: mode {self.mode}, t = {self.t:.3f} s, "
@@ -872,7 +877,7 @@ class Simulator:
         lim = np.array([self.dx_max, self.w_max, self.sbound, self.rho0, self.eta])
         return obst, line, lim
 
-    def _physics(self):
+    def physics_record(self):
         """The compiled loop's Physics record, from the (validated) settings."""
         spring = np.zeros(8)
         if self.spring is not None:
@@ -888,7 +893,7 @@ class Simulator:
                           np.array([self.jl_q0, self.jl_kj], float), spring, flags,
                           float(self.dt), int(self.substeps), float(self.dq_bound))
 
-    def _law(self, mode, kp, kv, compiled=None, mode_time0=0.0):
+    def law_record(self, mode, kp, kv, compiled=None, mode_time0=0.0):
         """The compiled loop's Law record: a built-in mode, or a compiled user law."""
         obst, line, lim = self._arrays()
         kp, kv = np.array(kp, float), np.array(kv, float)    # writable, contiguous: one type
@@ -953,7 +958,7 @@ class Simulator:
         and saved (status "interrupted"), then the interrupt goes on. Raises SimulationError
         (with the recording so far, status "diverged") when the simulation diverges; a user
         law that failed gives status "law failed"."""
-        from .recording import RecordingStream, _fmt
+        from .recording import RecordingStream, format_of
         if _ticks is None:
             if isinstance(duration, bool) or not (
                     isinstance(duration, (int, float, np.integer, np.floating)) and
@@ -962,7 +967,7 @@ class Simulator:
                                  f"{duration!r}")
             _ticks = int(round(float(duration) / self.dt))
         if out is not None:
-            _fmt(out)
+            format_of(out)
         need = self.recording_bytes(_ticks)
         in_memory = need <= self.max_recording_bytes
         if not in_memory and out is None:
@@ -1084,7 +1089,7 @@ class Simulator:
         sp_end = int(np.searchsorted(trel, self._plan.end, side="right")) \
             if math.isfinite(self._plan.end) else nt + 1
         first = (-k0) % every
-        P = self._physics()
+        P = self.physics_record()
         mode = self.mode
         compiled = None
         if mode in self.user_laws:
@@ -1097,13 +1102,13 @@ class Simulator:
             kv = check_gains("kv", kv, size, mode)
         else:
             kp, kv = self._checked_gains(mode)                      # one compiled signature
-        L = self._law(mode, kp, kv, compiled, self.t - self._mode_t0)
+        L = self.law_record(mode, kp, kv, compiled, self.t - self._mode_t0)
         q, dq = self.q.copy(), self.dq.copy()
         # record indexes are aligned to the global tick count
         status, done, count = run_loop(
-            r._K, P, L, compiled.fn if compiled else builtin_law(),
+            r.kernel_model, P, L, compiled.fn if compiled else builtin_law(),
             _setpoints(sp, sp_end), q, dq, float(self.t), 1,
-            sk.Record(*self._scratch_rec(nt)), self._work())
+            sk.Record(*self._scratch_rec(nt)), self.work_arrays())
         R2 = self._gather(first, every, done)
         self._q, self._dq = q, dq               # (may be non-finite after a divergence)
         self.t = self.t + done * self.dt
@@ -1121,7 +1126,7 @@ class Simulator:
             return (Recording.concatenate(parts) if parts else rec), status, done + kk
         return rec, status, done
 
-    def _work(self):
+    def work_arrays(self):
         """The compiled loop's scratch arrays (allocated once per simulator)."""
         if getattr(self, "_W", None) is None:
             self._W = sk.work(self.robot.dof, self.robot.m)
@@ -1163,11 +1168,11 @@ class Simulator:
                       for i, g in enumerate(("kp", "kv")))
         except (InputError, KeyError, TypeError, IndexError):
             kp = kv = np.zeros(size)
-        L = self._law(mode, kp, kv, lay, self.t - self._mode_t0)
+        L = self.law_record(mode, kp, kv, lay, self.t - self._mode_t0)
         SP = _setpoints(sp, nt + 1)
         S = self._empty_rec(nt)
         R = sk.Record(*(S[f] for f in RECORD_FIELDS))
-        K, W = r._K, self._work()
+        K, W = r.kernel_model, self.work_arrays()
         t0, dt = self.t, self.dt
         fill_state(K, L, self._q, self._dq, float(t0), float(t0 - self._mode_t0), SP, 0, W)
 
@@ -1238,7 +1243,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     if client is not None:
         kw = {k: v for k, v in locals().items() if k not in ("robot", "mode", "goal", "client")}
         from ._dask import simulate_batch_dask
-        return simulate_batch_dask(client, robot, mode, goal, kw)
+        return simulate_batch_dask(client, robot, mode, goal, kw, run=simulate_batch)
     sim = Simulator(robot, dt=dt, friction=friction, torque_limits=torque_limits,
                     joint_stops=joint_stops, substeps=substeps, dq_bound=dq_bound)
     r = sim.robot
@@ -1294,11 +1299,11 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     nrec = len(range(0, nt, record_every))
     n, m = r.dof, r.m
     width = {"joint": n, "op": m}
-    out = {f: np.empty((N, nrec, width[kind]) if kind else (N, nrec))
+    out = {f: np.full((N, nrec, width[kind]) if kind else (N, nrec), np.nan)   # NaN after a stop
            for f, kind in RECORD_LAYOUT}
     status = np.zeros(N, np.int64)
     done = np.zeros(N, np.int64)
-    K, P = r._K, sim._physics()
+    K, P = r.kernel_model, sim.physics_record()
     SP = _setpoints(sp, sp_end)
     law = builtin_law() if compiled is None else compiled.fn
 
@@ -1307,7 +1312,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
         W = sk.work(n, m)
         for k in range(lo, hi):
             q, dq = Q0[k].copy(), DQ0[k].copy()
-            L = sim._law(mode, KP[k], KV[k], compiled)
+            L = sim.law_record(mode, KP[k], KV[k], compiled)
             if compiled is not None:                # each run its own state buffer
                 L = L._replace(state=L.state.copy())
             status[k], done[k], _ = run_loop(
