@@ -86,15 +86,16 @@ def main(argv=None):
                                              "pumasim-mutate"))
     ap.add_argument("--timeout", type=float, default=1200, help="seconds per suite run")
     ap.add_argument("--json", help="write the results here")
+    ap.add_argument("--rev", default="HEAD", help="the commit to mutate (default HEAD)")
     ap.add_argument("--worktree", action="store_true",
                     help="mutate the working tree as it is (default: the last commit)")
     ap.add_argument("--tests", nargs="*", default=None,
                     help="test paths (default: the pinning tests, then tests/ and src/)")
     a = ap.parse_args(argv)
     todo = [m for m in MUTANTS if a.only is None or any(m[0].startswith(p) for p in a.only)]
-    for m in todo:                       # every mutant applies before anything runs
-        apply((ROOT / m[1]).read_text(), m)
     if a.list:
+        for m in todo:                   # every mutant applies to the working tree
+            apply((ROOT / m[1]).read_text(), m)
         for m in todo:
             print(f"{m[0]:60s} {m[1]}")
         return 0
@@ -109,7 +110,7 @@ def main(argv=None):
             ".git", "__pycache__", "*.egg-info", "pumasim-report", ".pytest_cache",
             ".hypothesis"))
     else:                                # the committed tree: what lands
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", "HEAD"],
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", a.rev],
                                  capture_output=True, check=True).stdout
         subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
     for m in todo:
