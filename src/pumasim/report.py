@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .recording import write_text
 from . import plots
 from .robot import robot as get_robot
 from .sim import CIRCLE, Simulator, course_circle, proj1_goal, simulate_batch
@@ -993,7 +994,7 @@ approximate, {counts['wrong']} wrong (summary in section {n}).</p>
 <h2 id="s{n}">{n}. Seed report checks</h2>
 <table class="checks"><tr><th>section</th><th>claim</th><th>verdict</th><th>correct</th></tr>
 {rows}</table></body></html>"""
-    (out / "index.html").write_text(page, encoding="utf-8")
+    write_text(out / "index.html", page)           # all or nothing: temp file + rename
 
 
 def generate(out="pumasim-report", progress=True):
@@ -1022,7 +1023,7 @@ def generate(out="pumasim-report", progress=True):
     res["seed_checks"] = [c.as_json() for c in checks]
     res["figures"] = {k: {"width": v["width"], "height": v["height"]} for k, v in ctx.figmeta.items()}
     res["elapsed_s"] = time.perf_counter() - t_start
-    (out / "results.json").write_text(json.dumps(res, indent=2))
+    write_text(out / "results.json", json.dumps(res, indent=2))
     _write_html(out, res, sections, checks)
     if bar is not None:
         bar.update(1)
