@@ -51,7 +51,7 @@ mass = 0.0
 com = [0.0, 0.0, 0.0]
 inertia = [0.0, 0.0, 0.0]
 
-[modes.two_link]
+[variants.two_link]
 active = [1, 2]
 opspace = "planar"
 position_axes = ["x", "y"]
@@ -87,7 +87,7 @@ inertia = [0.001, 0.013, 0.013]
 motor_inertia = 0.05
 tau_max = 20.0
 
-[modes.two_link_std]
+[variants.two_link_std]
 active = [1, 2]
 opspace = "planar"
 position_axes = ["x", "y"]
@@ -239,8 +239,8 @@ def test_from_dh_in_python_runs_and_registers():
 
 def test_a_builtin_name_with_other_sizes_is_qualified(tmp_path):
     p = tmp_path / "mine.toml"
-    p.write_text(TWO_LINK.replace('"two_link"', '"puma3"').replace("modes.two_link",
-                                                                    "modes.puma3"))
+    p.write_text(TWO_LINK.replace('"two_link"', '"puma3"').replace("variants.two_link",
+                                                                    "variants.puma3"))
     r = pumasim.robot(str(p))
     assert r.name.startswith("puma3 (") and r.dof == 2
     assert pumasim.robot("puma3").dof == 3
@@ -252,7 +252,7 @@ def test_a_builtin_name_with_other_sizes_is_qualified(tmp_path):
     (("inertia = [0.001, 0.013, 0.013]", "inertia = [0.1, 0.013, 0.013]"),
      r"link 2\.inertia: .*triangle inequality"),
     (("a = 0.5", "a = 'long'"), r"link 2\.a: must be a number"),
-    (('opspace = "planar"', 'opspace = "polar"'), r"modes\.two_link\.opspace"),
+    (('opspace = "planar"', 'opspace = "polar"'), r"variants\.two_link\.opspace"),
 ])
 def test_invalid_tables_name_the_row_and_field(tmp_path, edit, where):
     p = tmp_path / "bad.toml"
@@ -283,5 +283,33 @@ def test_invalid_standard_and_prm_inputs(tmp_path):
         pumasim.robot(str(tmp_path / "none.prm"))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        with pytest.raises(ModelError, match="no mode 'puma9'"):
+        with pytest.raises(ModelError, match="no variant 'puma9'"):
             pumasim.robot(PRM + ":puma9")
+
+
+def test_old_modes_tables_still_load_with_a_deprecation_warning(tmp_path):
+    """[modes.NAME] is the old name of [variants.NAME] (a "mode" is a control mode): a file
+    written with it loads the same robot and says the new name."""
+    from pumasim.model import compile_mode, compile_variant, load_chain, load_model
+    old, new = tmp_path / "old_arm.toml", tmp_path / "new_arm.toml"
+    old.write_text(TWO_LINK.replace("[variants.two_link]", "[modes.two_link]"))
+    new.write_text(TWO_LINK)
+    with pytest.warns(DeprecationWarning, match=r"\[variants\.NAME\]"):
+        a = load_model(str(old))
+    b = load_model(str(new))
+    assert a.name == b.name == "two_link" and a.opspace == b.opspace == "planar"
+    assert np.array_equal(a.placement, b.placement) and a.active == b.active
+    with pytest.warns(DeprecationWarning, match=r"\[modes\.NAME\]"):
+        assert list(load_chain(str(old)).variants) == ["two_link"]
+    both = tmp_path / "both.toml"
+    both.write_text(TWO_LINK + TWO_LINK[TWO_LINK.index("[variants.two_link]"):].replace(
+        "[variants.two_link]", "[modes.two_link]"))
+    with pytest.raises(ModelError, match=r"both \[modes\.\*\] and \[variants\.\*\]"):
+        load_chain(str(both))
+    chain = load_chain(str(new))
+    with pytest.warns(DeprecationWarning, match="ChainSpec.variants"):
+        assert chain.modes is chain.variants
+    with pytest.warns(DeprecationWarning, match="compile_variant"):
+        assert compile_mode(chain, "two_link").name == compile_variant(chain, "two_link").name
+    with pytest.warns(DeprecationWarning, match=r"variant=\.\.\."):
+        assert load_model(str(new), mode="two_link").name == "two_link"

@@ -78,7 +78,7 @@ def test_builtin_sweep_equals_a_local_call(client):
     ref = pumasim.simulate_batch("puma3", "proj2", **kw)
     from pumasim._dask import simulate_batch_dask
     out = simulate_batch_dask(client, "puma3", "proj2", (), dict(kw), chunk_size=10,
-                              progress=False)
+                              progress=False, run=pumasim.simulate_batch)
     same(out, ref, every=3)
     same(pumasim.simulate_batch("puma3", "proj2", client=client, **kw), ref, every=3)
 

@@ -64,24 +64,25 @@ def _law_file(name, text):
     return path
 
 
-def _run_chunk(robot, mode, goal, kwargs, law):
-    """One chunk on a worker: a plain simulate_batch call."""
-    from .robot import _user_robots, robot as get_robot
-    from .sim import simulate_batch
+def _run_chunk(run, robot, mode, goal, kwargs, law):
+    """One chunk on a worker: a plain call of ``run`` (simulate_batch)."""
+    from .robot import register_robot, robot as get_robot
     try:
         get_robot(robot.name)
     except Exception:                     # a user robot: known by name on this worker too
-        _user_robots.setdefault(robot.name, robot)
+        register_robot(robot)
     if law is not None:
         kwargs = dict(kwargs, controller=_law_file(*law))
-    return simulate_batch(robot, mode, *goal, **kwargs)
+    return run(robot, mode, *goal, **kwargs)
 
 
-def simulate_batch_dask(client, robot, mode, goal, kwargs, chunk_size=None, progress=True):
+def simulate_batch_dask(client, robot, mode, goal, kwargs, chunk_size=None, progress=True, *,
+                        run):
     """simulate_batch's runs on ``client``'s workers (see the module's docstring); ``kwargs``
-    are simulate_batch's keyword arguments."""
+    are simulate_batch's keyword arguments and ``run`` is simulate_batch itself (each worker
+    calls it on its chunk; passed in so that this module does not import pumasim.sim, which
+    imports it)."""
     from .robot import InputError, Robot, robot as get_robot
-    from .sim import MODES
     from .modes import MODES as MODE_TABLE
     r = robot if isinstance(robot, Robot) else get_robot(robot)
     controller = kwargs.pop("controller", None)
@@ -91,7 +92,7 @@ def simulate_batch_dask(client, robot, mode, goal, kwargs, chunk_size=None, prog
         if not p.is_file():
             raise InputError(f"no controller file {str(p)!r}")
         law = (p.name, p.read_text(encoding="utf-8"))
-    elif mode not in MODES:
+    elif mode not in MODE_TABLE:
         raise InputError(f"simulate_batch runs built-in modes or the compiled laws of a "
                          f"controller=FILE; unknown {mode!r}")
     N = batch_size(*(kwargs.get(k) for k in PER_RUN))
@@ -110,7 +111,7 @@ def simulate_batch_dask(client, robot, mode, goal, kwargs, chunk_size=None, prog
     futures = []
     for lo, hi in zip(edges[:-1], edges[1:]):
         kw = {k: (np.asarray(v)[lo:hi] if k in split else v) for k, v in kwargs.items()}
-        futures.append(client.submit(_run_chunk, r, mode, tuple(goal), kw, law,
+        futures.append(client.submit(_run_chunk, run, r, mode, tuple(goal), kw, law,
                                      pure=False))
     index = {f.key: i for i, f in enumerate(futures)}
     parts = [None] * len(futures)

@@ -11,7 +11,9 @@ report``, the Simulator's first run; the shell, the view and ``pumasim run`` sho
 (the control laws, the physics step, the compiled-law state) on the second core while the
 report's kinematics sections compile and draw; the loop around them then compiles in the
 report's process, loading its parts from the cache. With a warm cache they only load and exit.
-A failure here only means compiling later.
+A failure here only means compiling later. What each process runs is in
+:mod:`pumasim._warmup` (it builds a Simulator; this module imports none of pumasim, so that
+the Simulator can call :func:`announce`).
 """
 from __future__ import annotations
 
@@ -99,7 +101,7 @@ def start():
     procs = []
     for part in PARTS:
         try:
-            procs.append(subprocess.Popen([sys.executable, "-m", "pumasim._warm", part],
+            procs.append(subprocess.Popen([sys.executable, "-m", "pumasim._warmup", part],
                                           stdout=subprocess.DEVNULL,
                                           stderr=subprocess.DEVNULL))
         except OSError:
@@ -114,55 +116,3 @@ def finish(procs, timeout=300):
             p.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
             p.kill()
-
-
-def _setup():
-    """A proj2 simulator and the exact arguments its compiled loop passes to its parts."""
-    import numpy as np
-    from .sim import Simulator
-    sim = Simulator("puma3")
-    sim.set_mode("proj2")
-    sp = sim._plan.setpoints(sim.dt * np.arange(2))
-    kp, kv = (np.array(g, float) for g in sim.gains["proj2"])
-    return sim, sp, kp, kv, sim._work()
-
-
-def control():
-    from . import _simkernels as sk
-    sim, sp, kp, kv, W = _setup()
-    L = sim._law("proj2", kp, kv)
-    sk.control(sim.robot._K, L.flags, sim.q.copy(), sim.dq.copy(), L.kp, L.kv,
-               *(a[0] for a in sp), L.lim, L.dq_max, L.obst, L.line, False, W[22][0],
-               W[23][0], W[23][1], W[24], W)
-
-
-def physics():
-    from . import _simkernels as sk
-    sim, sp, kp, kv, W = _setup()
-    P = sim._physics()
-    fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
-    q, dq, tau = sim.q.copy(), sim.dq.copy(), W[22][1]
-    tau[:] = 0.0
-    sk.physics_tick(sim.robot._K, fr, q, dq, tau, P.dt, P.nsub, P.flags[0], P.flags[2],
-                    P.dq_bound, W)
-    sk.finish_torque(q, tau, fr, P.tau_max, P.jl, P.flags[3], P.flags[1])
-    sk.spring_torque(sim.robot._K, q, int(P.spring[0]), P.spring, tau, W[0])
-
-
-def state():
-    """The compiled user law's state (sk.servo_state), with the types the loop passes."""
-    from . import _simkernels as sk
-    sim, sp, kp, kv, W = _setup()
-    L = sim._law("proj2", kp, kv)
-    SP = sk.Setpoints(*sp, 3)
-    sk.servo_state(sim.robot._K, L, sim.q.copy(), sim.dq.copy(), 0.0, 0.0, SP, 0, W)
-
-
-def main(part="all"):
-    for name, fn in (("control", control), ("physics", physics), ("state", state)):
-        if part in (name, "all"):
-            fn()
-
-
-if __name__ == "__main__":
-    main(*sys.argv[1:2])

@@ -127,8 +127,8 @@ def _cmd_run(a):
     from .recording import Interrupted
     from .sim import SimulationError, Simulator, goal_from_user
     if a.out:
-        from .recording import _fmt, check_writable
-        _fmt(a.out)
+        from .recording import check_writable, format_of
+        format_of(a.out)
         check_writable(a.out)
     sim = Simulator(a.robot, dt=a.dt, friction=not a.no_friction,
                     torque_limits=not a.no_torque_limits, joint_stops=a.joint_stops)
@@ -247,7 +247,9 @@ def _cmd_shell(a):
 
 def _live_args(s, speed_default, speed_help):
     """The arguments of a live session (shell, view): robot, speed and where to serve."""
-    s.add_argument("--robot", default="puma3")
+    s.add_argument("--robot", default="puma3", help="a robot (puma560, puma1, puma3, puma4, "
+                   "rrr) or a model file (.toml, .prm; FILE:VARIANT for one of its variants) "
+                   "(default: %(default)s)")
     s.add_argument("--speed", default=speed_default, help=speed_help)
     s.add_argument("--port", type=_port, default=8080)
     s.add_argument("--host", default="127.0.0.1",
@@ -315,7 +317,7 @@ def build_parser():
     s.add_argument("args", nargs="*", help="the mode's goal values (radians and metres; "
                    "degrees for the angles with --deg)")
     s.add_argument("--robot", default="puma3", help="a robot (listed below) or a model file "
-                   "(.toml, .prm) (default: %(default)s)")
+                   "(.toml, .prm; FILE:VARIANT for one of its variants) (default: %(default)s)")
     s.add_argument("--duration", type=_finite, default=None,
                    help="simulated seconds (default: the mode's plan: a spline's duration "
                    f"+ {SETTLE:g} s, proj2 one revolution (5 s), proj3 20 s; else "

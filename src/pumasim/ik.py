@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from .robot import InputError, check_vec
+from .checks import InputError, check_vec
 
 __all__ = ["UnreachableError", "solve", "branch_names"]
 

@@ -27,7 +27,7 @@ import numpy as np
 
 import ctypes
 
-from .recording import RecordingStream, SaveError, _fmt, check_writable
+from .recording import RecordingStream, SaveError, check_writable, format_of
 from .robot import InputError
 from .settings import Settings, setting_property, validate
 from .sim import SimulationError, Simulator
@@ -300,7 +300,7 @@ class LiveSim:
         """Record every tick to ``path`` from now on. The path is checked now (extension,
         folder, permission); the ticks stream to ``<path>.part`` while gathering."""
         path = Path(path)
-        _fmt(path)                       # unknown extension: a clear error now, not at stop
+        format_of(path)                   # unknown extension: a clear error now, not at stop
         if path.suffix.lower() == ".part":
             raise InputError("gather to .csv, .npz, .mat or .txt (.part is the running file)")
         check_writable(path)
@@ -341,7 +341,7 @@ class LiveSim:
     def gather_save(self, path):
         """Save the gather whose save failed to ``path``: (path, rows)."""
         path = Path(path)
-        _fmt(path)
+        format_of(path)
         with self.lock:
             if self.unsaved is None:
                 raise InputError("no unsaved gather")

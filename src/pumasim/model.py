@@ -1,8 +1,9 @@
 """Robot descriptions: modified-DH chains with inertial, friction and limit data.
 
 A model file (TOML, shipped in ``pumasim/data``) describes the *full* chain of a robot and the
-modes it can run in (which joints move, which operational-space coordinates are used). Loading
-validates every field; :func:`compile_mode` turns one mode into a :class:`Model`: the chain of
+variants it can run as (which joints move, which operational-space coordinates are used; the
+TOML's ``[variants.NAME]`` tables, e.g. the Puma's puma1/puma3/puma4). Loading validates every
+field; :func:`compile_variant` turns one variant into a :class:`Model`: the chain of
 the moving joints only, with frozen joints (rigid at 0) merged into the bodies before them. That
 reduction is exact: a frozen joint with q = 0 is a constant transform.
 
@@ -13,13 +14,14 @@ from __future__ import annotations
 
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ModelError", "Link", "ChainSpec", "Model", "load_chain", "compile_mode",
+__all__ = ["ModelError", "Link", "ChainSpec", "Model", "load_chain", "compile_variant",
            "available_models", "read_prm", "dh_transform", "chain_from_prm", "load_model",
            "from_dh"]
 
@@ -58,8 +60,15 @@ class ChainSpec:
     gravity: tuple
     base: tuple
     limits: dict
-    modes: dict
+    variants: dict          # name -> {active, opspace, position_axes, angle_weights}
     source: str = ""
+
+    @property
+    def modes(self):
+        """Deprecated name of :attr:`variants` (a "mode" is a control mode)."""
+        warnings.warn("ChainSpec.modes is now ChainSpec.variants", DeprecationWarning,
+                      stacklevel=2)
+        return self.variants
 
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -186,11 +195,20 @@ def _parse(data: dict, source: str) -> ChainSpec:
         if k not in limits:
             _err(f"{source}: limits", f"unknown field {k!r}; accepted: {sorted(limits)}")
         limits[k] = _num(f"{source}: limits.{k}", v, positive=True)
-    modes = {}
-    raw_modes = data.get("modes") or {name: {"active": list(range(1, len(links) + 1)),
-                                             "opspace": "position_quaternion"}}
-    for mname, m in raw_modes.items():
-        where = f"{source}: modes.{mname}"
+    key = "variants"
+    if "modes" in data:                   # the old name of [variants.NAME]
+        if "variants" in data:
+            _err(source, "has both [modes.*] and [variants.*] tables; [modes.NAME] is the old "
+                         "name of [variants.NAME]: keep only [variants.*]")
+        warnings.warn(f"{source}: [modes.NAME] tables are now called [variants.NAME] (a "
+                      f"'mode' is a control mode); rename them in the file", DeprecationWarning,
+                      stacklevel=4)
+        key = "modes"
+    variants = {}
+    raw_variants = data.get(key) or {name: {"active": list(range(1, len(links) + 1)),
+                                            "opspace": "position_quaternion"}}
+    for mname, m in raw_variants.items():
+        where = f"{source}: {key}.{mname}"
         act = m.get("active")
         if (not isinstance(act, list) or not act or
                 any(not isinstance(j, int) or not 1 <= j <= len(links) for j in act) or
@@ -207,13 +225,13 @@ def _parse(data: dict, source: str) -> ChainSpec:
         if op in ("planar", "angle", "position_angle"):
             w = _vec(where + ".angle_weights", w, len(act))
         if op == "planar" and len(axes) != 2:
-            _err(where + ".position_axes", "a planar mode needs exactly two axes")
+            _err(where + ".position_axes", "a planar variant needs exactly two axes")
         if op == "position_quaternion" and len(axes) != 3:
             _err(where + ".position_axes", "position_quaternion needs the three axes")
-        modes[mname] = {"active": tuple(act), "opspace": op, "position_axes": tuple(axes),
+        variants[mname] = {"active": tuple(act), "opspace": op, "position_axes": tuple(axes),
                         "angle_weights": None if w is None else tuple(w)}
     return ChainSpec(name=name, links=links, end_effector=ee, tip=tip, gravity=grav,
-                     base=tuple(map(tuple, b.tolist())), limits=limits, modes=modes,
+                     base=tuple(map(tuple, b.tolist())), limits=limits, variants=variants,
                      source=source)
 
 
@@ -245,7 +263,7 @@ def available_models() -> dict:
     for f in _shipped_files():
         if f.startswith("gains"):
             continue
-        for m in load_chain(f).modes:
+        for m in load_chain(f).variants:
             out[m] = f
     return out
 
@@ -296,7 +314,7 @@ def _move(T, body):
 
 @dataclass(frozen=True, eq=False)
 class Model:
-    """One mode of a robot: the chain of its moving joints, ready for the kernels.
+    """One variant of a robot: the chain of its moving joints, ready for the kernels.
 
     Attributes are plain NumPy arrays (read-only). ``placement[j]`` is the constant transform
     from moving joint j-1's frame (after its rotation; the world for j = 0) to joint j's frame
@@ -351,15 +369,28 @@ class Model:
         return from_dh(links, **kw)
 
     @classmethod
-    def from_file(cls, path, mode=None):
-        """One mode of a ``.toml`` or ``.prm`` model file (see :func:`load_model`)."""
-        return load_model(path, mode)
+    def from_file(cls, path, variant=None, *, mode=None):
+        """One variant of a ``.toml`` or ``.prm`` model file (see :func:`load_model`)."""
+        return load_model(path, variant, mode=mode)
 
 
-def compile_mode(chain: ChainSpec, mode: str) -> Model:
-    if mode not in chain.modes:
-        raise ModelError(f"{chain.source}: no mode {mode!r}; modes: {sorted(chain.modes)}")
-    spec = chain.modes[mode]
+def _old_variant_kw(variant, mode, where):
+    """``mode=`` is the old name of ``variant=`` (a "mode" is a control mode)."""
+    if mode is None:
+        return variant
+    warnings.warn(f"{where}(mode=...) is now {where}(variant=...)", DeprecationWarning,
+                  stacklevel=3)
+    if variant is not None and variant != mode:
+        raise ModelError(f"{where}: give variant= only (mode= is its old name)")
+    return mode
+
+
+def compile_variant(chain: ChainSpec, variant: str) -> Model:
+    """The :class:`Model` of one variant of ``chain`` (its moving joints only)."""
+    if variant not in chain.variants:
+        raise ModelError(f"{chain.source}: no variant {variant!r}; variants: "
+                         f"{sorted(chain.variants)}")
+    spec = chain.variants[variant]
     active = spec["active"]
     n = len(active)
     M = np.asarray(chain.base, float)        # constant transform from the last moving frame
@@ -397,7 +428,7 @@ def compile_mode(chain: ChainSpec, mode: str) -> Model:
     merged = [_merge(b) for b in bodies]
     for j, (m, _, _) in enumerate(merged):
         if m <= 0:
-            raise ModelError(f"{chain.source}: mode {mode}: moving body {j + 1} has no mass")
+            raise ModelError(f"{chain.source}: variant {variant}: moving body {j + 1} has no mass")
 
     def arr(attr):
         return np.array([getattr(chain.links[k - 1], attr) for k in active], float)
@@ -408,7 +439,7 @@ def compile_mode(chain: ChainSpec, mode: str) -> Model:
         sel[i, _AXES[a]] = 1.0
     w = np.array(spec["angle_weights"] if spec["angle_weights"] is not None else [], float)
     fields = dict(
-        name=mode, chain=chain, active=active, placement=np.array(placements), tool=M,
+        name=variant, chain=chain, active=active, placement=np.array(placements), tool=M,
         mass=np.array([b[0] for b in merged]), com=np.array([b[1] for b in merged]),
         inertia=np.array([b[2] for b in merged]), armature=arr("motor_inertia"),
         viscous=arr("viscous"), coulomb=arr("coulomb"), static=arr("static"),
@@ -421,6 +452,12 @@ def compile_mode(chain: ChainSpec, mode: str) -> Model:
         if isinstance(v, np.ndarray):
             v.setflags(write=False)
     return Model(**fields)
+
+
+def compile_mode(chain: ChainSpec, mode: str) -> Model:
+    """Deprecated name of :func:`compile_variant`."""
+    warnings.warn("compile_mode is now compile_variant", DeprecationWarning, stacklevel=2)
+    return compile_variant(chain, mode)
 
 
 # --------------------------------------------------------------------------------------------
@@ -522,10 +559,9 @@ def chain_from_prm(path) -> ChainSpec:
     its tip offset). Inertias that break the triangle inequality are corrected as in the
     shipped Puma (see :func:`_physical_inertia`), each change named in a ``UserWarning``. A
     .prm has no torque, speed or acceleration limits: tau_max is unlimited, dq_max 1 rad/s
-    and ddq_max 2 rad/s^2 (pumasim's defaults), also said in the warning. Modes: the full arm
+    and ddq_max 2 rad/s^2 (pumasim's defaults), also said in the warning. Variants: the full arm
     (position + quaternion, named after the file) and, for a 6-link arm, the original's robot
-    types puma1, puma3, puma4 (the shipped Puma's modes)."""
-    import warnings
+    types puma1, puma3, puma4 (the shipped Puma's variants)."""
     p = Path(path)
     source = str(p)
     try:
@@ -565,17 +601,17 @@ def chain_from_prm(path) -> ChainSpec:
     notes.append("no torque, speed or acceleration limits in a .prm: tau_max unlimited, "
                  "dq_max = 1 rad/s, ddq_max = 2 rad/s^2")
     stem = p.stem
-    modes = {stem: {"active": list(range(1, len(links) + 1)), "opspace": "position_quaternion",
-                    "position_axes": ["x", "y", "z"]}}
+    variants = {stem: {"active": list(range(1, len(links) + 1)), "opspace": "position_quaternion",
+                       "position_axes": ["x", "y", "z"]}}
     if len(links) == 6:
-        modes.update({
+        variants.update({
             "puma1": {"active": [2], "opspace": "angle", "angle_weights": [1.0]},
             "puma3": {"active": [2, 3, 5], "opspace": "planar", "position_axes": ["x", "z"],
                       "angle_weights": [1.0, 1.0, 1.0]},
             "puma4": {"active": [1, 2, 3, 5], "opspace": "position_angle",
                       "position_axes": ["x", "y", "z"], "angle_weights": [0.0, 1.0, 1.0, 1.0]}})
     data = {"name": stem, "gravity": prm["gravity"], "link": links, "end_effector": ee,
-            "modes": modes}
+            "variants": variants}
     chain = _parse(data, source)
     warnings.warn(f"{source}: " + "; ".join(notes), UserWarning, stacklevel=4)
     return chain
@@ -590,22 +626,25 @@ def _link_table(link):
     raise ModelError(f"a link must be a dict of [[link]] fields or a Link, got {link!r}")
 
 
-def load_model(path_or_name, mode=None) -> "Model":
-    """One mode (default: the file's first) of a model file: a shipped name, a ``.toml``
-    (modified or standard DH) or a ``.prm`` of the original simulator."""
+def load_model(path_or_name, variant=None, *, mode=None) -> "Model":
+    """One variant (default: the file's first) of a model file: a shipped name, a ``.toml``
+    (modified or standard DH) or a ``.prm`` of the original simulator. (``mode=`` is the
+    deprecated old name of ``variant=``.)"""
+    variant = _old_variant_kw(variant, mode, "load_model")
     chain = chain_from_prm(path_or_name) if str(path_or_name).endswith(".prm") else \
         load_chain(path_or_name)
-    return compile_mode(chain, next(iter(chain.modes)) if mode is None else mode)
+    return compile_variant(chain, next(iter(chain.variants)) if variant is None else variant)
 
 
 def from_dh(links, *, convention="modified", name="custom", end_effector=None,
-            gravity=(0.0, 0.0, -9.81), base=None, limits=None, modes=None, opspace=None,
-            position_axes=None, angle_weights=None, mode=None) -> "Model":
+            gravity=(0.0, 0.0, -9.81), base=None, limits=None, variants=None, opspace=None,
+            position_axes=None, angle_weights=None, variant=None, modes=None,
+            mode=None) -> "Model":
     """A robot from a DH table in Python: ``links`` a list of dicts with the fields of a
     model file's ``[[link]]`` table (alpha, a, d, theta, mass, com, inertia, and optionally
     motor_inertia, viscous, coulomb, static, q_min, q_max, tau_max, dq_max, ddq_max), or
-    :class:`Link` objects; ``convention`` "modified" (Craig) or "standard". Without ``modes``,
-    one mode named ``name`` moves every joint, with op-space coordinates ``opspace`` (default
+    :class:`Link` objects; ``convention`` "modified" (Craig) or "standard". Without
+    ``variants``, one variant named ``name`` moves every joint, with op-space coordinates ``opspace`` (default
     position + quaternion; "planar" takes two ``position_axes`` and ``angle_weights``).
     Validated as a model file: an invalid row raises ModelError naming the link and field.
 
@@ -620,6 +659,13 @@ def from_dh(links, *, convention="modified", name="custom", end_effector=None,
     >>> arm.dof, arm.m
     (2, 3)
     """
+    variant = _old_variant_kw(variant, mode, "from_dh")
+    if modes is not None:                 # the old name of variants=
+        warnings.warn("from_dh(modes=...) is now from_dh(variants=...)", DeprecationWarning,
+                      stacklevel=2)
+        if variants is not None:
+            raise ModelError("from_dh: give variants= only (modes= is its old name)")
+        variants = modes
     if not isinstance(links, (list, tuple)) or not links:
         raise ModelError("from_dh: links must be a non-empty list of link tables")
     data = {"name": name, "convention": convention, "gravity": list(gravity),
@@ -630,7 +676,7 @@ def from_dh(links, *, convention="modified", name="custom", end_effector=None,
         data["base"] = np.asarray(base, float).tolist()
     if limits is not None:
         data["limits"] = dict(limits)
-    if modes is None and opspace is not None:
+    if variants is None and opspace is not None:
         m = {"active": list(range(1, len(links) + 1)), "opspace": opspace}
         if position_axes is not None:
             m["position_axes"] = list(position_axes)
@@ -638,8 +684,8 @@ def from_dh(links, *, convention="modified", name="custom", end_effector=None,
             m["position_axes"] = ["x", "y", "z"]
         if angle_weights is not None:
             m["angle_weights"] = list(angle_weights)
-        modes = {name: m}
-    if modes is not None:
-        data["modes"] = modes
+        variants = {name: m}
+    if variants is not None:
+        data["variants"] = variants
     chain = _parse(data, "from_dh")
-    return compile_mode(chain, next(iter(chain.modes)) if mode is None else mode)
+    return compile_variant(chain, next(iter(chain.variants)) if variant is None else variant)

@@ -238,10 +238,11 @@ def plot_trajectory(prof, out=None, title=None, deg=False, names=None, t=None):
     labs = (f"position ({unit})", f"velocity ({unit}/s)", f"acceleration ({unit}/s²)")
     times = getattr(prof, "times", None)
     marks = list(times) if times is not None else []
-    tb = getattr(prof, "_tb", None)
+    tb = getattr(prof, "tb", None)          # an LSPB: its blend times and per-joint tf
     if tb is not None:
+        tb, tf_joint = np.atleast_1d(tb), np.atleast_1d(prof.tf_joint)
         for j in range(n):
-            T = prof._T[j]
+            T = tf_joint[j]
             marks += [prof.t0 + tb[j], prof.t0 + T - tb[j]] if tb[j] > 0 else []
     for k, (axk, v, lab) in enumerate(zip(ax[:, 0], vals, labs)):
         for j in range(n):

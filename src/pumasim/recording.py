@@ -29,7 +29,8 @@ from urllib.parse import quote, unquote
 import numpy as np
 
 __all__ = ["Recording", "load_recording", "FORMATS", "atomic_write", "RecordingStream",
-           "SaveError", "Interrupted", "interrupts", "check_writable"]
+           "SaveError", "Interrupted", "interrupts", "check_writable", "format_of",
+           "RECORD_LAYOUT", "RECORD_FIELDS"]
 
 FORMATS = {".csv": "csv", ".npz": "npz", ".mat": "mat", ".txt": "gather", ".dat": "gather",
            ".part": "part"}
@@ -43,7 +44,9 @@ _ARRAYS = RECORD_FIELDS + ("mode",)
 PART_MAGIC = b"PUMASIM-PART 1 "
 
 
-def _fmt(path):
+def format_of(path):
+    """The recording format ("csv", "npz", "mat", "gather", "part") that ``path``'s extension
+    names; ValueError naming the accepted extensions for any other."""
     ext = Path(path).suffix.lower()
     if ext not in FORMATS:
         raise ValueError(f"unknown recording format {ext!r} of {str(path)!r}; accepted: "
@@ -310,7 +313,7 @@ class Recording:
         raises :class:`SaveError`; the recording in memory is untouched. The folder must
         exist."""
         path = Path(path)
-        kind = _fmt(path)
+        kind = format_of(path)
         if kind == "part":
             raise ValueError(f"{str(path)!r}: .part files are written by a running recording; "
                              f"save as .csv, .npz, .mat or .txt")
@@ -365,7 +368,7 @@ class RecordingStream:
 
     def __init__(self, target, robot, n, m, mode_names, x_names, meta=None, flush_s=0.5):
         self.target = Path(target)
-        kind = _fmt(self.target)
+        kind = format_of(self.target)
         if kind == "part":
             raise ValueError("the target of a recording must be .csv, .npz, .mat or .txt")
         _check_folder(self.target)
@@ -517,7 +520,7 @@ def load_recording(path, robot=None) -> Recording:
         raise FileNotFoundError(f"no recording at {str(path)!r}")
     if path.is_dir():
         raise ValueError(f"{str(path)!r} is a folder, not a recording")
-    kind = _sniff(path) or _fmt(path)
+    kind = _sniff(path) or format_of(path)
     try:
         rec = _load(path, kind, robot)
     except (FileNotFoundError, MemoryError):

@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import functools
 
-import math
 import os
 
 import numpy as np
 
 from . import _kernels as kn
 from . import orientation as ori
-from .model import Model, available_models, compile_mode, load_chain
+from .checks import InputError, InputTypeError, check_vec
+from .checks import nonneg as _nonneg, short_repr as _short
+from .model import Model, available_models, compile_variant, load_chain
 
 __all__ = ["Robot", "robot", "InputError"]
 
@@ -80,57 +81,6 @@ def _batched(kernel, K, N, *args):
         f.result()
 
 
-class InputError(ValueError):
-    """A bad argument (shape, NaN, range); the message names the value and what is accepted."""
-
-
-class InputTypeError(InputError, TypeError):
-    """An argument of the wrong type (a string, a complex number, an object)."""
-
-
-def _short(value):
-    r = repr(value)
-    return r if len(r) <= 80 else r[:77] + "..."
-
-
-def _as_float(name, value):
-    try:
-        raw = np.asarray(value)
-    except (TypeError, ValueError):        # ragged lists and the like
-        raise InputTypeError(f"{name} must be a numeric array (real numbers), got "
-                             f"{_short(value)}") from None
-    if raw.dtype.kind not in "iuf":
-        what = {"U": "strings", "S": "bytes", "c": "complex numbers", "b": "booleans",
-                "O": "objects"}.get(raw.dtype.kind, f"{raw.dtype}")
-        raise InputTypeError(f"{name} must be numeric (real numbers), got {what}: "
-                             f"{_short(value)}")
-    return raw.astype(float, copy=False)
-
-
-def _nonneg(name, value):
-    """A finite real scalar >= 0."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(
-            value, (int, float, np.integer, np.floating)):
-        raise InputTypeError(f"{name} must be a real number >= 0, got {_short(value)}")
-    v = float(value)
-    if not (math.isfinite(v) and v >= 0):
-        raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
-    return v
-
-
-def check_vec(name, value, n, *, batch=True, finite=True):
-    """Validate an array whose last axis has length n; returns (flat (N, n), batch shape)."""
-    a = _as_float(name, value)
-    if a.ndim == 0 or a.shape[-1] != n or (not batch and a.ndim != 1):
-        want = f"(..., {n})" if batch else f"({n},)"
-        raise InputError(f"{name} must have shape {want}, got shape {a.shape}")
-    if finite and not np.all(np.isfinite(a)):
-        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
-        raise InputError(f"{name} must be finite; {name}[{', '.join(map(str, bad))}] is "
-                         f"{a[bad]}")
-    return np.ascontiguousarray(a.reshape(-1, n)), a.shape[:-1]
-
-
 class Robot:
     """Kinematics and dynamics of one robot model (see :func:`robot`).
 
@@ -143,7 +93,8 @@ class Robot:
 
     def __init__(self, model: Model):
         self.model = model
-        self._K = kn.pack(model)
+        # the packed model record the compiled kernels take (_kernels.pack); _K: its old name
+        self.kernel_model = self._K = kn.pack(model)
         self._Kf = kn.pack_flat(self._K)  # what the Robot's kernels take (one array to unbox)
         n = model.dof
         self._shape1, self._row = (n,), (1, n)
@@ -523,7 +474,7 @@ def _robot_cached(name):
     models = available_models()
     if name not in models:
         raise InputError(f"unknown robot {name!r}; accepted: {', '.join(sorted(models))}")
-    return Robot(compile_mode(load_chain(models[name]), name))
+    return Robot(compile_variant(load_chain(models[name]), name))
 
 
 _user_robots = {}      # name -> Robot of each user model loaded (found by name afterwards)
@@ -546,21 +497,28 @@ def _user_robot(model):
     return r
 
 
-def _file_and_mode(name):
+def register_robot(r):
+    """Make ``robot(r.name)`` find the Robot ``r`` of a user's model (as loading it does;
+    e.g. on a dask worker that received it). A name already registered keeps its Robot;
+    returns the registered one."""
+    return _user_robots.setdefault(r.name, r)
+
+
+def _file_and_variant(name):
     """'arm.toml' -> ('arm.toml', None); 'arm.toml:puma3' -> ('arm.toml', 'puma3')."""
     for ext in (".toml", ".prm"):
         if name.endswith(ext):
             return name, None
-        head, sep, mode = name.rpartition(":")
-        if sep and head.endswith(ext) and mode and not any(c in mode for c in "/\\"):
-            return head, mode
+        head, sep, variant = name.rpartition(":")
+        if sep and head.endswith(ext) and variant and not any(c in variant for c in "/\\"):
+            return head, variant
     return None, None
 
 
 def robot(name: str = "puma3", orientation: str = "quaternion") -> Robot:
     """The robot model ``name``: one of ``puma560``, ``puma1``, ``puma3``, ``puma4``, ``rrr``;
     a model file ``my_arm.toml`` (modified or standard DH) or ``puma560.prm`` (the original's
-    format), optionally ``FILE:MODE`` for one of its modes (default: its first); or a
+    format), optionally ``FILE:VARIANT`` for one of its variants (default: its first); or a
     :class:`~pumasim.model.Model` (``pumasim.Model.from_dh(...)``)."""
     if orientation != "quaternion":      # x's orientation: see Robot.with_orientation
         return robot(name).with_orientation(orientation)
@@ -568,10 +526,10 @@ def robot(name: str = "puma3", orientation: str = "quaternion") -> Robot:
         return _user_robot(name)
     if not isinstance(name, str):
         raise InputError(f"robot name must be a string, got {name!r}")
-    path, mode = _file_and_mode(name)
+    path, variant = _file_and_variant(name)
     if path is not None:
         from .model import load_model
-        return _user_robot(load_model(path, mode))
+        return _user_robot(load_model(path, variant))
     try:
         return _robot_cached(name)
     except InputError:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .robot import InputError, InputTypeError
+from .checks import InputError, InputTypeError
 
 __all__ = ["Setting", "SETTINGS", "Settings", "validate", "check_gains", "GAIN_MAX"]
 

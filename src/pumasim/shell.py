@@ -783,13 +783,14 @@ def _scripted(shell, lines):
             break
 
 
-def main(a=None):
-    """Entry point of ``pumasim shell`` (``a``: the parsed CLI arguments). Exit status 0;
-    2 for a wrong start-up argument; after Ctrl-C / SIGTERM / SIGHUP outside the prompt
-    130 / 143 / 129, once the gather in progress is saved."""
-    if a is None or isinstance(a, list):
-        from .cli import build_parser
-        a = build_parser().parse_args(["shell"] + (a or []))
+def main(a):
+    """Entry point of ``pumasim shell`` (``a``: the arguments parsed by
+    :func:`pumasim.cli.build_parser`; from a list of strings, ``pumasim.cli.main(["shell",
+    ...])``). Exit status 0; 2 for a wrong start-up argument; after Ctrl-C / SIGTERM / SIGHUP
+    outside the prompt 130 / 143 / 129, once the gather in progress is saved."""
+    if a is None or isinstance(a, (list, tuple)):   # the parser lives in cli (which imports us)
+        raise TypeError("pumasim.shell.main takes the parsed arguments; for a list of strings "
+                        "call pumasim.cli.main(['shell', ...])")
     interactive = a.commands is None and sys.stdin.isatty()
     speed = a.speed if a.speed is not None else ("1" if interactive or a.view else "max")
     try:

@@ -49,7 +49,7 @@ from . import orientation as ori
 from .live import LiveSim
 from .model import available_models
 from .modes import MODES
-from .recording import _fmt
+from .recording import format_of
 from .robot import InputError
 from .settings import SETTINGS, check_gains
 from .sim import CIRCLE, goal_angles, goal_from_user
@@ -121,9 +121,7 @@ def skeleton(frames):
 
 def _quat_wxyz(R):
     """Rotation matrices (..., 3, 3) -> unit quaternions (w, x, y, z)."""
-    from ._kernels import _quat
-    R = np.ascontiguousarray(np.asarray(R, float).reshape(-1, 3, 3))
-    return np.array([_quat(R, i) for i in range(R.shape[0])]).reshape(-1, 4)
+    return ori.matrix_to_quaternion(R).reshape(-1, 4)
 
 
 def _val_text(setting, value):
@@ -733,7 +731,7 @@ class Viewer:
         if p.is_absolute() or p.drive or ".." in p.parts or name.startswith("~"):
             raise InputError(f"the Record file must be inside the working folder "
                              f"{self.workdir}: a relative name without '..', got {name!r}")
-        _fmt(p)
+        format_of(p)
         full = self.workdir / p
         root = self.workdir.resolve()
         try:

@@ -1,0 +1,69 @@
+"""The checks every front end shares: the input errors and the validation of arrays and scalars.
+
+A small module of its own so that the modules that need them (robot, ik, settings, ...) import
+it without importing each other; :mod:`pumasim.robot` re-exports the errors
+(``from pumasim.robot import InputError`` keeps working).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["InputError", "InputTypeError", "check_vec", "as_float", "nonneg", "short_repr"]
+
+
+class InputError(ValueError):
+    """A bad argument (shape, NaN, range); the message names the value and what is accepted."""
+
+
+class InputTypeError(InputError, TypeError):
+    """An argument of the wrong type (a string, a complex number, an object)."""
+
+
+# their documented home (``pumasim.robot.InputError``, ``pumasim.InputError``): the name that
+# tracebacks and doctests show, as before this module existed
+InputError.__module__ = InputTypeError.__module__ = "pumasim.robot"
+
+
+def short_repr(value):
+    r = repr(value)
+    return r if len(r) <= 80 else r[:77] + "..."
+
+
+def as_float(name, value):
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):        # ragged lists and the like
+        raise InputTypeError(f"{name} must be a numeric array (real numbers), got "
+                             f"{short_repr(value)}") from None
+    if raw.dtype.kind not in "iuf":
+        what = {"U": "strings", "S": "bytes", "c": "complex numbers", "b": "booleans",
+                "O": "objects"}.get(raw.dtype.kind, f"{raw.dtype}")
+        raise InputTypeError(f"{name} must be numeric (real numbers), got {what}: "
+                             f"{short_repr(value)}")
+    return raw.astype(float, copy=False)
+
+
+def nonneg(name, value):
+    """A finite real scalar >= 0."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+            value, (int, float, np.integer, np.floating)):
+        raise InputTypeError(f"{name} must be a real number >= 0, got {short_repr(value)}")
+    v = float(value)
+    if not (math.isfinite(v) and v >= 0):
+        raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
+    return v
+
+
+def check_vec(name, value, n, *, batch=True, finite=True):
+    """Validate an array whose last axis has length n; returns (flat (N, n), batch shape)."""
+    a = as_float(name, value)
+    if a.ndim == 0 or a.shape[-1] != n or (not batch and a.ndim != 1):
+        want = f"(..., {n})" if batch else f"({n},)"
+        raise InputError(f"{name} must have shape {want}, got shape {a.shape}")
+    if finite and not np.all(np.isfinite(a)):
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        raise InputError(f"{name} must be finite; {name}[{', '.join(map(str, bad))}] is "
+                         f"{a[bad]}")
+    return np.ascontiguousarray(a.reshape(-1, n)), a.shape[:-1]
