@@ -360,3 +360,23 @@ def test_python_law_on_servo_state_equals_formula(robot, mode):
         for a, b in zip(sp, want):
             if not np.all(np.isnan(b)):
                 assert close(a, b, 1e-11), (mode, i)
+
+
+@pytest.mark.parametrize("mode", ["njtrack", "jtrack", "proj1"])
+def test_track_duration_when_the_speed_limit_dominates(mode):
+    """With dqmax = 0.2 rad/s the spline's duration is 1.5 D / dqmax (its peak speed), not
+    sqrt(6 D / ddqmax): the setpoints follow that cubic tick by tick."""
+    sim = pumasim.Simulator("puma3", torque_limits=False)
+    sim.warn = False
+    q0 = proj1_goal_reference() - [0.3, -0.2, 0.1]
+    sim.reset(q=q0)
+    sim.settings.dqmax = 0.2
+    goal = proj1_goal_reference() if mode == "proj1" else q0 + [0.3, -0.2, 0.1]
+    sim.set_mode(mode, *([] if mode == "proj1" else goal))
+    D = np.abs(goal - q0)
+    T = max(np.max(1.5 * D / 0.2), np.max(np.sqrt(6 * D / ref_mod.DDQ_MAX)))
+    assert T == pytest.approx(1.5 * 0.3 / 0.2)
+    assert sim.plan_info["tf"] == pytest.approx(T, rel=1e-12)
+    rec = sim.run_ticks(400)
+    for i in (0, 100, 399):
+        np.testing.assert_allclose(rec.qd[i], cubic(q0, goal, T, i * 0.002)[0], atol=1e-12)
