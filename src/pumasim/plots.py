@@ -101,7 +101,13 @@ def save(fig, path, boxes=False):
     ``boxes=True`` return (path, text boxes, (width, height)) measured before closing."""
     plt = _plt()
     meas = text_boxes(fig) if boxes else None
-    fig.savefig(path, dpi=DPI)
+    import io
+    from .recording import atomic_write
+    buf = io.BytesIO()                  # drawn first, then written all or nothing
+    fig.savefig(buf, dpi=DPI, format=str(path).rsplit(".", 1)[-1].lower()
+                if "." in str(path) else "png")
+    with atomic_write(path, "wb") as fh:
+        fh.write(buf.getvalue())
     plt.close(fig)
     return (path, *meas) if boxes else path
 
