@@ -313,3 +313,46 @@ def test_old_modes_tables_still_load_with_a_deprecation_warning(tmp_path):
         assert compile_mode(chain, "two_link").name == compile_variant(chain, "two_link").name
     with pytest.warns(DeprecationWarning, match=r"variant=\.\.\."):
         assert load_model(str(new), mode="two_link").name == "two_link"
+
+
+def test_x_names_and_ik_are_fields_of_the_variant(tmp_path):
+    """x's names and the analytic IK come from the variant's table (x_names, ik), each with
+    a default from its opspace; a wrong value names the field."""
+    from pumasim.model import IK_KINDS, load_model
+    p = tmp_path / "named.toml"
+    p.write_text(TWO_LINK.replace('"two_link"', '"named_arm"').replace(
+        "[variants.two_link]", "[variants.named_arm]").replace(
+        "angle_weights = [1.0, 1.0]\n",
+        'angle_weights = [1.0, 1.0]\nx_names = ["u", "v", "phi"]\n'))
+    r = pumasim.robot(str(p))
+    assert r.x_names == ["u", "v", "phi"] and r.model.ik is None     # no IK fits 2 joints
+    with pytest.raises(NotImplementedError, match="no analytic IK"):
+        r.ik(r.x([0.1, 0.2]))
+    plain = tmp_path / "plain.toml"
+    plain.write_text(TWO_LINK)
+    d = load_model(str(plain))
+    assert d.x_names == ("x", "y", "alpha") and d.ik is None          # the defaults
+    rrr = resources.files("pumasim.data").joinpath("rrr.toml").read_text()
+    mine = tmp_path / "my_rrr.toml"
+    mine.write_text(rrr.replace('name = "rrr"', 'name = "my_rrr"').replace(
+        "[variants.rrr]", "[variants.my_rrr]").replace('ik = "planar"\n', ""))
+    m = pumasim.robot(str(mine))
+    assert m.model.ik == "planar" and m.x_names == ["x", "y", "alpha"]  # by its opspace
+    q = np.array([0.4, -0.7, 0.2])
+    assert any(np.allclose(s, q) for s in m.ik(m.x(q)))
+    for edit, where in ((('angle_weights = [1.0, 1.0]\n', 'angle_weights = [1.0, 1.0]\n'
+                          'x_names = ["x", "y"]\n'), r"variants\.two_link\.x_names: must be 3"),
+                        (('angle_weights = [1.0, 1.0]\n', 'angle_weights = [1.0, 1.0]\n'
+                          'ik = "polar"\n'), r"variants\.two_link\.ik: must be one of"),
+                        (('angle_weights = [1.0, 1.0]\n', 'angle_weights = [1.0, 1.0]\n'
+                          'ik = "planar"\n'), r"variants\.two_link\.ik: 'planar' solves a "
+                                             r"planar variant of 3 moving joints")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(TWO_LINK.replace(*edit))
+        with pytest.raises(ModelError, match=where):
+            load_model(str(bad))
+    assert set(IK_KINDS) == {"planar", "angle", "puma4", "puma560"}
+    for name, ik in (("puma560", "puma560"), ("puma1", "angle"), ("puma3", "planar"),
+                     ("puma4", "puma4"), ("rrr", "planar")):
+        assert pumasim.robot(name).model.ik == ik
+    assert pumasim.robot("puma3").x_names == ["x", "y", "alpha"]     # the file says so

@@ -191,3 +191,27 @@ def test_matrix_to_quaternion_equals_the_kernels():
     want = np.array([kn._quat(R, i) for i in range(len(R))])
     assert np.array_equal(ori.matrix_to_quaternion(R), want)
     assert ori.matrix_to_quaternion(R.reshape(2, -1, 3, 3)).shape == (2, len(R) // 2, 4)
+
+
+SHIPPED = {"puma560", "puma1", "puma3", "puma4", "rrr"}
+
+
+@pytest.mark.parametrize("name", ["robot", "ik", "recording", "sim"])
+def test_no_special_case_by_robot_name(name):
+    """What differs between robots is a field of the model file (x_names, ik), not a
+    comparison of the robot's name with a shipped one (``name in ("puma3", "rrr")``). The
+    gather reader's column-count table (recording.py) is the one case left: it maps the
+    original's files to robots, see there."""
+    def is_name(e):                       # robot.name, self.name, name
+        return (isinstance(e, ast.Attribute) and e.attr == "name") or \
+            (isinstance(e, ast.Name) and e.id == "name")
+
+    found = []
+    for node in ast.walk(_tree(name)):
+        if isinstance(node, ast.Compare):
+            sides = [node.left, *node.comparators]
+            consts = [c for e in sides for c in ast.walk(e)
+                      if isinstance(c, ast.Constant) and c.value in SHIPPED]
+            if consts and any(is_name(e) for e in sides):
+                found.append((node.lineno, ast.unparse(node)))
+    assert not found, found

@@ -10,6 +10,10 @@
   then joints 2, 3, 5 as the planar arm in the turned arm plane (two elbow branches): four.
 * ``puma1``: q = alpha.
 
+Which of these a robot uses is its model file's ``ik`` field (the variant's table: ``planar``,
+``puma560``, ``puma4``, ``angle``; by default the one its op-space fits, see
+:data:`pumasim.model.IK_KINDS`), not its name.
+
 Every angle is returned in (-pi, pi]; alpha (a sum of joint angles) is matched modulo 2 pi.
 
 The link geometry is read from the model itself (joint frames at q = 0), so the same code
@@ -78,13 +82,14 @@ def _planar_geometry(robot):
 
 
 def branch_names(robot):
-    """Labels of the solutions that ``ik(x)`` returns, in order."""
-    if robot.name == "puma560":
+    """Labels of the solutions that ``ik(x)`` returns, in order (by the model's ``ik``)."""
+    kind = robot.model.ik
+    if kind == "puma560":
         return [f"{s}-{e}-{w}" for s in ("right", "left") for e in ("up", "down")
                 for w in ("noflip", "flip")]
-    if robot.name == "puma1":
+    if kind == "angle":
         return ["only"]
-    if robot.model.opspace == "position_angle":
+    if kind == "puma4" or robot.model.opspace == "position_angle":
         return [f"{s}-{e}" for s in ("right", "left") for e in ("up", "down")]
     return ["up", "down"]
 
@@ -240,13 +245,14 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
     True
     """
     X, bs = check_vec("x", x, robot.m)
-    if robot.model.opspace == "planar":
+    kind = robot.model.ik                 # the model file's choice (pumasim.model.IK_KINDS)
+    if kind == "planar":
         S = _planar_solutions(robot, X, nan_unreachable)
-    elif robot.name == "puma560" or robot.model.opspace == "position_quaternion":
+    elif kind == "puma560":
         S = _puma560_solutions(robot, X, nan_unreachable)
-    elif robot.model.opspace == "position_angle" and robot.dof == 4:
+    elif kind == "puma4":
         S = _puma4_solutions(robot, X, nan_unreachable)
-    elif robot.model.opspace == "angle" and robot.dof == 1:
+    elif kind == "angle":
         S = _wrap(X[:, None, :] / robot.model.angle_weights)
     else:
         raise NotImplementedError(f"no analytic IK for {robot.name!r}; pumasim solves puma1, "
@@ -260,6 +266,6 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
         matches = [i for i, nm in enumerate(names) if nm == key or key in nm.split("-")]
         if not matches:
             raise InputError(f"elbow must be one of {names} (or +1 / -1), got {elbow!r}")
-        S = S[:, matches[0]] if len(matches) == 1 or robot.name != "puma560" else S[:, matches]
+        S = S[:, matches[0]] if len(matches) == 1 or kind != "puma560" else S[:, matches]
         return S.reshape(bs + S.shape[1:])
     return S.reshape(bs + S.shape[1:])

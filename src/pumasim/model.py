@@ -73,6 +73,25 @@ class ChainSpec:
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 _OPSPACE = ("planar", "angle", "position_angle", "position_quaternion")
+# the analytic inverse kinematics pumasim has (pumasim.ik), a variant's ``ik`` field: its
+# opspace and number of moving joints
+IK_KINDS = {"planar": ("planar", 3), "angle": ("angle", 1), "puma4": ("position_angle", 4),
+            "puma560": ("position_quaternion", 6)}
+
+
+def _x_size(opspace, axes):
+    return len(axes) + (4 if opspace == "position_quaternion" else 1)
+
+
+def default_x_names(opspace, axes):
+    """x's coordinate names of a variant without an ``x_names`` field."""
+    return tuple(axes) + (("qw", "qx", "qy", "qz") if opspace == "position_quaternion" else
+                          ("alpha",))
+
+
+def _default_ik(opspace, dof):
+    """The analytic IK that fits a variant without an ``ik`` field (None: none does)."""
+    return next((k for k, fits in IK_KINDS.items() if fits == (opspace, dof)), None)
 
 
 def dh_transform(alpha, a, d, theta, symbolic=False):
@@ -228,8 +247,23 @@ def _parse(data: dict, source: str) -> ChainSpec:
             _err(where + ".position_axes", "a planar variant needs exactly two axes")
         if op == "position_quaternion" and len(axes) != 3:
             _err(where + ".position_axes", "position_quaternion needs the three axes")
+        xn = m.get("x_names")
+        if xn is not None and (not isinstance(xn, list) or len(xn) != _x_size(op, axes) or
+                               any(not isinstance(s, str) or not s for s in xn) or
+                               len(set(xn)) != len(xn)):
+            _err(where + ".x_names", f"must be {_x_size(op, axes)} distinct names (one per "
+                                     f"coordinate of x), got {xn!r}")
+        ik = m.get("ik", _default_ik(op, len(act)))
+        if ik is not None and ik not in IK_KINDS:
+            _err(where + ".ik", f"must be one of {list(IK_KINDS)}, got {ik!r}")
+        if ik is not None and IK_KINDS[ik] != (op, len(act)):
+            _err(where + ".ik", f"{ik!r} solves a {IK_KINDS[ik][0]} variant of "
+                                f"{IK_KINDS[ik][1]} moving joints; this one is {op} with "
+                                f"{len(act)}")
         variants[mname] = {"active": tuple(act), "opspace": op, "position_axes": tuple(axes),
-                        "angle_weights": None if w is None else tuple(w)}
+                           "angle_weights": None if w is None else tuple(w),
+                           "x_names": default_x_names(op, axes) if xn is None else tuple(xn),
+                           "ik": ik}
     return ChainSpec(name=name, links=links, end_effector=ee, tip=tip, gravity=grav,
                      base=tuple(map(tuple, b.tolist())), limits=limits, variants=variants,
                      source=source)
@@ -346,6 +380,8 @@ class Model:
     frame_parent: np.ndarray    # (K,) moving joint index each DH frame rides on, -1 = world
     frame_offset: np.ndarray    # (K, 4, 4) constant transform from that joint's frame
     limits: dict = field(default_factory=dict)
+    x_names: tuple = ()         # (m,) names of x's coordinates (the variant's x_names)
+    ik: str = None              # the analytic IK (one of IK_KINDS), None: none
 
     @property
     def dof(self):
@@ -447,7 +483,7 @@ def compile_variant(chain: ChainSpec, variant: str) -> Model:
         ddq_max=arr("ddq_max"), gravity=np.array(chain.gravity, float), opspace=spec["opspace"],
         position_axes=axes, selection=sel, angle_weights=w, frame_names=tuple(fnames),
         frame_parent=np.array(fparent, np.int64), frame_offset=np.array(foffset),
-        limits=dict(chain.limits))
+        limits=dict(chain.limits), x_names=spec["x_names"], ik=spec["ik"])
     for key, v in fields.items():
         if isinstance(v, np.ndarray):
             v.setflags(write=False)
@@ -607,7 +643,7 @@ def chain_from_prm(path) -> ChainSpec:
         variants.update({
             "puma1": {"active": [2], "opspace": "angle", "angle_weights": [1.0]},
             "puma3": {"active": [2, 3, 5], "opspace": "planar", "position_axes": ["x", "z"],
-                      "angle_weights": [1.0, 1.0, 1.0]},
+                      "angle_weights": [1.0, 1.0, 1.0], "x_names": ["x", "y", "alpha"]},
             "puma4": {"active": [1, 2, 3, 5], "opspace": "position_angle",
                       "position_axes": ["x", "y", "z"], "angle_weights": [0.0, 1.0, 1.0, 1.0]}})
     data = {"name": stem, "gravity": prm["gravity"], "link": links, "end_effector": ee,

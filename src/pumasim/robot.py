@@ -18,7 +18,7 @@ from . import _kernels as kn
 from . import orientation as ori
 from .checks import InputError, InputTypeError, check_vec
 from .checks import nonneg as _nonneg, short_repr as _short
-from .model import Model, available_models, compile_variant, load_chain
+from .model import Model, available_models, compile_variant, default_x_names, load_chain
 
 __all__ = ["Robot", "robot", "InputError"]
 
@@ -122,13 +122,8 @@ class Robot:
 
     @property
     def x_names(self):
-        names = list(self.model.position_axes)
-        if self.model.opspace == "position_quaternion":
-            names += ["qw", "qx", "qy", "qz"]
-        else:
-            names.append("alpha")
-        if self.name in ("puma3", "rrr"):
-            names = ["x", "y", "alpha"]   # planar convention: y is world Z for puma3
+        md = self.model                   # the variant's x_names (model file), else x, y, ...
+        names = list(md.x_names or default_x_names(md.opspace, md.position_axes))
         if self.orientation != "quaternion":
             names = names[:-4] + list(ori.NAMES[self.orientation])
         return names
