@@ -146,3 +146,10 @@ def test_a_diverged_batch_run_leaves_nan_not_garbage():
     k = out["ticks"][1]
     assert np.all(np.isnan(out["q"][1, k + 1:])) and np.all(np.isfinite(out["q"][1, :k]))
     assert np.all(np.isfinite(out["q"][0]))
+
+
+def test_state_data_survives_chunk_boundaries(laws):
+    """A run is computed in chunks of 4096 ticks: the law's data carries over."""
+    sim, rec = run("puma3", "counter", laws, t=9.0)
+    off = dict(zip(sk.STATE_FIELDS, sim.compiled_laws["counter"].off))
+    assert len(rec) == 4500 and sim._state_buf[off["data"]] == 4500

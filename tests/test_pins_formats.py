@@ -159,3 +159,13 @@ def test_a_log_saved_as_data_mat_loads_by_its_content(tmp_path):
         renamed = saved.rename(tmp_path / f"renamed{ext}.dat")
         back = load_recording(renamed, robot="puma3")
         np.testing.assert_allclose(back.tau, r.tau, atol=5e-7, err_msg=ext)
+
+
+def test_gather_files_of_every_robot_are_recognised_by_their_width(tmp_path):
+    """1 + 4n + 3m columns: puma1 8, puma3 22, puma4 29, puma560 46."""
+    for robot, width in (("puma1", 8), ("puma3", 22), ("puma4", 29), ("puma560", 46)):
+        r = pumasim.robot(robot)
+        rec = distinct_recording(r.dof, r.m, robot=robot)
+        path = rec.save(tmp_path / f"{robot}.txt")
+        assert np.loadtxt(path).shape[1] == width
+        assert load_recording(path).robot == robot

@@ -380,3 +380,22 @@ def test_track_duration_when_the_speed_limit_dominates(mode):
     rec = sim.run_ticks(400)
     for i in (0, 100, 399):
         np.testing.assert_allclose(rec.qd[i], cubic(q0, goal, T, i * 0.002)[0], atol=1e-12)
+
+
+def test_sbound_setting_reaches_the_decoupled_laws():
+    """The singularity bound is a setting: with sbound = 0.3 the decoupled goto's Lambda is
+    the damped inverse of the reference at that bound (not at the default 0.01)."""
+    ref = reference("puma3")
+    q, dq = np.array([0.2, 0.8, -0.6]), np.array([0.1, -0.2, 0.3])
+    kp, kv = np.full(3, 100.0), np.full(3, 20.0)
+    sim = pumasim.Simulator("puma3", torque_limits=False)
+    sim.reset(q=q, dq=dq)
+    sim.settings.sbound = 0.3
+    goal = ref.x(q) + [0.05, -0.03, 0.1]
+    sim.set_mode("goto", *goal, kp=kp, kv=kv)
+    rec = sim.run_ticks(1)
+    sp = (np.full(3, np.nan), np.zeros(3), np.zeros(3), goal, np.zeros(3), np.zeros(3))
+    s = State(ref, q, dq, sbound=0.3)
+    assert s.smin < 0.3                                   # the damping is active there
+    assert close(rec.tau[0], law("goto", s, sp, kp, kv), 1e-8)
+    assert not close(rec.tau[0], law("goto", State(ref, q, dq), sp, kp, kv), 1e-6)

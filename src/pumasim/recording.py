@@ -664,7 +664,7 @@ def _load(path, kind, robot):
     if data.size == 0:
         raise _not_a_recording(path, "no data rows")
     if robot is None:
-        robot = {22: "puma3", 9: "puma1", 29: "puma4", 46: "puma560"}.get(data.shape[1])
+        robot = {22: "puma3", 8: "puma1", 29: "puma4", 46: "puma560"}.get(data.shape[1])
         if robot is None:
             raise ValueError(f"{path}: {data.shape[1]} columns; pass robot= to read it")
     from .robot import robot as get_robot
