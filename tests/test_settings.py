@@ -37,6 +37,8 @@ def bad_values(s, n):
         return ["maybe", 2, 0.5, None, [True]]
     base = [math.nan, -math.inf, "0.1x", 1 + 2j, None, s.hi * 10 if math.isfinite(s.hi) else -1,
             s.lo - 1 if math.isfinite(s.lo) else math.nan]
+    if s.lo_open:
+        base.append(s.lo)                  # the open end itself (vmax = 0) is refused
     if s.shape == "joint":
         base += [np.ones(n + 1), [0.1] * (n - 1) if n > 1 else [0.1, 0.2], [[0.1] * n]]
     return base
