@@ -153,3 +153,27 @@ def test_state_data_survives_chunk_boundaries(laws):
     sim, rec = run("puma3", "counter", laws, t=9.0)
     off = dict(zip(sk.STATE_FIELDS, sim.compiled_laws["counter"].off))
     assert len(rec) == 4500 and sim._state_buf[off["data"]] == 4500
+
+
+def test_an_unchanged_file_is_compiled_once_a_process(laws, tmp_path):
+    """Loading the same unchanged file again reuses what was compiled (or refused); a changed
+    file is compiled again and runs its new law."""
+    from pumasim import servostate
+    sim = pumasim.Simulator("puma3")
+    sim.warn = False
+    sim.load_controller(laws)
+    before = len(servostate._COMPILED)
+    sim.load_controller(laws)              # again, unchanged: nothing compiled
+    assert len(servostate._COMPILED) == before
+    assert "proj2" in sim.compiled_laws and "usesdict" not in sim.compiled_laws
+    p = tmp_path / "laws.py"
+    p.write_text("def proj2(state):\n    return state.G\n")
+    sim.load_controller(p)
+    sim.reset(proj1_goal(sim.robot))
+    sim.set_mode("proj2")
+    rec = sim.run(0.02)
+    np.testing.assert_allclose(rec.tau, sim.robot.gravity(rec.q), atol=1e-12)
+    p.write_text("def proj2(state):\n    return state.G * 0.0 + 1.0\n")   # a new size
+    sim.load_controller(p)
+    sim.set_mode("proj2")
+    np.testing.assert_allclose(sim.run(0.02).tau, 1.0)

@@ -82,10 +82,34 @@ class CompiledLaw:
         return f"<compiled law {self.name}>"
 
 
-def compile_law(fn, robot, k, siblings=()):
+_COMPILED = {}          # (key, n, m, mt, k) -> CompiledLaw or LawCompileError
+
+
+def compile_law(fn, robot, k, siblings=(), key=None):
     """Compile ``fn(state) -> tau`` for the loop (robot's n, m, m_task; k gains per axis;
     ``siblings``: the other functions of its file, which it may call). Raises
-    :class:`LawCompileError` with numba's reason when it cannot be compiled."""
+    :class:`LawCompileError` with numba's reason when it cannot be compiled.
+
+    ``key`` (the law file's path, size and modification time, and the law's name): a file
+    loaded again unchanged in the same process reuses what was compiled (or refused)."""
+    ck = None if key is None else (key, robot.dof, robot.m, robot.m_task, k)
+    if ck is not None and ck in _COMPILED:
+        got = _COMPILED[ck]
+        if isinstance(got, LawCompileError):
+            raise got
+        return CompiledLaw(fn, got.fn, got.need, robot.dof, robot.m, robot.m_task, k)
+    try:
+        out = _compile_law(fn, robot, k, siblings)
+    except LawCompileError as e:
+        if ck is not None:
+            _COMPILED[ck] = e
+        raise
+    if ck is not None:
+        _COMPILED[ck] = out
+    return out
+
+
+def _compile_law(fn, robot, k, siblings):
     from numba import njit
     from numba.core.errors import NumbaError
     n, m, mt = robot.dof, robot.m, robot.m_task

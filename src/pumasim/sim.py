@@ -772,10 +772,12 @@ class Simulator:
             self._law_siblings[nm] = siblings
         if compile is not False:
             r = self.robot
+            st = path.stat()
+            file_key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
             for nm, fn in laws.items():
                 size = gain_size(nm, r) if nm in MODE_TABLE else r.dof
                 try:
-                    compiled[nm] = compile_law(fn, r, size, siblings)
+                    compiled[nm] = compile_law(fn, r, size, siblings, key=file_key + (nm,))
                 except LawCompileError as e:
                     if compile is True:
                         raise InputError(f"{path}: {e}") from None
