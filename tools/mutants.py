@@ -120,8 +120,8 @@ MUTANTS = [
     ("record: CSV column order", REC, 'for a in ("q", "dq", "tau", "qd"):',
      'for a in ("q", "dq", "qd", "tau"):'),
     ("record: CSV precision 4 digits", REC, 'fmt="%.10g"', 'fmt="%.4g"'),
-    ("record: x column is the setpoint", SK, "R.x[rec, i] = x[i]", "R.x[rec, i] = SP.x[k, i]"),
-    ("record: time of the next tick", SK, "R.t[rec] = t\n", "R.t[rec] = t + P.dt\n"),
+    ("record: x column is the setpoint", SK, "R.x[row, i] = x[i]", "R.x[row, i] = SP.x[k, i]"),
+    ("record: time of the next tick", SK, "R.t[row] = t\n", "R.t[row] = t + 0.002\n"),
     ("record: dx doubled", SK, "        dxout[i] = s\n", "        dxout[i] = 2 * s\n"),
     # --- compiled user laws (servo state) -------------------------------------------------
     ("state: compiled law's G is the built-in law's -G", SK,

@@ -468,6 +468,22 @@ class Setpoints(NamedTuple):
 Record = NamedTuple("Record", [(f, np.ndarray) for f in RECORD_FIELDS])
 
 
+@njit(**_INL)
+def record_row(R, row, t, q, dq, tau, SP, k, x, dx):
+    """Row ``row`` of the recording: the tick's t, q, dq, applied tau, the setpoint qd of
+    tick k, x, dx (J_x dq) and the op-space setpoint xd (pumasim.recording.RECORD_LAYOUT)."""
+    R.t[row] = t
+    for j in range(q.shape[0]):
+        R.q[row, j] = q[j]
+        R.dq[row, j] = dq[j]
+        R.tau[row, j] = tau[j]
+        R.qd[row, j] = SP.q[k, j]
+    for i in range(R.x.shape[1]):
+        R.x[row, i] = x[i]
+        R.dx[row, i] = dx[i]
+        R.xd[row, i] = SP.x[k, i]
+
+
 @njit(**_RAW)
 def run_ticks(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
     """Run len(SP.q) ticks from (q, dq) at time t0 (both updated in place): the law (L), the
@@ -502,16 +518,7 @@ def run_ticks(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
         if not finish_torque(q, tau, fr, P.tau_max, P.jl, jlp, tlim):
             return DIVERGED, k, rec
         if k % every == 0 and rec < R.t.shape[0]:
-            R.t[rec] = t
-            for j in range(n):
-                R.q[rec, j] = q[j]
-                R.dq[rec, j] = dq[j]
-                R.tau[rec, j] = tau[j]
-                R.qd[rec, j] = SP.q[k, j]
-            for i in range(m):
-                R.x[rec, i] = x[i]
-                R.dx[rec, i] = dx[i]
-                R.xd[rec, i] = SP.x[k, i]
+            record_row(R, rec, t, q, dq, tau, SP, k, x, dx)
             rec += 1
         for j in range(n):
             ext[j] = tau[j]
@@ -601,16 +608,8 @@ def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
     flags = P.flags
     ok = finish_torque(q, tau, fr, P.tau_max, P.jl, flags[3], flags[1])
     o = L.off
-    R.t[k] = t
-    for j in range(n):
-        R.q[k, j] = q[j]
-        R.dq[k, j] = dq[j]
-        R.tau[k, j] = tau[j]
-        R.qd[k, j] = SP.q[k, j]
-    for i in range(m):
-        R.x[k, i] = L.state[o[F_X] + i]
-        R.dx[k, i] = L.state[o[F_DX] + i]
-        R.xd[k, i] = SP.x[k, i]
+    record_row(R, k, t, q, dq, tau, SP, k, L.state[o[F_X]:o[F_X] + m],
+               L.state[o[F_DX]:o[F_DX] + m])
     if not ok:
         return TAU_NONFINITE
     ext = W[22][1]
