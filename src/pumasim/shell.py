@@ -802,15 +802,10 @@ def main(a):
     live.listeners.append(lambda msg: print(msg, flush=True))
     viewer = None
     if a.view:
-        from .viewer import Viewer, log_refusals
-        try:
-            viewer = Viewer(live, port=a.port, host=a.host, open_browser=not a.no_browser)
-        except (InputError, ValueError) as e:
-            print(f"pumasim shell: error: {e}", file=sys.stderr)
+        from .viewer import open_view
+        viewer = open_view(live, a, "pumasim shell")
+        if viewer is None:
             return 2
-        log_refusals()
-        if viewer.warning:
-            print(viewer.warning, file=sys.stderr, flush=True)
         print(f"3D view on {viewer.url}", flush=True)
     if interactive or a.view or a.realtime:
         live.start()

@@ -1032,6 +1032,20 @@ def view(target="puma3", *, port=0, host="127.0.0.1", height=520, speed=1.0):
     return v
 
 
+def open_view(live, a, prog):
+    """The view of a command's session (``pumasim view``, ``pumasim shell --view``): the
+    Viewer, with its access log on and its warning printed, or None after one error line."""
+    try:
+        viewer = Viewer(live, port=a.port, host=a.host, open_browser=not a.no_browser)
+    except (InputError, ValueError) as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return None
+    log_refusals()
+    if viewer.warning:
+        print(viewer.warning, file=sys.stderr, flush=True)
+    return viewer
+
+
 def main(a):
     """Entry point of ``pumasim view``: the view and a running simulation, until Ctrl-C."""
     try:
@@ -1040,14 +1054,9 @@ def main(a):
         print(f"pumasim view: error: {e}", file=sys.stderr)
         return 2
     live.listeners.append(lambda msg: print(msg, flush=True))
-    try:
-        viewer = Viewer(live, port=a.port, host=a.host, open_browser=not a.no_browser)
-    except (InputError, ValueError) as e:
-        print(f"pumasim view: error: {e}", file=sys.stderr)
+    viewer = open_view(live, a, "pumasim view")
+    if viewer is None:
         return 2
-    log_refusals()
-    if viewer.warning:
-        print(viewer.warning, file=sys.stderr, flush=True)
     print(f"pumasim view on {viewer.url} (Ctrl-C to stop)", flush=True)
     live.start()
     try:
