@@ -371,7 +371,8 @@ def test_recordings_saved_and_reloaded_with_the_representations_columns(name, tm
         for a in ("x", "dx", "xd", "q"):
             assert np.allclose(getattr(back, a), getattr(rec, a), atol=1e-8), (path, a)
     names, _ = rec.columns()
-    assert names[-19:-1] == [*rec.x_names, *[f"d{n}" for n in rec.x_names],
+    i = names.index(rec.x_names[0])
+    assert names[i:i + 18] == [*rec.x_names, *[f"d{n}" for n in rec.x_names],
                              *[f"{n}_d" for n in rec.x_names]]
 
 

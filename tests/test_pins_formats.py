@@ -14,16 +14,18 @@ from pumasim.recording import Recording, load_recording
 import reference as R
 
 SAMPLE = pathlib.Path(__file__).with_name("gather_sample.txt")
-FIELDS = ("t", "q", "dq", "tau", "qd", "x", "dx", "xd")
+FIELDS = ("t", "q", "dq", "tau", "qd", "x", "dx", "xd", "goal")
+JOINT = ("q", "dq", "qd", "tau", "goal")
 # the original's gather columns (PUMASIM.md): time, q(n), dq(n), qd(n), tau(n), x(m), dx(m),
-# xd(m): 22 columns in the 3-DOF mode
-GATHER_ORDER = ("t", "q", "dq", "qd", "tau", "x", "dx", "xd")
+# xd(m): 22 columns in the 3-DOF mode; its qd column holds the goal, not the setpoint
+GATHER_ORDER = ("t", "q", "dq", "goal", "tau", "x", "dx", "xd")
+GATHER_FIELDS = GATHER_ORDER
 
 
 def blocks(data, n, m, order=GATHER_ORDER):
     out, c = {}, 0
     for f in order:
-        w = 1 if f == "t" else (n if f in ("q", "dq", "qd", "tau") else m)
+        w = 1 if f == "t" else (n if f in JOINT else m)
         out[f] = data[:, c] if f == "t" else data[:, c:c + w]
         c += w
     assert c == data.shape[1]
@@ -35,8 +37,9 @@ def test_original_log_columns_by_value():
     assert raw.shape == (300, 22)
     rec = load_recording(SAMPLE, robot="puma3")
     want = blocks(raw, 3, 3)
-    for f in FIELDS:
+    for f in GATHER_FIELDS:
         np.testing.assert_array_equal(getattr(rec, f), want[f], err_msg=f)
+    np.testing.assert_array_equal(rec.qd, rec.goal)     # the file has no setpoint column
     # what the columns mean, in SI: x is the tip of q (metres, radians) by the independent
     # model; the servo period is 2.014 ms; the arm rests in njmove with goal qd = 0
     pin = pytest.importorskip("pinocchio")
@@ -56,7 +59,7 @@ def distinct_recording(n=3, m=3, N=7, robot="puma3"):
     100 * (index of f + 1) + 10 * k + j + 0.25."""
     vals = {}
     for i, f in enumerate(FIELDS):
-        w = 1 if f == "t" else (n if f in ("q", "dq", "tau", "qd") else m)
+        w = 1 if f == "t" else (n if f in JOINT else m)
         a = 100 * (i + 1) + 10 * np.arange(N)[:, None] + np.arange(w)[None, :] + 0.25
         vals[f] = a[:, 0] if f == "t" else a
     r = pumasim.robot(robot)
@@ -74,11 +77,14 @@ def test_gather_file_layout_is_the_originals(tmp_path, robot):
     raw = np.loadtxt(path)
     assert raw.shape == (len(rec), 1 + 4 * r.dof + 3 * r.m)
     got = blocks(raw, r.dof, r.m)
-    for f in FIELDS:
+    for f in GATHER_FIELDS:
         np.testing.assert_allclose(got[f], getattr(rec, f), atol=5e-7, err_msg=f)
     back = load_recording(path, robot=robot)
-    for f in FIELDS:
+    for f in GATHER_FIELDS:
         np.testing.assert_allclose(getattr(back, f), getattr(rec, f), atol=5e-7, err_msg=f)
+    # the original's qd column is the goal; the setpoint is not in the file
+    np.testing.assert_allclose(back.qd, rec.goal, atol=5e-7)
+    assert not np.allclose(rec.qd, rec.goal)
 
 
 def test_csv_layout_header_names_and_columns(tmp_path):
@@ -89,12 +95,13 @@ def test_csv_layout_header_names_and_columns(tmp_path):
     names = lines[1].split(",")
     assert names == ["t", "q1", "q2", "q3", "dq1", "dq2", "dq3", "tau1", "tau2", "tau3",
                      "qd1", "qd2", "qd3", "x", "y", "alpha", "dx", "dy", "dalpha",
-                     "x_d", "y_d", "alpha_d", "mode"]
+                     "x_d", "y_d", "alpha_d", "qgoal1", "qgoal2", "qgoal3", "mode"]
     data = np.loadtxt(path, delimiter=",", skiprows=2)
     col = {nm: data[:, i] for i, nm in enumerate(names)}
     for f in ("q", "dq", "tau", "qd"):
         for j in range(3):
             np.testing.assert_array_equal(col[f"{f}{j + 1}"], getattr(rec, f)[:, j])
+            np.testing.assert_array_equal(col[f"qgoal{j + 1}"], rec.goal[:, j])
     for j, nm in enumerate(("x", "y", "alpha")):
         np.testing.assert_array_equal(col[nm], rec.x[:, j])
         np.testing.assert_array_equal(col["d" + nm], rec.dx[:, j])
@@ -122,7 +129,7 @@ def test_round_trip_every_field_by_value(tmp_path, ext, robot):
     rec = distinct_recording(r.dof, r.m, robot=robot)
     back = load_recording(rec.save(tmp_path / f"run{ext}"), robot=robot)
     tol = 5e-7 if ext == ".txt" else 0
-    for f in FIELDS:
+    for f in GATHER_FIELDS if ext == ".txt" else FIELDS:
         np.testing.assert_allclose(getattr(back, f), getattr(rec, f), atol=tol, rtol=0,
                                    err_msg=f)
     assert back.robot == robot
@@ -169,3 +176,49 @@ def test_gather_files_of_every_robot_are_recognised_by_their_width(tmp_path):
         path = rec.save(tmp_path / f"{robot}.txt")
         assert np.loadtxt(path).shape[1] == width
         assert load_recording(path).robot == robot
+
+
+def test_a_run_logs_the_commands_goal_beside_its_setpoint(tmp_path):
+    """The original logs the goal in its qd column (PUMASIM.md); pumasim records the
+    setpoint as qd and the goal as goal, and its gather file writes the goal there."""
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("njtrack", 0.3, 0.5, -0.4)
+    sim.run(0.2)
+    sim.set_mode("goto", 0.3, 0.4, 0.1)          # an op-space goal: no joint goal
+    sim.run(0.02)
+    rec = sim.recording
+    j = rec.mode == rec.mode_names.index("njtrack")
+    np.testing.assert_array_equal(rec.goal[j], np.broadcast_to([0.3, 0.5, -0.4], (j.sum(), 3)))
+    assert abs(rec.qd[j][5] - rec.goal[j][5]).max() > 0.2       # the spline is still far
+    assert np.isnan(rec.goal[~j]).all()
+    raw = np.loadtxt(rec.save(tmp_path / "data.txt"))
+    np.testing.assert_allclose(blocks(raw, 3, 3)["goal"], rec.goal, atol=5e-7)
+    for ext in (".csv", ".npz", ".mat"):                 # the setpoint stays in the others
+        back = load_recording(rec.save(tmp_path / f"run{ext}"))
+        np.testing.assert_allclose(back.qd, rec.qd, rtol=1e-9, atol=1e-12, err_msg=ext)
+        np.testing.assert_array_equal(back.goal, rec.goal)
+
+
+def test_files_from_before_the_goal_columns_still_load(tmp_path):
+    """A CSV or .part written without the goal columns loads, its goal the setpoint."""
+    rec = distinct_recording()
+    rec.save(tmp_path / "new.csv")
+    lines = (tmp_path / "new.csv").read_text().splitlines()
+    names = lines[1].split(",")
+    keep = [i for i, nm in enumerate(names) if not nm.startswith("qgoal")]
+    old = [lines[0], ",".join(names[i] for i in keep)]
+    old += [",".join(ln.split(",")[i] for i in keep) for ln in lines[2:]]
+    (tmp_path / "old.csv").write_text("\n".join(old) + "\n")
+    back = load_recording(tmp_path / "old.csv")
+    np.testing.assert_array_equal(back.qd, rec.qd)
+    np.testing.assert_array_equal(back.goal, rec.qd)
+    # a part file of format 1: rows without the goal columns
+    import json
+    head = {"robot": "puma3", "n": 3, "m": 3, "mode_names": list(rec.mode_names),
+            "x_names": list(rec.x_names), "target": "x.csv", "meta": {}}
+    data = rec.columns()[1][:, keep]
+    (tmp_path / "x.csv.part").write_bytes(b"PUMASIM-PART 1 " + json.dumps(head).encode()
+                                          + b"\n" + np.ascontiguousarray(data, "<f8").tobytes())
+    back = load_recording(tmp_path / "x.csv.part")
+    np.testing.assert_array_equal(back.tau, rec.tau)
+    np.testing.assert_array_equal(back.goal, rec.qd)

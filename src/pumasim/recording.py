@@ -2,9 +2,11 @@
 the original simulator's tab-separated gather format, and loaded back from any of them.
 
 Columns (one row per recorded tick): t, q (n), dq (n), tau (n) applied torque after limits,
-qd (n) the joint setpoint actually used, x (m), dx (m), xd (m), mode.
+qd (n) the joint setpoint actually used, x (m), dx (m), xd (m), goal (n) the command's joint
+goal (NaN for op-space goals), mode.
 The gather format (``.txt`` / ``.dat``) is the original's column order:
-time, q, dq, qd, tau, x, dx, xd (22 columns for 3 joints), without mode.
+time, q, dq, qd, tau, x, dx, xd (22 columns for 3 joints), without mode; as in the original,
+its qd column is the command's goal (``goal``), not the spline setpoint.
 
 Durability (docs/saving-and-access.md): every file is written by :func:`atomic_write` (a temporary file
 in the same folder, flushed to disk, then renamed over the target), so the previous file
@@ -30,7 +32,7 @@ import numpy as np
 
 __all__ = ["Recording", "load_recording", "FORMATS", "atomic_write", "RecordingStream",
            "SaveError", "Interrupted", "interrupts", "check_writable", "format_of",
-           "RECORD_LAYOUT", "RECORD_FIELDS"]
+           "RECORD_LAYOUT", "RECORD_FIELDS", "row_width"]
 
 FORMATS = {".csv": "csv", ".npz": "npz", ".mat": "mat", ".txt": "gather", ".dat": "gather",
            ".part": "part"}
@@ -40,8 +42,15 @@ FORMATS = {".csv": "csv", ".npz": "npz", ".mat": "mat", ".txt": "gather", ".dat"
 RECORD_LAYOUT = (("t", ""), ("q", "joint"), ("dq", "joint"), ("tau", "joint"),
                  ("qd", "joint"), ("x", "op"), ("dx", "op"), ("xd", "op"))
 RECORD_FIELDS = tuple(f for f, _ in RECORD_LAYOUT)
-_ARRAYS = RECORD_FIELDS + ("mode",)
-PART_MAGIC = b"PUMASIM-PART 1 "
+_ARRAYS = RECORD_FIELDS + ("goal", "mode")
+PART_MAGIC = b"PUMASIM-PART 2 "
+PART_MAGIC_1 = b"PUMASIM-PART 1 "     # written before the goal columns: read, with goal = qd
+
+
+def row_width(n, m, goal=True):
+    """Numbers per row of :meth:`Recording.columns` (and of a ``.part`` file): t, q, dq, tau,
+    qd, x, dx, xd, goal, mode (``goal=False``: the layout before the goal columns)."""
+    return 2 + (5 if goal else 4) * n + 3 * m
 
 
 def format_of(path):
@@ -235,6 +244,15 @@ class Recording:
     mode_names: tuple = ()
     x_names: tuple = ()
     meta: dict = field(default_factory=dict)
+    # the command's joint goal per row (the original logs it in its qd column); NaN where
+    # the goal is an op-space one; not given: the setpoint qd
+    goal: np.ndarray = None
+
+    def __post_init__(self):
+        if self.goal is None:
+            self.goal = self.qd
+        elif np.shape(self.goal) != np.shape(self.qd):
+            raise ValueError(f"goal has shape {np.shape(self.goal)}, qd {np.shape(self.qd)}")
 
     def __len__(self):
         return len(self.t)
@@ -288,6 +306,8 @@ class Recording:
         for a, pre in (("x", ""), ("dx", "d"), ("xd", "")):
             names += [f"{pre}{nm}{'_d' if a == 'xd' else ''}" for nm in xn]
             cols.append(getattr(self, a))
+        names += [f"qgoal{i + 1}" for i in range(self.n)]
+        cols.append(self.goal)
         names.append("mode")
         cols.append(self.mode[:, None].astype(float))
         return names, np.hstack(cols)
@@ -348,8 +368,9 @@ class Recording:
         return path
 
     def gather_columns(self):
-        """The original gather file's columns: t, q, dq, qd, tau, x, dx, xd."""
-        return np.hstack([self.t[:, None], self.q, self.dq, self.qd, self.tau, self.x,
+        """The original gather file's columns: t, q, dq, qd, tau, x, dx, xd; as the original,
+        its qd is the command's goal (:attr:`goal`), not the setpoint."""
+        return np.hstack([self.t[:, None], self.q, self.dq, self.goal, self.tau, self.x,
                           self.dx, self.xd])
 
 
@@ -374,7 +395,7 @@ class RecordingStream:
         _check_folder(self.target)
         self.part = self.target.with_name(self.target.name + ".part")
         self.n, self.m = int(n), int(m)
-        self.width = 2 + 4 * self.n + 3 * self.m
+        self.width = row_width(self.n, self.m)
         self.head = {"robot": robot, "n": self.n, "m": self.m, "mode_names": list(mode_names),
                      "x_names": list(x_names), "target": self.target.name,
                      "meta": {k: v for k, v in (meta or {}).items()
@@ -471,8 +492,9 @@ class RecordingStream:
 def _load_part(path, keep_status=False, extra=()):
     with open(path, "rb") as fh:
         first = fh.readline()
-        if not first.startswith(PART_MAGIC):
+        if not first.startswith((PART_MAGIC, PART_MAGIC_1)):
             raise _not_a_recording(path, "no part header")
+        goal = first.startswith(PART_MAGIC)
         try:
             head = json.loads(first[len(PART_MAGIC):])
             n, m = int(head["n"]), int(head["m"])
@@ -481,7 +503,7 @@ def _load_part(path, keep_status=False, extra=()):
         except (ValueError, KeyError, TypeError) as e:
             raise _not_a_recording(path, f"bad part header ({e})") from None
         raw = fh.read()
-    width = 2 + 4 * n + 3 * m
+    width = row_width(n, m, goal)
     rows = len(raw) // (8 * width)              # a torn last row (a kill mid-write) is dropped
     data = np.frombuffer(raw[:rows * 8 * width], dtype="<f8").reshape(rows, width)
     if len(extra):
@@ -496,10 +518,13 @@ def _load_part(path, keep_status=False, extra=()):
 
 
 def _from_columns(data, n, m, robot, mode_names, x_names, meta):
-    cols = np.split(data[:, 1:-1], np.cumsum([n, n, n, n, m, m]), axis=1)
+    """A Recording from rows in :meth:`Recording.columns` order (with or without goal)."""
+    goal = data.shape[1] == row_width(n, m)
+    cols = np.split(data[:, 1:-1], np.cumsum([n, n, n, n, m, m, m]), axis=1)
     return Recording(t=data[:, 0].copy(), q=cols[0], dq=cols[1], tau=cols[2], qd=cols[3],
-                     x=cols[4], dx=cols[5], xd=cols[6], mode=data[:, -1].astype(int),
-                     robot=robot, mode_names=mode_names, x_names=x_names, meta=meta)
+                     x=cols[4], dx=cols[5], xd=cols[6], goal=cols[7] if goal else None,
+                     mode=data[:, -1].astype(int), robot=robot, mode_names=mode_names,
+                     x_names=x_names, meta=meta)
 
 
 def _meta_from_header(line):
@@ -548,7 +573,7 @@ def _sniff(path):
         return "mat"
     if head.startswith(b"PK\x03\x04"):
         return "npz"
-    if head.startswith(PART_MAGIC):
+    if head.startswith((PART_MAGIC, PART_MAGIC_1)):
         return "part"
     if head.startswith(b"# pumasim recording"):
         return "csv"
@@ -597,7 +622,7 @@ def _load(path, kind, robot):
             meta = ast.literal_eval(str(z["meta"]))
             if not isinstance(meta, dict):
                 raise ValueError("meta is not a dict")
-            arrays = {a: z[a] for a in _ARRAYS}
+            arrays = {a: z[a] for a in _ARRAYS if a in z.files}
         return Recording(**arrays, robot=str(meta.pop("robot")),
                          mode_names=tuple(meta.pop("mode_names")),
                          x_names=tuple(meta.pop("x_names")), meta=meta)
@@ -622,7 +647,8 @@ def _load(path, kind, robot):
             for k in ("robot", "mode_names", "x_names"):
                 meta.pop(k, None)
         return Recording(t=d["t"].reshape(-1), q=d["q"], dq=d["dq"], tau=d["tau"], qd=d["qd"],
-                         x=d["x"], dx=d["dx"], xd=d["xd"], mode=d["mode"].reshape(-1),
+                         x=d["x"], dx=d["dx"], xd=d["xd"], goal=d.get("goal"),
+                         mode=d["mode"].reshape(-1),
                          robot=str(strings(d["robot"])[0]), mode_names=tuple(names),
                          x_names=tuple(xn), meta=meta)
     if kind == "csv":
@@ -634,11 +660,13 @@ def _load(path, kind, robot):
                                    "(a CSV saved by pumasim has it)")
         meta = _meta_from_header(first)
         n = sum(1 for h in header if h.startswith("q") and h[1:].isdigit())
-        m = (len(header) - 2 - 4 * n) // 3
+        goal = "qgoal1" in header
+        m = (len(header) - row_width(n, 0, goal)) // 3
         if header[:1] != ["t"] or header[-1:] != ["mode"] or n < 1 or m < 1 or \
-                len(header) != 2 + 4 * n + 3 * m:
+                len(header) != row_width(n, m, goal):
             raise _not_a_recording(path, "the second line is not the column names "
-                                   "(t, q1.., dq1.., tau1.., qd1.., x.., dx.., x.._d.., mode)")
+                                   "(t, q1.., dq1.., tau1.., qd1.., x.., dx.., x.._d.., "
+                                   "qgoal1.., mode)")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)     # "no data": an empty recording
             data = np.loadtxt(path, delimiter=",", skiprows=2, ndmin=2)
@@ -675,6 +703,7 @@ def _load(path, kind, robot):
         raise ValueError(f"{path}: {data.shape[1]} columns, but a {robot} gather file has "
                          f"1 + 4n + 3m = {want}")
     c = np.split(data[:, 1:], np.cumsum([n, n, n, n, m, m]), axis=1)
+    # the original's qd column is the goal (the setpoint it followed is not in the file)
     return Recording(t=data[:, 0], q=c[0], dq=c[1], qd=c[2], tau=c[3], x=c[4], dx=c[5],
                      xd=c[6], mode=np.full(len(data), -1), robot=robot,
                      x_names=tuple(r.x_names), meta=meta)

@@ -31,7 +31,7 @@ from .modes import MODES as MODE_TABLE, NAMES, gain_size, law_flags
 from .servostate import (FAILURES, LawCompileError, PythonLawLayout, builtin_law, compile_law,
                          fill_state, python_tick, run_loop)
 from .settings import Settings, check_gains, setting_property, validate
-from .recording import RECORD_FIELDS, RECORD_LAYOUT, Recording
+from .recording import RECORD_FIELDS, RECORD_LAYOUT, Recording, row_width
 from .robot import InputError, Robot, check_vec, robot as get_robot
 from .trajectory import LSPB, Circle, ConstantRate, Cubic, min_duration
 
@@ -239,6 +239,12 @@ class _Plan:
         self.robot, self.q, self.x = robot, q, x
         self.joint, self.op, self.end = joint, op, end
         self.info = info or {}
+
+    @property
+    def goal(self):
+        """The command's joint goal (what the original logs as qd); NaN for op-space goals."""
+        g = self.q if self.q is not None else self.info.get("qd")
+        return np.full(self.robot.dof, np.nan) if g is None else np.asarray(g, float)
 
     def setpoints(self, trel):
         r = self.robot
@@ -943,7 +949,7 @@ class Simulator:
         """Bytes of memory the recording of ``ticks`` servo ticks takes."""
         r = self.robot
         rows = -(-int(ticks) // self.record_every)
-        return rows * 8 * (2 + 4 * r.dof + 3 * r.m)
+        return rows * 8 * row_width(r.dof, r.m)
 
     def run(self, duration, progress=False, out=None, keep=True, _ticks=None):
         """Run for ``duration`` seconds of simulated time; returns the Recording of this run
@@ -1070,8 +1076,11 @@ class Simulator:
         width = {"joint": self.robot.dof, "op": self.robot.m}
         return {f: np.empty((N, width[kind]) if kind else N) for f, kind in RECORD_LAYOUT}
 
-    def _rec(self, R, count, mode):
+    def _rec(self, R, count, mode, goal=None):
+        """A Recording of the loop's record arrays ``R``; ``goal``: the command's joint goal
+        (default: the current plan's)."""
         code = self.modes.index(mode)
+        goal = self._plan.goal if goal is None else goal
         R = {k: v[:count] for k, v in R.items()}
         if self._orientation != "quaternion":      # the loop's quaternion x -> the edges'
             o, k = self._orientation, len(self.robot.model.position_axes)
@@ -1079,6 +1088,7 @@ class Simulator:
             R["x"] = ori.x_from_quaternion(o, R["x"], k)
             R["xd"] = ori.x_from_quaternion(o, R["xd"], k)
         return Recording(**R, mode=np.full(count, code),
+                         goal=np.tile(goal, (count, 1)),
                          robot=self.robot.name, mode_names=tuple(self.modes),
                          x_names=tuple(self.op_robot.x_names))
 
@@ -1163,6 +1173,7 @@ class Simulator:
         r = self.robot
         fn = self.user_laws[self.mode]
         mode = self.mode
+        goal = self._plan.goal              # (the plan changes if the law fails)
         lay = self._python_layout(mode)
         size = lay.shapes["kp"][0]
         try:          # the buffer's copy (the law reads sim.gains through its state)
@@ -1180,7 +1191,7 @@ class Simulator:
 
         def part(rows):
             sel = slice((-k0) % every, rows, every)
-            return self._rec({a: v[sel] for a, v in S.items()}, len(S["t"][sel]), mode)
+            return self._rec({a: v[sel] for a, v in S.items()}, len(S["t"][sel]), mode, goal)
         for k in range(nt):
             self._t = t0 + k * dt
             tau = self._call_user(fn, sp=tuple(a[k] for a in sp), buf=L.state, layout=lay)
@@ -1194,11 +1205,12 @@ class Simulator:
             code = python_tick(K, P, L, SP, k, self._q, self._dq, float(self._t),
                                np.array(tau, float), R, W)
             if code == sk.TAU_NONFINITE:
-                return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode), \
+                return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode, goal), \
                     sk.DIVERGED, k
             self._t = t0 + (k + 1) * dt
             if code != sk.OK:
-                return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode), code, k + 1
+                return (self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode, goal),
+                        code, k + 1)
         return part(nt), sk.OK, nt
 
 
