@@ -53,11 +53,13 @@ def _mosaic(layout, title, size, **kw):
     return fig, ax
 
 
-def text_boxes(fig):
+def text_boxes(fig, draw=True):
     """Every visible text of the figure (titles, axis labels, tick labels, legend and other
     texts) with its box in image pixels, origin at the top left: a list of
-    {"kind", "text", "box": [x0, y0, x1, y1]}, plus the image size (width, height)."""
-    fig.canvas.draw()
+    {"kind", "text", "box": [x0, y0, x1, y1]}, plus the image size (width, height).
+    ``draw=False``: the figure was just drawn at its own dpi (:func:`save`), measure that."""
+    if draw:
+        fig.canvas.draw()
     r = fig.canvas.get_renderer()
     W, H = fig.canvas.get_width_height()
     out = []
@@ -100,12 +102,13 @@ def save(fig, path, boxes=False):
     """Write the figure (PNG at DPI, the image exactly figsize * DPI) and close it; with
     ``boxes=True`` return (path, text boxes, (width, height)) measured before closing."""
     plt = _plt()
-    meas = text_boxes(fig) if boxes else None
     import io
     from .recording import atomic_write
     buf = io.BytesIO()                  # drawn first, then written all or nothing
     fig.savefig(buf, dpi=DPI, format=str(path).rsplit(".", 1)[-1].lower()
                 if "." in str(path) else "png")
+    # the boxes of that drawing (same dpi, the layout done): no second draw
+    meas = text_boxes(fig, draw=False) if boxes else None
     with atomic_write(path, "wb") as fh:
         fh.write(buf.getvalue())
     plt.close(fig)

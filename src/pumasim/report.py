@@ -243,6 +243,7 @@ def _sym_kinematics(model):
     """The rrr arm's DH products from its model file's DH rows, symbolic (sympy)."""
     import sympy as sp
     from .model import dh_transform
+    from .symbolic import simplify_matrix, trig_simplify
     q = sp.symbols("q_1 q_2 q_3", real=True)
     L = sp.symbols("L_1 L_2 L_3", positive=True)
     ch = model.chain
@@ -255,14 +256,14 @@ def _sym_kinematics(model):
         rows.append((sp.nsimplify(lk.alpha / math.pi) * sp.pi, a, sp.nsimplify(lk.d), th))
     base = sp.Matrix(np.round(np.array(ch.base), 12).astype(int).tolist())
     Ts = [dh_transform(*r, symbolic=True) for r in rows]
-    T01 = sp.simplify(base * Ts[0])
+    T01 = simplify_matrix(base * Ts[0])
     T = base
     for Ti in Ts:
         T = T * Ti
-    T = sp.simplify(T)
+    T = simplify_matrix(T)
     F = sp.Matrix([T[0, 3], T[1, 3], sum(q)])
-    J = sp.simplify(F.jacobian(q))
-    det = sp.factor(sp.simplify(sp.expand_trig(J.det())))
+    J = simplify_matrix(F.jacobian(q))
+    det = sp.factor(trig_simplify(sp.expand_trig(J.det())))
     return {"q": q, "L": L, "Lnum": Lnum, "rows": rows, "base": base, "Ts": Ts, "T01": T01,
             "T": T, "F": F, "J": J, "det": det}
 

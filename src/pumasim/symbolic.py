@@ -115,12 +115,15 @@ def _rows(model, offsets=True, base=True):
     return rows, ee_row, tip, params, B
 
 
-def _trig(e):
+def trig_simplify(e):
+    """``trigsimp(expand(e))``: the simplification of every derivation (much faster than
+    ``sympy.simplify`` on these products of sines and cosines, with the same results)."""
     return sp.trigsimp(sp.expand(e)) if e.free_symbols else e
 
 
-def _simp(M, on=True):
-    return M.applyfunc(_trig) if on else M
+def simplify_matrix(M, on=True):
+    """Each entry expanded and trigsimp'd (``on=False``: unchanged)."""
+    return M.applyfunc(trig_simplify) if on else M
 
 
 def _collapse(e):
@@ -175,7 +178,7 @@ class Derivation:
         P = sp.eye(4)
         P[:3, 3] = sp.Matrix(tip)
         Ts.append(tool * P)
-        self.T = [_simp(T, simplify) for T in Ts]
+        self.T = [simplify_matrix(T, simplify) for T in Ts]
         self.T_names = [f"T{j}{j + 1}" for j in range(n)] + [f"T{n}E"]
         self._planar = None
         if self.planar:
@@ -187,7 +190,7 @@ class Derivation:
         """T_0j of the moving joints' frames j = 1..n, then T_0E (simplified products)."""
         out, T = [], sp.eye(4)
         for Ti in self.T:
-            T = _simp(T * Ti, self.simplify)
+            T = simplify_matrix(T * Ti, self.simplify)
             out.append(T)
         return out
 
@@ -198,7 +201,7 @@ class Derivation:
     @functools.cached_property
     def J_geometric(self):
         p = self.T_0E[:3, 3]
-        Jv = _simp(p.jacobian(self.q), self.simplify)
+        Jv = simplify_matrix(p.jacobian(self.q), self.simplify)
         Jw = sp.Matrix.hstack(*[F[:3, 2] for F in self.frames[:-1]])
         return Jv.col_join(Jw)
 
@@ -216,9 +219,9 @@ class Derivation:
         md = self.model
         if md.opspace == "position_quaternion":
             k = len(md.position_axes)
-            return _simp(self.F.jacobian(self.q), self.simplify).col_join(
+            return simplify_matrix(self.F.jacobian(self.q), self.simplify).col_join(
                 self.J_geometric[3:, :]) if k else self.J_geometric[3:, :]
-        return _simp(self.F.jacobian(self.q), self.simplify)
+        return simplify_matrix(self.F.jacobian(self.q), self.simplify)
 
     # ---- planar dynamics -----------------------------------------------------------------
     @property
