@@ -133,6 +133,13 @@ def _quat(T, i):
     return w / nrm, x / nrm, y / nrm, z / nrm
 
 
+@njit(**_OPT)
+def b_quat(R, out):
+    """out[i] = :func:`_quat` of rotation matrix R[i] (R: (N, >=3, >=3), out: (N, 4))."""
+    for i in range(R.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = _quat(R, i)
+
+
 @njit(**_INL)
 def opspace_x(K, T, q, x):
     """Operational-space coordinates of the tip."""

@@ -56,8 +56,6 @@ and rate maps (..., k, 3). Angles are radians.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 __all__ = ["REPRESENTATIONS", "SIZE", "NAMES", "GIMBAL_TOL", "check", "from_x_names",
@@ -262,29 +260,14 @@ def quaternion_to_matrix(Q):
 
 def matrix_to_quaternion(R):
     """Unit quaternions (..., 4) (w, x, y, z), w >= 0, of rotation matrices (..., 3, 3):
-    Shepperd's method, the same arithmetic as the kernels' x of a tip pose."""
+    Shepperd's method, the kernels' own (the x of a tip pose)."""
+    from . import _kernels as kn
     R = np.asarray(R, float)
-    flat = R.reshape(-1, 3, 3)
+    if R.shape[-2:] != (3, 3):
+        raise ValueError(f"rotation matrices must be (..., 3, 3), got shape {R.shape}")
+    flat = np.ascontiguousarray(R.reshape(-1, 3, 3))
     out = np.empty((flat.shape[0], 4))
-    for i, m in enumerate(flat):
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = m.tolist()
-        tr = r00 + r11 + r22
-        if tr > 0.0:
-            s = math.sqrt(tr + 1.0) * 2.0
-            w, x, y, z = 0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s
-        elif r00 > r11 and r00 > r22:
-            s = math.sqrt(1.0 + r00 - r11 - r22) * 2.0
-            w, x, y, z = (r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s
-        elif r11 > r22:
-            s = math.sqrt(1.0 + r11 - r00 - r22) * 2.0
-            w, x, y, z = (r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s
-        else:
-            s = math.sqrt(1.0 + r22 - r00 - r11) * 2.0
-            w, x, y, z = (r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s
-        if w < 0.0:
-            w, x, y, z = -w, -x, -y, -z
-        nrm = math.sqrt(w * w + x * x + y * y + z * z)
-        out[i] = w / nrm, x / nrm, y / nrm, z / nrm
+    kn.b_quat(flat, out)
     return out.reshape(R.shape[:-2] + (4,))
 
 
