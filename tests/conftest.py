@@ -12,3 +12,16 @@ os.environ.setdefault("PUMASIM_CHECK_TYPES", "1")
 @pytest.fixture()
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def sh():
+    """A prompt (pumasim.shell.Shell) on a live puma3 at full speed; what it prints is
+    collected in ``sh.lines`` (helpers.said reads it)."""
+    from pumasim.live import LiveSim
+    from pumasim.shell import Shell
+    out = []
+    s = Shell(LiveSim("puma3", speed="max"), out=out.append)
+    s.lines = out
+    yield s
+    s.live.stop()

@@ -4,13 +4,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 
 import pumasim
 from pumasim.live import BLOCK, LiveSim
+from helpers import wait_until
 from pumasim.recording import (RecordingStream, SaveError, atomic_write, load_recording)
 
 FORMATS = ("csv", "npz", "mat", "txt")
@@ -29,12 +29,7 @@ def _cli(args, cwd, **kw):
 
 
 def _wait_for(cond, timeout=60):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if cond():
-            return True
-        time.sleep(0.1)
-    return False
+    return wait_until(cond, timeout)
 
 
 @pytest.mark.parametrize("ext", FORMATS)

@@ -2,7 +2,6 @@
 mode table's goal kinds in the view (proj1 to the circle start), a link drag, pdebug, the
 notebook view, and the command line's help, durations, warnings and hints."""
 import math
-import time
 
 import numpy as np
 import pytest
@@ -12,10 +11,11 @@ from pumasim.cli import main
 from pumasim.live import LiveSim
 from pumasim.modes import MODES
 from pumasim.settings import SETTINGS
-from pumasim.shell import Shell
 from pumasim.viewer import _label
 
-from test_view import _arm_pixels, _free_port, _wait, browser  # noqa: F401  (fixture)
+from helpers import said, wait_until
+
+from test_view import _arm_pixels, _free_port, browser  # noqa: F401  (fixture)
 
 
 def _valid(s, v):
@@ -44,19 +44,6 @@ def _typed(s, v, deg=True):
     return " ".join(f"{x:.10g}" for x in np.ravel(a))
 
 
-@pytest.fixture
-def sh():
-    out = []
-    s = Shell(LiveSim("puma3", speed="max"), out=out.append)
-    s.lines = out
-    yield s
-    s.live.stop()
-
-
-def _said(sh):
-    text = "\n".join(sh.lines)
-    sh.lines.clear()
-    return text
 
 
 def test_every_setting_through_the_prompt_and_a_bad_value_refused(sh):
@@ -66,12 +53,12 @@ def test_every_setting_through_the_prompt_and_a_bad_value_refused(sh):
         before = settings.get(name)
         want = _valid(s, before)
         sh.execute(f"set {name} {_typed(s, want)}")
-        text = _said(sh)
+        text = said(sh)
         assert not text.startswith("error"), (name, text)
         np.testing.assert_allclose(np.asarray(settings.get(name), float),
                                    np.asarray(want, float), rtol=1e-9, err_msg=name)
         sh.execute(f"get {name}")
-        got = _said(sh)
+        got = said(sh)
         assert got.startswith(f"{name} = ") and s.help in got
         if s.angle:
             assert "deg" in got                        # the prompt's units
@@ -79,23 +66,23 @@ def test_every_setting_through_the_prompt_and_a_bad_value_refused(sh):
         now = settings.get(name)
         bad = _bad(s)
         sh.execute(f"set {name} {bad if isinstance(bad, str) else _typed(s, bad)}")
-        text = _said(sh)
+        text = said(sh)
         assert text.startswith("error: setting ") and name in text, (name, text)
         np.testing.assert_array_equal(np.asarray(settings.get(name)), np.asarray(now))
     sh.execute("set vmax nan")
-    assert "finite" in _said(sh)
+    assert "finite" in said(sh)
     sh.execute("set qmin 1 2")                          # 3 joints: one value or three
-    assert "3 values" in _said(sh)
+    assert "3 values" in said(sh)
     sh.execute("set bogus 1")
-    assert "unknown setting 'bogus'" in _said(sh)
+    assert "unknown setting 'bogus'" in said(sh)
     # settings: all of them, with units in the prompt's units
     sh.execute("settings")
-    text = _said(sh)
+    text = said(sh)
     for name, s in SETTINGS.items():
         assert f"  {name} " in text
     assert "deg/s" in text and "N m s/rad" in text
     sh.execute("units rad; settings")
-    assert "rad/s" in _said(sh)
+    assert "rad/s" in said(sh)
     # completion offers the settings and the modes
     assert sh.complete("set ") == list(SETTINGS)
     assert sh.complete("set friction ") == ["on", "off"]
@@ -105,9 +92,9 @@ def test_every_setting_through_the_prompt_and_a_bad_value_refused(sh):
 
 def test_pdebug_dumps_the_servo_state_and_F_solves_JT_F_equals_tau_minus_G(sh):
     sh.execute("pdebug")
-    assert "no servo tick yet" in _said(sh)
+    assert "no servo tick yet" in said(sh)
     sh.execute("goto 0.6 0.4 10; wait 0.3; pdebug")
-    text = _said(sh)
+    text = said(sh)
     for key in ("t ", "q ", "dq ", "qd ", "x ", "xd ", "tau ", "F ", "kp ", "kv "):
         assert any(line.startswith(key) or f"   {key.strip()} =" in line
                    for line in text.splitlines()), (key, text)
@@ -120,7 +107,7 @@ def test_pdebug_dumps_the_servo_state_and_F_solves_JT_F_equals_tau_minus_G(sh):
     np.testing.assert_allclose(shown, d["F"], atol=1e-3)
     assert "xd   = x 0.6000 m, y 0.4000 m, alpha 10.0000 deg" in text
     sh.execute("help pdebug")
-    assert "J^T F = tau - G" in _said(sh)
+    assert "J^T F = tau - G" in said(sh)
 
 
 def test_xtrack_elbow_bits_and_robot_files_and_orientation(sh):
@@ -131,24 +118,24 @@ def test_xtrack_elbow_bits_and_robot_files_and_orientation(sh):
         sh.execute(f"units rad; xtrack {x[0]} {x[1]} {x[2]} {elbow}; wait 6")
         np.testing.assert_allclose(sh.sim.q, q, atol=0.03, err_msg=elbow)
     sh.execute(f"xtrack {x[0]} {x[1]} {x[2]} sideways")
-    assert "ELBOW must be one of up, down" in _said(sh)
+    assert "ELBOW must be one of up, down" in said(sh)
     sh.execute("help xtrack")
-    assert "1 = down" in _said(sh)
+    assert "1 = down" in said(sh)
     # a model file (.prm), with its corrections as notes; then an orientation
     from pathlib import Path
     prm = Path(__file__).parent / "data" / "puma560.prm"
     sh.execute(f"robot {prm}:puma3")
-    text = _said(sh)
+    text = said(sh)
     assert "robot puma3 (3 joints)" in text and "error" not in text
     sh.execute("robot no_such_arm.toml")
-    assert "error: robot 'no_such_arm.toml'" in _said(sh)
+    assert "error: robot 'no_such_arm.toml'" in said(sh)
     sh.execute("robot puma560 euler_zyx; units deg; help goto")
-    text = _said(sh)
+    text = said(sh)
     assert "zyx_alpha zyx_beta zyx_gamma" in text and sh.sim.orientation == "euler_zyx"
     sh.execute("goto 0.5 0.2 0.4 30 20 10; wait 3")
     np.testing.assert_allclose(sh.sim.x[3:], np.radians([30, 20, 10]), atol=0.02)
     sh.execute("robot puma3 euler_zyx")
-    assert "no 6-DOF pose" in _said(sh)
+    assert "no 6-DOF pose" in said(sh)
 
 
 # -- the view ---------------------------------------------------------------------------------
@@ -181,7 +168,7 @@ def _type_checked(browser, viewer, s, text):
     drop one between the page and the server)."""
     for _ in range(3):
         _type(_input(browser, _label(s)), text)
-        if _wait(lambda: viewer.g_settings[s.name].value == text, 3):
+        if wait_until(lambda: viewer.g_settings[s.name].value == text, 3):
             return
     raise AssertionError(f"{s.name}: the field holds {viewer.g_settings[s.name].value!r}")
 
@@ -196,10 +183,10 @@ def test_every_setting_through_the_view_page_and_bad_values_refused(viewer, brow
 
     live = viewer.live
     browser.get(viewer.url)
-    assert _wait(lambda: browser.find_elements(By.XPATH, "//*[normalize-space(text())="
+    assert wait_until(lambda: browser.find_elements(By.XPATH, "//*[normalize-space(text())="
                                                           "'Settings']"))
     browser.find_element(By.XPATH, "//*[normalize-space(text())='Settings']").click()
-    assert _wait(lambda: _input(browser, _label(SETTINGS["vmax"])).is_displayed(), 10)
+    assert wait_until(lambda: _input(browser, _label(SETTINGS["vmax"])).is_displayed(), 10)
     assert set(viewer.g_settings) == set(SETTINGS)        # one field per row of the table
     settings = live.settings
     want = {}
@@ -208,7 +195,7 @@ def test_every_setting_through_the_view_page_and_bad_values_refused(viewer, brow
         want[name] = v
         if s.shape == "switch":                            # a switch acts at once
             browser.execute_script("arguments[0].click();", _input(browser, _label(s)))
-            assert _wait(lambda: settings.get(name) == v, 10), name
+            assert wait_until(lambda: settings.get(name) == v, 10), name
         else:
             _type_checked(browser, viewer, s, _typed(s, v))
     _button(browser, "Apply settings").click()
@@ -216,7 +203,7 @@ def test_every_setting_through_the_view_page_and_bad_values_refused(viewer, brow
     def matches():
         return all(np.allclose(np.asarray(settings.get(n), float), np.asarray(w, float),
                                rtol=1e-6) for n, w in want.items())
-    assert _wait(matches, 15), ({n: (settings.get(n), w) for n, w in want.items()
+    assert wait_until(matches, 15), ({n: (settings.get(n), w) for n, w in want.items()
                                  if not np.allclose(np.asarray(settings.get(n), float),
                                                     np.asarray(w, float), rtol=1e-6)},
                                 viewer.messages)
@@ -227,15 +214,15 @@ def test_every_setting_through_the_view_page_and_bad_values_refused(viewer, brow
         s = SETTINGS[name]
         _type_checked(browser, viewer, s, _typed(s, _bad(s)))
     _button(browser, "Apply settings").click()
-    assert _wait(lambda: len([m for m in viewer.refusals]) >= len(typed), 15), \
+    assert wait_until(lambda: len([m for m in viewer.refusals]) >= len(typed), 15), \
         viewer.refusals
     for name in typed:
         assert any(f"setting {name} " in m for m in viewer.refusals), name
         np.testing.assert_array_equal(np.asarray(settings.get(name)), np.asarray(now[name]))
     last = viewer.refusals[-1][:40]
-    assert _wait(lambda: last in browser.find_element(By.TAG_NAME, "body").text, 10)
+    assert wait_until(lambda: last in browser.find_element(By.TAG_NAME, "body").text, 10)
     # the fields show the settings again (degrees for angles)
-    assert _wait(lambda: _input(browser, _label(SETTINGS["wmax"])).get_attribute("value") ==
+    assert wait_until(lambda: _input(browser, _label(SETTINGS["wmax"])).get_attribute("value") ==
                  f"{math.degrees(settings.get('wmax')):.6g}", 10)
 
 
@@ -244,18 +231,18 @@ def test_view_proj1_without_a_goal_goes_to_the_circle_start(viewer, browser):
     from pumasim.sim import proj1_goal
     live = viewer.live
     browser.get(viewer.url)
-    assert _wait(lambda: browser.find_elements(By.TAG_NAME, "canvas"))
+    assert wait_until(lambda: browser.find_elements(By.TAG_NAME, "canvas"))
     viewer.g_mode.value = "float"                       # a mode without a goal: no field
-    assert _wait(lambda: not browser.find_elements(
+    assert wait_until(lambda: not browser.find_elements(
         By.XPATH, "//label[normalize-space()='goal']"), 10)
     viewer.g_mode.value = "proj1"                       # optional goal: an empty field
-    assert _wait(lambda: browser.find_elements(By.XPATH, "//label[normalize-space()='goal']")
+    assert wait_until(lambda: browser.find_elements(By.XPATH, "//label[normalize-space()='goal']")
                  and _input(browser, "goal").get_attribute("value") == "", 10)
     assert MODES["proj1"].help in browser.find_element(By.TAG_NAME, "body").text
     _button(browser, "Start").click()
-    assert _wait(lambda: live.sim.mode == "proj1", 10)
+    assert wait_until(lambda: live.sim.mode == "proj1", 10)
     goal = proj1_goal(live.robot)
-    assert _wait(lambda: np.max(np.abs(live.snapshot()["q"] - goal)) < 0.02, 30), \
+    assert wait_until(lambda: np.max(np.abs(live.snapshot()["q"] - goal)) < 0.02, 30), \
         live.snapshot()["q"]
     body = browser.find_element(By.TAG_NAME, "body").text
     for key in ("q =", "dq =", "tau =", "x:", "F ="):    # the status
@@ -269,13 +256,13 @@ def test_view_click_grabs_a_link_and_dragging_it_moves_the_arm(viewer, browser):
     with live.lock:
         live.sim.set_mode("float")
     browser.get(viewer.url)
-    assert _wait(lambda: len(_arm_pixels(browser.get_screenshot_as_png())) > 150)
+    assert wait_until(lambda: len(_arm_pixels(browser.get_screenshot_as_png())) > 150)
     viewer.g_drag.value = True
-    assert _wait(lambda: live.sim.spring is not None, 5)      # the tip, until a click
+    assert wait_until(lambda: live.sim.spring is not None, 5)      # the tip, until a click
     def arm():                          # the 3D arm's pixels, not the GUI's orange
         px = _arm_pixels(browser.get_screenshot_as_png())
         return px[(px[:, 1] > 150) & (px[:, 1] < 850) & (px[:, 0] > 100)]
-    assert _wait(lambda: len(arm()) > 100, 20)      # (the page fades in)
+    assert wait_until(lambda: len(arm()) > 100, 20)      # (the page fades in)
     px = arm()
     canvas = browser.find_element(By.TAG_NAME, "canvas")
     # click the arm's pixel nearest the middle of the drawn arm (not the tip)
@@ -287,7 +274,7 @@ def test_view_click_grabs_a_link_and_dragging_it_moves_the_arm(viewer, browser):
         canvas, int(yx[1] - rect[0] - rect[2] / 2), int(yx[0] - rect[1] - rect[3] / 2)) \
         .click().perform()
     n = live.robot.dof
-    assert _wait(lambda: live.sim.spring is not None and live.sim.spring[0] < n, 10), \
+    assert wait_until(lambda: live.sim.spring is not None and live.sim.spring[0] < n, 10), \
         (live.sim.spring, getattr(viewer, "last_click", None), yx, rect)
     body, point = live.sim.spring[0], live.sim.spring[1]
     T = live.robot.joint_frames(live.sim.q)[body]
@@ -295,12 +282,12 @@ def test_view_click_grabs_a_link_and_dragging_it_moves_the_arm(viewer, browser):
     q0 = live.sim.q.copy()
     dest = p0 + np.array([0.0, 0.0, -0.25])
     viewer.drag_to(dest)
-    assert _wait(lambda: np.linalg.norm(
+    assert wait_until(lambda: np.linalg.norm(
         (live.robot.joint_frames(live.sim.q)[body] @ np.r_[point, 1])[:3] - dest) <
         0.5 * np.linalg.norm(p0 - dest), 20)
     assert np.max(np.abs(live.sim.q - q0)) > 0.05
     viewer.g_drag.value = False
-    assert _wait(lambda: live.sim.spring is None, 5)
+    assert wait_until(lambda: live.sim.spring is None, 5)
 
 
 def test_notebook_view_inline_frame_from_another_site(browser, tmp_path):
@@ -323,9 +310,9 @@ def test_notebook_view_inline_frame_from_another_site(browser, tmp_path):
         try:
             # "localhost" is another site than the frame's 127.0.0.1
             browser.get(f"http://localhost:{srv.server_address[1]}/nb.html")
-            assert _wait(lambda: len(v.server.get_clients()) >= 1, 20), v.guard.refused
+            assert wait_until(lambda: len(v.server.get_clients()) >= 1, 20), v.guard.refused
             browser.switch_to.frame(browser.find_element(By.TAG_NAME, "iframe"))
-            assert _wait(lambda: browser.find_elements(By.TAG_NAME, "canvas"), 10)
+            assert wait_until(lambda: browser.find_elements(By.TAG_NAME, "canvas"), 10)
             browser.switch_to.default_content()
         finally:
             srv.shutdown()

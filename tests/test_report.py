@@ -5,19 +5,14 @@ import functools
 import http.server
 import json
 import math
-import os
 import re
-import shutil
 import threading
 
 import numpy as np
 import pytest
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMEDRIVER = shutil.which("chromedriver")
-FLAGS = ("--headless --no-sandbox --disable-gpu --disable-background-networking "
-         "--disable-component-update --disable-sync --no-first-run "
-         "--window-size=1200,900").split()
+from helpers import start_browser
+
 TEX = re.compile(r"\\[A-Za-z]+|\^\{|_\{|\$|\{\}\^|[A-Za-z]_[A-Za-z0-9]")
 
 
@@ -176,17 +171,7 @@ def test_plot_recording_separates_units(tmp_path):
 
 @pytest.fixture
 def browser():
-    if not (CHROMIUM and CHROMEDRIVER):
-        if os.environ.get("PUMASIM_REQUIRE_BROWSER"):
-            pytest.fail("headless Chromium is required here (PUMASIM_REQUIRE_BROWSER)")
-        pytest.skip("headless Chromium not installed (Debian: chromium chromium-driver)")
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-    opts = webdriver.ChromeOptions()
-    for f in FLAGS:
-        opts.add_argument(f)
-    opts.binary_location = CHROMIUM
-    d = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    d = start_browser("1200,900")
     yield d
     d.quit()
 

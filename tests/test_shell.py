@@ -9,20 +9,9 @@ from pumasim.live import LiveSim
 from pumasim.recording import load_recording
 from pumasim.shell import Shell
 
-
-@pytest.fixture
-def sh():
-    out = []
-    s = Shell(LiveSim("puma3", speed="max"), out=out.append)
-    s.lines = out
-    yield s
-    s.live.stop()
+from helpers import said
 
 
-def _said(sh):
-    text = "\n".join(sh.lines)
-    sh.lines.clear()
-    return text
 
 
 def test_mode_goal_in_degrees_and_wait_lets_exact_time_pass(sh):
@@ -33,7 +22,7 @@ def test_mode_goal_in_degrees_and_wait_lets_exact_time_pass(sh):
     assert sh.sim.t == pytest.approx(1.5, abs=1e-9)
     sh.execute("wait 2.5; q")
     assert sh.sim.t == pytest.approx(4.0, abs=1e-9)
-    shown = [float(v) for v in _said(sh).split("[")[-1].split("]")[0].split(",")]
+    shown = [float(v) for v in said(sh).split("[")[-1].split("]")[0].split(",")]
     assert np.allclose(shown, np.degrees(sh.sim.q), atol=1e-4)
     assert np.allclose(shown, [10, 20, 30], atol=1.0)     # settled near the goal (stiction)
     sh.execute("units rad; njmove 0.1 0.2 0.3")
@@ -46,12 +35,12 @@ def test_op_space_goal_alpha_in_degrees(sh):
     sh.execute("wait 3; x")
     x = sh.sim.x
     assert np.allclose(x[:2], [0.6, 0.4], atol=5e-3)
-    assert f"{np.degrees(x[2]):.4f} deg" in _said(sh)
+    assert f"{np.degrees(x[2]):.4f} deg" in said(sh)
 
 
 def test_wrong_commands_explain_and_never_stop_the_simulation(sh):
     sh.execute("njmove 10 20 30; wait 0.2")
-    _said(sh)
+    said(sh)
     for bad, why in (("bogus 1", "unknown command 'bogus'"),
                      ("njmove 1 2", "takes 3 goal values"),
                      ("njmove a b c", "'a' is not a number"),
@@ -66,7 +55,7 @@ def test_wrong_commands_explain_and_never_stop_the_simulation(sh):
                      ("controller load /nonexistent.py", "no controller file"),
                      ("proj2 1", "takes no goal values")):
         sh.execute(bad)
-        text = _said(sh)
+        text = said(sh)
         assert why in text, (bad, text)
         assert text.startswith("error:") and "usage:" in text or "unknown command" in text
         assert len(text.splitlines()) <= 2
@@ -80,9 +69,9 @@ def test_gains_show_set_save_load(sh, tmp_path):
     sh.execute("njmove 0 0 0; kp 100 200 300; kv 7")
     kp, kv = sh.sim.gains["njmove"]
     assert kp.tolist() == [100, 200, 300] and kv.tolist() == [7, 7, 7]
-    assert "kp = [100.00, 200.00, 300.00]" in _said(sh)
+    assert "kp = [100.00, 200.00, 300.00]" in said(sh)
     sh.execute("kp proj2")
-    assert "proj2: kp = [5000.00, 4500.00, 180.00]" in _said(sh)
+    assert "proj2: kp = [5000.00, 4500.00, 180.00]" in said(sh)
     for name in ("g.json", "gains_puma3.txt"):
         sh.execute(f"gains save {tmp_path / name}")
         sh.sim.gains["njmove"] = (np.ones(3), np.ones(3))
@@ -97,7 +86,7 @@ def test_gather_to_every_format_and_plot(sh, tmp_path):
     for ext in ("csv", "npz", "mat", "txt"):
         f = tmp_path / f"run.{ext}"
         sh.execute(f"gather start {f}; njmove 5 5 5; wait 0.5; gather stop")
-        assert "gathered 250 ticks" in _said(sh)
+        assert "gathered 250 ticks" in said(sh)
         rec = load_recording(f, robot="puma3")
         assert len(rec) == 250
         assert np.allclose(np.diff(rec.t), 0.002)
@@ -115,7 +104,7 @@ def test_switches_obstacles_line_robot(sh):
     assert rad == 0.05 and np.allclose(s.robot.model.selection @ c, [0.5, 0.3])
     assert np.isclose(c[1], s.robot.fk(s.q)[1, 3])          # in the arm's plane
     sh.execute("line")
-    assert "no line set yet" in _said(sh)
+    assert "no line set yet" in said(sh)
     sh.execute("jlimit off")
     sh.execute("obstacle del 0; line 0.5 0.3 1 0")
     assert not s.obstacles and np.allclose(s.line[1], [1, 0, 0]) and s.mode == "line"
@@ -195,14 +184,14 @@ def test_completion_words(sh):
     for x in ("njmove", "proj2", "gather", "puma560", "torque-limits", "help"):
         assert x in w
     sh.execute("help")
-    text = _said(sh)
+    text = said(sh)
     assert "gather start FILE | stop" in text and "proj3" in text
     sh.execute("help njmove")
-    assert "njmove q1 q2 q3   (angles in deg)" in _said(sh)
+    assert "njmove q1 q2 q3   (angles in deg)" in said(sh)
     from pumasim.modes import MODES
     for name, m in MODES.items():        # every built-in mode: the table's usage and law
         sh.execute(f"help {name}")
-        text = _said(sh)
+        text = said(sh)
         assert m.help in text and m.usage(sh.sim.op_robot) in text
 
 

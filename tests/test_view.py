@@ -1,6 +1,4 @@
 """The live view in a real browser (headless Chromium through Selenium) and the live engine."""
-import os
-import shutil
 import time
 
 import numpy as np
@@ -8,11 +6,8 @@ import pytest
 
 from pumasim.live import LiveSim
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMEDRIVER = shutil.which("chromedriver")
-FLAGS = ("--headless --no-sandbox --disable-gpu --disable-background-networking "
-         "--disable-component-update --disable-sync --no-first-run --window-size=1200,800 "
-         "--enable-unsafe-swiftshader").split()
+from helpers import start_browser, wait_until
+
 
 
 def _free_port():
@@ -24,19 +19,7 @@ def _free_port():
 
 @pytest.fixture
 def browser():
-    if not (CHROMIUM and CHROMEDRIVER):
-        if os.environ.get("PUMASIM_REQUIRE_BROWSER"):
-            pytest.fail("headless Chromium is required here (PUMASIM_REQUIRE_BROWSER) but "
-                        "chromium / chromedriver are not on PATH")
-        pytest.skip("headless Chromium not installed (Debian: chromium chromium-driver); "
-                    ".ci/run installs it")
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-    opts = webdriver.ChromeOptions()
-    for f in FLAGS:
-        opts.add_argument(f)
-    opts.binary_location = CHROMIUM
-    d = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    d = start_browser("1200,800", ["--enable-unsafe-swiftshader"])
     yield d
     d.quit()
 
@@ -53,13 +36,6 @@ def viewer():
     live.stop()
 
 
-def _wait(cond, timeout=20.0):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if cond():
-            return True
-        time.sleep(0.1)
-    return False
 
 
 def _arm_pixels(png):
@@ -76,8 +52,8 @@ def test_browser_draws_the_arm_and_a_mode_change_moves_it(viewer, browser, tmp_p
     from selenium.webdriver.common.keys import Keys
     live = viewer.live
     browser.get(viewer.url)
-    assert _wait(lambda: browser.find_elements(By.TAG_NAME, "canvas")), "no 3D canvas"
-    assert _wait(lambda: len(_arm_pixels(browser.get_screenshot_as_png())) > 150), \
+    assert wait_until(lambda: browser.find_elements(By.TAG_NAME, "canvas")), "no 3D canvas"
+    assert wait_until(lambda: len(_arm_pixels(browser.get_screenshot_as_png())) > 150), \
         "the arm (link colour) is not drawn"
     before = _arm_pixels(browser.get_screenshot_as_png())
     q0 = live.snapshot()["q"]
@@ -90,9 +66,9 @@ def test_browser_draws_the_arm_and_a_mode_change_moves_it(viewer, browser, tmp_p
     goal.send_keys(Keys.TAB)
     time.sleep(0.5)
     next(b for b in browser.find_elements(By.TAG_NAME, "button") if b.text == "Start").click()
-    assert _wait(lambda: live.sim.mode == "njgoto", 10), "the page did not change the mode"
+    assert wait_until(lambda: live.sim.mode == "njgoto", 10), "the page did not change the mode"
     target = np.radians([40, 30, -20])
-    assert _wait(lambda: np.max(np.abs(live.snapshot()["q"] - target)) < np.radians(3), 20), \
+    assert wait_until(lambda: np.max(np.abs(live.snapshot()["q"] - target)) < np.radians(3), 20), \
         f"arm did not move to the goal: q = {live.snapshot()['q']}"
     assert np.max(np.abs(live.snapshot()["q"] - q0)) > 0.5
     # the picture follows the arm
@@ -102,12 +78,12 @@ def test_browser_draws_the_arm_and_a_mode_change_moves_it(viewer, browser, tmp_p
     browser.save_screenshot(str(tmp_path / "view.png"))
     # FLOAT from the page
     next(b for b in browser.find_elements(By.TAG_NAME, "button") if b.text == "FLOAT").click()
-    assert _wait(lambda: live.sim.mode == "float", 10)
+    assert wait_until(lambda: live.sim.mode == "float", 10)
     # a disconnect and reconnect: the view keeps drawing
     n = viewer.frames_drawn
     browser.get("about:blank")
     browser.get(viewer.url)
-    assert _wait(lambda: len(_arm_pixels(browser.get_screenshot_as_png())) > 150)
+    assert wait_until(lambda: len(_arm_pixels(browser.get_screenshot_as_png())) > 150)
     assert viewer.frames_drawn > n
 
 
@@ -147,16 +123,16 @@ def test_dragging_the_tip_pulls_the_arm_with_the_spring_force():
 def test_view_follows_robot_switch_and_mode_changes_made_elsewhere(viewer):
     live = viewer.live
     live.set_robot("puma560")
-    assert _wait(lambda: len(viewer.g_joints) == 6, 10), "teach pendant not rebuilt"
+    assert wait_until(lambda: len(viewer.g_joints) == 6, 10), "teach pendant not rebuilt"
     n = viewer.frames_drawn
-    assert _wait(lambda: viewer.frames_drawn > n + 5, 10)
+    assert wait_until(lambda: viewer.frames_drawn > n + 5, 10)
     assert not [m for m in viewer.messages if "view error" in m]
     with live.lock:
         live.sim.set_mode("jgoto", *np.radians([10, 20, 30, 0, 10, 0]))
-    assert _wait(lambda: viewer.g_mode.value == "jgoto", 5), "mode picker did not follow"
+    assert wait_until(lambda: viewer.g_mode.value == "jgoto", 5), "mode picker did not follow"
     with live.lock:
         live.sim.set_mode("float")
-    assert _wait(lambda: viewer.g_mode.value == "float" and viewer.g_goal.value == "", 5)
+    assert wait_until(lambda: viewer.g_mode.value == "float" and viewer.g_goal.value == "", 5)
 
 
 def test_browser_needs_the_token_and_a_foreign_page_cannot_drive_the_view(viewer, browser,
@@ -172,8 +148,8 @@ def test_browser_needs_the_token_and_a_foreign_page_cannot_drive_the_view(viewer
     assert "403" in browser.page_source or "Forbidden" in browser.page_source
     assert not browser.find_elements(By.TAG_NAME, "canvas")
     browser.get(viewer.url)
-    assert _wait(lambda: browser.find_elements(By.TAG_NAME, "canvas")), "no 3D canvas"
-    assert _wait(lambda: len(viewer.server.get_clients()) >= 1, 10)
+    assert wait_until(lambda: browser.find_elements(By.TAG_NAME, "canvas")), "no 3D canvas"
+    assert wait_until(lambda: len(viewer.server.get_clients()) >= 1, 10)
     # an attacker's page on another port of the same machine
     (tmp_path / "evil.html").write_text(
         "<html><body><script>"
@@ -189,7 +165,7 @@ def test_browser_needs_the_token_and_a_foreign_page_cannot_drive_the_view(viewer
     try:
         n = len(viewer.guard.refused)
         browser.get(f"http://127.0.0.1:{srv.server_address[1]}/evil.html")
-        assert _wait(lambda: browser.title in ("OPEN", "REFUSED"), 10)
+        assert wait_until(lambda: browser.title in ("OPEN", "REFUSED"), 10)
         assert browser.title == "REFUSED"
         assert any("Origin" in r[3] for r in list(viewer.guard.refused)[n:])
     finally:
