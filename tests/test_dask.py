@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import pumasim
-from pumasim._dask import batch_size, chunk_edges
-from pumasim.sim import proj1_goal
+from pumasim._dask import chunk_edges
+from pumasim.sim import batch_runs, proj1_goal
 
 distributed = pytest.importorskip("distributed")
 
@@ -64,9 +64,13 @@ def test_chunks_cover_the_runs_in_order():
     for N, w, c in [(1, 2, None), (7, 2, 3), (100, 2, None), (1000, 8, None), (5, 1, 100)]:
         e = chunk_edges(N, w, c)
         assert e[0] == 0 and e[-1] == N and all(a < b for a, b in zip(e, e[1:]))
-    assert batch_size(None, None, np.ones((4, 3)), None) == 4
+    assert batch_runs("proj2", None, None, np.ones((4, 3)), None) == 4
     with pytest.raises(ValueError, match="batch sizes disagree"):
-        batch_size(np.zeros((2, 3)), None, np.ones((4, 3)), None)
+        batch_runs("njhold", np.zeros((2, 3)), None, np.ones((4, 3)), None)
+    with pytest.raises(ValueError, match="plans from the initial state"):
+        batch_runs("proj1", np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="unknown 'nosuch'"):
+        batch_runs("nosuch")
 
 
 def test_builtin_sweep_equals_a_local_call(client):
@@ -77,14 +81,14 @@ def test_builtin_sweep_equals_a_local_call(client):
     kw = dict(duration=0.3, kp=kp, kv=kv, q0=q0, record_every=3)
     ref = pumasim.simulate_batch("puma3", "proj2", **kw)
     from pumasim._dask import simulate_batch_dask
-    out = simulate_batch_dask(client, "puma3", "proj2", (), dict(kw), chunk_size=10,
+    out = simulate_batch_dask(client, "puma3", "proj2", (), dict(kw), 37, chunk_size=10,
                               progress=False, run=pumasim.simulate_batch)
     same(out, ref, every=3)
     same(pumasim.simulate_batch("puma3", "proj2", client=client, **kw), ref, every=3)
 
 
 def test_per_run_initial_states_and_a_goal(client):
-    """njhold with one q0 and dq0 per run (a mode that does not plan from the start), and a
+    """njgoto with one q0 and dq0 per run (a mode that does not plan from the start), and a
     goal argument; one diverging run keeps its status and ticks."""
     rng = np.random.default_rng(1)
     q0 = rng.uniform(-0.5, 0.5, (9, 3))

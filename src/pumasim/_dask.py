@@ -17,23 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["simulate_batch_dask", "batch_size", "chunk_edges"]
+__all__ = ["simulate_batch_dask", "chunk_edges"]
 
 PER_RUN = ("q0", "dq0", "kp", "kv")        # arguments that may carry one row per run
-
-
-def batch_size(q0, dq0, kp, kv):
-    """N, the number of runs (as simulate_batch counts them); InputError when the per-run
-    arguments disagree."""
-    from .robot import InputError
-    sizes = [1 if q0 is None else len(np.atleast_2d(np.asarray(q0, dtype=object)))]
-    for a in (kp, kv, dq0):
-        if a is not None and np.ndim(a) == 2:
-            sizes.append(np.shape(a)[0])
-    N = max(sizes)
-    if any(s not in (1, N) for s in sizes):
-        raise InputError(f"batch sizes disagree: {sizes}")
-    return N
 
 
 def chunk_edges(N, workers, chunk_size=None):
@@ -76,14 +62,13 @@ def _run_chunk(run, robot, mode, goal, kwargs, law):
     return run(robot, mode, *goal, **kwargs)
 
 
-def simulate_batch_dask(client, robot, mode, goal, kwargs, chunk_size=None, progress=True, *,
-                        run):
+def simulate_batch_dask(client, robot, mode, goal, kwargs, N, chunk_size=None, progress=True,
+                        *, run):
     """simulate_batch's runs on ``client``'s workers (see the module's docstring); ``kwargs``
     are simulate_batch's keyword arguments and ``run`` is simulate_batch itself (each worker
     calls it on its chunk; passed in so that this module does not import pumasim.sim, which
-    imports it)."""
+    imports it). ``N``: the number of runs, as simulate_batch counted and checked them."""
     from .robot import InputError, Robot, robot as get_robot
-    from .modes import MODES as MODE_TABLE
     r = robot if isinstance(robot, Robot) else get_robot(robot)
     controller = kwargs.pop("controller", None)
     law = None
@@ -92,15 +77,6 @@ def simulate_batch_dask(client, robot, mode, goal, kwargs, chunk_size=None, prog
         if not p.is_file():
             raise InputError(f"no controller file {str(p)!r}")
         law = (p.name, p.read_text(encoding="utf-8"))
-    elif mode not in MODE_TABLE:
-        raise InputError(f"simulate_batch runs built-in modes or the compiled laws of a "
-                         f"controller=FILE; unknown {mode!r}")
-    N = batch_size(*(kwargs.get(k) for k in PER_RUN))
-    q0 = kwargs.get("q0")
-    if q0 is not None and np.ndim(q0) == 2 and len(q0) > 1 and (
-            mode not in MODE_TABLE or MODE_TABLE[mode].uses_start):
-        raise InputError(f"mode {mode} plans from the initial state: give one q0 for the "
-                         f"whole batch")
     split = {k for k in PER_RUN if kwargs.get(k) is not None and np.ndim(kwargs[k]) == 2
              and np.shape(kwargs[k])[0] == N and N > 1}
     try:

@@ -1236,6 +1236,26 @@ def proj1_goal(robot):
     return robot.ik(start, elbow="down")
 
 
+def batch_runs(mode, q0=None, dq0=None, kp=None, kv=None, controller=None):
+    """N, the number of runs of a :func:`simulate_batch` call (the largest leading size of its
+    per-run arguments); InputError when they disagree, when ``mode`` is not a built-in one
+    (without ``controller``), or when a mode that plans from the initial state gets several."""
+    if controller is None and mode not in MODES:
+        raise InputError(f"simulate_batch runs built-in modes or the compiled laws of a "
+                         f"controller=FILE; unknown {mode!r}")
+    sizes = [1 if q0 is None else len(np.atleast_2d(np.asarray(q0, dtype=object)))]
+    for a in (kp, kv, dq0):
+        if a is not None and np.ndim(a) == 2:
+            sizes.append(np.shape(a)[0])
+    N = max(sizes)
+    if any(s not in (1, N) for s in sizes):
+        raise InputError(f"batch sizes disagree: {sizes}")
+    if sizes[0] > 1 and (mode not in MODE_TABLE or MODE_TABLE[mode].uses_start):
+        raise InputError(f"mode {mode} plans from the initial state: give one q0 for the "
+                         f"whole batch")
+    return N
+
+
 def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, dq0=None,
                    dt=0.002, substeps=1, friction=True, torque_limits=True, joint_stops=False,
                    record_every=5, dq_bound=100.0, controller=None, client=None):
@@ -1254,10 +1274,12 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     chunk one call of this function there; the result is the same, in the same order
     (pumasim._dask; needs the ``dask`` extra).
     """
+    N = batch_runs(mode, q0, dq0, kp, kv, controller)
     if client is not None:
-        kw = {k: v for k, v in locals().items() if k not in ("robot", "mode", "goal", "client")}
+        kw = {k: v for k, v in locals().items()
+              if k not in ("robot", "mode", "goal", "client", "N")}
         from ._dask import simulate_batch_dask
-        return simulate_batch_dask(client, robot, mode, goal, kw, run=simulate_batch)
+        return simulate_batch_dask(client, robot, mode, goal, kw, N, run=simulate_batch)
     sim = Simulator(robot, dt=dt, friction=friction, torque_limits=torque_limits,
                     joint_stops=joint_stops, substeps=substeps, dq_bound=dq_bound)
     r = sim.robot
@@ -1271,21 +1293,8 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
             raise InputError(f"{controller}: a batch runs compiled laws only: " +
                              (why[0].split(": ", 1)[1] if why else
                               f"no law {mode!r}; its laws: {', '.join(sorted(sim.user_laws))}"))
-    elif mode not in MODES:
-        raise InputError(f"simulate_batch runs built-in modes or the compiled laws of a "
-                         f"controller=FILE; unknown {mode!r}")
     size = gain_size(mode, r) if mode in MODE_TABLE else r.dof
     Q0 = np.zeros((1, r.dof)) if q0 is None else np.atleast_2d(np.asarray(q0, float))
-    sizes = [len(Q0)]
-    for a in (kp, kv, dq0):
-        if a is not None and np.ndim(a) == 2:
-            sizes.append(np.shape(a)[0])
-    N = max(sizes)
-    if any(s not in (1, N) for s in sizes):
-        raise InputError(f"batch sizes disagree: {sizes}")
-    if len(Q0) > 1 and (mode not in MODE_TABLE or MODE_TABLE[mode].uses_start):
-        raise InputError(f"mode {mode} plans from the initial state: give one q0 for the "
-                         f"whole batch")
     sim.reset(Q0[0])
     sim.set_mode(mode, *goal)
     dkp, dkv = sim.gains.get(mode, (np.full(size, 400.0), np.full(size, 40.0)))
