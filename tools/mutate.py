@@ -9,7 +9,8 @@ the test suite on it; a mutant the suite does not fail on is a survivor.
 How: the last commit (``--worktree``: the working tree as it is) is copied once to a fixed scratch folder; the
 unmutated copy runs the suite first (it must pass) and so fills a numba cache. Each mutant is
 then applied to the copy, and the suite runs with ``-x`` (stop at the first failure: a killed
-mutant costs seconds), the pinning tests first, with the copy's ``src`` first on the path.
+mutant costs seconds), the pinning tests first (a pytest run of their own), then the rest,
+with the copy's ``src`` first on the path.
 A mutant of a compiled-kernel file gets an empty numba cache (numba's cache does not notice a
 change in a callee of another file), the others a copy of the warm one. The original file is
 restored after each mutant. On demand, not in CI: every kernel mutant recompiles (about 30 s).
@@ -52,7 +53,21 @@ def apply(text, mutant):
     return text[:i] + new + text[i + len(old):]
 
 
-def run_suite(tree, cache, timeout, tests):
+def run_suite(tree, cache, timeout, stages):
+    """Run the test stages in turn (each a list of pytest arguments), stopping at the first
+    that fails: the pinning tests first, so that a killed mutant costs seconds (one pytest
+    call over overlapping paths would not do: pytest 8 collects ``tests`` in its own order)."""
+    total, out = 0.0, ""
+    for tests in stages:
+        code, o, dt = _run_pytest(tree, cache, timeout - total, tests)
+        total += dt
+        out += o
+        if code != 0:
+            return code, out, total
+    return 0, out, total
+
+
+def _run_pytest(tree, cache, timeout, tests):
     env = dict(os.environ, PYTHONPATH=str(tree / "src") + os.pathsep + str(tree / "tests"),
                NUMBA_CACHE_DIR=str(cache), PYTHONDONTWRITEBYTECODE="1", MPLBACKEND="Agg")
     env.pop("PUMASIM_REQUIRE_BROWSER", None)
@@ -99,7 +114,8 @@ def main(argv=None):
         for m in todo:
             print(f"{m[0]:60s} {m[1]}")
         return 0
-    tests = a.tests or FIRST + ["tests", "src/pumasim"]
+    stages = [a.tests] if a.tests else \
+        [FIRST, ["tests", "src/pumasim", *(f"--ignore={f}" for f in FIRST)]]
     scratch = Path(a.scratch)
     tree, warm = scratch / "tree", scratch / "cache-warm"
     shutil.rmtree(scratch, ignore_errors=True)
@@ -122,7 +138,7 @@ def main(argv=None):
         raise SystemExit(f"the copy's pumasim is not the one imported: {probe.stdout}"
                          f"{probe.stderr}")
     print(f"baseline: the unmutated copy ({len(todo)} mutants to try) ...", flush=True)
-    code, out, dt = run_suite(tree, warm, a.timeout, tests)
+    code, out, dt = run_suite(tree, warm, a.timeout, stages)
     if code != 0:
         print(out[-3000:])
         raise SystemExit(f"the unmutated tree fails its own suite ({code}): fix that first")
@@ -139,7 +155,7 @@ def main(argv=None):
             shutil.copytree(warm, cache)
         try:
             path.write_text(apply(orig, m))
-            code, out, dt = run_suite(tree, cache, a.timeout, tests)
+            code, out, dt = run_suite(tree, cache, a.timeout, stages)
         finally:
             path.write_text(orig)
             shutil.rmtree(cache, ignore_errors=True)
