@@ -245,3 +245,44 @@ def test_bad_input_is_clear():
         pumasim.Simulator("puma3", dt=1.0)
     with pytest.raises(pumasim.InputError, match="proj2 is the course's planar circle"):
         pumasim.Simulator("puma560").set_mode("proj2")
+
+
+def test_python_law_state_members_read_by_name_or_by_getattr_agree(tmp_path):
+    """A Python law's state: members the law names are views of the tick's compiled state,
+    members it reads by getattr are computed on demand; both equal the Robot's own values.
+    The limits it sees are read-only: a law cannot change the settings through them."""
+    f = tmp_path / "laws.py"
+    f.write_text(
+        "import numpy as np\n"
+        "SEEN = []\n"
+        "def njhold(s):\n"
+        "    SEEN.append({n: np.array(getattr(s, n)) for n in\n"
+        "                 ('q', 'dq', 'x', 'Jx', 'J', 'dx', 'A', 'B', 'G', 'Lambda', 'mu')})\n"
+        "    SEEN[-1]['named'] = (np.array(s.x), np.array(s.G), np.array(s.J))\n"
+        "    return s.G\n"
+        "def jhold(s):\n"
+        "    s.qmin[0] = 5.0\n"
+        "    return s.G\n")
+    sim = pumasim.Simulator("puma3", torque_limits=False)
+    sim.load_controller(f, compile=False)
+    sim.reset(q=[0.2, 0.7, -0.4], dq=[0.3, -0.2, 0.5])
+    sim.set_mode("njhold")
+    sim.run_ticks(3)
+    mod = sim.user_laws["njhold"].__globals__
+    r = sim.robot
+    for seen in mod["SEEN"]:
+        q, dq = seen["q"], seen["dq"]
+        x, Jx = r.x_and_jacobian(q)
+        want = {"x": x, "Jx": Jx, "J": r.task_jacobian(q), "dx": Jx @ dq,
+                "A": r.mass_matrix(q), "B": r.bias(q, dq), "G": r.gravity(q),
+                "Lambda": r.opspace(q, dq)[0], "mu": r.opspace(q, dq)[1]}
+        for k, v in want.items():
+            np.testing.assert_allclose(seen[k], v, rtol=1e-12, atol=1e-12, err_msg=k)
+        for got, k in zip(seen["named"], ("x", "G", "J")):
+            np.testing.assert_allclose(got, want[k], rtol=1e-12, atol=1e-12, err_msg=k)
+    qmin = sim.q_min.copy()
+    sim.set_mode("jhold")
+    sim.run_ticks(2)
+    assert sim.mode == "float"                   # the law failed: read-only
+    assert any("read-only" in m for _, m in sim.events)
+    np.testing.assert_array_equal(sim.q_min, qmin)

@@ -56,15 +56,22 @@ def layout(n, m, mt, k):
     return np.array(off, np.int64), shapes, pos
 
 
-def _needs(fns):
-    """Which costly members the law's file reads (its functions ``fns``): (A, B,
-    Lambda / mu / p) as 0 / 1."""
+def _names(fns):
+    """Every attribute and global name the code of ``fns`` (and of functions defined in it)
+    mentions."""
     names = set()
     codes = [f.__code__ for f in fns if isinstance(f, pytypes.FunctionType)]
     while codes:
         c = codes.pop()
         names |= set(c.co_names)
         codes += [k for k in c.co_consts if isinstance(k, pytypes.CodeType)]
+    return names
+
+
+def _needs(fns):
+    """Which costly members the law's file reads (its functions ``fns``): (A, B,
+    Lambda / mu / p) as 0 / 1."""
+    names = _names(fns)
     ops = bool(names & {"Lambda", "mu", "p"})
     return np.array(["A" in names, "B" in names, ops], np.int64)
 
@@ -237,10 +244,28 @@ class PythonLawLayout:
     """The state buffer's layout for a Python law (what it reads is computed in one compiled
     call a tick, the rest on demand)."""
 
+    # what the compiled call computes every tick, and (by the need flags A, B, ops) on demand
+    ALWAYS = frozenset(("q", "dq", "qd", "dqd", "ddqd", "x", "dx", "xd", "dxd", "ddxd", "J",
+                        "Jx", "G"))
+    BY_NEED = {"A": (0, 2), "B": (1, 2), "Lambda": (2,), "mu": (2,), "p": (2,)}
+
     def __init__(self, fns, robot, k):
         self.off, self.shapes, self.size = layout(robot.dof, robot.m, robot.m_task, k)
         self.need = _needs(fns)
         self.field = dict(zip(sk.STATE_FIELDS, self.off))
+        self._computed = set(self.ALWAYS) | {f for f, ix in self.BY_NEED.items()
+                                             if any(self.need[i] for i in ix)}
+        # the members the law's code names, made as views at once each tick:
+        # (name, start, end or None for a scalar, shape)
+        read = _names(fns)
+        self.eager = []
+        for f in sorted(self._computed & read):
+            o, shp = self.field[f], self.shapes[f]
+            self.eager.append((f, o, o + int(np.prod(shp, dtype=int)) if shp else None, shp))
+
+    def computed(self, name):
+        """Whether the compiled call computes ``name`` into the buffer for this law."""
+        return name in self._computed
 
     def view(self, buf, name):
         o, shp = self.field[name], self.shapes[name]

@@ -312,45 +312,58 @@ def _op_cubic(robot, x0, xf, dxmax, wmax, ddxmax):
     return c.sample, T
 
 
+_IN_BUFFER = (None,) * 6        # the setpoints of a state whose buffer holds them
+
+
+class _member:
+    """A ServoState member computed on first read and kept. A non-data descriptor: a value
+    the state already holds (a view of the compiled call's buffer) is read instead."""
+
+    def __init__(self, fn, doc=None):
+        self.fn, self.__doc__ = fn, doc
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, obj, cls=None):
+        if obj is None:
+            return self
+        v = self.fn(obj)
+        obj.__dict__[self.name] = v
+        return v
+
+
 class ServoState:
     """What a control law sees each tick (PumaSim's "global variables"). Members that cost
-    something (A, B, G, J, Lambda, mu, p, singularity) are computed on first use and cached."""
+    something (A, B, G, J, Lambda, mu, p, singularity) are computed on first use and kept.
 
-    def __init__(self, sim, qd, dqd, ddqd, xd, dxd, ddxd, kp, kv, buf=None, layout=None):
-        self._sim = sim
-        self._r = sim.robot
-        self.t = sim.t
-        self._cache = {}
+    With ``buf`` (the Python-law loop), this tick's state was computed in one compiled call
+    (pumasim.servostate): the members the law reads are views of a copy of that buffer (so
+    that what the law keeps stays as it was), made at once; any other member on first use."""
+
+    def __init__(self, sim, qd, dqd, ddqd, xd, dxd, ddxd, kp, kv, buf=None, layout=None,
+                 constants=None):
+        d = self.__dict__
+        d["_sim"], d["_r"], d["t"] = sim, sim.robot, sim.t
         self._b = None
         if buf is not None:
-            # this tick's state, computed in one compiled call (pumasim.servostate): views of
-            # a copy (so that what the law keeps stays as it was), made when first read
-            self._b, self._lay = buf.copy(), layout
+            b = self._b = buf.copy()
+            self._lay = layout
+            for name, o, e, shp in layout.eager:      # what the law reads
+                d[name] = b[o] if e is None else b[o:e].reshape(shp)
         else:
             self.q = sim.q.copy()
             self.dq = sim.dq.copy()
             self.qd, self.dqd, self.ddqd = qd, dqd, ddqd
             self.xd, self.dxd, self.ddxd = xd, dxd, ddxd
         self.kp, self.kv = kp, kv
-        self.mode = sim.mode
-        r = self._r
-        self.qmin, self.qmax = sim.q_min, sim.q_max
-        self.dqmax, self.ddqmax, self.taumax = sim.dq_max, sim.ddq_max, r.tau_max
-        lim = r.model.limits
-        self.dxmax, self.ddxmax, self.wmax = sim.dx_max, sim.ddx_max, sim.w_max
-        self.sbound = sim.sbound
-        self.obstacles = list(sim.obstacles)
-        self.line = sim.line
+        # mode, limits, obstacles, line, data: the same for every tick of a chunk
+        d.update(sim.state_constants() if constants is None else constants)
         self.mode_time = sim.t - sim._mode_t0
-        self.data = sim._user_data
 
     _BUF_FIELDS = frozenset(("q", "dq", "qd", "dqd", "ddqd", "xd", "dxd", "ddxd"))
-    # members the compiled call computed: (the layout's need flag that says so, or None)
-    _FROM_BUF = {"xJ": (None, ("x", "Jx")), "J": (None, "J"), "dx": (None, "dx"),
-                 "G": (None, "G"), "A": ((0, 2), "A"), "B": ((1, 2), "B"),
-                 "ops": ((2,), ("Lambda", "mu", "p"))}
 
-    def __getattr__(self, name):          # the buffer's q, dq, setpoints: views, once
+    def __getattr__(self, name):          # the buffer's q, dq, setpoints read by getattr
         b = self.__dict__.get("_b")
         if b is None or name not in ServoState._BUF_FIELDS:
             raise AttributeError(name)
@@ -358,39 +371,47 @@ class ServoState:
         setattr(self, name, v)
         return v
 
-    def _get(self, key, fn):
-        c = self._cache
-        if key not in c:
-            src = ServoState._FROM_BUF.get(key) if self._b is not None else None
-            if src is not None and (src[0] is None or any(self._lay.need[i] for i in src[0])):
-                names = src[1]
-                c[key] = tuple(self._lay.view(self._b, n) for n in names) \
-                    if isinstance(names, tuple) else self._lay.view(self._b, names)
-            else:
-                c[key] = fn()
-        return c[key]
+    def _buf(self, name):
+        """The buffer's ``name`` if the compiled call computed it this tick, else None."""
+        if self._b is not None and self._lay.computed(name):
+            return self._lay.view(self._b, name)
+        return None
 
     def _xJ(self):
-        return self._get("xJ", lambda: self._r.x_and_jacobian(self.q))
-
-    x = property(lambda s: s._xJ()[0])
-    J = property(lambda s: s._xJ()[1] if s._r.m == s._r.m_task else
-                 s._get("J", lambda: s._r.task_jacobian(s.q)),
-                 doc="task Jacobian (m_task x n), consistent with x")
-    Jx = property(lambda s: s._xJ()[1], doc="dx/dq (m x n)")
-    dx = property(lambda s: s._get("dx", lambda: s.Jx @ s.dq))
-    A = property(lambda s: s._get("A", lambda: s._r.mass_matrix(s.q)))
-    B = property(lambda s: s._get("B", lambda: s._r.bias(s.q, s.dq)))
-    G = property(lambda s: s._get("G", lambda: s._r.gravity(s.q)))
-    T = property(lambda s: s._get("T", lambda: s._r.fk(s.q)))
+        b = self._buf("x")
+        xj = (b, self._lay.view(self._b, "Jx")) if b is not None else \
+            self._r.x_and_jacobian(self.q)
+        self.__dict__.update(x=xj[0], Jx=xj[1])
+        return xj
 
     def _ops(self):
-        return self._get("ops", lambda: self._r.opspace(self.q, self.dq))
+        b = self._buf("Lambda")
+        o = (b, self._lay.view(self._b, "mu"), self._lay.view(self._b, "p")) \
+            if b is not None else self._r.opspace(self.q, self.dq)
+        self.__dict__.update(Lambda=o[0], mu=o[1], p=o[2])
+        return o
 
-    Lambda = property(lambda s: s._ops()[0])
-    mu = property(lambda s: s._ops()[1])
-    p = property(lambda s: s._ops()[2])
-    singularity = property(lambda s: s._get("sing", lambda: s._r.singularity(s.q)))
+    def _from(name, compute, doc=None):
+        """The member ``name``: the buffer's if computed this tick, else ``compute(state)``."""
+        def get(s):
+            b = s._buf(name)
+            return compute(s) if b is None else b
+        return _member(get, doc)
+
+    x = _member(lambda s: s._xJ()[0], doc="tip coordinates (m,)")
+    Jx = _member(lambda s: s._xJ()[1], doc="dx/dq (m x n)")
+    J = _from("J", lambda s: s.Jx if s._r.m == s._r.m_task else s._r.task_jacobian(s.q),
+              doc="task Jacobian (m_task x n), consistent with x")
+    dx = _from("dx", lambda s: s.Jx @ s.dq)
+    A = _from("A", lambda s: s._r.mass_matrix(s.q))
+    B = _from("B", lambda s: s._r.bias(s.q, s.dq))
+    G = _from("G", lambda s: s._r.gravity(s.q))
+    T = _member(lambda s: s._r.fk(s.q))
+    Lambda = _member(lambda s: s._ops()[0])
+    mu = _member(lambda s: s._ops()[1])
+    p = _member(lambda s: s._ops()[2])
+    singularity = _member(lambda s: s._r.singularity(s.q))
+    del _from
 
     def x_error(self, x=None, xd=None):
         """E^-1 (x - xd) in task coordinates (quaternion -> rotation vector)."""
@@ -805,14 +826,29 @@ class Simulator:
         if self.warn:
             warnings.warn(msg, RuntimeWarning, stacklevel=3)
 
-    def _call_user(self, fn, init=False, sp=None, buf=None, layout=None):
+    def state_constants(self):
+        """The members of a law's state that stay put while a mode runs: mode, the limits
+        (read-only copies: a law cannot change the settings through its state), obstacles,
+        line and the law's own ``data``."""
+        def ro(a):
+            a = np.array(a, float)
+            a.flags.writeable = False
+            return a
+        r = self.robot
+        return {"mode": self.mode, "qmin": ro(self.q_min), "qmax": ro(self.q_max),
+                "dqmax": ro(self.dq_max), "ddqmax": ro(self.ddq_max), "taumax": ro(r.tau_max),
+                "dxmax": self.dx_max, "ddxmax": self.ddx_max, "wmax": self.w_max,
+                "sbound": self.sbound, "obstacles": list(self.obstacles),
+                "line": self.line, "data": self._user_data}
+
+    def _call_user(self, fn, init=False, sp=None, buf=None, layout=None, constants=None):
         r = self.robot
         if sp is None:
             sp = self._plan.setpoints(np.array([self.t - self._mode_t0]))
             sp = tuple(a[0] for a in sp)
         g = self.gains.get(self.mode)
         kp, kv = g if g is not None else (np.full(r.dof, 400.0), np.full(r.dof, 40.0))
-        st = ServoState(self, *sp, kp, kv, buf=buf, layout=layout)
+        st = ServoState(self, *sp, kp, kv, buf=buf, layout=layout, constants=constants)
         self._last_state = st
         try:
             out = fn(st)
@@ -823,7 +859,7 @@ class Simulator:
             tau = np.asarray(out, dtype=float)
             if tau.shape != (r.dof,):
                 raise ValueError(f"returned shape {tau.shape}, expected ({r.dof},)")
-            if not np.all(np.isfinite(tau)):
+            if not math.isfinite(tau @ tau) and not np.isfinite(tau).all():
                 raise ValueError(f"returned non-finite torque {tau.tolist()}")
             return tau
         except (Exception, SystemExit, KeyboardInterrupt) as e:
@@ -1188,13 +1224,15 @@ class Simulator:
         K, W = r.kernel_model, self.work_arrays()
         t0, dt = self.t, self.dt
         fill_state(K, L, self._q, self._dq, float(t0), float(t0 - self._mode_t0), SP, 0, W)
+        constants = self.state_constants()
 
         def part(rows):
             sel = slice((-k0) % every, rows, every)
             return self._rec({a: v[sel] for a, v in S.items()}, len(S["t"][sel]), mode, goal)
         for k in range(nt):
             self._t = t0 + k * dt
-            tau = self._call_user(fn, sp=tuple(a[k] for a in sp), buf=L.state, layout=lay)
+            tau = self._call_user(fn, sp=_IN_BUFFER, buf=L.state, layout=lay,
+                                  constants=constants)
             if tau is None:
                 # the law failed at this tick (reported; the mode is now float): keep the
                 # ticks recorded so far and run the rest of the chunk in float
@@ -1203,7 +1241,7 @@ class Simulator:
                 parts = [p for p in (rec, more) if len(p)]
                 return (Recording.concatenate(parts) if parts else rec), status, k + kk
             code = python_tick(K, P, L, SP, k, self._q, self._dq, float(self._t),
-                               np.array(tau, float), R, W)
+                               np.ascontiguousarray(tau), R, W)
             if code == sk.TAU_NONFINITE:
                 return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode, goal), \
                     sk.DIVERGED, k
