@@ -256,12 +256,13 @@ class PythonLawLayout:
         self._computed = set(self.ALWAYS) | {f for f, ix in self.BY_NEED.items()
                                              if any(self.need[i] for i in ix)}
         # the members the law's code names, made as views at once each tick:
-        # (name, start, end or None for a scalar, shape)
+        # (name, start, end or None for a scalar, shape or None for a vector)
         read = _names(fns)
         self.eager = []
         for f in sorted(self._computed & read):
             o, shp = self.field[f], self.shapes[f]
-            self.eager.append((f, o, o + int(np.prod(shp, dtype=int)) if shp else None, shp))
+            self.eager.append((f, o, o + int(np.prod(shp, dtype=int)) if shp else None,
+                               shp if len(shp) > 1 else None))
 
     def computed(self, name):
         """Whether the compiled call computes ``name`` into the buffer for this law."""

@@ -344,13 +344,14 @@ class ServoState:
     def __init__(self, sim, qd, dqd, ddqd, xd, dxd, ddxd, kp, kv, buf=None, layout=None,
                  constants=None):
         d = self.__dict__
-        d["_sim"], d["_r"], d["t"] = sim, sim.robot, sim.t
-        self._b = None
+        t = sim.t
+        d["_sim"], d["_r"], d["t"], d["_b"] = sim, sim.robot, t, None
         if buf is not None:
-            b = self._b = buf.copy()
-            self._lay = layout
+            b = d["_b"] = buf.copy()
+            d["_lay"] = layout
             for name, o, e, shp in layout.eager:      # what the law reads
-                d[name] = b[o] if e is None else b[o:e].reshape(shp)
+                d[name] = b[o] if e is None else (b[o:e] if shp is None else
+                                                  b[o:e].reshape(shp))
         else:
             self.q = sim.q.copy()
             self.dq = sim.dq.copy()
@@ -359,7 +360,7 @@ class ServoState:
         self.kp, self.kv = kp, kv
         # mode, limits, obstacles, line, data: the same for every tick of a chunk
         d.update(sim.state_constants() if constants is None else constants)
-        self.mode_time = sim.t - sim._mode_t0
+        d["mode_time"] = t - sim._mode_t0
 
     _BUF_FIELDS = frozenset(("q", "dq", "qd", "dqd", "ddqd", "xd", "dxd", "ddxd"))
 
