@@ -43,3 +43,24 @@ def test_a_warm_cache_is_silent(monkeypatch):
     monkeypatch.setattr(_warm, "cold", lambda: ["loop"])
     assert "about" in _warm.announce(stream=buf) and buf.getvalue().count("\n") == 1
     assert _warm.estimate(["loop", "robot"], parallel=2) >= sum(_warm.COMPILE_S.values()) / 2
+
+
+def test_warm_up_parts_are_shared_out_over_the_spare_cores():
+    """Every part goes to exactly one warm-up process; one process per spare core."""
+    from pumasim import _warm
+    for ncpu, k in ((1, 1), (2, 1), (3, 2), (4, 3), (64, 3)):
+        g = _warm.groups(ncpu)
+        assert len(g) == k
+        assert sorted(p for grp in g for p in grp) == sorted(_warm.PARTS)
+
+
+def test_a_warm_up_process_compiles_the_parts_it_is_given(monkeypatch):
+    from pumasim import _warmup
+    ran = []
+    for name in ("control", "physics", "state"):
+        monkeypatch.setattr(_warmup, name, lambda name=name: ran.append(name))
+    _warmup.main("physics,state")
+    assert ran == ["physics", "state"]
+    ran.clear()
+    _warmup.main()
+    assert ran == ["control", "physics", "state"]

@@ -99,14 +99,24 @@ def start():
     if "loop" not in cold():
         return []
     procs = []
-    for part in PARTS:
+    for group in groups(os.cpu_count() or 1):
         try:
-            procs.append(subprocess.Popen([sys.executable, "-m", "pumasim._warmup", part],
+            procs.append(subprocess.Popen([sys.executable, "-m", "pumasim._warmup",
+                                           ",".join(group)],
                                           stdout=subprocess.DEVNULL,
                                           stderr=subprocess.DEVNULL))
         except OSError:
             pass
     return procs
+
+
+def groups(ncpu):
+    """The parts each warm-up process compiles: one process per spare core (the report's own
+    process keeps one), at most one per part. Every process first builds a Simulator (about
+    4 CPU-s cold), so on 2 cores one process compiles every part: measured on 2 busy cores,
+    a cold report took 60 CPU-s with three processes and 42 with one."""
+    k = max(1, min(len(PARTS), ncpu - 1))
+    return [PARTS[i::k] for i in range(k)]
 
 
 def finish(procs, timeout=300):

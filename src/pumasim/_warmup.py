@@ -49,9 +49,11 @@ def state():
     sk.servo_state(sim.robot.kernel_model, L, sim.q.copy(), sim.dq.copy(), 0.0, 0.0, SP, 0, W)
 
 
-def main(part="all"):
+def main(parts="all"):
+    """Compile the parts named in ``parts`` (comma-separated, or "all"), in turn."""
+    want = set(parts.split(","))
     for name, fn in (("control", control), ("physics", physics), ("state", state)):
-        if part in (name, "all"):
+        if name in want or "all" in want:
             fn()
 
 
