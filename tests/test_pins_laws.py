@@ -382,6 +382,29 @@ def test_track_duration_when_the_speed_limit_dominates(mode):
         np.testing.assert_allclose(rec.qd[i], cubic(q0, goal, T, i * 0.002)[0], atol=1e-12)
 
 
+@pytest.mark.parametrize("mode", ["ntrack", "track"])
+@pytest.mark.parametrize("axis, limit", [(0, "vmax"), (2, "wmax")])
+def test_op_space_track_duration_from_the_op_space_limits(mode, axis, limit):
+    """The op-space cubic's duration is the same rule on x: 1.5 D / vmax for the position
+    axes, 1.5 D / wmax for the orientation (the speed limits dominate here); the setpoints
+    follow that cubic from the tip's start tick by tick."""
+    ref = reference("puma3")
+    sim = pumasim.Simulator("puma3", torque_limits=False)
+    sim.warn = False
+    q0 = np.array([0.2, 0.8, -0.6])
+    sim.reset(q=q0)
+    setattr(sim.settings, limit, 0.1)
+    x0 = ref.x(q0)
+    step = np.zeros(3)
+    step[axis] = 0.3
+    sim.set_mode(mode, *(x0 + step))
+    T = 1.5 * 0.3 / 0.1
+    assert sim.plan_info["tf"] == pytest.approx(T, rel=1e-9)
+    rec = sim.run_ticks(300)
+    for i in (0, 150, 299):
+        np.testing.assert_allclose(rec.xd[i], cubic(x0, x0 + step, T, i * 0.002)[0], atol=1e-12)
+
+
 def test_sbound_setting_reaches_the_decoupled_laws():
     """The singularity bound is a setting: with sbound = 0.3 the decoupled goto's Lambda is
     the damped inverse of the reference at that bound (not at the default 0.01)."""
