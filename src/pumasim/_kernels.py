@@ -17,6 +17,8 @@ import math
 import numpy as np
 from numba import njit
 
+from . import _warm
+
 _OPT = dict(cache=True, fastmath=False, nogil=True)
 _INL = dict(_OPT, inline="always")      # tiny helpers: inlined into their callers
 # kernels that allocate nothing run without the runtime's reference counting: in the servo
@@ -787,3 +789,6 @@ def b_opspace(Kf, Q, DQ, damping, LAM, MU, PP, SMIN):
         tip_bias(K, T, n, vel, acc, Jd)
         SMIN[k] = opspace(J, A, B, G, Jd, damping, LAM[k], MU[k], PP[k], OM, OV)
     return 0
+
+
+_warm.register("robot", b_xj, b_frames)

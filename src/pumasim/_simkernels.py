@@ -21,6 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from . import _warm
 from .recording import RECORD_FIELDS
 from ._kernels import (OP_POSITION_QUATERNION, chain, chol_solve, crba, dyn_work, jac_geo,
                        opspace, opspace_jac, opspace_x, rnea, spatial, task_jac, tip_bias)
@@ -623,3 +624,6 @@ def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
     if k + 1 < SP.q.shape[0]:
         servo_state(K, L, q, dq, t + P.dt, L.mode_time0 + (k + 1) * P.dt, SP, k + 1, W)
     return OK
+
+
+_warm.register("loop", run_ticks, physics_tick, control)

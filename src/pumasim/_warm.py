@@ -27,7 +27,15 @@ PARTS = ("control", "physics", "state")
 # benchmarks/: the servo loop with its parts 24 s, the Robot's kernels 10 s)
 COMPILE_S = {"loop": 24.0, "robot": 10.0}
 
-_announced = []
+_announced = []          # the groups checked (announced, or found cached) in this process
+# the kernel groups and the dispatchers that stand for them, registered by _kernels ("robot")
+# and _simkernels ("loop") when imported (so that this module imports none of pumasim)
+GROUPS = {}
+
+
+def register(group, *dispatchers):
+    """Name a group of kernels by the dispatchers whose cache entries stand for it."""
+    GROUPS[group] = dispatchers
 
 
 def _cached(dispatcher):
@@ -44,12 +52,9 @@ def _cached(dispatcher):
 
 
 def cold():
-    """The kernel groups ("loop", "robot") that are not in numba's cache yet."""
-    from . import _kernels as kn
-    from . import _simkernels as sk
-    groups = {"loop": (sk.run_ticks, sk.physics_tick, sk.control),
-              "robot": (kn.b_xj, kn.b_frames)}
-    return [g for g, fns in groups.items() if any(_cached(f) is False for f in fns)]
+    """The registered kernel groups ("loop", "robot": those of the kernel modules imported so
+    far) that are not in numba's cache yet."""
+    return sorted(g for g, fns in GROUPS.items() if any(_cached(f) is False for f in fns))
 
 
 def cache_dir():
@@ -75,11 +80,13 @@ def estimate(groups, parallel=1):
 
 def announce(parallel=1, stream=None):
     """Print "compiling pumasim's kernels once, about N s" to stderr when numba's cache lacks
-    them (once per process; nothing when they are cached). Returns the line, or None."""
-    if _announced:
+    them (once per process and group; nothing when they are cached). Returns the line, or
+    None. Called before the first compile of each group: the Robot's first kernel call, the
+    servo loop's first run."""
+    if all(g in _announced for g in GROUPS):
         return None
-    _announced.append(True)
-    groups = cold()
+    groups = [g for g in cold() if g not in _announced]
+    _announced.extend(g for g in GROUPS if g not in _announced)
     if not groups:
         return None
     n = estimate(groups, parallel)

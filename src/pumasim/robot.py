@@ -42,6 +42,8 @@ class _EntryPoints:
         kernel = getattr(kn, "b_" + name)
 
         def first(*args):
+            from ._warm import announce
+            announce()              # a cold cache says so before the first compile
             status = kernel(*args)
             try:
                 (cres,) = kernel.overloads.values()
