@@ -145,7 +145,9 @@ def _run(args, stdin=None, cwd=None):
 def test_script_from_c_and_from_stdin(tmp_path):
     p = _run(["-c", "proj1; wait 2; bogus; q; gather start g.csv; proj2; wait 1; quit; q"],
              cwd=tmp_path)
-    assert p.returncode == 0, p.stderr
+    # the script goes on after a failed command, and its exit status says one failed
+    assert p.returncode == 1, p.stderr
+    assert "pumasim shell: 1 command failed" in p.stderr
     lines = p.stdout.splitlines()
     assert "error: unknown command 'bogus'" in p.stdout
     qline = next(ln for ln in lines if ln.startswith("q = "))

@@ -19,7 +19,9 @@ def _floats(vals, deg, what="value"):
         try:
             f = float(v)
         except ValueError:
-            raise UsageError(f"{what} {v!r} is not a number") from None
+            hint = (f" (separate the values with spaces: {' '.join(v.split(','))})"
+                    if "," in str(v) else "")
+            raise UsageError(f"{what} {v!r} is not a number{hint}") from None
         if not math.isfinite(f):
             raise UsageError(f"{what} {v!r} is not a finite number")
         out.append(f)
@@ -336,7 +338,7 @@ def build_parser():
     s.add_argument("--no-torque-limits", action="store_true",
                    help="torque limits off (default: on)")
     s.add_argument("--joint-stops", action="store_true", help="hard stops at q_min / q_max")
-    s.add_argument("--quiet", action="store_true")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(fn=_cmd_run)
     from .plots import WHAT
     s = sub.add_parser("plot", help="plot a recording")
@@ -348,19 +350,19 @@ def build_parser():
     s.add_argument("--out")
     s.add_argument("--robot", help="robot of an original gather file (default: by columns)")
     s.set_defaults(fn=_cmd_plot)
-    for name in ("traj", "trajectory"):
-        s = sub.add_parser(name, help="print (and plot) a trajectory profile")
-        s.add_argument("kind", choices=["cubic", "cubic-via", "lspb"])
-        s.add_argument("points", nargs="+", help="points, each 'v1,v2,...'")
-        s.add_argument("--times", help="cubic-via: times, comma separated")
-        s.add_argument("--velocities", default="heuristic",
-                       choices=["heuristic", "zero", "continuous"])
-        s.add_argument("--tf", type=_finite)
-        s.add_argument("--vmax", type=_finite)
-        s.add_argument("--amax", type=_finite)
-        s.add_argument("--deg", action="store_true")
-        s.add_argument("--plot", help="write a PNG of the profile")
-        s.set_defaults(fn=_cmd_traj)
+    s = sub.add_parser("traj", aliases=["trajectory"],
+                       help="print (and plot) a trajectory profile")
+    s.add_argument("kind", choices=["cubic", "cubic-via", "lspb"])
+    s.add_argument("points", nargs="+", help="points, each 'v1,v2,...'")
+    s.add_argument("--times", help="cubic-via: times, comma separated")
+    s.add_argument("--velocities", default="heuristic",
+                   choices=["heuristic", "zero", "continuous"])
+    s.add_argument("--tf", type=_finite)
+    s.add_argument("--vmax", type=_finite)
+    s.add_argument("--amax", type=_finite)
+    s.add_argument("--deg", action="store_true")
+    s.add_argument("--plot", help="write a PNG of the profile")
+    s.set_defaults(fn=_cmd_traj)
     s = sub.add_parser("shell", help="the interactive PumaSim prompt (with --view: and the 3D view)")
     s.add_argument("-c", dest="commands", help="commands separated by ';', then exit")
     s.add_argument("--realtime", action="store_true",

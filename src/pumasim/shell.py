@@ -79,6 +79,7 @@ class Shell:
         self.interactive = interactive      # Ctrl-C during a command floats and goes on
         self.signals = None                 # the session's interrupts() (re-armed after Ctrl-C)
         self.done = False
+        self.errors = 0                 # commands that failed (a script's exit status says so)
         self.last_plot_source = None
         c = self._commands = {}
         # name: (handler, usage, help)
@@ -207,6 +208,7 @@ class Shell:
         try:
             words = shlex.split(text)
         except ValueError as e:
+            self.errors += 1
             self.out(f"error: {e}")
             return
         if not words:
@@ -224,11 +226,13 @@ class Shell:
                                    "; 'help' lists the commands")
         except (CommandError, InputError, ValueError, TypeError, FileNotFoundError,
                 NotImplementedError, TimeoutError, LawInterrupted) as e:
+            self.errors += 1
             self.out(f"error: {e}")
             usage = self.usage(name)
             if usage:
                 self.out(f"usage: {usage}")
         except OSError as e:                  # a file that cannot be read or written
+            self.errors += 1
             self.out(f"error: {e}")
         except Interrupted as e:
             if not (self.interactive and e.signum == 2):
@@ -786,8 +790,10 @@ def _scripted(shell, lines):
 def main(a):
     """Entry point of ``pumasim shell`` (``a``: the arguments parsed by
     :func:`pumasim.cli.build_parser`; from a list of strings, ``pumasim.cli.main(["shell",
-    ...])``). Exit status 0; 2 for a wrong start-up argument; after Ctrl-C / SIGTERM / SIGHUP
-    outside the prompt 130 / 143 / 129, once the gather in progress is saved."""
+    ...])``). Exit status 0; 1 when a scripted command (``-c``, or lines on stdin) failed (the
+    script goes on after it, as at the prompt) or a gather could not be saved; 2 for a wrong
+    start-up argument; after Ctrl-C / SIGTERM / SIGHUP outside the prompt 130 / 143 / 129,
+    once the gather in progress is saved."""
     if a is None or isinstance(a, (list, tuple)):   # the parser lives in cli (which imports us)
         raise TypeError("pumasim.shell.main takes the parsed arguments; for a list of strings "
                         "call pumasim.cli.main(['shell', ...])")
@@ -841,5 +847,9 @@ def main(a):
     elif res:
         print(f"gathered {res[1]} ticks to {res[0]}", flush=True)
     if live.unsaved is not None and rc == 0:
+        rc = 1
+    if shell.errors and not interactive and rc == 0:
+        print(f"pumasim shell: {shell.errors} command{'s' if shell.errors > 1 else ''} "
+              f"failed", file=sys.stderr, flush=True)
         rc = 1
     return rc
