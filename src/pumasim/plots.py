@@ -211,6 +211,10 @@ def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, 
         ax.plot(rec.xd[:, 0], rec.xd[:, 1], "--", color="gray", lw=2, label="desired")
         ax.plot(rec.x[:, 0], rec.x[:, 1], color="C0", lw=1.2, label="actual")
         ax.plot(rec.x[:1, 0], rec.x[:1, 1], "o", color="C0", ms=5, label="start")
+        fin = np.flatnonzero(np.all(np.isfinite(rec.xd[:, :2]), axis=1))
+        if len(fin):                # where the setpoint ends (a fixed goal is only a point)
+            ax.plot(rec.xd[fin[-1], 0], rec.xd[fin[-1], 1], "x", color="gray", ms=8, mew=2,
+                    label="desired, last")
         ax.set_aspect("equal", adjustable="box")
         pad = 0.1 * max(np.ptp(rec.xd[:, 0]) if np.all(np.isfinite(rec.xd[:, 0])) else 0,
                         np.ptp(rec.x[:, 0]), np.ptp(rec.x[:, 1]), 0.01)
