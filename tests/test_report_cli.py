@@ -64,6 +64,14 @@ def test_cli_run_plot_traj_urdf(tmp_path, capsys):
     assert "<robot" in (tmp_path / "p.urdf").read_text()
     assert main(["run", "fly"]) == 2
     assert "unknown mode 'fly'" in capsys.readouterr().err
+    # a student's slips: a near miss is named, a wrong count shows the mode's usage, a
+    # comma-separated goal gets the spaces hint
+    assert main(["run", "njmov", "1", "2", "3"]) == 2
+    assert "(did you mean njmove" in capsys.readouterr().err
+    assert main(["run", "njmove", "1", "2"]) == 2
+    assert "usage: pumasim run njmove q1 q2 q3 [options]" in capsys.readouterr().err
+    assert main(["run", "njmove", "1,2,3"]) == 2
+    assert "separate the values with spaces: 1 2 3" in capsys.readouterr().err
 
 
 def test_bench_runs_from_anywhere_in_the_checkout(tmp_path):

@@ -281,6 +281,19 @@ def _cmd_bench(a):
     runpy.run_module("benchmarks", run_name="__main__")
 
 
+def _mode_usage(a):
+    """``run``'s mode as a user types it with its goal ("njmove q1 q2 q3"), or None."""
+    from .modes import MODES
+    mode = MODES.get(getattr(a, "mode", None)) if getattr(a, "cmd", None) == "run" else None
+    if mode is None:
+        return None
+    try:
+        from .robot import robot as get_robot
+        return mode.usage(get_robot(a.robot))
+    except Exception:                  # a robot that does not load: the generic form
+        return mode.usage()
+
+
 def _run_epilog():
     """``run --help``'s table of modes (from pumasim.modes) and robots."""
     from .model import available_models
@@ -408,6 +421,10 @@ def main(argv=None):
         except (ValueError, TypeError, LookupError, NotImplementedError,
                 FileNotFoundError) as e:
             print(f"{name}: error: {e}", file=sys.stderr)
+            usage = _mode_usage(a)
+            if usage:
+                print(f"usage: pumasim run {usage} [options]  (pumasim run --help)",
+                      file=sys.stderr)
             return 2
         except OSError as e:             # includes SaveError and FileNotFoundError
             print(f"{name}: error: {e}", file=sys.stderr)

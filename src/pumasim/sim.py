@@ -645,7 +645,11 @@ class Simulator:
     def set_mode(self, name, *goal, kp=None, kv=None, duration=None, elbow=None):
         """Switch to mode ``name`` with its goal values (radians / metres)."""
         if name not in self.modes:
-            raise InputError(f"unknown mode {name!r}; modes: {', '.join(self.modes)}")
+            import difflib
+            near = difflib.get_close_matches(str(name), self.modes, n=3)
+            raise InputError(f"unknown mode {name!r}" +
+                             (f" (did you mean {', '.join(near)}?)" if near else "") +
+                             f"; modes: {', '.join(self.modes)}")
         r = self.robot
         if goal:
             g = check_vec("goal", np.ravel(np.asarray(goal, dtype=object)).tolist() or [0.0],
