@@ -405,6 +405,25 @@ def test_op_space_track_duration_from_the_op_space_limits(mode, axis, limit):
         np.testing.assert_allclose(rec.xd[i], cubic(x0, x0 + step, T, i * 0.002)[0], atol=1e-12)
 
 
+def test_proj1_floats_after_its_spline():
+    """proj1 (PUMASIM.md): a joint spline to the circle start, then float: every tick after
+    the spline's end applies exactly G(q) (no PD pull), by the reference model."""
+    ref = reference("puma3")
+    sim = pumasim.Simulator("puma3", torque_limits=False, friction=False)
+    sim.warn = False
+    sim.reset(q=proj1_goal_reference() - [0.02, -0.03, 0.01])
+    sim.set_mode("proj1")
+    T = sim.plan_info["tf"]
+    n = int(round(T / 0.002))
+    rec = sim.run_ticks(n + 20)
+    after = rec.t - rec.t[0] > T + 1e-9
+    assert after.sum() >= 15
+    for q, tau in zip(rec.q[after], rec.tau[after]):
+        np.testing.assert_allclose(tau, ref.G(q), rtol=1e-9, atol=1e-9)
+    before = n // 2                              # on the spline: not float
+    assert np.abs(rec.tau[before] - ref.G(rec.q[before])).max() > 1e-3
+
+
 def test_sbound_setting_reaches_the_decoupled_laws():
     """The singularity bound is a setting: with sbound = 0.3 the decoupled goto's Lambda is
     the damped inverse of the reference at that bound (not at the default 0.01)."""

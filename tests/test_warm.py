@@ -64,3 +64,26 @@ def test_a_warm_up_process_compiles_the_parts_it_is_given(monkeypatch):
     ran.clear()
     _warmup.main()
     assert ran == ["control", "physics", "state"]
+
+
+def test_warm_up_process_and_a_placeholder_state_buffer_exit_cleanly():
+    """The warm-up parts run as the report starts them (a process of their own) and exit 0;
+    the compiled state kernel leaves a buffer alone that does not hold its layout (a built-in
+    law's 1-element placeholder; it used to write past it, a heap corruption that crashed
+    the process at exit)."""
+    code = ("import numpy as np\n"
+            "import pumasim._warmup as w\n"
+            "from pumasim import _simkernels as sk\n"
+            "from pumasim.servostate import fill_state\n"
+            "w.main()\n"
+            "sim, sp, kp, kv, W = w._setup()\n"
+            "L = sim.law_record('proj2', kp, kv)\n"
+            "before = L.state.copy()\n"
+            "for _ in range(50):\n"
+            "    fill_state(sim.robot.kernel_model, L, sim.q.copy(), sim.dq.copy(), 0.0, 0.0,\n"
+            "               sk.Setpoints(*sp, 3), 0, W)\n"
+            "assert (L.state == before).all()\n"
+            "import gc; gc.collect()\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, (p.returncode, p.stderr[-2000:])

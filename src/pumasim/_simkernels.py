@@ -39,6 +39,7 @@ STATE_FIELDS = ("t", "dt", "mode_time", "q", "dq", "qd", "dqd", "ddqd", "x", "dx
                 "sbound", "data")
 (F_T, F_DT, F_MT, F_Q, F_DQ, F_QD, F_DQD, F_DDQD, F_X, F_DX, F_XD, F_DXD, F_DDXD, F_J, F_JX,
  F_A, F_B, F_G, F_LAM, F_MU, F_P) = range(21)
+F_DATA = len(STATE_FIELDS) - 1           # the last field: the law's own data
 OK, DIVERGED, LAW_FAILED = 0, 1, 16      # LAW_FAILED + the law's own code
 TAU_NONFINITE = 3                        # python_tick: the torque was not finite
 
@@ -536,9 +537,12 @@ def servo_state(K, L, q, dq, t, mode_time, SP, k, W):
     """Fill the compiled user law's state buffer L.state (layout: pumasim.servostate.FIELDS,
     offsets L.off) at (q, dq) with the setpoint of tick k: t, mode_time, q, dq, the setpoint,
     x, dx (= J_x dq), J (task), J_x, G, and as L.need asks A, B, and Lambda, mu, p. The static
-    fields (dt, gains, limits, data) are written once by the caller."""
+    fields (dt, gains, limits, data) are written once by the caller. A buffer that does not
+    hold the layout (a built-in law's placeholder) is left alone."""
     n = q.shape[0]
     S, o = L.state, L.off
+    if o.shape[0] != F_DATA + 1 or o[F_DATA] <= 0 or S.shape[0] <= o[F_DATA]:
+        return
     m = SP.x.shape[1]
     mt = SP.dx.shape[1]
     T, S6, Iw, Ic, A, vel, acc, f, zero = W[0], W[1], W[2], W[3], W[4], W[6], W[7], W[8], W[9]

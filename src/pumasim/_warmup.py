@@ -41,12 +41,14 @@ def physics():
 
 
 def state():
-    """The compiled user law's state (sk.servo_state), with the types the loop passes."""
+    """The compiled user law's state (sk.servo_state), with the types the loop passes, into a
+    state buffer of a law's layout (a built-in law's record has a 1-element placeholder)."""
     from . import _simkernels as sk
+    from .servostate import PythonLawLayout, fill_state
     sim, sp, kp, kv, W = _setup()
-    L = sim.law_record("proj2", kp, kv)
+    L = sim.law_record("proj2", kp, kv, PythonLawLayout([], sim.robot, len(kp)))
     SP = sk.Setpoints(*sp, 3)
-    sk.servo_state(sim.robot.kernel_model, L, sim.q.copy(), sim.dq.copy(), 0.0, 0.0, SP, 0, W)
+    fill_state(sim.robot.kernel_model, L, sim.q.copy(), sim.dq.copy(), 0.0, 0.0, SP, 0, W)
 
 
 def main(parts="all"):
