@@ -21,6 +21,10 @@ from . import _warm
 
 _OPT = dict(cache=True, fastmath=False, nogil=True)
 _INL = dict(_OPT, inline="always")      # tiny helpers: inlined into their callers
+# A larger helper shared by several kernels (the chain, the Jacobians, x, the tip bias) is a
+# _RAW function of arrays, compiled once, behind an _INL wrapper that unpacks the model:
+# numba types an inlined body again at every call site, and with all of them inlined the
+# cold compile took 30 CPU-s instead of 20 (the run time is the same).
 # kernels that allocate nothing run without the runtime's reference counting: in the servo
 # loop the atomic reference-count updates on array views cost more than the arithmetic
 _RAW = dict(_OPT, _nrt=False)
@@ -54,7 +58,7 @@ def chain(K, q, T):
     _chain(K[0], K[1], q, T)
 
 
-@njit(**_INL)
+@njit(**_RAW)
 def _chain(P, tool, q, T):
     n = q.shape[0]
     for j in range(n):
@@ -95,7 +99,7 @@ def _mul4(A, B, out):
     out[3, 3] = 1.0
 
 
-@njit(**_INL)
+@njit(**_RAW)
 def jac_geo(T, n, Jg):
     """Geometric Jacobian of the tip, rows (v; w) in the world frame. Jg: (6, n)."""
     px, py, pz = T[n, 0, 3], T[n, 1, 3], T[n, 2, 3]
@@ -145,7 +149,11 @@ def b_quat(R, out):
 @njit(**_INL)
 def opspace_x(K, T, q, x):
     """Operational-space coordinates of the tip."""
-    S, w, optype, has_angle = K[7], K[8], K[9], K[10]
+    _opspace_x(K[7], K[8], K[9], K[10], T, q, x)
+
+
+@njit(**_RAW)
+def _opspace_x(S, w, optype, has_angle, T, q, x):
     n = q.shape[0]
     k = S.shape[0]
     for i in range(k):
@@ -163,7 +171,11 @@ def opspace_x(K, T, q, x):
 def task_jac(K, Jg, J):
     """Task Jacobian used by the controllers (m_task x n): selected linear rows, then the
     angular velocity (quaternion modes) or the angle-weight row."""
-    S, w, optype, has_angle = K[7], K[8], K[9], K[10]
+    _task_jac(K[7], K[8], K[9], K[10], Jg, J)
+
+
+@njit(**_RAW)
+def _task_jac(S, w, optype, has_angle, Jg, J):
     n = Jg.shape[1]
     k = S.shape[0]
     for i in range(k):
@@ -181,11 +193,15 @@ def task_jac(K, Jg, J):
 @njit(**_INL)
 def opspace_jac(K, T, Jg, J):
     """dx/dq (m x n), consistent with opspace_x (quaternion rows = E(Q) Jw / 2)."""
-    S, optype = K[7], K[9]
+    _opspace_jac(K[7], K[8], K[9], K[10], T, Jg, J)
+
+
+@njit(**_RAW)
+def _opspace_jac(S, w, optype, has_angle, T, Jg, J):
     n = Jg.shape[1]
     k = S.shape[0]
     if optype != OP_POSITION_QUATERNION:
-        task_jac(K, Jg, J)
+        _task_jac(S, w, optype, has_angle, Jg, J)
         return
     for i in range(k):
         for j in range(n):
@@ -393,7 +409,11 @@ def coriolis(S6, Iw, dq, C):
 def tip_bias(K, T, n, vel, acc, out):
     """Task-space bias acceleration dJ/dt dq of the tip (task rows, as task_jac), from the
     last body's spatial velocity and its acceleration at ddq = 0 without gravity."""
-    S, optype = K[7], K[9]
+    _tip_bias(K[7], K[9], T, n, vel, acc, out)
+
+
+@njit(**_RAW)
+def _tip_bias(S, optype, T, n, vel, acc, out):
     k = S.shape[0]
     p = T[n, :3, 3]
     v = vel[n - 1]

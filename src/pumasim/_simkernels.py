@@ -188,7 +188,11 @@ def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound, W):
 def task_error(K, x, xd, e):
     """x - xd in task coordinates (E^-1 (x - xd)): position difference, then the angle
     difference, or for quaternions the rotation error -2 E(Q)^T Qd (Qd sign-aligned)."""
-    S, optype = K[7], K[9]
+    _task_error(K[7], K[9], x, xd, e)
+
+
+@njit(**_RAW)
+def _task_error(S, optype, x, xd, e):
     k = S.shape[0]
     for i in range(k):
         e[i] = x[i] - xd[i]

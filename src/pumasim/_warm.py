@@ -24,8 +24,8 @@ import sys
 PARTS = ("control", "physics", "state")
 
 # CPU seconds each kernel group takes to compile (measured cold on the 2-core machine of
-# benchmarks/: the servo loop with its parts 24 s, the Robot's kernels 10 s)
-COMPILE_S = {"loop": 24.0, "robot": 10.0}
+# benchmarks/: the servo loop with its parts 17 s, the Robot's kernels 6.5 s)
+COMPILE_S = {"loop": 17.0, "robot": 6.5}
 
 _announced = []          # the groups checked (announced, or found cached) in this process
 # the kernel groups and the dispatchers that stand for them, registered by _kernels ("robot")
