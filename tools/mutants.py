@@ -63,7 +63,7 @@ MUTANTS = [
     ("physics: joint stops disabled", SK, "            if stops:\n",
      "            if False:\n"),
     ("physics: zero-crossing stop of stiction removed", SK,
-     "dq[j] = 0.0          # zero crossing", "pass"),
+     "dq[j] = 0.0          # zero crossing", "pass          # zero crossing"),
     ("physics: substeps ignored", SK, "h_ = dt / nsub", "h_ = dt; nsub = 1"),
     ("physics: RK4 stage 4 weight", SK,
      "q[j] += h_ / 6.0 * (kq[0, j] + 2 * kq[1, j] + 2 * kq[2, j] + kq[3, j])",

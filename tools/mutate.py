@@ -53,6 +53,20 @@ def apply(text, mutant):
     return text[:i] + new + text[i + len(old):]
 
 
+def valid(mutant, text):
+    """A mutant must leave its file valid (Python that compiles, JSON and TOML that parse): a
+    syntax error is not a kill."""
+    import tomllib
+    check = {".py": lambda t: compile(t, mutant[1], "exec"), ".json": json.loads,
+             ".toml": tomllib.loads}.get(Path(mutant[1]).suffix)
+    if check is not None:
+        try:
+            check(text)
+        except (SyntaxError, ValueError) as e:
+            raise SystemExit(f"mutant {mutant[0]!r} makes {mutant[1]} invalid: {e}")
+    return text
+
+
 def run_suite(tree, cache, timeout, stages):
     """Run the test stages in turn (each a list of pytest arguments), stopping at the first
     that fails: the pinning tests first, so that a killed mutant costs seconds (one pytest
@@ -110,7 +124,7 @@ def main(argv=None):
     todo = [m for m in MUTANTS if a.only is None or any(m[0].startswith(p) for p in a.only)]
     if a.list:
         for m in todo:                   # every mutant applies to the working tree
-            apply((ROOT / m[1]).read_text(), m)
+            valid(m, apply((ROOT / m[1]).read_text(), m))
         for m in todo:
             print(f"{m[0]:60s} {m[1]}")
         return 0
@@ -129,8 +143,8 @@ def main(argv=None):
         archive = subprocess.run(["git", "-C", str(ROOT), "archive", a.rev],
                                  capture_output=True, check=True).stdout
         subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
-    for m in todo:
-        apply((tree / m[1]).read_text(), m)
+    for m in todo:                       # every mutant applies, and is still Python
+        valid(m, apply((tree / m[1]).read_text(), m))
     probe = subprocess.run([sys.executable, "-c", "import pumasim; print(pumasim.__file__)"],
                            env=dict(os.environ, PYTHONPATH=str(tree / "src")),
                            capture_output=True, text=True, cwd=tree)
