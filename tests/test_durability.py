@@ -274,3 +274,58 @@ def test_run_into_a_missing_folder_fails_before_running(tmp_path):
               "--quiet"], tmp_path)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 1 and "does not exist" in err and "Traceback" not in err
+
+
+STORM = r'''
+import collections, os, signal, sys, threading, time, traceback
+import pumasim
+sim = pumasim.Simulator("puma3")
+sim.set_mode("njhold")
+sim.run_ticks(10, keep=False)
+armed = [False]
+
+def handler(s, f):                      # raise once, until the loop re-arms (as the CLI's)
+    if armed[0]:
+        armed[0] = False
+        raise KeyboardInterrupt
+
+signal.signal(signal.SIGINT, handler)
+go, stop = threading.Event(), threading.Event()
+
+def storm():
+    go.wait()
+    while not stop.is_set():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.0005)
+
+threading.Thread(target=storm, daemon=True).start()
+inside, caught, t0 = collections.Counter(), 0, time.time()
+go.set()
+while time.time() - t0 < float(sys.argv[1]):
+    try:
+        armed[0] = True
+        while time.time() - t0 < float(sys.argv[1]):
+            sim.run_ticks(200, keep=False)
+    except KeyboardInterrupt as e:
+        caught += 1
+        for fr in traceback.extract_tb(e.__traceback__):
+            if "numba" in fr.filename or "llvmlite" in fr.filename:
+                inside[fr.filename.split("site-packages")[-1]] += 1
+armed[0] = False
+stop.set()
+print(caught, dict(inside))
+'''
+
+
+def test_ctrl_c_never_lands_inside_numbas_unboxing_of_the_loop(tmp_path):
+    """A Ctrl-C storm while the servo loop runs: numba unboxes the loop's first-class law
+    argument by calling back into Python, and a KeyboardInterrupt raised in there has crashed
+    the interpreter (SIGSEGV). Every handler's exception must land outside numba and llvmlite
+    (the handler waits for the compiled call to return), and the process must survive."""
+    (tmp_path / "storm.py").write_text(STORM)
+    p = subprocess.run([sys.executable, str(tmp_path / "storm.py"), "3"], env=ENV,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    caught, inside = p.stdout.split(" ", 1)
+    assert int(caught) > 100                  # the storm did interrupt the runs
+    assert inside.strip() == "{}", inside     # none inside numba / llvmlite

@@ -246,6 +246,10 @@ class LiveSim:
         if self.lock.acquire(timeout=0.2):      # the servo thread is not inside a law
             self.lock.release()
             return False
+        if not getattr(self.sim, "in_python_law", False):
+            # a built-in or compiled law: an asynchronous exception could land inside numba's
+            # unboxing of the compiled call (a crash), and the chunk ends by itself anyway
+            return False
         ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(t.ident),
                                                    ctypes.py_object(LawInterrupted))
         return True

@@ -22,6 +22,8 @@ import contextlib
 import json
 import os
 import secrets
+import signal as _signal
+import threading as _threading
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -139,6 +141,48 @@ class _Signals:
 def interrupts():
     """``with interrupts() as sig:`` Ctrl-C, SIGTERM and SIGHUP raise :class:`Interrupted`."""
     return _Signals()
+
+
+_HELD = tuple(getattr(_signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
+              if hasattr(_signal, n))
+
+
+class signals_held:
+    """``with signals_held():`` a Python signal handler (Ctrl-C's KeyboardInterrupt, the
+    CLI's :class:`Interrupted`) waits until the block ends, then runs as it would have.
+
+    For calls into compiled code whose argument unboxing runs Python: numba unboxes a
+    first-class function argument by calling back into Python (llvmlite), and an exception
+    raised by a handler in there crashed the interpreter (SIGSEGV, once in about 50 Ctrl-C's
+    of a scripted gather). Only the main thread receives signals; elsewhere, and for
+    handlers that act in C (SIG_DFL, SIG_IGN), this does nothing. Costs about 3 us."""
+
+    __slots__ = ("old", "pending")
+
+    def __enter__(self):
+        self.old, self.pending = [], []
+        if _threading.current_thread() is _threading.main_thread():
+            for sig in _HELD:
+                h = _signal.getsignal(sig)
+                if callable(h):
+                    with contextlib.suppress(ValueError, OSError):
+                        _signal.signal(sig, self._hold)
+                        self.old.append((sig, h))
+        return self
+
+    def _hold(self, signum, frame):
+        self.pending.append((signum, frame))
+
+    def __exit__(self, *exc):
+        old = dict(self.old)
+        for sig, h in self.old:
+            with contextlib.suppress(ValueError, OSError):
+                _signal.signal(sig, h)
+        for signum, frame in self.pending:   # as if it had come now (raises, typically)
+            h = old.get(signum)
+            if h is not None:
+                h(signum, frame)
+        return False
 
 
 def _check_folder(path):

@@ -227,7 +227,9 @@ def entry(kernel, args, law_slot=None):
 
 def run_loop(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
     """``_simkernels.run_ticks`` with the law as a first-class function (see :func:`entry`)."""
-    return entry(sk.run_ticks, (K, P, L, law_fn, SP, q, dq, t0, every, R, W), law_slot=3)
+    from .recording import signals_held
+    with signals_held():       # numba unboxes law_fn in Python: no handler may raise there
+        return entry(sk.run_ticks, (K, P, L, law_fn, SP, q, dq, t0, every, R, W), law_slot=3)
 
 
 def fill_state(K, L, q, dq, t, mode_time, SP, k, W):

@@ -552,6 +552,7 @@ class Simulator:
         self.compiled_laws = {}       # mode -> CompiledLaw (pumasim.servostate)
         self._py_layouts, self._law_siblings = {}, {}
         self.events = []              # (t, message) of reported problems
+        self.in_python_law = False    # True while a Python law runs (LiveSim.interrupt_law)
         self.warn = True              # also issue reported problems as RuntimeWarnings
         self._user_data = {}
         self._law_failures = (0, None)    # (count, last message) of user laws that failed
@@ -856,7 +857,11 @@ class Simulator:
         st = ServoState(self, *sp, kp, kv, buf=buf, layout=layout, constants=constants)
         self._last_state = st
         try:
-            out = fn(st)
+            self.in_python_law = True       # LiveSim.interrupt_law raises only in here
+            try:
+                out = fn(st)
+            finally:
+                self.in_python_law = False
             if init:
                 return None
             if np.iscomplexobj(out):
