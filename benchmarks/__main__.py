@@ -609,7 +609,9 @@ def case_report_cold(B):
     assert p.returncode == 0, p.stderr[-2000:]
     line = next((ln for ln in p.stderr.splitlines() if "compiling" in ln), "")
     B.add("pumasim report, first run (empty numba cache: every kernel compiles)", "report", t,
-          note=f"one run; it printed: {line.strip()!r}" if line else "one run")
+          threads=2 if (os.cpu_count() or 1) > 1 else 1,
+          note="one run, two processes (a warm-up process compiles the servo loop)" +
+               (f"; it printed: {line.strip()!r}" if line else ""))
 
 
 # -- trajectories ---------------------------------------------------------------------------
@@ -671,7 +673,10 @@ def case_report(B):
     from pumasim.report import generate
     with tempfile.TemporaryDirectory() as tmp:
         t = B.timeit(lambda: generate(tmp, progress=False))[0]
-    B.add("pumasim report, end to end (cached compile)", "report", t)
+    B.add("pumasim report, end to end (cached compile)", "report", t,
+          threads=2 if (os.cpu_count() or 1) > 1 else 1,
+          note="two processes: a second one writes the figures (plots.Saver) while the "
+               "report computes the next section")
 
 
 def case_view(B):

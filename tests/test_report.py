@@ -266,3 +266,54 @@ def test_report_page_in_chromium(report, browser):
         assert {"suptitle", "xtick", "ytick"} <= set(f["kinds"]), f["name"]
         assert f["bad"] == [], f
         assert f["inked"] == 0, f"{f['name']}: {f['inked']} border pixels inked (clipped?)"
+
+
+def _fig(title):
+    from pumasim import plots
+    fig, ax = plots.figure(1, 2, title=title, size=(6, 3))
+    ax[0, 0].plot([0, 1, 2], [0, 1, 4], label="q1")
+    ax[0, 1].set_xlabel("t (s)")
+    ax[0, 0].legend()
+    return fig
+
+
+def test_the_background_saver_writes_what_save_writes(tmp_path):
+    """Pickled to a worker process, drawn there: the same bytes and text boxes as save()."""
+    from pumasim import plots
+    _, boxes, size = plots.save(_fig("here"), tmp_path / "a.png", boxes=True)
+    s = plots.Saver().start()
+    s.submit(_fig("here"), tmp_path / "b.png")
+    bad = _fig("here")
+    bad.not_picklable = threading.Lock()          # this one is saved in this process
+    s.submit(bad, tmp_path / "c.png")
+    done = s.finish()
+    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes() == \
+        (tmp_path / "c.png").read_bytes()
+    assert done[str(tmp_path / "b.png")] == done[str(tmp_path / "c.png")] == (boxes, size)
+    assert size == (660, 330)
+
+
+def test_the_background_saver_survives_its_worker_dying(tmp_path):
+    import os
+    import signal
+    from pumasim import plots
+    s = plots.Saver().start()
+    s.submit(_fig("one"), tmp_path / "a.png")
+    s.finish()
+    s = plots.Saver().start()
+    os.kill(s._proc.pid, signal.SIGKILL)
+    s.submit(_fig("two"), tmp_path / "b.png")
+    s.submit(_fig("three"), tmp_path / "c.png")
+    done = s.finish()
+    assert all((tmp_path / n).stat().st_size > 1000 for n in ("a.png", "b.png", "c.png"))
+    assert set(done) == {str(tmp_path / "b.png"), str(tmp_path / "c.png")}
+
+
+def test_a_failing_figure_write_is_an_error_and_leaves_no_file(tmp_path):
+    from pumasim import plots
+    from pumasim.recording import SaveError
+    s = plots.Saver().start()
+    s.submit(_fig("x"), tmp_path / "missing" / "a.png")
+    with pytest.raises(SaveError, match="does not exist"):
+        s.finish()
+    assert not (tmp_path / "missing").exists()

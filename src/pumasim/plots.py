@@ -12,7 +12,7 @@ import textwrap
 import numpy as np
 
 __all__ = ["figure", "plot_recording", "plot_trajectory", "draw_arm", "lspb_construction",
-           "save", "text_boxes", "layout_problems", "WHAT", "DPI"]
+           "save", "Saver", "text_boxes", "layout_problems", "WHAT", "DPI"]
 
 WHAT = ("q", "dq", "tau", "x", "error", "xy")
 DPI = 110
@@ -113,6 +113,141 @@ def save(fig, path, boxes=False):
         fh.write(buf.getvalue())
     plt.close(fig)
     return (path, *meas) if boxes else path
+
+
+class Saver:
+    """Figures written by a second process while the caller goes on (the report draws its
+    next section meanwhile): each figure is pickled (milliseconds) to ``python -m
+    pumasim.plots`` (a plain subprocess: multiprocessing would re-run the caller's script),
+    which draws and writes it with :func:`save`, byte for byte what :func:`save` writes
+    here; while the worker is behind (:attr:`max_pending` figures queued) the caller draws
+    the next figure itself. ``submit(fig, path)``; ``finish()`` waits and returns {path: (text boxes, (width,
+    height))}. A figure that cannot be pickled, or a worker that cannot start or dies, is
+    saved here instead; an error of the save itself (a missing folder, a full disk) is raised
+    by ``finish``, as :func:`save` would raise it."""
+
+    max_pending = 2     # with this many figures still queued there, draw the next one here
+
+    def __init__(self, background=True):
+        self.background = bool(background)
+        self._proc, self._reader, self._jobs, self._done, self._got = None, None, {}, {}, {}
+
+    def start(self):
+        """Start the worker now (it imports matplotlib while the caller works)."""
+        if self.background and self._proc is None:
+            import subprocess
+            import sys
+            import threading
+            try:
+                self._proc = subprocess.Popen([sys.executable, "-m", "pumasim.plots"],
+                                              stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                              stderr=subprocess.DEVNULL)
+            except OSError:
+                self.background = False
+                return self
+            self._reader = threading.Thread(target=self._read, daemon=True)
+            self._reader.start()
+        return self
+
+    def _read(self):                    # results as they come (the pipe never fills up)
+        import pickle
+        try:
+            while True:
+                item = _recv(self._proc.stdout)
+                if item is None:
+                    return
+                path, ok, value = pickle.loads(item)
+                self._got[path] = (ok, value)
+        except (OSError, EOFError, pickle.UnpicklingError, ValueError):
+            return
+
+    def submit(self, fig, path):
+        import pickle
+        path = str(path)
+        data = None
+        if self.background:
+            try:
+                data = pickle.dumps((path, fig))
+            except Exception:                    # an artist that does not pickle
+                data = None
+        if data is not None:
+            self.start()
+        busy = len(self._jobs) - len(self._got) >= self.max_pending   # the worker is behind
+        if data is not None and not busy and self._proc is not None and \
+                self._proc.poll() is None:
+            try:
+                _send(self._proc.stdin, data)
+                self._jobs[path] = data
+                _plt().close(fig)
+                return
+            except OSError:                      # the worker died: save here from now on
+                self.background = False
+        _, boxes, size = save(fig, path, boxes=True)
+        self._done[path] = (boxes, size)
+
+    def finish(self):
+        import pickle
+        try:
+            if self._proc is not None:
+                try:
+                    self._proc.stdin.close()     # no more figures: the worker ends
+                except OSError:
+                    pass
+                self._proc.wait()
+                self._reader.join()
+            for path, data in self._jobs.items():
+                ok, value = self._got.get(path, (None, None))
+                if ok is None:                   # not done (the worker died): draw it here
+                    _, fig = pickle.loads(data)
+                    _, *value = save(fig, path, boxes=True)
+                    ok = True
+                if not ok:
+                    from .recording import SaveError
+                    raise SaveError(value)
+                self._done[path] = tuple(value)
+        finally:
+            self.close()
+        return dict(self._done)
+
+    def close(self):
+        self._jobs = {}
+        if self._proc is not None:
+            if self._proc.poll() is None:
+                self._proc.kill()
+                self._proc.wait()
+            self._proc = None
+
+
+def _send(fh, data):
+    fh.write(len(data).to_bytes(8, "little") + data)
+    fh.flush()
+
+
+def _recv(fh):
+    n = fh.read(8)
+    if len(n) < 8:
+        return None
+    data = fh.read(int.from_bytes(n, "little"))
+    if len(data) < int.from_bytes(n, "little"):
+        return None
+    return data
+
+
+def _serve(stdin, stdout):
+    """The worker of :class:`Saver`: (path, figure) pickles in, (path, ok, result) out."""
+    import pickle
+    _plt()
+    while True:
+        data = _recv(stdin)
+        if data is None:
+            return
+        path, fig = pickle.loads(data)
+        try:
+            _, boxes, size = save(fig, path, boxes=True)
+            out = (path, True, (boxes, size))
+        except OSError as e:
+            out = (path, False, str(e))
+        _send(stdout, pickle.dumps(out))
 
 
 def _names(rec):
@@ -380,3 +515,8 @@ def lspb_construction(ax, D, vmax, amax, seed=True):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")
     return out
+
+
+if __name__ == "__main__":
+    import sys as _sys
+    _serve(_sys.stdin.buffer, _sys.stdout.buffer)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import html
 import json
 import math
+import os
 import re
 import time
 from dataclasses import dataclass, field
@@ -96,10 +97,14 @@ class _Ctx:
         self.figmeta = {}
         self.sim = None
         self.warm = None
+        self.saver = plots.Saver()
 
     def save(self, fig, name):
-        _, boxes, (W, H) = plots.save(fig, self.out / name, boxes=True)
-        self.figmeta[name] = {"width": W, "height": H, "texts": boxes}
+        """Hand the figure to the background saver; its size is known now (figsize * DPI),
+        its text boxes when the saver finishes (see :func:`_fill_figures`)."""
+        w, h = fig.get_size_inches() * plots.DPI
+        self.figmeta[name] = {"width": int(round(w)), "height": int(round(h)), "texts": None}
+        self.saver.submit(fig, self.out / name)
         return name
 
 
@@ -208,11 +213,29 @@ def _table(header, rows, fmt="{:.4g}", cls=""):
 
 def _fig(ctx, name, caption):
     meta = ctx.figmeta[name]
-    data = html.escape(json.dumps(meta["texts"]), quote=True)
+    data = _TEXTS.format(name)          # the text boxes, once the saver has drawn it
     return (f'<figure data-png="{name}" data-width="{meta["width"]}" '
             f'data-height="{meta["height"]}" data-texts="{data}">'
             f'<img src="{name}" alt="{html.escape(caption)}" width="{meta["width"]}" '
             f'height="{meta["height"]}"><figcaption>{_rich(caption)}</figcaption></figure>')
+
+
+_TEXTS = "\x00texts:{}\x00"
+
+
+def _fill_figures(ctx, sections):
+    """Wait for the saver; put each figure's measured text boxes into the sections' HTML."""
+    done = ctx.saver.finish()
+    for name, meta in ctx.figmeta.items():
+        boxes, (W, H) = done[str(ctx.out / name)]
+        if (W, H) != (meta["width"], meta["height"]):
+            raise RuntimeError(f"{name}: drawn {W}x{H}, expected {meta['width']}x{meta['height']}")
+        meta["texts"] = boxes
+    for s in sections:
+        for name, meta in ctx.figmeta.items():
+            key = _TEXTS.format(name)
+            if key in s.html:
+                s.html = s.html.replace(key, html.escape(json.dumps(meta["texts"]), quote=True))
 
 
 def _vec(v, d=4):
@@ -243,7 +266,7 @@ def _sym_kinematics(model):
     """The rrr arm's DH products from its model file's DH rows, symbolic (sympy)."""
     import sympy as sp
     from .model import dh_transform
-    from .symbolic import simplify_matrix, trig_simplify
+    from .symbolic import collapse_trig, trig_simplify
     q = sp.symbols("q_1 q_2 q_3", real=True)
     L = sp.symbols("L_1 L_2 L_3", positive=True)
     ch = model.chain
@@ -256,13 +279,14 @@ def _sym_kinematics(model):
         rows.append((sp.nsimplify(lk.alpha / math.pi) * sp.pi, a, sp.nsimplify(lk.d), th))
     base = sp.Matrix(np.round(np.array(ch.base), 12).astype(int).tolist())
     Ts = [dh_transform(*r, symbolic=True) for r in rows]
-    T01 = simplify_matrix(base * Ts[0])
+    # each partial product collapsed to sines and cosines of angle sums (0.15 s; simplifying
+    # the whole product at the end took 0.8 s, with the same expressions)
+    T01 = (base * Ts[0]).applyfunc(collapse_trig)
     T = base
     for Ti in Ts:
-        T = T * Ti
-    T = simplify_matrix(T)
+        T = (T * Ti).applyfunc(collapse_trig)
     F = sp.Matrix([T[0, 3], T[1, 3], sum(q)])
-    J = simplify_matrix(F.jacobian(q))
+    J = F.jacobian(q).applyfunc(collapse_trig)
     det = sp.factor(trig_simplify(sp.expand_trig(J.det())))
     return {"q": q, "L": L, "Lnum": Lnum, "rows": rows, "base": base, "Ts": Ts, "T01": T01,
             "T": T, "F": F, "J": J, "det": det}
@@ -1011,15 +1035,23 @@ def generate(out="pumasim-report", progress=True):
         bar = tqdm(total=len(SECTIONS) + 1, desc="pumasim report", unit="step")
     ctx = _Ctx(out)
     ctx.warm = _warm.start()            # the servo loop compiles on the other core meanwhile
+    if not ctx.warm and (os.cpu_count() or 1) > 1:
+        ctx.saver.start()               # cached: a second process writes the figures
+    else:
+        ctx.saver.background = False    # cold (the other core compiles) or one core: here
     sections, checks = [], []
-    for fn in SECTIONS:
-        s = fn(ctx)
-        sections.append(s)
-        ctx.res.update(s.results)
-        checks += s.checks
-        if bar is not None:
-            bar.set_postfix_str(s.title[:30])
-            bar.update(1)
+    try:
+        for fn in SECTIONS:
+            s = fn(ctx)
+            sections.append(s)
+            ctx.res.update(s.results)
+            checks += s.checks
+            if bar is not None:
+                bar.set_postfix_str(s.title[:30])
+                bar.update(1)
+        _fill_figures(ctx, sections)
+    finally:
+        ctx.saver.close()
     res = ctx.res
     res["seed_checks"] = [c.as_json() for c in checks]
     res["figures"] = {k: {"width": v["width"], "height": v["height"]} for k, v in ctx.figmeta.items()}

@@ -126,7 +126,7 @@ def simplify_matrix(M, on=True):
     return M.applyfunc(trig_simplify) if on else M
 
 
-def _collapse(e):
+def collapse_trig(e):
     """A trigonometric polynomial as a sum of sines and cosines of angle sums (products of
     trigonometric functions collapsed, like terms combined): fast for the planar dynamics."""
     if not e.free_symbols:
@@ -136,7 +136,7 @@ def _collapse(e):
 
 
 def _simp_dyn(M, on=True):
-    return M.applyfunc(_collapse) if on else M
+    return M.applyfunc(collapse_trig) if on else M
 
 
 # -- the derivation ------------------------------------------------------------------------
