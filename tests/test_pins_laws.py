@@ -293,6 +293,29 @@ def test_obstacle_repels():
         assert f[:2] @ away > 0 and np.linalg.norm(f[:2]) > 1e-3
 
 
+@pytest.mark.parametrize("beyond,acts", [(0.095, True), (0.105, False), (0.19, False)])
+def test_obstacle_acts_only_within_rho0(beyond, acts):
+    """The sphere's field reaches rho0 = 0.1 m beyond its surface and no farther: just inside,
+    the torque differs from the free law's (and equals the reference's); just outside and at
+    twice the range, it is the free law's."""
+    rng = np.random.default_rng(5)
+    case = Case("puma3", "pfmove", rng)
+    ref = reference("puma3")
+    tip = ref.T(case.q0)[:3, 3]
+    direction = np.array([1.0, 0.0, -1.0]) / math.sqrt(2)
+    case.obstacles = [(tuple(tip + (0.08 + beyond) * direction), 0.08)]
+    s = State(ref, case.q0, case.dq0)
+    kp, kv = np.full(3, 100.0), np.full(3, 40.0)
+    sp = (np.full(3, np.nan), np.zeros(3), np.zeros(3), s.x, np.zeros(3), np.zeros(3))
+    free = law("pfmove", s, sp, kp, kv, obstacles=[])
+    want = law("pfmove", s, sp, kp, kv, obstacles=case.obstacles)
+    sim = case.simulator()
+    sim.set_mode("pfmove", *s.x, kp=kp, kv=kv)
+    got = sim.run_ticks(1).tau[0]
+    assert np.allclose(got, want, rtol=1e-9, atol=1e-9)
+    assert (np.abs(got - free).max() > 1e-6) == acts
+
+
 def test_goto_singular_branch_is_damped():
     """At a singular configuration (the elbow stretched) goto's Lambda is the damped inverse
     of the reference: no eigenvalue above 1 / sbound^2, and the torque still equals the law."""
