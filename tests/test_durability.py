@@ -309,7 +309,8 @@ while time.time() - t0 < float(sys.argv[1]):
     except KeyboardInterrupt as e:
         caught += 1
         for fr in traceback.extract_tb(e.__traceback__):
-            if "numba" in fr.filename or "llvmlite" in fr.filename:
+            if "llvmlite" in fr.filename or "ctypes" in fr.filename or \
+                    fr.name == "_get_wrapper_address":
                 inside[fr.filename.split("site-packages")[-1]] += 1
 armed[0] = False
 stop.set()
@@ -319,13 +320,40 @@ print(caught, dict(inside))
 
 def test_ctrl_c_never_lands_inside_numbas_unboxing_of_the_loop(tmp_path):
     """A Ctrl-C storm while the servo loop runs: numba unboxes the loop's first-class law
-    argument by calling back into Python, and a KeyboardInterrupt raised in there has crashed
-    the interpreter (SIGSEGV). Every handler's exception must land outside numba and llvmlite
-    (the handler waits for the compiled call to return), and the process must survive."""
+    argument by calling back into Python (_get_wrapper_address, llvmlite, ctypes), and a
+    KeyboardInterrupt raised in there has crashed the interpreter (SIGSEGV). Every handler's
+    exception must land outside that code (the handler waits for the compiled call to
+    return), and the process must survive."""
     (tmp_path / "storm.py").write_text(STORM)
     p = subprocess.run([sys.executable, str(tmp_path / "storm.py"), "3"], env=ENV,
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]
     caught, inside = p.stdout.split(" ", 1)
     assert int(caught) > 100                  # the storm did interrupt the runs
-    assert inside.strip() == "{}", inside     # none inside numba / llvmlite
+    assert inside.strip() == "{}", inside     # none inside the unboxing
+
+
+def test_the_clis_interrupt_waits_for_a_safe_frame():
+    """The CLI's handler does not raise inside llvmlite / ctypes / numba's unboxing callback
+    or a weakref callback (where an exception crashes or is ignored): it sends the signal
+    again a moment later, and raises then."""
+    import sys as _sys
+    import time as _time
+    from pumasim.recording import Interrupted, interrupts, raise_is_safe
+    here = _sys._getframe()
+    assert raise_is_safe(here)
+    fake = {}
+    exec(compile("import sys\ndef f():\n    return sys._getframe()\n",
+                 os.sep.join(["", "x", "llvmlite", "binding", "ffi.py"]), "exec"), fake)
+    assert not raise_is_safe(fake["f"]())
+
+    def __del__():
+        return _sys._getframe()
+    assert not raise_is_safe(__del__())
+    with interrupts() as sig:
+        with pytest.raises(Interrupted):
+            sig._handler(signal.SIGINT, fake["f"]())     # unsafe: comes back in 5 ms
+            t0 = _time.monotonic()
+            while _time.monotonic() - t0 < 5:
+                _time.sleep(0.001)
+        assert sig.raised == signal.SIGINT

@@ -317,3 +317,30 @@ def test_a_failing_figure_write_is_an_error_and_leaves_no_file(tmp_path):
     with pytest.raises(SaveError, match="does not exist"):
         s.finish()
     assert not (tmp_path / "missing").exists()
+
+
+def test_the_background_saver_keeps_the_callers_rcparams_and_the_last_figure(tmp_path):
+    import matplotlib as mpl
+    from pumasim import plots
+    with mpl.rc_context({"savefig.facecolor": "yellow"}):
+        plots.save(_fig("here"), tmp_path / "a.png")
+        s = plots.Saver().start()
+        s.max_pending = 100                    # everything to the worker
+        s.submit(_fig("first"), tmp_path / "b.png")
+        s.submit(_fig("here"), tmp_path / "b.png")   # the same path again: this one wins
+        done = s.finish()
+    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
+    assert [b["text"] for b in done[str(tmp_path / "b.png")][0] if b["kind"] == "suptitle"] \
+        == ["here"]
+
+
+def test_closing_the_background_saver_leaves_whole_files_only(tmp_path):
+    from pumasim import plots
+    s = plots.Saver().start()
+    s.max_pending = 100
+    for i in range(6):
+        s.submit(_fig(f"f{i}"), tmp_path / f"f{i}.png")
+    s.close()                                  # mid-queue, perhaps mid-write
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert all(n.endswith(".png") and not n.startswith(".") for n in left), left
+    assert all((tmp_path / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in left)

@@ -108,7 +108,7 @@ def start():
     procs = []
     for group in groups(os.cpu_count() or 1):
         try:
-            procs.append(subprocess.Popen([sys.executable, "-m", "pumasim._warmup",
+            procs.append(subprocess.Popen([sys.executable, "-P", "-m", "pumasim._warmup",
                                            ",".join(group)],
                                           stdout=subprocess.DEVNULL,
                                           stderr=subprocess.DEVNULL))

@@ -455,7 +455,8 @@ def _measure(rec, t, spec, crit):
 # -- many submissions, each in its own process ---------------------------------------------------
 
 def _worker_cmd(path, criteria, tasks, out):
-    cmd = [sys.executable, "-m", "pumasim.grade", "--worker", "--out", out]
+    cmd = [sys.executable, "-P", "-m", "pumasim.grade", "--worker", "--out", out]   # -P: not
+    # a pumasim folder among the submissions
     if criteria:
         cmd += ["--criteria", str(criteria)]
     if tasks:

@@ -117,20 +117,27 @@ def save(fig, path, boxes=False):
 
 class Saver:
     """Figures written by a second process while the caller goes on (the report draws its
-    next section meanwhile): each figure is pickled (milliseconds) to ``python -m
-    pumasim.plots`` (a plain subprocess: multiprocessing would re-run the caller's script),
-    which draws and writes it with :func:`save`, byte for byte what :func:`save` writes
-    here; while the worker is behind (:attr:`max_pending` figures queued) the caller draws
-    the next figure itself. ``submit(fig, path)``; ``finish()`` waits and returns {path: (text boxes, (width,
-    height))}. A figure that cannot be pickled, or a worker that cannot start or dies, is
-    saved here instead; an error of the save itself (a missing folder, a full disk) is raised
-    by ``finish``, as :func:`save` would raise it."""
+    next section meanwhile): each figure is pickled (milliseconds), with the caller's
+    rcParams, to ``python -P -m pumasim.plots`` (a plain subprocess: multiprocessing would
+    re-run the caller's script; ``-P``: not a ``pumasim`` folder in the working directory),
+    which draws and writes it with :func:`save`, byte for byte what :func:`save` writes here;
+    while the worker is behind (:attr:`max_pending` figures queued) the caller draws the next
+    figure itself. ``submit(fig, path)``; ``finish()`` waits and returns {path: (text boxes,
+    (width, height))} (the last figure given for each path). A figure that cannot be
+    pickled, or a worker that cannot start or dies, is saved here instead; an error of the
+    save itself (a missing folder, a full disk) is raised by ``finish``, as :func:`save`
+    would raise it. ``close()`` (or an interrupt) stops the worker with SIGTERM: a figure it
+    was writing is left out whole (no partial file, no temporary)."""
 
     max_pending = 2     # with this many figures still queued there, draw the next one here
 
     def __init__(self, background=True):
         self.background = bool(background)
-        self._proc, self._reader, self._jobs, self._done, self._got = None, None, {}, {}, {}
+        self._proc, self._reader, self._finalizer = None, None, None
+        self._jobs = []           # (seq, path, data) sent to the worker, in order
+        self._got = {}            # seq -> (ok, value), filled by the reader thread
+        self._done = {}           # path -> (boxes, size), the last one per path
+        self._order = {}          # path -> the seq of its last figure (-1: drawn here)
 
     def start(self):
         """Start the worker now (it imports matplotlib while the caller works)."""
@@ -138,26 +145,30 @@ class Saver:
             import subprocess
             import sys
             import threading
+            import weakref
             try:
-                self._proc = subprocess.Popen([sys.executable, "-m", "pumasim.plots"],
+                self._proc = subprocess.Popen([sys.executable, "-P", "-m", "pumasim.plots"],
                                               stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                               stderr=subprocess.DEVNULL)
             except OSError:
                 self.background = False
                 return self
-            self._reader = threading.Thread(target=self._read, daemon=True)
+            self._reader = threading.Thread(target=self._read, args=(self._proc, self._got),
+                                            daemon=True)
             self._reader.start()
+            self._finalizer = weakref.finalize(self, _stop, self._proc)   # never finished
         return self
 
-    def _read(self):                    # results as they come (the pipe never fills up)
+    @staticmethod
+    def _read(proc, got):               # results as they come (the pipe never fills up)
         import pickle
         try:
             while True:
-                item = _recv(self._proc.stdout)
+                item = _recv(proc.stdout)
                 if item is None:
                     return
-                path, ok, value = pickle.loads(item)
-                self._got[path] = (ok, value)
+                seq, ok, value = pickle.loads(item)
+                got[seq] = (ok, value)
         except (OSError, EOFError, pickle.UnpicklingError, ValueError):
             return
 
@@ -167,39 +178,53 @@ class Saver:
         data = None
         if self.background:
             try:
-                data = pickle.dumps((path, fig))
+                data = pickle.dumps((len(self._jobs), path, fig, _rc()))
             except Exception:                    # an artist that does not pickle
                 data = None
         if data is not None:
             self.start()
-        busy = len(self._jobs) - len(self._got) >= self.max_pending   # the worker is behind
+        queued = self._order.get(path, -1) >= 0  # the worker holds an earlier one: after it
+        busy = len(self._jobs) - len(self._got) >= self.max_pending and not queued
         if data is not None and not busy and self._proc is not None and \
                 self._proc.poll() is None:
             try:
                 _send(self._proc.stdin, data)
-                self._jobs[path] = data
+                self._order[path] = len(self._jobs)
+                self._jobs.append((len(self._jobs), path, data))
                 _plt().close(fig)
                 return
             except OSError:                      # the worker died: save here from now on
                 self.background = False
+        if queued:                               # keep the order: the earlier one first
+            self._drain()
         _, boxes, size = save(fig, path, boxes=True)
         self._done[path] = (boxes, size)
+        self._order[path] = -1
+
+    def _drain(self):
+        """Wait for the worker to end (every queued figure written or given up)."""
+        if self._proc is None:
+            return
+        try:
+            self._proc.stdin.close()              # no more figures: the worker ends
+        except OSError:
+            pass
+        self._proc.wait()
+        self._reader.join()
+        self.background = False                   # later figures: here
 
     def finish(self):
         import pickle
         try:
-            if self._proc is not None:
-                try:
-                    self._proc.stdin.close()     # no more figures: the worker ends
-                except OSError:
-                    pass
-                self._proc.wait()
-                self._reader.join()
-            for path, data in self._jobs.items():
-                ok, value = self._got.get(path, (None, None))
-                if ok is None:                   # not done (the worker died): draw it here
-                    _, fig = pickle.loads(data)
-                    _, *value = save(fig, path, boxes=True)
+            self._drain()
+            for seq, path, data in self._jobs:
+                ok, value = self._got.get(seq, (None, None))
+                if self._order.get(path) != seq:
+                    continue                      # a later figure replaced it
+                if ok is None:                    # not done (the worker died): draw it here
+                    _, _, fig, rc = pickle.loads(data)
+                    with _rc_context(rc):
+                        _, *value = save(fig, path, boxes=True)
                     ok = True
                 if not ok:
                     from .recording import SaveError
@@ -210,12 +235,46 @@ class Saver:
         return dict(self._done)
 
     def close(self):
-        self._jobs = {}
+        self._jobs = []
         if self._proc is not None:
-            if self._proc.poll() is None:
-                self._proc.kill()
-                self._proc.wait()
+            _stop(self._proc)
+            if self._finalizer is not None:
+                self._finalizer.detach()
             self._proc = None
+
+
+def _stop(proc):
+    """End the worker: SIGTERM (it removes a figure it was writing), then SIGKILL."""
+    import subprocess
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    for fh in (proc.stdin, proc.stdout):
+        try:
+            fh.close()
+        except OSError:
+            pass
+
+
+_RC_SKIP = ("backend", "backend_fallback", "interactive")
+
+
+def _rc():
+    """The caller's rcParams that a save reads (savefig.*, text and path settings...)."""
+    import matplotlib as mpl
+    return {k: v for k, v in mpl.rcParams.items() if k not in _RC_SKIP}
+
+
+def _rc_context(rc):
+    import warnings
+    import matplotlib as mpl
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")       # deprecated keys warn when set
+        return mpl.rc_context(rc)
 
 
 def _send(fh, data):
@@ -227,26 +286,34 @@ def _recv(fh):
     n = fh.read(8)
     if len(n) < 8:
         return None
-    data = fh.read(int.from_bytes(n, "little"))
-    if len(data) < int.from_bytes(n, "little"):
-        return None
-    return data
+    size = int.from_bytes(n, "little")
+    data = fh.read(size)
+    return data if len(data) == size else None
 
 
 def _serve(stdin, stdout):
-    """The worker of :class:`Saver`: (path, figure) pickles in, (path, ok, result) out."""
+    """The worker of :class:`Saver`: (seq, path, figure, rcParams) pickles in, (seq, ok,
+    result) out. SIGTERM / SIGHUP end it like Ctrl-C: a file being written is removed."""
     import pickle
+    import signal
+
+    def leave(signum, frame):
+        raise SystemExit(128 + signum)
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), leave)
     _plt()
     while True:
         data = _recv(stdin)
         if data is None:
             return
-        path, fig = pickle.loads(data)
+        seq, path, fig, rc = pickle.loads(data)
         try:
-            _, boxes, size = save(fig, path, boxes=True)
-            out = (path, True, (boxes, size))
+            with _rc_context(rc):
+                _, boxes, size = save(fig, path, boxes=True)
+            out = (seq, True, (boxes, size))
         except OSError as e:
-            out = (path, False, str(e))
+            out = (seq, False, str(e))
         _send(stdout, pickle.dumps(out))
 
 

@@ -110,6 +110,9 @@ class _Signals:
     def _handler(self, signum, frame):
         if self.raised is not None:
             return
+        if not raise_is_safe(frame):    # come back in a moment, outside that code
+            redeliver(signum)
+            return
         self.raised = signum
         raise Interrupted(signum)
 
@@ -136,6 +139,37 @@ class _Signals:
                 signal.signal(sig, h)
         self._old = {}
         return False
+
+
+_UNSAFE_DIRS = tuple(f"{os.sep}{d}{os.sep}" for d in ("llvmlite", "ctypes"))
+
+
+def raise_is_safe(frame, depth=64):
+    """False when an exception raised by a signal handler at ``frame`` could crash the
+    interpreter or be lost: inside llvmlite or ctypes (numba loading compiled code from its
+    cache, or unboxing a first-class function argument through ``_get_wrapper_address``: a
+    KeyboardInterrupt there has ended in SIGSEGV or a double free), or inside a callback
+    whose exceptions Python prints and ignores (``__del__``, weakref callbacks). numba's
+    compiler itself is plain Python and safe to interrupt."""
+    f = frame
+    while f is not None and depth > 0:
+        code = f.f_code
+        name = code.co_filename
+        if code.co_name in ("__del__", "_get_wrapper_address") or \
+                name.endswith(("_weakrefset.py", "weakref.py")) or \
+                any(d in name for d in _UNSAFE_DIRS):
+            return False
+        f, depth = f.f_back, depth - 1
+    return True
+
+
+def redeliver(signum, delay=0.005):
+    """Send ``signum`` to this process again after ``delay`` seconds (from a helper thread;
+    the main thread's handler runs again then)."""
+    import threading
+    t = threading.Timer(delay, _signal.raise_signal, (signum,))
+    t.daemon = True
+    t.start()
 
 
 def interrupts():
@@ -174,14 +208,18 @@ class signals_held:
         self.pending.append((signum, frame))
 
     def __exit__(self, *exc):
-        old = dict(self.old)
+        now = {}
         for sig, h in self.old:
             with contextlib.suppress(ValueError, OSError):
-                _signal.signal(sig, h)
-        for signum, frame in self.pending:   # as if it had come now (raises, typically)
-            h = old.get(signum)
-            if h is not None:
-                h(signum, frame)
+                cur = _signal.getsignal(sig)
+                if cur == self._hold:         # still ours: put the old one back
+                    _signal.signal(sig, h)
+                    cur = h
+                now[sig] = cur                # (a handler set inside the block stays)
+        for signum, _ in self.pending:        # as if it had come now (raises, typically)
+            h = now.get(signum)
+            if callable(h):
+                h(signum, None)
         return False
 
 

@@ -25,6 +25,7 @@ import types as pytypes
 import numpy as np
 
 from . import _simkernels as sk
+from .recording import signals_held
 
 __all__ = ["CompiledLaw", "LawCompileError", "compile_law", "layout", "DATA_SIZE",
            "builtin_law"]
@@ -222,14 +223,15 @@ def entry(kernel, args, law_slot=None):
         if want != got[0]:
             bad = [(i, a, b) for i, (a, b) in enumerate(zip(want, got[0])) if a != b]
             raise TypeError(f"{name} argument types changed: {bad}")
-    return got[1](*args)
+    if law_slot is None:
+        return got[1](*args)
+    with signals_held():       # numba unboxes the law argument in Python: no handler may
+        return got[1](*args)   # raise in there (it has crashed the interpreter)
 
 
 def run_loop(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
     """``_simkernels.run_ticks`` with the law as a first-class function (see :func:`entry`)."""
-    from .recording import signals_held
-    with signals_held():       # numba unboxes law_fn in Python: no handler may raise there
-        return entry(sk.run_ticks, (K, P, L, law_fn, SP, q, dq, t0, every, R, W), law_slot=3)
+    return entry(sk.run_ticks, (K, P, L, law_fn, SP, q, dq, t0, every, R, W), law_slot=3)
 
 
 def fill_state(K, L, q, dq, t, mode_time, SP, k, W):
