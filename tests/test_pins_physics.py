@@ -112,6 +112,27 @@ def test_stiction_threshold_is_the_prm_static_friction(extra, sticks, refs):
     np.testing.assert_allclose(sim.q, qn, rtol=0, atol=1e-14)
 
 
+@pytest.mark.parametrize("speed,sticks", [(0.5 * V_STICK, True), (5 * V_STICK, False)])
+def test_a_joint_counts_as_at_rest_below_the_stick_speed(speed, sticks, refs):
+    """Below V_STICK (1e-3 rad/s) a joint is at rest: a push under the static friction holds
+    it (dq exactly 0 after the tick); above it the joint slides, the dynamic Coulomb friction
+    opposing its motion, the same push notwithstanding."""
+    assert V_STICK == 1e-3
+    ref = refs["puma1"]
+    q = np.array([0.4])
+    tau = ref.G(q) + 4.9                       # under the 5.0 N m static friction
+    sim, _ = one_tick("puma1", q, [speed], law=const_law(tau), friction=True)
+    if sticks:
+        assert sim.dq[0] == 0.0 and sim.q[0] == q[0]
+        return
+
+    def acc(q_, v_):
+        return ref.fd(q_, v_, tau - ref.viscous * v_ - ref.coulomb * np.sign(speed))
+    qn, dqn = R.rk4(ref, q, np.array([speed]), tau, 0.002, accel=acc)
+    np.testing.assert_allclose(sim.dq, dqn, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(sim.q, qn, rtol=0, atol=1e-14)
+
+
 def test_zero_crossing_stops_the_joint(refs):
     """A joint whose speed changes sign inside a tick is stopped at its end (friction on);
     without friction it swings through."""
