@@ -177,3 +177,17 @@ def test_an_unchanged_file_is_compiled_once_a_process(laws, tmp_path):
     sim.load_controller(p)
     sim.set_mode("proj2")
     np.testing.assert_allclose(sim.run(0.02).tau, 1.0)
+
+
+def test_a_law_that_reads_only_a_gets_the_mass_matrix(tmp_path):
+    """The compiled state computes A, B and Lambda/mu/p only when the file reads them: a file
+    whose laws read A (and B, G) but no op-space quantity still gets the true A."""
+    p = tmp_path / "only_a.py"
+    p.write_text(LAWS.split("def track(state):")[0])       # proj2, jmove, jtrack: no Lambda
+    assert "Lambda" not in p.read_text() and "state.A" in p.read_text()
+    goal = (0.2, -0.3, 0.4)
+    sim, rec = run("puma3", "jmove", p, goal)
+    assert "jmove" in sim.compiled_laws
+    _, ref = run("puma3", "jmove", None, goal)             # the built-in law (pinned)
+    np.testing.assert_allclose(rec.tau, ref.tau, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(rec.q, ref.q, rtol=0, atol=1e-9)
