@@ -133,7 +133,8 @@ class Saver:
 
     def __init__(self, background=True):
         self.background = bool(background)
-        self._proc, self._reader, self._finalizer = None, None, None
+        self._proc, self._reader, self._writer, self._queue = None, None, None, None
+        self._finalizer = None
         self._jobs = []           # (seq, path, data) sent to the worker, in order
         self._got = {}            # seq -> (ok, value), filled by the reader thread
         self._done = {}           # path -> (boxes, size), the last one per path
@@ -156,8 +157,29 @@ class Saver:
             self._reader = threading.Thread(target=self._read, args=(self._proc, self._got),
                                             daemon=True)
             self._reader.start()
+            import queue
+            self._queue = queue.Queue()          # a writer thread feeds the pipe, so that
+            self._writer = threading.Thread(target=self._write,  # submit() never waits
+                                            args=(self._proc, self._queue), daemon=True)
+            self._writer.start()
             self._finalizer = weakref.finalize(self, _stop, self._proc)   # never finished
         return self
+
+    @staticmethod
+    def _write(proc, q):
+        try:
+            while True:
+                data = q.get()
+                if data is None:
+                    break
+                _send(proc.stdin, data)
+        except (OSError, ValueError):    # the worker died: its figures are drawn here
+            pass
+        finally:
+            try:
+                proc.stdin.close()           # no more figures: the worker ends
+            except OSError:
+                pass
 
     @staticmethod
     def _read(proc, got):               # results as they come (the pipe never fills up)
@@ -187,14 +209,11 @@ class Saver:
         busy = len(self._jobs) - len(self._got) >= self.max_pending and not queued
         if data is not None and not busy and self._proc is not None and \
                 self._proc.poll() is None:
-            try:
-                _send(self._proc.stdin, data)
-                self._order[path] = len(self._jobs)
-                self._jobs.append((len(self._jobs), path, data))
-                _plt().close(fig)
-                return
-            except OSError:                      # the worker died: save here from now on
-                self.background = False
+            self._queue.put(data)
+            self._order[path] = len(self._jobs)
+            self._jobs.append((len(self._jobs), path, data))
+            _plt().close(fig)
+            return
         if queued:                               # keep the order: the earlier one first
             self._drain()
         _, boxes, size = save(fig, path, boxes=True)
@@ -205,10 +224,8 @@ class Saver:
         """Wait for the worker to end (every queued figure written or given up)."""
         if self._proc is None:
             return
-        try:
-            self._proc.stdin.close()              # no more figures: the worker ends
-        except OSError:
-            pass
+        self._queue.put(None)                     # no more figures: the worker ends
+        self._writer.join()
         self._proc.wait()
         self._reader.join()
         self.background = False                   # later figures: here
@@ -237,6 +254,7 @@ class Saver:
     def close(self):
         self._jobs = []
         if self._proc is not None:
+            self._queue.put(None)                 # the writer thread ends
             _stop(self._proc)
             if self._finalizer is not None:
                 self._finalizer.detach()
