@@ -85,6 +85,29 @@ def test_builtin_sweep_equals_a_local_call(client):
                               progress=False, run=pumasim.simulate_batch)
     same(out, ref, every=3)
     same(pumasim.simulate_batch("puma3", "proj2", client=client, **kw), ref, every=3)
+    same(pumasim.simulate_batch("puma3", "proj2", threads=1, **kw), ref, every=3)
+
+
+def test_a_chunk_runs_on_one_thread_of_its_worker(client, monkeypatch):
+    """The workers' threads are the parallelism: each chunk is a simulate_batch call with
+    threads=1 (else every worker would start a thread per core)."""
+    from pumasim import _dask
+    kp, kv = gains(20)
+    kw = dict(duration=0.05, kp=kp, kv=kv, q0=proj1_goal(pumasim.robot("puma3")))
+    captured = {}
+
+    def fake_dask(client_, robot, mode, goal, kwargs, N, run):
+        captured.update(kwargs)
+        return run(robot, mode, *goal, **kwargs)
+    monkeypatch.setattr(_dask, "simulate_batch_dask", fake_dask)
+    pumasim.simulate_batch("puma3", "proj2", client=client, **kw)
+    assert captured["threads"] == 1
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_threads_must_be_a_positive_integer(bad):
+    with pytest.raises(pumasim.InputError, match="threads must be an integer >= 1"):
+        pumasim.simulate_batch("puma3", "proj2", duration=0.01, threads=bad)
 
 
 def test_per_run_initial_states_and_a_goal(client):

@@ -1306,7 +1306,8 @@ def batch_runs(mode, q0=None, dq0=None, kp=None, kv=None, controller=None):
 
 def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, dq0=None,
                    dt=0.002, substeps=1, friction=True, torque_limits=True, joint_stops=False,
-                   record_every=5, dq_bound=100.0, controller=None, client=None):
+                   record_every=5, dq_bound=100.0, controller=None, client=None,
+                   threads=None):
     """Run N simulations of one mode at once (different gains and/or initial states), with
     the same physics and laws as :class:`Simulator` (the same compiled loop).
 
@@ -1320,12 +1321,20 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
 
     ``client``: a ``dask.distributed.Client``: the runs go in chunks to its workers, each
     chunk one call of this function there; the result is the same, in the same order
-    (pumasim._dask; needs the ``dask`` extra).
+    (pumasim._dask; needs the ``dask`` extra). Each chunk runs on one thread of its worker
+    (the workers' threads are the parallelism).
+
+    ``threads``: how many threads run the runs locally (default: one per core).
     """
     N = batch_runs(mode, q0, dq0, kp, kv, controller)
+    if threads is not None and (isinstance(threads, bool) or
+                                not isinstance(threads, (int, np.integer)) or threads < 1):
+        raise InputError(f"threads must be an integer >= 1 (or None: one per core), "
+                         f"got {threads!r}")
     if client is not None:
         kw = {k: v for k, v in locals().items()
-              if k not in ("robot", "mode", "goal", "client", "N")}
+              if k not in ("robot", "mode", "goal", "client", "N", "threads")}
+        kw["threads"] = 1                   # a chunk a worker thread
         from ._dask import simulate_batch_dask
         return simulate_batch_dask(client, robot, mode, goal, kw, N, run=simulate_batch)
     sim = Simulator(robot, dt=dt, friction=friction, torque_limits=torque_limits,
@@ -1390,7 +1399,8 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
                 K, P, L, law, SP, q, dq, 0.0, record_every,
                 sk.Record(*(out[a][k] for a in RECORD_FIELDS)), W)
     block(0, 1)                  # the first run in this thread: the loop is ready after it
-    workers = max(1, min(os.cpu_count() or 1, N - 1))
+    workers = max(1, min(int(threads) if threads is not None else os.cpu_count() or 1,
+                         N - 1))
     edges = np.linspace(1, N, workers + 1).astype(int)
     if workers == 1 or N <= 2:
         block(1, N)
