@@ -357,3 +357,38 @@ def test_the_clis_interrupt_waits_for_a_safe_frame():
             while _time.monotonic() - t0 < 5:
                 _time.sleep(0.001)
         assert sig.raised == signal.SIGINT
+
+
+def test_first_calls_take_ctrl_c_only_where_it_is_safe():
+    """interrupts_when_safe (around a first call into numba, a compile or a cache load):
+    with Python's own handler in place, Ctrl-C raises only at a safe frame; at a frame in
+    numba / llvmlite it comes back 5 ms later; a user's own handler is left alone. (Under a
+    SIGINT every 2 ms the first calls of a plain session ended in 'double free detected' 5
+    times in 6, or left numba's registries half written.)"""
+    import sys as _sys
+    import time as _time
+    from pumasim._signals import _when_safe, interrupts_when_safe
+    fake = {}
+    exec(compile("import sys\ndef f():\n    return sys._getframe()\n",
+                 os.sep.join(["", "x", "numba", "core", "dispatcher.py"]), "exec"), fake)
+    old = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with interrupts_when_safe():
+            assert signal.getsignal(signal.SIGINT) is _when_safe
+            with pytest.raises(KeyboardInterrupt):
+                _when_safe(signal.SIGINT, _sys._getframe())      # safe: now
+            with pytest.raises(KeyboardInterrupt):
+                _when_safe(signal.SIGINT, fake["f"]())            # unsafe: 5 ms later
+                t0 = _time.monotonic()
+                while _time.monotonic() - t0 < 5:
+                    _time.sleep(0.001)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+        def mine(signum, frame):
+            pass
+        signal.signal(signal.SIGINT, mine)
+        with interrupts_when_safe():
+            assert signal.getsignal(signal.SIGINT) is mine
+    finally:
+        signal.signal(signal.SIGINT, old)

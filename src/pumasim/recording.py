@@ -22,8 +22,6 @@ import contextlib
 import json
 import os
 import secrets
-import signal as _signal
-import threading as _threading
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -98,6 +96,9 @@ class Interrupted(KeyboardInterrupt):
         return 128 + self.signum
 
 
+from ._signals import raise_is_safe, redeliver, signals_held  # noqa: E402,F401
+
+
 class _Signals:
     """While active (main thread only): SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted`
     once; further signals are ignored until :meth:`rearm` (so the save that follows is not cut
@@ -141,86 +142,9 @@ class _Signals:
         return False
 
 
-_UNSAFE_DIRS = tuple(f"{os.sep}{d}{os.sep}" for d in ("llvmlite", "ctypes"))
-
-
-def raise_is_safe(frame, depth=64):
-    """False when an exception raised by a signal handler at ``frame`` could crash the
-    interpreter or be lost: inside llvmlite or ctypes (numba loading compiled code from its
-    cache, or unboxing a first-class function argument through ``_get_wrapper_address``: a
-    KeyboardInterrupt there has ended in SIGSEGV or a double free), or inside a callback
-    whose exceptions Python prints and ignores (``__del__``, weakref callbacks). numba's
-    compiler itself is plain Python and safe to interrupt."""
-    f = frame
-    while f is not None and depth > 0:
-        code = f.f_code
-        name = code.co_filename
-        if code.co_name in ("__del__", "_get_wrapper_address") or \
-                name.endswith(("_weakrefset.py", "weakref.py")) or \
-                any(d in name for d in _UNSAFE_DIRS):
-            return False
-        f, depth = f.f_back, depth - 1
-    return True
-
-
-def redeliver(signum, delay=0.005):
-    """Send ``signum`` to this process again after ``delay`` seconds (from a helper thread;
-    the main thread's handler runs again then)."""
-    import threading
-    t = threading.Timer(delay, _signal.raise_signal, (signum,))
-    t.daemon = True
-    t.start()
-
-
 def interrupts():
     """``with interrupts() as sig:`` Ctrl-C, SIGTERM and SIGHUP raise :class:`Interrupted`."""
     return _Signals()
-
-
-_HELD = tuple(getattr(_signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
-              if hasattr(_signal, n))
-
-
-class signals_held:
-    """``with signals_held():`` a Python signal handler (Ctrl-C's KeyboardInterrupt, the
-    CLI's :class:`Interrupted`) waits until the block ends, then runs as it would have.
-
-    For calls into compiled code whose argument unboxing runs Python: numba unboxes a
-    first-class function argument by calling back into Python (llvmlite), and an exception
-    raised by a handler in there crashed the interpreter (SIGSEGV, once in about 50 Ctrl-C's
-    of a scripted gather). Only the main thread receives signals; elsewhere, and for
-    handlers that act in C (SIG_DFL, SIG_IGN), this does nothing. Costs about 3 us."""
-
-    __slots__ = ("old", "pending")
-
-    def __enter__(self):
-        self.old, self.pending = [], []
-        if _threading.current_thread() is _threading.main_thread():
-            for sig in _HELD:
-                h = _signal.getsignal(sig)
-                if callable(h):
-                    with contextlib.suppress(ValueError, OSError):
-                        _signal.signal(sig, self._hold)
-                        self.old.append((sig, h))
-        return self
-
-    def _hold(self, signum, frame):
-        self.pending.append((signum, frame))
-
-    def __exit__(self, *exc):
-        now = {}
-        for sig, h in self.old:
-            with contextlib.suppress(ValueError, OSError):
-                cur = _signal.getsignal(sig)
-                if cur == self._hold:         # still ours: put the old one back
-                    _signal.signal(sig, h)
-                    cur = h
-                now[sig] = cur                # (a handler set inside the block stays)
-        for signum, _ in self.pending:        # as if it had come now (raises, typically)
-            h = now.get(signum)
-            if callable(h):
-                h(signum, None)
-        return False
 
 
 def _check_folder(path):

@@ -43,8 +43,10 @@ class _EntryPoints:
 
         def first(*args):
             from ._warm import announce
+            from ._signals import interrupts_when_safe
             announce()              # a cold cache says so before the first compile
-            status = kernel(*args)
+            with interrupts_when_safe():    # no KeyboardInterrupt inside llvmlite
+                status = kernel(*args)
             try:
                 (cres,) = kernel.overloads.values()
                 ep = cres.entry_point

@@ -25,7 +25,7 @@ import types as pytypes
 import numpy as np
 
 from . import _simkernels as sk
-from .recording import signals_held
+from ._signals import interrupts_when_safe, signals_held
 
 __all__ = ["CompiledLaw", "LawCompileError", "compile_law", "layout", "DATA_SIZE",
            "builtin_law"]
@@ -215,7 +215,8 @@ def entry(kernel, args, law_slot=None):
                 from ._warm import announce
                 announce()          # a cold cache says so, once a process (batches too)
                 sig = _signature_of(args, law_slot)
-                kernel.compile(sig)
+                with interrupts_when_safe():    # no KeyboardInterrupt inside llvmlite
+                    kernel.compile(sig)
                 _ENTRIES[name] = (sig, kernel.overloads[sig].entry_point)
             got = _ENTRIES[name]
     if _CHECK:
