@@ -38,8 +38,7 @@ def raise_is_safe(frame, depth=64):
 def redeliver(signum, delay=0.005):
     """Send ``signum`` to this process again after ``delay`` seconds (from a helper thread;
     the main thread's handler runs again then)."""
-    import threading
-    t = threading.Timer(delay, _resend, (signum,))
+    t = _threading.Timer(delay, _resend, (signum,))
     t.daemon = True
     t.start()
 
@@ -98,7 +97,8 @@ class signals_held:
     first-class function argument by calling back into Python (llvmlite), and an exception
     raised by a handler in there crashed the interpreter (SIGSEGV, once in about 50 Ctrl-C's
     of a scripted gather). Only the main thread receives signals; elsewhere, and for
-    handlers that act in C (SIG_DFL, SIG_IGN), this does nothing. Costs about 3 us."""
+    handlers that act in C (SIG_DFL, SIG_IGN), this does nothing. Costs about 12 us a
+    call on a 2-core VM (getsignal and signal are system calls)."""
 
     __slots__ = ("old", "pending")
 

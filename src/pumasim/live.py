@@ -246,7 +246,7 @@ class LiveSim:
         if self.lock.acquire(timeout=0.2):      # the servo thread is not inside a law
             self.lock.release()
             return False
-        if not getattr(self.sim, "in_python_law", False):
+        if not self.sim.in_python_law:
             # a built-in or compiled law: an asynchronous exception could land inside numba's
             # unboxing of the compiled call (a crash), and the chunk ends by itself anyway
             return False

@@ -7,6 +7,7 @@ beside each figure and its test checks them in a browser).
 """
 from __future__ import annotations
 
+import contextlib
 import textwrap
 
 import numpy as np
@@ -197,23 +198,20 @@ class Saver:
     def submit(self, fig, path):
         import pickle
         path = str(path)
-        data = None
-        if self.background:
+        queued = self._order.get(path, -1) >= 0  # the worker holds an earlier one: after it
+        busy = len(self._jobs) - len(self._got) >= self.max_pending and not queued
+        if self.background and not busy:         # (busy: no pickle made for nothing)
             try:
                 data = pickle.dumps((len(self._jobs), path, fig, _rc()))
             except Exception:                    # an artist that does not pickle
                 data = None
-        if data is not None:
-            self.start()
-        queued = self._order.get(path, -1) >= 0  # the worker holds an earlier one: after it
-        busy = len(self._jobs) - len(self._got) >= self.max_pending and not queued
-        if data is not None and not busy and self._proc is not None and \
-                self._proc.poll() is None:
-            self._queue.put(data)
-            self._order[path] = len(self._jobs)
-            self._jobs.append((len(self._jobs), path, data))
-            _plt().close(fig)
-            return
+            if data is not None and self.start()._proc is not None and \
+                    self._proc.poll() is None:
+                self._queue.put(data)
+                self._order[path] = len(self._jobs)
+                self._jobs.append((len(self._jobs), path, data))
+                _plt().close(fig)
+                return
         if queued:                               # keep the order: the earlier one first
             self._drain()
         _, boxes, size = save(fig, path, boxes=True)
@@ -287,12 +285,16 @@ def _rc():
     return {k: v for k, v in mpl.rcParams.items() if k not in _RC_SKIP}
 
 
+@contextlib.contextmanager
 def _rc_context(rc):
+    """The caller's rcParams while a figure is saved (restored after)."""
     import warnings
     import matplotlib as mpl
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")       # deprecated keys warn when set
-        return mpl.rc_context(rc)
+    with mpl.rc_context():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")   # deprecated keys warn when set
+            mpl.rcParams.update(rc)
+        yield
 
 
 def _send(fh, data):

@@ -1333,7 +1333,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
                          f"got {threads!r}")
     if client is not None:
         kw = {k: v for k, v in locals().items()
-              if k not in ("robot", "mode", "goal", "client", "N", "threads")}
+              if k not in ("robot", "mode", "goal", "client", "N")}
         kw["threads"] = 1                   # a chunk a worker thread
         from ._dask import simulate_batch_dask
         return simulate_batch_dask(client, robot, mode, goal, kw, N, run=simulate_batch)
