@@ -216,3 +216,28 @@ def test_christoffel_coriolis_matrix(name, rng):
         np.testing.assert_allclose(S, -S.T, atol=1e-6 * max(1, np.abs(Adot).max()))
     with pytest.raises(ValueError, match="form"):
         r.coriolis_matrix(q, dq, form="hand")
+
+
+@pytest.mark.parametrize("name", ["rrr", "puma1", "puma3", "puma560"])
+def test_the_servo_loop_s_gravity_kernel_is_the_rnea_at_rest(name):
+    """The servo loop's G (kernels.gravity_torque, the RNEA without the terms that vanish at
+    dq = ddq = 0) equals the full RNEA's, bit for bit, for the model's gravity and a tilted
+    one."""
+    from pumasim import _kernels as kn
+    r = pumasim.robot(name)
+    K = r.kernel_model
+    n = r.dof
+    rng = np.random.default_rng(7)
+    T, S6, Iw = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10))
+    G, tau = np.empty(n), np.empty(n)
+    vel, acc, f = np.empty((n, 6)), np.empty((n, 6)), np.empty((n + 2, 6))
+    zero = np.zeros(n)
+    for g in (K[6], np.array([1.3, -2.1, -9.2])):
+        for _ in range(20):
+            q = rng.uniform(-3, 3, n)
+            kn._chain(K[0], K[1], q, T)
+            kn._spatial(K[2], K[3], K[4], T, n, S6, Iw)
+            kn._gravity(g, S6, Iw, G)
+            kn._rnea(K[5], g, S6, Iw, zero, zero, 1.0, tau, vel, acc, f)
+            np.testing.assert_array_equal(G, tau)
+            assert np.abs(G).max() > 0.1

@@ -273,3 +273,26 @@ def test_divergence_leaves_the_arm_at_rest_where_it_was():
     # within one tick of the last recorded state (|dq| a little over 5 rad/s, 2 ms)
     assert np.abs(q_end - rec.q[-1]).max() < 0.02
     assert q_end[0] > sim.robot.q_max[0] + 0.3
+
+
+@pytest.mark.parametrize("friction", [False, True])
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_the_law_s_kinematics_reused_by_the_physics_change_no_bit(friction, substeps):
+    """A built-in law leaves the kinematics at q in the loop's scratch, and the tick's first
+    dynamics evaluation at q (the stick test's, or RK4's first stage) reuses them; a Python
+    law does not, so the physics computes them itself. float (tau = G) against a Python law
+    returning G: the same ticks bit for bit, a joint below the stick speed included."""
+    q0, dq0 = [0.4, 0.9, -0.7], [0.0, 0.5 * V_STICK, 0.3]
+    runs = []
+    for python in (False, True):
+        sim = pumasim.Simulator("puma3", friction=friction, substeps=substeps)
+        sim.warn = False
+        sim.reset(q=q0, dq=dq0)
+        if python:
+            sim.user_laws["g"] = lambda st: sim.robot.gravity(st.q)
+        sim.set_mode("g" if python else "float")
+        rec = sim.run_ticks(40)
+        runs.append((rec.q.copy(), rec.dq.copy(), rec.tau.copy(), sim.q.copy(), sim.dq.copy()))
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)
+    assert np.abs(runs[0][3] - q0).max() > 1e-3         # the arm moved

@@ -45,13 +45,32 @@ def test_a_warm_cache_is_silent(monkeypatch):
     assert _warm.estimate(["loop", "robot"], parallel=2) >= sum(_warm.COMPILE_S.values()) / 2
 
 
-def test_warm_up_parts_are_shared_out_over_the_spare_cores():
-    """Every part goes to exactly one warm-up process; one process per spare core."""
+def test_warm_up_parts_are_shared_out_between_the_processes():
+    """Every part is compiled exactly once: by the one warm-up process, or (on two cores or
+    more) by the report's own process (HERE), and the loop comes last in the warm-up."""
     from pumasim import _warm
-    for ncpu, k in ((1, 1), (2, 1), (3, 2), (4, 3), (64, 3)):
-        g = _warm.groups(ncpu)
-        assert len(g) == k
-        assert sorted(p for grp in g for p in grp) == sorted(_warm.PARTS)
+    assert _warm.groups(1) == [list(_warm.PARTS)]
+    for ncpu in (2, 3, 64):
+        (g,) = _warm.groups(ncpu)
+        assert sorted(g + list(_warm.HERE)) == sorted(_warm.PARTS) and g[-1] == "loop"
+
+
+def test_finish_compiles_the_parts_no_warm_up_process_took(monkeypatch):
+    from pumasim import _warm, _warmup
+    ran = []
+    for name in _warm.PARTS:
+        monkeypatch.setattr(_warmup, name, lambda name=name: ran.append(name))
+
+    class Done:
+        parts = ("control", "physics", "loop")
+
+        def wait(self, timeout):
+            ran.append("waited")
+    _warmup.finish([Done()])
+    assert ran == ["state", "waited"]
+    ran.clear()
+    _warmup.finish([])                  # nothing started (a warm cache): nothing compiles here
+    assert ran == []
 
 
 def test_a_warm_up_process_compiles_the_parts_it_is_given(monkeypatch):
@@ -67,7 +86,8 @@ def test_a_warm_up_process_compiles_the_parts_it_is_given(monkeypatch):
 
 
 def test_warm_up_process_and_a_placeholder_state_buffer_exit_cleanly():
-    """The warm-up parts run as the report starts them (a process of their own) and exit 0;
+    """The warm-up parts run as the report starts them (a process of their own), call none
+    of the Robot's kernels (the report's process compiles those meanwhile) and exit 0;
     the compiled state kernel leaves a buffer alone that does not hold its layout (a built-in
     law's 1-element placeholder; it used to write past it, a heap corruption that crashed
     the process at exit)."""
@@ -75,7 +95,10 @@ def test_warm_up_process_and_a_placeholder_state_buffer_exit_cleanly():
             "import pumasim._warmup as w\n"
             "from pumasim import _simkernels as sk\n"
             "from pumasim.servostate import fill_state\n"
+            "from pumasim import _kernels as kn\n"
+            "w._no_kinematics()                 # as in a warm-up process\n"
             "w.main()\n"
+            "assert not kn.b_xj.signatures, kn.b_xj.signatures   # no Robot kernel here\n"
             "sim, sp, kp, kv, W = w._setup()\n"
             "L = sim.law_record('proj2', kp, kv)\n"
             "before = L.state.copy()\n"

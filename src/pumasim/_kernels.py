@@ -19,7 +19,7 @@ from numba import njit
 
 from . import _warm
 
-_OPT = dict(cache=True, fastmath=False, nogil=True)
+_OPT = dict(cache=True, fastmath=False, nogil=True, error_model="numpy")
 _INL = dict(_OPT, inline="always")      # tiny helpers: inlined into their callers
 # A larger helper shared by several kernels (the chain, the Jacobians, x, the tip bias) is a
 # _RAW function of arrays, compiled once, behind an _INL wrapper that unpacks the model:
@@ -267,18 +267,26 @@ def _spatial(mass, com, Ic, T, n, S6, Iw):
 # servo loop those pairs, not the arithmetic, were most of the time.
 
 @njit(**_INL)
+def _ixm(I, V):
+    """I V for a compact inertia I = (m, hx, hy, hz, Ixx, Iyy, Izz, Ixy, Ixz, Iyz) and a
+    motion V = (w, v_O), in scalars: (Ibar w + h x v_O, m v_O - h x w)."""
+    m, hx, hy, hz, ixx, iyy, izz, ixy, ixz, iyz = I
+    w0, w1, w2, u0, u1, u2 = V
+    return (ixx * w0 + ixy * w1 + ixz * w2 + hy * u2 - hz * u1,
+            ixy * w0 + iyy * w1 + iyz * w2 + hz * u0 - hx * u2,
+            ixz * w0 + iyz * w1 + izz * w2 + hx * u1 - hy * u0,
+            m * u0 - (hy * w2 - hz * w1),
+            m * u1 - (hz * w0 - hx * w2),
+            m * u2 - (hx * w1 - hy * w0))
+
+
+@njit(**_INL)
 def _imv(Iw, j, V, i, O, o):
-    """O[o] = I_j V[i] for the compact inertia Iw[j] and a motion V[i] = (w, v_O):
-    (Ibar w + h x v_O, m v_O - h x w)."""
-    m, hx, hy, hz = Iw[j, 0], Iw[j, 1], Iw[j, 2], Iw[j, 3]
-    ixx, iyy, izz, ixy, ixz, iyz = Iw[j, 4], Iw[j, 5], Iw[j, 6], Iw[j, 7], Iw[j, 8], Iw[j, 9]
-    w0, w1, w2, u0, u1, u2 = V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5]
-    O[o, 0] = ixx * w0 + ixy * w1 + ixz * w2 + hy * u2 - hz * u1
-    O[o, 1] = ixy * w0 + iyy * w1 + iyz * w2 + hz * u0 - hx * u2
-    O[o, 2] = ixz * w0 + iyz * w1 + izz * w2 + hx * u1 - hy * u0
-    O[o, 3] = m * u0 - (hy * w2 - hz * w1)
-    O[o, 4] = m * u1 - (hz * w0 - hx * w2)
-    O[o, 5] = m * u2 - (hx * w1 - hy * w0)
+    """O[o] = I_j V[i] for the compact inertia Iw[j] and a motion V[i] (:func:`_ixm`)."""
+    I = (Iw[j, 0], Iw[j, 1], Iw[j, 2], Iw[j, 3], Iw[j, 4], Iw[j, 5], Iw[j, 6], Iw[j, 7],
+         Iw[j, 8], Iw[j, 9])
+    O[o, 0], O[o, 1], O[o, 2], O[o, 3], O[o, 4], O[o, 5] = _ixm(
+        I, (V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5]))
 
 
 @njit(**_INL)
@@ -326,32 +334,88 @@ def rnea(K, S6, Iw, dq, ddq, gscale, tau, vel, acc, f):
 def _rnea(arm, g, S6, Iw, dq, ddq, gscale, tau, vel, acc, f):
     """Recursive Newton-Euler: tau = A(q) ddq + B(q, dq) + gscale * G(q), motor inertia
     included. vel / acc (n, 6) receive each body's spatial velocity and acceleration (the
-    acceleration with gravity removed when gscale = 0). f: (n + 2, 6) scratch."""
+    acceleration with gravity removed when gscale = 0). f: (n + 2, 6) scratch.
+    The body's velocity and acceleration are carried in scalars from body to body: written
+    with array rows, every store could alias the next load and the compiled code re-read
+    them (this kernel took twice as long)."""
     n = dq.shape[0]
-    tmp, h = n, n + 1                       # scratch rows of f
+    v0, v1, v2, v3, v4, v5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    a0, a1, a2 = 0.0, 0.0, 0.0
+    a3, a4, a5 = -gscale * g[0], -gscale * g[1], -gscale * g[2]
     for j in range(n):
+        s0, s1, s2, s3, s4, s5 = S6[j, 0], S6[j, 1], S6[j, 2], S6[j, 3], S6[j, 4], S6[j, 5]
+        qd, qdd = dq[j], ddq[j]
         if j == 0:
-            for r in range(6):
-                vel[0, r] = S6[0, r] * dq[0]
-            acc[0, 0], acc[0, 1], acc[0, 2] = 0.0, 0.0, 0.0
-            acc[0, 3], acc[0, 4], acc[0, 5] = -gscale * g[0], -gscale * g[1], -gscale * g[2]
+            v0, v1, v2, v3, v4, v5 = s0 * qd, s1 * qd, s2 * qd, s3 * qd, s4 * qd, s5 * qd
         else:
-            for r in range(6):
-                vel[j, r] = vel[j - 1, r] + S6[j, r] * dq[j]
-                acc[j, r] = acc[j - 1, r]
-        _crm(vel, j, S6, j, f, tmp)
-        for r in range(6):
-            acc[j, r] += S6[j, r] * ddq[j] + f[tmp, r] * dq[j]
-        _imv(Iw, j, acc, j, f, j)
-        _imv(Iw, j, vel, j, f, h)
-        _crf(vel, j, f, h, f, tmp)
-        for r in range(6):
-            f[j, r] += f[tmp, r]
+            v0, v1, v2 = v0 + s0 * qd, v1 + s1 * qd, v2 + s2 * qd
+            v3, v4, v5 = v3 + s3 * qd, v4 + s4 * qd, v5 + s5 * qd
+        # c = v x S (motion cross product), then a += S ddq + c dq
+        c0 = v1 * s2 - v2 * s1
+        c1 = v2 * s0 - v0 * s2
+        c2 = v0 * s1 - v1 * s0
+        c3 = v1 * s5 - v2 * s4 + v4 * s2 - v5 * s1
+        c4 = v2 * s3 - v0 * s5 + v5 * s0 - v3 * s2
+        c5 = v0 * s4 - v1 * s3 + v3 * s1 - v4 * s0
+        a0 += s0 * qdd + c0 * qd
+        a1 += s1 * qdd + c1 * qd
+        a2 += s2 * qdd + c2 * qd
+        a3 += s3 * qdd + c3 * qd
+        a4 += s4 * qdd + c4 * qd
+        a5 += s5 * qdd + c5 * qd
+        vel[j, 0], vel[j, 1], vel[j, 2], vel[j, 3], vel[j, 4], vel[j, 5] = v0, v1, v2, v3, v4, v5
+        acc[j, 0], acc[j, 1], acc[j, 2], acc[j, 3], acc[j, 4], acc[j, 5] = a0, a1, a2, a3, a4, a5
+        I = (Iw[j, 0], Iw[j, 1], Iw[j, 2], Iw[j, 3], Iw[j, 4], Iw[j, 5], Iw[j, 6], Iw[j, 7],
+             Iw[j, 8], Iw[j, 9])
+        p0, p1, p2, p3, p4, p5 = _ixm(I, (a0, a1, a2, a3, a4, a5))      # I a
+        h0, h1, h2, h3, h4, h5 = _ixm(I, (v0, v1, v2, v3, v4, v5))      # I v
+        # f_j = I a + v x* (I v) (as _crf)
+        f[j, 0] = p0 + (v1 * h2 - v2 * h1 + v4 * h5 - v5 * h4)
+        f[j, 1] = p1 + (v2 * h0 - v0 * h2 + v5 * h3 - v3 * h5)
+        f[j, 2] = p2 + (v0 * h1 - v1 * h0 + v3 * h4 - v4 * h3)
+        f[j, 3] = p3 + (v1 * h5 - v2 * h4)
+        f[j, 4] = p4 + (v2 * h3 - v0 * h5)
+        f[j, 5] = p5 + (v0 * h4 - v1 * h3)
+    # backward pass: F = the force across joint j (body j and every body after it)
+    F0, F1, F2, F3, F4, F5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     for j in range(n - 1, -1, -1):
-        tau[j] = _dot6(S6, j, f, j) + arm[j] * ddq[j]
-        if j > 0:
-            for r in range(6):
-                f[j - 1, r] += f[j, r]
+        if j == n - 1:
+            F0, F1, F2, F3, F4, F5 = f[j, 0], f[j, 1], f[j, 2], f[j, 3], f[j, 4], f[j, 5]
+        else:
+            F0, F1, F2 = f[j, 0] + F0, f[j, 1] + F1, f[j, 2] + F2
+            F3, F4, F5 = f[j, 3] + F3, f[j, 4] + F4, f[j, 5] + F5
+        tau[j] = (S6[j, 0] * F0 + S6[j, 1] * F1 + S6[j, 2] * F2 + S6[j, 3] * F3 +
+                  S6[j, 4] * F4 + S6[j, 5] * F5) + arm[j] * ddq[j]
+
+
+@njit(**_INL)
+def gravity_torque(K, S6, Iw, G):
+    """G(q): the RNEA at dq = ddq = 0 (see :func:`_gravity`)."""
+    _gravity(K[6], S6, Iw, G)
+
+
+@njit(**_RAW)
+def _gravity(g, S6, Iw, G):
+    """G(q) = rnea(..., dq = 0, ddq = 0, gscale = 1), without the terms that vanish there:
+    every body accelerates at -g with no velocity, so body j's force is
+    (h_j x (-g), m_j (-g)). The same numbers as the full RNEA, which adds exact zeros to
+    them (only the sign of a zero can differ). A servo tick's law needs G, and the full RNEA
+    cost about 8 % of the tick."""
+    n = G.shape[0]
+    a3, a4, a5 = -g[0], -g[1], -g[2]
+    F0, F1, F2, F3, F4, F5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for j in range(n - 1, -1, -1):
+        m, hx, hy, hz = Iw[j, 0], Iw[j, 1], Iw[j, 2], Iw[j, 3]
+        p0 = hy * a5 - hz * a4
+        p1 = hz * a3 - hx * a5
+        p2 = hx * a4 - hy * a3
+        p3, p4, p5 = m * a3, m * a4, m * a5
+        if j == n - 1:
+            F0, F1, F2, F3, F4, F5 = p0, p1, p2, p3, p4, p5
+        else:
+            F0, F1, F2, F3, F4, F5 = p0 + F0, p1 + F1, p2 + F2, p3 + F3, p4 + F4, p5 + F5
+        G[j] = (S6[j, 0] * F0 + S6[j, 1] * F1 + S6[j, 2] * F2 + S6[j, 3] * F3 +
+                S6[j, 4] * F4 + S6[j, 5] * F5)
 
 
 @njit(**_INL)
@@ -802,7 +866,7 @@ def b_opspace(Kf, Q, DQ, damping, LAM, MU, PP, SMIN):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
         crba(K, S6, Iw, A, Ic)
-        rnea(K, S6, Iw, zero, zero, 1.0, G, vel, acc, f)
+        gravity_torque(K, S6, Iw, G)
         rnea(K, S6, Iw, DQ[k], zero, 0.0, B, vel, acc, f)
         jac_geo(T, n, Jg)
         task_jac(K, Jg, J)

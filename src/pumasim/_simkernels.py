@@ -24,9 +24,10 @@ from numba import njit
 from . import _warm
 from .recording import RECORD_FIELDS
 from ._kernels import (OP_POSITION_QUATERNION, chain, chol_solve, crba, dyn_work, jac_geo,
-                       opspace, opspace_jac, opspace_x, rnea, spatial, task_jac, tip_bias)
+                       gravity_torque, opspace, opspace_jac, opspace_x, rnea, spatial, task_jac,
+                       tip_bias)
 
-_OPT = dict(cache=True, nogil=True)
+_OPT = dict(cache=True, nogil=True, error_model="numpy")
 _INL = dict(_OPT, inline="always")
 _RAW = dict(_OPT, _nrt=False)
 
@@ -54,23 +55,25 @@ def work(n, m):
 
 
 @njit(**_INL)
-def _dyn(K, q, dq, W):
-    """A and h = B + G at (q, dq) into W's A and h."""
+def _dyn(K, q, dq, W, kin):
+    """A and h = B + G at (q, dq) into W's A and h. kin: compute the kinematics at q (T, S6,
+    Iw of W) first; False when W holds them already."""
     T, S6, Iw, Ic, A, h, vel, acc, f, zero = W[0], W[1], W[2], W[3], W[4], W[5], W[6], W[7], \
         W[8], W[9]
     n = q.shape[0]
-    chain(K, q, T)
-    spatial(K, T, n, S6, Iw)
+    if kin:
+        chain(K, q, T)
+        spatial(K, T, n, S6, Iw)
     crba(K, S6, Iw, A, Ic)
     rnea(K, S6, Iw, dq, zero, 1.0, h, vel, acc, f)
 
 
 @njit(**_INL)
-def _accel(K, q, dq, tau, fr, friction, locked, pushdir, W, out):
-    """ddq for the tick's dynamics, with locked joints held at ddq = 0."""
+def _accel(K, q, dq, tau, fr, friction, locked, pushdir, W, kin, out):
+    """ddq for the tick's dynamics, with locked joints held at ddq = 0 (kin: as _dyn)."""
     A, h, rhs, L = W[4], W[5], W[10], W[11]
     n = q.shape[0]
-    _dyn(K, q, dq, W)
+    _dyn(K, q, dq, W, kin)
     visc, coul = fr[0], fr[1]
     for j in range(n):
         f = 0.0
@@ -94,9 +97,11 @@ def _accel(K, q, dq, tau, fr, friction, locked, pushdir, W, out):
 
 
 @njit(**_RAW)
-def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound, W):
+def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound, fresh, W):
     """Advance (q, dq) in place by one tick of length dt. fr = (viscous, coulomb, static,
-    q_min, q_max); W = work(n, m). Returns OK or DIVERGED."""
+    q_min, q_max); W = work(n, m). fresh: W's T, S6 and Iw hold the kinematics at q already
+    (the built-in law computed them this tick), so the first evaluation at q skips them (one
+    of the tick's five: about a tenth of it). Returns OK or DIVERGED."""
     n = q.shape[0]
     A, h = W[4], W[5]
     locked, pushdir, V = W[12], W[13], W[14]
@@ -118,9 +123,10 @@ def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound, W):
                 break
             for j in range(n):
                 dql[j] = 0.0 if locked[j] else dq[j]
-            _accel(K, q, dql, tau, fr, True, locked, pushdir, W, dd)
+            _accel(K, q, dql, tau, fr, True, locked, pushdir, W, not fresh, dd)
+            fresh = True                  # (the kinematics at q are in W now)
             # _accel overwrote A's locked rows: rebuild A and h for the holding torques
-            _dyn(K, q, dql, W)
+            _dyn(K, q, dql, W, False)
             worst = -1
             wval = 1.0
             for j in range(n):
@@ -146,7 +152,7 @@ def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound, W):
         sgn0[j] = np.sign(dq[j])
     vt = dql
     kq, kv = V[3:7], V[7:11]                 # RK4 stage slopes of q and dq
-    for _ in range(nsub):
+    for sub in range(nsub):
         for st in range(4):
             if st == 0:
                 for j in range(n):
@@ -159,7 +165,8 @@ def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound, W):
                     vt[j] = dq[j] + c * kv[st - 1, j]
             for j in range(n):
                 kq[st, j] = vt[j]
-            _accel(K, qt, vt, tau, fr, friction, locked, pushdir, W, kv[st])
+            _accel(K, qt, vt, tau, fr, friction, locked, pushdir, W,
+                   not (fresh and sub == 0 and st == 0), kv[st])
         for j in range(n):
             q[j] += h_ / 6.0 * (kq[0, j] + 2 * kq[1, j] + 2 * kq[2, j] + kq[3, j])
             dq[j] += h_ / 6.0 * (kv[0, j] + 2 * kv[1, j] + 2 * kv[2, j] + kv[3, j])
@@ -249,7 +256,7 @@ def control(K, law, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, obs
     feedforward, obstacles, online = law[4] != 0, law[5] != 0, law[6] != 0
     chain(K, q, T)
     spatial(K, T, n, S6, Iw)
-    rnea(K, S6, Iw, zero, zero, 1.0, G, vel, acc, f)
+    gravity_torque(K, S6, Iw, G)
     jac_geo(T, n, Jg)
     opspace_jac(K, T, Jg, Jx[:m])
     opspace_x(K, T, q, xout)
@@ -508,8 +515,9 @@ def run_ticks(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
     friction, tlim, stops, jlp, spr = flags[0], flags[1], flags[2], flags[3], flags[4]
     for k in range(nt):
         t = t0 + k * P.dt
+        fresh = True                        # the law's kinematics at q are in W (below)
         if L.user:
-            servo_state(K, L, q, dq, t, L.mode_time0 + k * P.dt, SP, k, W)
+            fresh = servo_state(K, L, q, dq, t, L.mode_time0 + k * P.dt, SP, k, W)
             code = law_fn(L.state, tau)
             if code != 0:
                 return LAW_FAILED + code, k, rec
@@ -530,7 +538,8 @@ def run_ticks(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
             ext[j] = tau[j]
         if spr:
             spring_torque(K, q, int(P.spring[0]), P.spring, ext, W[0])
-        st = physics_tick(K, fr, q, dq, ext, P.dt, P.nsub, friction, stops, P.dq_bound, W)
+        st = physics_tick(K, fr, q, dq, ext, P.dt, P.nsub, friction, stops, P.dq_bound,
+                          fresh, W)
         if st != OK:
             return DIVERGED, k + 1, rec
     return OK, nt, rec
@@ -542,11 +551,12 @@ def servo_state(K, L, q, dq, t, mode_time, SP, k, W):
     offsets L.off) at (q, dq) with the setpoint of tick k: t, mode_time, q, dq, the setpoint,
     x, dx (= J_x dq), J (task), J_x, G, and as L.need asks A, B, and Lambda, mu, p. The static
     fields (dt, gains, limits, data) are written once by the caller. A buffer that does not
-    hold the layout (a built-in law's placeholder) is left alone."""
+    hold the layout (a built-in law's placeholder) is left alone. Returns True when it filled
+    the buffer (W's T, S6 and Iw then hold the kinematics at q)."""
     n = q.shape[0]
     S, o = L.state, L.off
     if o.shape[0] != F_DATA + 1 or o[F_DATA] <= 0 or S.shape[0] <= o[F_DATA]:
-        return
+        return False
     m = SP.x.shape[1]
     mt = SP.dx.shape[1]
     T, S6, Iw, Ic, A, vel, acc, f, zero = W[0], W[1], W[2], W[3], W[4], W[6], W[7], W[8], W[9]
@@ -567,7 +577,7 @@ def servo_state(K, L, q, dq, t, mode_time, SP, k, W):
         S[o[F_DDXD] + i] = SP.ddx[k, i]
     chain(K, q, T)
     spatial(K, T, n, S6, Iw)
-    rnea(K, S6, Iw, zero, zero, 1.0, G, vel, acc, f)
+    gravity_torque(K, S6, Iw, G)
     jac_geo(T, n, Jg)
     opspace_jac(K, T, Jg, Jx[:m])
     opspace_x(K, T, q, S[o[F_X]:o[F_X] + m])
@@ -603,6 +613,7 @@ def servo_state(K, L, q, dq, t, mode_time, SP, k, W):
             S[o[F_P] + i] = pp[i]
             for c in range(mt):
                 S[o[F_LAM] + i * mt + c] = Lam[i, c]
+    return True
 
 
 @njit(**_RAW)
@@ -626,7 +637,8 @@ def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
         ext[j] = tau[j]
     if flags[4]:
         spring_torque(K, q, int(P.spring[0]), P.spring, ext, W[0])
-    st = physics_tick(K, fr, q, dq, ext, P.dt, P.nsub, flags[0], flags[2], P.dq_bound, W)
+    st = physics_tick(K, fr, q, dq, ext, P.dt, P.nsub, flags[0], flags[2], P.dq_bound, False,
+                      W)
     if st != OK:
         return DIVERGED
     if k + 1 < SP.q.shape[0]:

@@ -7,10 +7,10 @@ when it does not, prints one line to stderr before the first compile, so that no
 silent for half a minute. Commands call it where they are about to compile (``pumasim
 report``, the Simulator's first run; the shell, the view and ``pumasim run`` should too).
 
-``pumasim report`` also starts processes (:func:`start`) that compile the servo loop's parts
-(the control laws, the physics step, the compiled-law state) on the second core while the
-report's kinematics sections compile and draw; the loop around them then compiles in the
-report's process, loading its parts from the cache. With a warm cache they only load and exit.
+``pumasim report`` also starts a process (:func:`start`) that compiles the servo loop (the
+control laws, the physics step, then the loop itself) on the second core while the report's
+kinematics sections compile and draw; the report's process then compiles the compiled-law
+state (:data:`HERE`) and loads the rest from the cache. With a warm cache nothing starts.
 A failure here only means compiling later. What each process runs is in
 :mod:`pumasim._warmup` (it builds a Simulator; this module imports none of pumasim, so that
 the Simulator can call :func:`announce`).
@@ -21,10 +21,11 @@ import os
 import subprocess
 import sys
 
-PARTS = ("control", "physics", "state")
+PARTS = ("control", "physics", "state", "loop")
 
 # CPU seconds each kernel group takes to compile (measured cold on the 2-core machine of
-# benchmarks/: the servo loop with its parts 17 s, the Robot's kernels 6.5 s)
+# benchmarks/: the servo loop with its parts 17 s, the Robot's kernels 6.5 s; a cold report
+# compiles them at the same time, one in a warm-up process, and took 19 to 20 s)
 COMPILE_S = {"loop": 17.0, "robot": 6.5}
 
 _announced = []          # the groups checked (announced, or found cached) in this process
@@ -66,16 +67,19 @@ def cache_dir():
 
 
 def estimate(groups, parallel=1):
-    """Seconds the compile of ``groups`` takes on this machine. ``parallel``: processes
-    compiling at once; measured, they shorten a cold ``pumasim report`` little (its own
-    process compiles the Robot's kernels and then the loop, in turn: 59 s wall for 34 CPU-s
-    at a load of 2.3 on 2 cores), so the estimate is the CPU time, stretched by the load."""
+    """Seconds the compile of ``groups`` takes on this machine. ``parallel`` > 1: the groups
+    compile at the same time (a cold ``pumasim report``: the loop in a warm-up process, the
+    Robot's kernels in the report's), so the longest counts; otherwise their sum. Stretched
+    by the load: a busy machine gives each process less of a core."""
     ncpu = os.cpu_count() or 1
-    try:                                  # a busy machine gives each process less of a core
+    try:
         busy = max(1.0, os.getloadavg()[0] / ncpu)
     except (OSError, AttributeError):
         busy = 1.0
-    return sum(COMPILE_S[g] for g in groups) * busy
+    cost = [COMPILE_S[g] for g in groups]
+    if not cost:
+        return 0.0
+    return (max(cost) if parallel > 1 and ncpu > 1 else sum(cost)) * busy
 
 
 def announce(parallel=1, stream=None):
@@ -108,26 +112,35 @@ def start():
     procs = []
     for group in groups(os.cpu_count() or 1):
         try:
-            procs.append(subprocess.Popen([sys.executable, "-P", "-m", "pumasim._warmup",
-                                           ",".join(group)],
-                                          stdout=subprocess.DEVNULL,
-                                          stderr=subprocess.DEVNULL))
+            p = subprocess.Popen([sys.executable, "-P", "-m", "pumasim._warmup",
+                                  ",".join(group)],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         except OSError:
-            pass
+            continue
+        p.parts = tuple(group)
+        procs.append(p)
     return procs
 
 
+# the part the report's own process compiles (pumasim._warmup.finish) while the warm-up
+# process compiles the others (the loop, compiled last there, finds it in the cache)
+HERE = ("state",)
+
+
 def groups(ncpu):
-    """The parts each warm-up process compiles: one process per spare core (the report's own
-    process keeps one), at most one per part. Every process first builds a Simulator (about
-    4 CPU-s cold), so on 2 cores one process compiles every part: measured on 2 busy cores,
-    a cold report took 60 CPU-s with three processes and 42 with one."""
-    k = max(1, min(len(PARTS), ncpu - 1))
-    return [PARTS[i::k] for i in range(k)]
+    """The parts each warm-up process compiles, in order. On two cores or more: one process,
+    every part but HERE's, which the report's own process compiles once its kinematics
+    sections are done. Measured on 2 cores (cold report, 3 runs each): the same wall time
+    (21 to 22 s) with one process as with two (control and the loop; physics and the
+    state), for 28 CPU-s instead of 34. On one core: one process, every part."""
+    if ncpu < 2:
+        return [list(PARTS)]
+    return [[p for p in PARTS if p not in HERE]]
 
 
 def finish(procs, timeout=300):
-    """Wait for the warm-up processes."""
+    """Wait for the warm-up processes (pumasim._warmup.finish first compiles the parts none
+    of them took)."""
     for p in procs or ():
         try:
             p.wait(timeout=timeout)

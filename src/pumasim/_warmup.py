@@ -1,10 +1,25 @@
-"""What a warm-up process of :func:`pumasim._warm.start` runs: ``python -m pumasim._warmup PART``
-compiles one part of the servo loop (the control laws, the physics step, the compiled-law
-state) into numba's cache, with the exact argument types the loop passes them.
+"""What a warm-up process of :func:`pumasim._warm.start` runs: ``python -m pumasim._warmup PARTS``
+compiles parts of the servo loop (the control laws, the physics step, the compiled-law state,
+the loop itself) into numba's cache, with the exact argument types the loop passes them.
 """
 from __future__ import annotations
 
 import sys
+
+
+def _no_kinematics():
+    """Make the Robot's x and J return zeros of their shapes in this process. A warm-up needs
+    the types of the loop's arguments, not their values, and the report's own process
+    compiles the Robot's kernels at the same time: computed here, the Simulator's first x
+    compiled them twice (4 CPU-s of each warm-up process)."""
+    import numpy as np
+    from .robot import Robot
+
+    def xj(self, q, want_x, want_j, geometric=False):
+        lead = np.shape(q)[:-1]
+        return (np.zeros(lead + (self.m,)) if want_x else None,
+                np.zeros(lead + (6 if geometric else self.m, self.dof)) if want_j else None)
+    Robot._xj = xj
 
 
 def _setup():
@@ -35,7 +50,7 @@ def physics():
     q, dq, tau = sim.q.copy(), sim.dq.copy(), W[22][1]
     tau[:] = 0.0
     sk.physics_tick(sim.robot.kernel_model, fr, q, dq, tau, P.dt, P.nsub, P.flags[0], P.flags[2],
-                    P.dq_bound, W)
+                    P.dq_bound, False, W)
     sk.finish_torque(q, tau, fr, P.tau_max, P.jl, P.flags[3], P.flags[1])
     sk.spring_torque(sim.robot.kernel_model, q, int(P.spring[0]), P.spring, tau, W[0])
 
@@ -51,13 +66,39 @@ def state():
     fill_state(sim.robot.kernel_model, L, sim.q.copy(), sim.dq.copy(), 0.0, 0.0, SP, 0, W)
 
 
+def loop():
+    """The servo loop around the parts (sk.run_ticks, through a Simulator's run): it loads
+    the parts that are in the cache by now and compiles the others."""
+    sim = _setup()[0]
+    sim.run_ticks(2, keep=False)
+
+
+def finish(procs, timeout=300):
+    """In the process that started the warm-up processes (:func:`pumasim._warm.start`):
+    compile the parts none of them took (when any was started), then wait for them."""
+    from . import _warm
+    given = set()
+    for p in procs or ():
+        given.update(getattr(p, "parts", _warm.PARTS))
+    if procs:
+        try:
+            for name in _warm.PARTS:
+                if name not in given:
+                    globals()[name]()
+        except Exception:                 # a failure here only means compiling later
+            pass
+    _warm.finish(procs, timeout)
+
+
 def main(parts="all"):
     """Compile the parts named in ``parts`` (comma-separated, or "all"), in turn."""
     want = set(parts.split(","))
-    for name, fn in (("control", control), ("physics", physics), ("state", state)):
+    for name, fn in (("control", control), ("physics", physics), ("state", state),
+                     ("loop", loop)):
         if name in want or "all" in want:
             fn()
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":          # a warm-up process (only there: it changes the Robot)
+    _no_kinematics()
     main(*sys.argv[1:2])

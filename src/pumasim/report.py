@@ -752,8 +752,8 @@ def _torques(rec, lim):
 
 
 def sec_proj1(ctx):
-    from . import _warm
-    _warm.finish(ctx.warm)              # the servo loop is compiled (in the cache) by now
+    from . import _warmup
+    _warmup.finish(ctx.warm)            # the servo loop is compiled (in the cache) by now
     p3 = ctx.p3
     qd, tf_c = ctx.proj1["qd"], ctx.proj1["tf_c"]
     sim = ctx.sim = Simulator("puma3", friction=True, torque_limits=True)
