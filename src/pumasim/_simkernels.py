@@ -44,11 +44,12 @@ F_DATA = len(STATE_FIELDS) - 1           # the last field: the law's own data
 OK, DIVERGED, LAW_FAILED = 0, 1, 16      # LAW_FAILED + the law's own code
 TAU_NONFINITE = 3                        # python_tick: the torque was not finite
 
-@njit(**_OPT)
 def work(n, m):
     """Scratch arrays of one servo loop (n joints, m op-space coordinates), allocated once so
-    that the per-tick kernels allocate nothing: see the unpacking in each kernel."""
-    return dyn_work(n) + (np.zeros(n, np.bool_), np.zeros(n), np.empty((12, n)),
+    that the per-tick kernels allocate nothing: see the unpacking in each kernel. Plain
+    Python (a tuple of arrays reaches the kernels with the same types as one built there;
+    compiled, it took 1 s of the first run)."""
+    return dyn_work.py_func(n) + (np.zeros(n, np.bool_), np.zeros(n), np.empty((12, n)),
             np.empty((6, n)), np.empty((m + 1, n)), np.empty((10, m + 4)), np.empty((4, n)),
             np.empty((m + 1, m + 1)), np.empty((6, max(n, m) + 1, max(n, m) + 1)),
             np.empty((3, max(n, m) + 1)), np.empty((2, n)), np.empty((2, m)), np.empty(1))
