@@ -309,6 +309,30 @@ def test_the_background_saver_survives_its_worker_dying(tmp_path):
     assert set(done) == {str(tmp_path / "b.png"), str(tmp_path / "c.png")}
 
 
+def test_a_stalled_background_saver_is_killed_and_its_figures_drawn_here(tmp_path):
+    """A worker stopped mid-report (SIGSTOP) no longer blocks finish() for ever: after
+    stall_s seconds without a figure written it is killed and finish() draws the rest."""
+    import os
+    import signal
+    import time
+    from pumasim import plots
+    _, boxes, size = plots.save(_fig("one"), tmp_path / "ref.png", boxes=True)
+    s = plots.Saver().start()
+    s.stall_s = 1.0
+    s.max_pending = 100
+    os.kill(s._proc.pid, signal.SIGSTOP)
+    proc = s._proc
+    s.submit(_fig("one"), tmp_path / "a.png")
+    s.submit(_fig("one"), tmp_path / "b.png")
+    t0 = time.monotonic()
+    done = s.finish()
+    assert time.monotonic() - t0 < 20
+    assert proc.poll() is not None                 # the worker is gone
+    for n in ("a.png", "b.png"):
+        assert (tmp_path / n).read_bytes() == (tmp_path / "ref.png").read_bytes()
+        assert done[str(tmp_path / n)] == (boxes, size)
+
+
 def test_a_failing_figure_write_is_an_error_and_leaves_no_file(tmp_path):
     from pumasim import plots
     from pumasim.recording import SaveError

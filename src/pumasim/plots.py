@@ -127,10 +127,13 @@ class Saver:
     (width, height))} (the last figure given for each path). A figure that cannot be
     pickled, or a worker that cannot start or dies, is saved here instead; an error of the
     save itself (a missing folder, a full disk) is raised by ``finish``, as :func:`save`
-    would raise it. ``close()`` (or an interrupt) stops the worker with SIGTERM: a figure it
-    was writing is left out whole (no partial file, no temporary)."""
+    would raise it. A worker that writes nothing for :attr:`stall_s` seconds while finish()
+    waits (stopped, hung) is killed and its figures are drawn here. ``close()`` (or an
+    interrupt) stops the worker with SIGTERM: a figure it was writing is left out whole (no
+    partial file, no temporary)."""
 
     max_pending = 2     # with this many figures still queued there, draw the next one here
+    stall_s = 30.0      # finish(): a worker that writes no figure for this long is killed
 
     def __init__(self, background=True):
         self.background = bool(background)
@@ -219,12 +222,25 @@ class Saver:
         self._order[path] = -1
 
     def _drain(self):
-        """Wait for the worker to end (every queued figure written or given up)."""
+        """Wait for the worker to end (every queued figure written or given up). A worker
+        that writes no figure for :attr:`stall_s` seconds (stopped, hung) is killed, and
+        finish() draws what it had not written here."""
         if self._proc is None:
             return
+        import subprocess
         self._queue.put(None)                     # no more figures: the worker ends
-        self._writer.join()
-        self._proc.wait()
+        seen = len(self._got)
+        while True:
+            try:
+                self._proc.wait(timeout=self.stall_s)
+                break
+            except subprocess.TimeoutExpired:
+                if len(self._got) == seen:        # nothing written meanwhile: stalled
+                    self._proc.kill()             # (SIGKILL: a stopped process too)
+                    self._proc.wait()
+                    break
+                seen = len(self._got)
+        self._writer.join()                       # (the pipe is closed now: both end)
         self._reader.join()
         self.background = False                   # later figures: here
 
