@@ -215,3 +215,26 @@ def test_no_special_case_by_robot_name(name):
             if consts and any(is_name(e) for e in sides):
                 found.append((node.lineno, ast.unparse(node)))
     assert not found, found
+
+
+def test_first_call_safe_wraps_only_the_first_call(monkeypatch):
+    """The kernels Python calls directly get their first call (the compile or cache load)
+    under interrupts_when_safe, and later calls go straight through."""
+    from pumasim import _signals
+    entered = []
+
+    class Spy:
+        def __enter__(self):
+            entered.append(1)
+
+        def __exit__(self, *exc):
+            return False
+    monkeypatch.setattr(_signals, "interrupts_when_safe", Spy)
+    calls = []
+
+    def kernel(a, b):
+        calls.append((a, b))
+        return a + b
+    assert _signals.first_call_safe(kernel, 1, 2) == 3
+    assert _signals.first_call_safe(kernel, 3, 4) == 7
+    assert calls == [(1, 2), (3, 4)] and entered == [1]

@@ -8,7 +8,8 @@ import os
 import signal as _signal
 import threading as _threading
 
-__all__ = ["raise_is_safe", "redeliver", "signals_held", "interrupts_when_safe"]
+__all__ = ["raise_is_safe", "redeliver", "signals_held", "interrupts_when_safe",
+           "first_call_safe"]
 
 
 _UNSAFE_DIRS = tuple(f"{os.sep}{d}{os.sep}" for d in ("numba", "llvmlite", "ctypes"))
@@ -69,6 +70,22 @@ class interrupts_when_safe:
                 if _signal.getsignal(_signal.SIGINT) is _when_safe:
                     _signal.signal(_signal.SIGINT, self.old)
         return False
+
+
+_CALLED = set()          # id()s of the kernels first_call_safe has called once
+
+
+def first_call_safe(kernel, *args):
+    """``kernel(*args)``, its first call in this process under :class:`interrupts_when_safe`
+    (that call compiles or loads it); later calls go straight through (a set lookup). For
+    the numba kernels Python calls directly, outside the Robot's entry points and the servo
+    loop's, which do the same."""
+    if id(kernel) in _CALLED:
+        return kernel(*args)
+    with interrupts_when_safe():
+        out = kernel(*args)
+    _CALLED.add(id(kernel))
+    return out
 
 
 def _when_safe(signum, frame):

@@ -58,6 +58,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._signals import first_call_safe
+
 __all__ = ["REPRESENTATIONS", "SIZE", "NAMES", "GIMBAL_TOL", "check", "from_x_names",
            "from_quaternion", "to_quaternion", "rate_map", "angular_velocity",
            "quaternion_to_matrix", "matrix_to_quaternion", "x_from_quaternion", "x_to_quaternion",
@@ -267,7 +269,7 @@ def matrix_to_quaternion(R):
         raise ValueError(f"rotation matrices must be (..., 3, 3), got shape {R.shape}")
     flat = np.ascontiguousarray(R.reshape(-1, 3, 3))
     out = np.empty((flat.shape[0], 4))
-    kn.b_quat(flat, out)
+    first_call_safe(kn.b_quat, flat, out)
     return out.reshape(R.shape[:-2] + (4,))
 
 

@@ -34,6 +34,7 @@ from .settings import Settings, check_gains, setting_property, validate
 from .recording import RECORD_FIELDS, RECORD_LAYOUT, Recording, row_width
 from .robot import InputError, Robot, check_vec, robot as get_robot
 from .trajectory import LSPB, Circle, ConstantRate, Cubic, min_duration
+from ._signals import first_call_safe
 
 __all__ = ["Simulator", "SimulationError", "MODES", "simulate_batch", "ServoState",
            "default_gains", "CIRCLE"]
@@ -417,8 +418,9 @@ class ServoState:
     def x_error(self, x=None, xd=None):
         """E^-1 (x - xd) in task coordinates (quaternion -> rotation vector)."""
         e = np.empty(self._r.m_task)
-        sk.task_error(self._r.kernel_model, np.asarray(self.x if x is None else x, float),
-                      np.asarray(self.xd if xd is None else xd, float), e)
+        first_call_safe(sk.task_error, self._r.kernel_model,
+                        np.asarray(self.x if x is None else x, float),
+                        np.asarray(self.xd if xd is None else xd, float), e)
         return e
 
 
