@@ -8,6 +8,12 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # (pumasim.servostate.run_loop calls the loop's entry point, which trusts its argument types)
 os.environ.setdefault("PUMASIM_CHECK_TYPES", "1")
 
+# imported before collection: otherwise, collecting src/pumasim/robot.py's doctests first
+# (`pytest src/pumasim/robot.py tests/...`), pytest's importlib mode imported a second copy
+# of that module and set it as the package's attribute `robot`, hiding the pumasim.robot()
+# function (and the second copy's classes are not the package's)
+import pumasim  # noqa: E402,F401
+
 
 @pytest.fixture()
 def rng():
