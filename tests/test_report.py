@@ -333,6 +333,45 @@ def test_a_stalled_background_saver_is_killed_and_its_figures_drawn_here(tmp_pat
         assert done[str(tmp_path / n)] == (boxes, size)
 
 
+def test_a_worker_stopped_mid_write_leaves_no_temporary_file(tmp_path):
+    """Stopped while it writes a figure (its temporary file is there), the worker is ended
+    with SIGTERM and SIGCONT, so it removes that file; finish() draws the figure here."""
+    import os
+    import signal
+    import time
+    from pumasim import plots
+    fig, ax = plots.figure(1, 1, size=(30, 30))
+    ax[0, 0].imshow(np.random.default_rng(0).random((1500, 1500)))   # a slow PNG
+    s = plots.Saver().start()
+    s.stall_s = 1.0
+    s.submit(fig, tmp_path / "big.png")
+    t0 = time.monotonic()
+    while not any(p.name.endswith(".tmp") for p in tmp_path.iterdir()):
+        assert time.monotonic() - t0 < 60, "the worker never started writing"
+        time.sleep(0.005)
+    os.kill(s._proc.pid, signal.SIGSTOP)
+    s.finish()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["big.png"]
+    assert (tmp_path / "big.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_slow_but_busy_worker_is_not_stopped(tmp_path):
+    """Progress is the worker's CPU time too (where the system tells): a figure that takes
+    longer than stall_s to write is left to finish."""
+    import sys
+    from pumasim import plots
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the worker's CPU time is read from /proc")
+    fig, ax = plots.figure(1, 1, size=(6, 4))
+    ax[0, 0].scatter(*np.random.default_rng(1).random((2, 1_500_000)), s=1)
+    s = plots.Saver().start()
+    s.stall_s = 0.3
+    proc = s._proc
+    s.submit(fig, tmp_path / "slow.png")
+    done = s.finish()
+    assert proc.returncode == 0 and str(tmp_path / "slow.png") in done
+
+
 def test_a_failing_figure_write_is_an_error_and_leaves_no_file(tmp_path):
     from pumasim import plots
     from pumasim.recording import SaveError

@@ -8,6 +8,7 @@ beside each figure and its test checks them in a browser).
 from __future__ import annotations
 
 import contextlib
+import os
 import textwrap
 
 import numpy as np
@@ -127,13 +128,13 @@ class Saver:
     (width, height))} (the last figure given for each path). A figure that cannot be
     pickled, or a worker that cannot start or dies, is saved here instead; an error of the
     save itself (a missing folder, a full disk) is raised by ``finish``, as :func:`save`
-    would raise it. A worker that writes nothing for :attr:`stall_s` seconds while finish()
-    waits (stopped, hung) is killed and its figures are drawn here. ``close()`` (or an
+    would raise it. A worker without progress for :attr:`stall_s` seconds while finish()
+    waits (stopped, hung) is stopped and its figures are drawn here. ``close()`` (or an
     interrupt) stops the worker with SIGTERM: a figure it was writing is left out whole (no
     partial file, no temporary)."""
 
     max_pending = 2     # with this many figures still queued there, draw the next one here
-    stall_s = 30.0      # finish(): a worker that writes no figure for this long is killed
+    stall_s = 30.0      # finish(): a worker without progress for this long is stopped
 
     def __init__(self, background=True):
         self.background = bool(background)
@@ -223,23 +224,32 @@ class Saver:
 
     def _drain(self):
         """Wait for the worker to end (every queued figure written or given up). A worker
-        that writes no figure for :attr:`stall_s` seconds (stopped, hung) is killed, and
-        finish() draws what it had not written here."""
+        that makes no progress for :attr:`stall_s` seconds (no figure written and, where
+        the system tells, no CPU time used: stopped, hung) is stopped (:func:`_stop`), and
+        finish() draws what it had not written here. Time this process itself spends
+        stopped (Ctrl-Z) does not count."""
         if self._proc is None:
             return
         import subprocess
+        import time
         self._queue.put(None)                     # no more figures: the worker ends
-        seen = len(self._got)
+        mark, idle = None, 0.0
         while True:
+            t0 = time.monotonic()
             try:
-                self._proc.wait(timeout=self.stall_s)
+                self._proc.wait(timeout=0.25)
                 break
             except subprocess.TimeoutExpired:
-                if len(self._got) == seen:        # nothing written meanwhile: stalled
-                    self._proc.kill()             # (SIGKILL: a stopped process too)
-                    self._proc.wait()
-                    break
-                seen = len(self._got)
+                pass
+            step = time.monotonic() - t0
+            now = (len(self._got), _cpu_ticks(self._proc.pid))
+            if now != mark:
+                mark, idle = now, 0.0
+            elif step < 2.0:                      # (longer: we were stopped meanwhile)
+                idle += step
+            if idle >= self.stall_s:
+                _stop(self._proc)
+                break
         self._writer.join()                       # (the pipe is closed now: both end)
         self._reader.join()
         self.background = False                   # later figures: here
@@ -275,13 +285,21 @@ class Saver:
             self._proc = None
 
 
-def _stop(proc):
-    """End the worker: SIGTERM (it removes a figure it was writing), then SIGKILL."""
+def _stop(proc, grace=10.0):
+    """End the worker: SIGTERM (it removes a figure it was writing; SIGCONT too, should it be
+    stopped), then after ``grace`` seconds SIGKILL (a worker stuck in the kernel, say on a
+    hung network drive, may then leave its temporary file)."""
+    import signal
     import subprocess
     if proc.poll() is None:
         proc.terminate()
+        if hasattr(signal, "SIGCONT"):
+            try:
+                os.kill(proc.pid, signal.SIGCONT)
+            except OSError:
+                pass
         try:
-            proc.wait(timeout=10)
+            proc.wait(timeout=grace)
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
@@ -290,6 +308,17 @@ def _stop(proc):
             fh.close()
         except OSError:
             pass
+
+
+def _cpu_ticks(pid):
+    """CPU time a process has used so far, in clock ticks (Linux's /proc), or None where
+    the system does not tell."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            fields = fh.read().rsplit(b")", 1)[1].split()
+        return int(fields[11]) + int(fields[12])      # utime, stime
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 _RC_SKIP = ("backend", "backend_fallback", "interactive")
