@@ -191,3 +191,52 @@ def test_a_law_that_reads_only_a_gets_the_mass_matrix(tmp_path):
     _, ref = run("puma3", "jmove", None, goal)             # the built-in law (pinned)
     np.testing.assert_allclose(rec.tau, ref.tau, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(rec.q, ref.q, rtol=0, atol=1e-9)
+
+
+def test_a_helper_from_another_file_sees_the_members_it_reads(tmp_path):
+    """Only the members the law's code reads are built a tick; a numba helper the law file
+    imports from another file counts as the law's code: the compiled law equals the
+    built-in law it restates."""
+    (tmp_path / "mylib.py").write_text(
+        "from numba import njit\n"
+        "@njit\n"
+        "def pd_force(s):\n"
+        "    return -s.kp * (s.x - s.xd) - s.kv * (s.dx - s.dxd)\n")
+    law = tmp_path / "uselib.py"
+    law.write_text(
+        "import sys, os\n"
+        "sys.path.insert(0, os.path.dirname(__file__))\n"
+        "import mylib\n"
+        "from mylib import pd_force\n"
+        "def proj2(state):\n"
+        "    return state.J.T @ mylib.pd_force(state) + state.G\n"
+        "def proj3(state):\n"
+        "    return state.J.T @ pd_force(state) + state.G\n")
+    for mode in ("proj2", "proj3"):
+        sims = {}
+        for how in ("law", "builtin"):
+            sims[how] = pumasim.Simulator("puma3")
+            if how == "law":
+                sims[how].load_controller(law, compile=True)
+            sims[how].reset(proj1_goal(sims[how].robot))
+            sims[how].set_mode(mode)
+        assert mode in sims["law"].compiled_laws
+        a, b = sims["law"].run(0.5), sims["builtin"].run(0.5)     # the same law, built in
+        np.testing.assert_allclose(a.tau, b.tau, rtol=1e-9, atol=1e-9)
+        assert np.abs(a.tau).max() > 1.0
+
+
+def test_a_member_read_through_getattr_is_built_too(tmp_path):
+    """getattr(state, "G") names the member in a string: the scan counts string constants,
+    so the law compiles with the true G (a member it could not see would be None and the law
+    refused, never fed zeros)."""
+    p = tmp_path / "getattr_law.py"
+    p.write_text("def proj2(state):\n"
+                 "    return getattr(state, 'G') * 1.0\n")
+    sim = pumasim.Simulator("puma3")
+    sim.load_controller(p, compile=True)
+    assert "proj2" in sim.compiled_laws
+    sim.reset(proj1_goal(sim.robot))
+    sim.set_mode("proj2")
+    rec = sim.run(0.02)
+    np.testing.assert_allclose(rec.tau, sim.robot.gravity(rec.q), atol=1e-12)

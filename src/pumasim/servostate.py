@@ -58,14 +58,28 @@ def layout(n, m, mt, k):
 
 
 def _names(fns):
-    """Every attribute and global name the code of ``fns`` (and of functions defined in it)
-    mentions."""
+    """Every attribute and global name (and string constant) the code of ``fns`` mentions,
+    and that of the functions defined in it and of the Python (or numba) functions it names
+    as globals, wherever they come from (a helper imported from another file)."""
     names = set()
-    codes = [f.__code__ for f in fns if isinstance(f, pytypes.FunctionType)]
-    while codes:
-        c = codes.pop()
-        names |= set(c.co_names)
-        codes += [k for k in c.co_consts if isinstance(k, pytypes.CodeType)]
+    todo = [f for f in fns if isinstance(f, pytypes.FunctionType)]
+    seen = set()
+    while todo:
+        f = todo.pop()
+        if id(f) in seen:
+            continue
+        seen.add(id(f))
+        codes = [f.__code__]
+        while codes:
+            c = codes.pop()
+            names |= set(c.co_names)
+            names |= {k for k in c.co_consts if isinstance(k, str)}    # getattr(s, "G")
+            codes += [k for k in c.co_consts if isinstance(k, pytypes.CodeType)]
+            for g in c.co_names:
+                v = getattr(f, "__globals__", {}).get(g)
+                v = getattr(v, "py_func", v)              # a numba dispatcher's function
+                if isinstance(v, pytypes.FunctionType):
+                    todo.append(v)
     return names
 
 
@@ -122,10 +136,16 @@ def _compile_law(fn, robot, k, siblings):
     from numba.core.errors import NumbaError
     n, m, mt = robot.dof, robot.m, robot.m_task
     off, shapes, _ = layout(n, m, mt, k)
+    # the members the law's code reads are views of the buffer; the others are None (a
+    # view costs an atomic reference-count pair a tick: 23 of them were 8 % of a proj3
+    # tick), so a member read some other way fails to compile instead of reading zeros
+    read = _names([fn, *siblings])
     args = []
     for name, o in zip(sk.STATE_FIELDS, off):
         shp = shapes[name]
-        if not shp:
+        if name not in read:
+            args.append("None")
+        elif not shp:
             args.append(f"buf[{o}]")
         elif len(shp) == 1:
             args.append(f"buf[{o}:{o + shp[0]}]")
