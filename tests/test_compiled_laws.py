@@ -193,43 +193,36 @@ def test_a_law_that_reads_only_a_gets_the_mass_matrix(tmp_path):
     np.testing.assert_allclose(rec.q, ref.q, rtol=0, atol=1e-9)
 
 
-def test_a_helper_from_another_file_sees_the_members_it_reads(tmp_path):
-    """Only the members the law's code reads are built a tick; a numba helper the law file
-    imports from another file counts as the law's code: the compiled law equals the
-    built-in law it restates."""
+def test_a_helper_from_another_file_gets_the_costly_members_it_reads(tmp_path):
+    """Lambda, mu and p are computed only when the law's code reads them; a numba helper the
+    law file reaches (imported by name, as a module's attribute, through a default argument)
+    counts as the law's code (it used to be missed: the helper read zeros). The compiled law
+    equals the built-in track law it restates."""
     (tmp_path / "mylib.py").write_text(
         "from numba import njit\n"
         "@njit\n"
-        "def pd_force(s):\n"
-        "    return -s.kp * (s.x - s.xd) - s.kv * (s.dx - s.dxd)\n")
-    law = tmp_path / "uselib.py"
-    law.write_text(
-        "import sys, os\n"
-        "sys.path.insert(0, os.path.dirname(__file__))\n"
-        "import mylib\n"
-        "from mylib import pd_force\n"
-        "def proj2(state):\n"
-        "    return state.J.T @ mylib.pd_force(state) + state.G\n"
-        "def proj3(state):\n"
-        "    return state.J.T @ pd_force(state) + state.G\n")
-    for mode in ("proj2", "proj3"):
-        sims = {}
-        for how in ("law", "builtin"):
-            sims[how] = pumasim.Simulator("puma3")
-            if how == "law":
-                sims[how].load_controller(law, compile=True)
-            sims[how].reset(proj1_goal(sims[how].robot))
-            sims[how].set_mode(mode)
-        assert mode in sims["law"].compiled_laws
-        a, b = sims["law"].run(0.5), sims["builtin"].run(0.5)     # the same law, built in
-        np.testing.assert_allclose(a.tau, b.tau, rtol=1e-9, atol=1e-9)
-        assert np.abs(a.tau).max() > 1.0
+        "def decoupled(s, F):\n"
+        "    return s.J.T @ (s.Lambda @ F + s.mu + s.p)\n")
+    goal = (0.5, 0.4, 0.2)
+    _, ref = run("puma3", "track", None, goal)               # the built-in law
+    body = "    F = -state.kp * (state.x - state.xd) - state.kv * (state.dx - state.dxd) + " \
+           "state.ddxd\n"
+    for i, (head, call) in enumerate([
+            ("from mylib import decoupled\n", "decoupled(state, F)"),      # by name
+            ("import mylib\n", "mylib.decoupled(state, F)"),               # module attribute
+            ("import mylib\n", "h(state, F)")]):                           # a default
+        law = tmp_path / f"uselib{i}.py"
+        sig = "state, h=mylib.decoupled" if call.startswith("h(") else "state"
+        law.write_text("import sys, os\nsys.path.insert(0, os.path.dirname(__file__))\n" +
+                       head + f"def track({sig}):\n" + body + f"    return {call}\n")
+        sim, rec = run("puma3", "track", law, goal, compile=True)
+        assert "track" in sim.compiled_laws and sim.compiled_laws["track"].need[2] == 1
+        np.testing.assert_allclose(rec.tau, ref.tau, rtol=1e-9, atol=1e-9)
+    assert np.abs(rec.tau).max() > 1.0
 
 
-def test_a_member_read_through_getattr_is_built_too(tmp_path):
-    """getattr(state, "G") names the member in a string: the scan counts string constants,
-    so the law compiles with the true G (a member it could not see would be None and the law
-    refused, never fed zeros)."""
+def test_a_member_read_through_getattr(tmp_path):
+    """getattr(state, "G") in a compiled law reads the true G."""
     p = tmp_path / "getattr_law.py"
     p.write_text("def proj2(state):\n"
                  "    return getattr(state, 'G') * 1.0\n")

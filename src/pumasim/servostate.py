@@ -58,28 +58,51 @@ def layout(n, m, mt, k):
 
 
 def _names(fns):
-    """Every attribute and global name (and string constant) the code of ``fns`` mentions,
-    and that of the functions defined in it and of the Python (or numba) functions it names
-    as globals, wherever they come from (a helper imported from another file)."""
+    """Every attribute and global name the code of ``fns`` mentions, and that of the Python
+    (or numba) functions it reaches: defined in it, named as globals wherever they come from
+    (``from mylib import helper``), as attributes of modules it names (``mylib.helper``,
+    ``pkg.sub.helper``), in its closures and default arguments. A function reached another
+    way (stored in a tuple, a jitclass method) is not followed: see :func:`_needs`."""
     names = set()
     todo = [f for f in fns if isinstance(f, pytypes.FunctionType)]
     seen = set()
+
+    def reach(v):
+        v = getattr(v, "py_func", v)                  # a numba dispatcher's function
+        if isinstance(v, pytypes.FunctionType):
+            todo.append(v)
+        return v
     while todo:
         f = todo.pop()
         if id(f) in seen:
             continue
         seen.add(id(f))
+        glob = getattr(f, "__globals__", {})
+        for cell in f.__closure__ or ():
+            try:
+                reach(cell.cell_contents)
+            except ValueError:                          # an empty cell
+                pass
+        for v in f.__defaults__ or ():
+            reach(v)
         codes = [f.__code__]
         while codes:
             c = codes.pop()
             names |= set(c.co_names)
-            names |= {k for k in c.co_consts if isinstance(k, str)}    # getattr(s, "G")
             codes += [k for k in c.co_consts if isinstance(k, pytypes.CodeType)]
+            mods = []
             for g in c.co_names:
-                v = getattr(f, "__globals__", {}).get(g)
-                v = getattr(v, "py_func", v)              # a numba dispatcher's function
-                if isinstance(v, pytypes.FunctionType):
-                    todo.append(v)
+                v = reach(glob.get(g))
+                if isinstance(v, pytypes.ModuleType):
+                    mods.append(v)
+            while mods:                                 # mylib.helper, pkg.sub.helper
+                mod = mods.pop()
+                for g in c.co_names:
+                    v = reach(getattr(mod, g, None))
+                    if isinstance(v, pytypes.ModuleType) and v is not mod and \
+                            id(v) not in seen:
+                        seen.add(id(v))
+                        mods.append(v)
     return names
 
 
@@ -136,21 +159,16 @@ def _compile_law(fn, robot, k, siblings):
     from numba.core.errors import NumbaError
     n, m, mt = robot.dof, robot.m, robot.m_task
     off, shapes, _ = layout(n, m, mt, k)
-    # the members the law's code reads are views of the buffer; the others are None (a
-    # view costs an atomic reference-count pair a tick: 23 of them were 8 % of a proj3
-    # tick), so a member read some other way fails to compile instead of reading zeros
-    read = _names([fn, *siblings])
+    # every member an array over the buffer without a reference count (numba.carray of a
+    # pointer into it: the buffer outlives the call): as views, the 23 members cost an
+    # atomic reference-count pair each a tick, 8 % of a proj3 tick
     args = []
     for name, o in zip(sk.STATE_FIELDS, off):
         shp = shapes[name]
-        if name not in read:
-            args.append("None")
-        elif not shp:
+        if not shp:
             args.append(f"buf[{o}]")
-        elif len(shp) == 1:
-            args.append(f"buf[{o}:{o + shp[0]}]")
         else:
-            args.append(f"buf[{o}:{o + shp[0] * shp[1]}].reshape(({shp[0]}, {shp[1]}))")
+            args.append(f"carray(_at(buf, {o}), {tuple(shp)})")
     src = (f"def law_wrapper(buf, out):\n"
            f"    st = CompiledState({', '.join(args)})\n"
            f"    try:\n"
@@ -167,7 +185,9 @@ def _compile_law(fn, robot, k, siblings):
            f"    return 0\n")
     try:
         user = njit(fn)
-        ns = {"CompiledState": CompiledState, "user": user, "math": __import__("math")}
+        from numba import carray
+        ns = {"CompiledState": CompiledState, "user": user, "math": __import__("math"),
+              "carray": carray, "_at": _pointer_at()}
         exec(compile(src, f"<compiled law {getattr(fn, '__name__', '?')}>", "exec"), ns)
         wrapper = njit(LAW_SIG)(ns["law_wrapper"])
     except NumbaError as e:
@@ -179,6 +199,28 @@ def _compile_law(fn, robot, k, siblings):
         raise LawCompileError(f"numba cannot compile {getattr(fn, '__name__', fn)}: "
                               f"{why.strip()}") from None
     return CompiledLaw(fn, wrapper, _needs([fn, *siblings]), n, m, mt, k)
+
+
+_AT = []
+
+
+def _pointer_at():
+    """A numba intrinsic: ``_at(buf, o)`` is a pointer to ``buf[o]`` (a float64 array), for
+    ``numba.carray``, which makes an array over it without a reference count."""
+    if not _AT:
+        from numba.core import types
+        from numba.extending import intrinsic
+
+        @intrinsic
+        def _at(typingctx, arr, offset):
+            sig = types.CPointer(types.float64)(arr, offset)
+
+            def codegen(context, builder, signature, args):
+                a = context.make_array(signature.args[0])(context, builder, args[0])
+                return builder.gep(a.data, [args[1]])
+            return sig, codegen
+        _AT.append(_at)
+    return _AT[0]
 
 
 def _signature():
