@@ -233,3 +233,23 @@ def test_a_member_read_through_getattr(tmp_path):
     sim.set_mode("proj2")
     rec = sim.run(0.02)
     np.testing.assert_allclose(rec.tau, sim.robot.gravity(rec.q), atol=1e-12)
+
+
+def test_numba_helpers_and_classes_in_a_law_file_are_not_laws(tmp_path):
+    """An @njit helper or a class defined in the law file is a helper: it is not taken for a
+    law (numba was handed it as one and load_controller crashed with a TypeError), and the
+    law that calls it compiles."""
+    p = tmp_path / "withhelper.py"
+    p.write_text("from numba import njit\n"
+                 "@njit\n"
+                 "def pd(s):\n"
+                 "    return -s.kp * (s.x - s.xd) - s.kv * (s.dx - s.dxd)\n"
+                 "class Gains:\n"
+                 "    pass\n"
+                 "def proj2(state):\n"
+                 "    return state.J.T @ pd(state) + state.G\n")
+    sim, rec = run("puma3", "proj2", p, compile=True)
+    assert "pd" not in sim.user_laws and "Gains" not in sim.user_laws
+    assert "proj2" in sim.compiled_laws
+    _, ref = run("puma3", "proj2", None)
+    np.testing.assert_allclose(rec.tau, ref.tau, rtol=1e-9, atol=1e-9)

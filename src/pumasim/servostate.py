@@ -64,7 +64,7 @@ def _names(fns):
     ``pkg.sub.helper``), in its closures and default arguments. A function reached another
     way (stored in a tuple, a jitclass method) is not followed: see :func:`_needs`."""
     names = set()
-    todo = [f for f in fns if isinstance(f, pytypes.FunctionType)]
+    todo = []
     seen = set()
 
     def reach(v):
@@ -72,6 +72,8 @@ def _names(fns):
         if isinstance(v, pytypes.FunctionType):
             todo.append(v)
         return v
+    for f in fns:
+        reach(f)
     while todo:
         f = todo.pop()
         if id(f) in seen:

@@ -796,6 +796,8 @@ class Simulator:
             if not callable(fn) or nm.startswith("_") or getattr(fn, "__module__", "") != \
                     mod.__name__:
                 continue
+            if isinstance(fn, type) or hasattr(fn, "py_func"):
+                continue        # a class (a jitclass) or a numba function: a helper, not a law
             if nm.startswith("init_"):
                 self.user_inits[nm[5:]] = fn
             else:
