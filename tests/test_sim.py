@@ -286,3 +286,36 @@ def test_python_law_state_members_read_by_name_or_by_getattr_agree(tmp_path):
     assert sim.mode == "float"                   # the law failed: read-only
     assert any("read-only" in m for _, m in sim.events)
     np.testing.assert_array_equal(sim.q_min, qmin)
+
+
+def test_the_progress_bar_restarts_its_clock_after_the_loop_compiles(monkeypatch):
+    """A run's progress bar does not count the first compile (or cache load) of the loop
+    into its rate: the chunk that compiled restarts the bar's clock, and the count ends at
+    the run's ticks."""
+    import tqdm.auto
+    from pumasim import servostate
+    calls = []
+
+    class Bar:
+        def __init__(self, total, **kw):
+            self.total, self.n = total, 0
+
+        def update(self, k):
+            self.n += k
+            calls.append(("update", self.n))
+
+        def reset(self, total):
+            self.n = 0
+            calls.append(("reset", total))
+
+        def close(self):
+            calls.append(("close", self.n))
+    monkeypatch.setattr(tqdm.auto, "tqdm", Bar)
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("float")
+    sim.run(0.01)                               # the loop is ready in this process
+    monkeypatch.setattr(servostate, "_ENTRIES", {})   # as if it had not been called yet
+    sim.run(20.0, progress=True, keep=False)   # 10000 ticks: 3 chunks
+    assert calls[0] == ("reset", 10000) and calls[1] == ("update", 4096)
+    assert [c[0] for c in calls[2:]] == ["update", "update", "close"]
+    assert calls[-1] == ("close", 10000)

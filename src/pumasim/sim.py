@@ -1050,15 +1050,21 @@ class Simulator:
             if progress:
                 from tqdm.auto import tqdm
                 bar = tqdm(total=_ticks, unit="tick", desc=f"sim {self.mode}", leave=False)
+            from .servostate import _ENTRIES
             while done < _ticks:
                 nt = min(4096, _ticks - done)
+                ready = len(_ENTRIES)
                 rec, status, k = self._run_chunk(nt)
                 if stream is not None:
                     stream.append(rec)
                 chunks = chunks + [rec] if in_memory else [rec]
                 done += k if status != sk.OK else nt
                 if bar is not None:
-                    bar.update(nt)
+                    if len(_ENTRIES) > ready:  # this chunk compiled (or loaded) the loop:
+                        bar.reset(total=_ticks)    # its time says nothing of the rate
+                        bar.update(done)
+                    else:
+                        bar.update(nt)
                 if status != sk.OK:
                     err = (status, k)
                     break
