@@ -294,6 +294,12 @@ def entry(kernel, args, law_slot=None):
         return got[1](*args)   # raise in there (it has crashed the interpreter)
 
 
+def kernels_ready():
+    """How many of the servo loop's kernels this process has compiled or loaded (it grows
+    when a call of :func:`entry` compiled one)."""
+    return len(_ENTRIES)
+
+
 def run_loop(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
     """``_simkernels.run_ticks`` with the law as a first-class function (see :func:`entry`)."""
     return entry(sk.run_ticks, (K, P, L, law_fn, SP, q, dq, t0, every, R, W), law_slot=3)

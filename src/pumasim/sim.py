@@ -1050,17 +1050,17 @@ class Simulator:
             if progress:
                 from tqdm.auto import tqdm
                 bar = tqdm(total=_ticks, unit="tick", desc=f"sim {self.mode}", leave=False)
-            from .servostate import _ENTRIES
+            from .servostate import kernels_ready
             while done < _ticks:
                 nt = min(4096, _ticks - done)
-                ready = len(_ENTRIES)
+                ready = kernels_ready()
                 rec, status, k = self._run_chunk(nt)
                 if stream is not None:
                     stream.append(rec)
                 chunks = chunks + [rec] if in_memory else [rec]
                 done += k if status != sk.OK else nt
                 if bar is not None:
-                    if len(_ENTRIES) > ready:  # this chunk compiled (or loaded) the loop:
+                    if kernels_ready() > ready:    # this chunk compiled (or loaded) the loop:
                         bar.reset(total=_ticks)    # its time says nothing of the rate
                         bar.update(done)
                     else:
