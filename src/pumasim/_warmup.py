@@ -84,19 +84,25 @@ def finish(procs, timeout=300):
         try:
             for name in _warm.PARTS:
                 if name not in given:
-                    globals()[name]()
+                    _part(name)()
         except Exception:                 # a failure here only means compiling later
             pass
     _warm.finish(procs, timeout)
 
 
+def _part(name):
+    """The function of this module that compiles part ``name`` of pumasim._warm.PARTS."""
+    return globals()[name]
+
+
 def main(parts="all"):
-    """Compile the parts named in ``parts`` (comma-separated, or "all"), in turn."""
+    """Compile the parts named in ``parts`` (comma-separated, or "all"), in the order of
+    pumasim._warm.PARTS."""
+    from . import _warm
     want = set(parts.split(","))
-    for name, fn in (("control", control), ("physics", physics), ("state", state),
-                     ("loop", loop)):
+    for name in _warm.PARTS:
         if name in want or "all" in want:
-            fn()
+            _part(name)()
 
 
 if __name__ == "__main__":          # a warm-up process (only there: it changes the Robot)

@@ -23,6 +23,8 @@ import collections
 import types as pytypes
 
 import numpy as np
+from numba.core import types as nbtypes
+from numba.extending import intrinsic
 
 from . import _simkernels as sk
 from ._signals import interrupts_when_safe, signals_held
@@ -189,7 +191,7 @@ def _compile_law(fn, robot, k, siblings):
         user = njit(fn)
         from numba import carray
         ns = {"CompiledState": CompiledState, "user": user, "math": __import__("math"),
-              "carray": carray, "_at": _pointer_at()}
+              "carray": carray, "_at": _at}
         exec(compile(src, f"<compiled law {getattr(fn, '__name__', '?')}>", "exec"), ns)
         wrapper = njit(LAW_SIG)(ns["law_wrapper"])
     except NumbaError as e:
@@ -203,26 +205,16 @@ def _compile_law(fn, robot, k, siblings):
     return CompiledLaw(fn, wrapper, _needs([fn, *siblings]), n, m, mt, k)
 
 
-_AT = []
-
-
-def _pointer_at():
-    """A numba intrinsic: ``_at(buf, o)`` is a pointer to ``buf[o]`` (a float64 array), for
+@intrinsic
+def _at(typingctx, arr, offset):
+    """``_at(buf, o)`` in compiled code: a pointer to ``buf[o]`` (a float64 array), for
     ``numba.carray``, which makes an array over it without a reference count."""
-    if not _AT:
-        from numba.core import types
-        from numba.extending import intrinsic
+    sig = nbtypes.CPointer(nbtypes.float64)(arr, offset)
 
-        @intrinsic
-        def _at(typingctx, arr, offset):
-            sig = types.CPointer(types.float64)(arr, offset)
-
-            def codegen(context, builder, signature, args):
-                a = context.make_array(signature.args[0])(context, builder, args[0])
-                return builder.gep(a.data, [args[1]])
-            return sig, codegen
-        _AT.append(_at)
-    return _AT[0]
+    def codegen(context, builder, signature, args):
+        a = context.make_array(signature.args[0])(context, builder, args[0])
+        return builder.gep(a.data, [args[1]])
+    return sig, codegen
 
 
 def _signature():
