@@ -62,12 +62,12 @@ def test_finish_compiles_the_parts_no_warm_up_process_took(monkeypatch):
         monkeypatch.setattr(_warmup, name, lambda name=name: ran.append(name))
 
     class Done:
-        parts = ("control", "physics", "loop")
+        parts = ("control", "loop")
 
         def wait(self, timeout):
             ran.append("waited")
     _warmup.finish([Done()])
-    assert ran == ["state", "waited"]
+    assert ran == ["physics", "waited"]
     ran.clear()
     _warmup.finish([])                  # nothing started (a warm cache): nothing compiles here
     assert ran == []
@@ -76,13 +76,13 @@ def test_finish_compiles_the_parts_no_warm_up_process_took(monkeypatch):
 def test_a_warm_up_process_compiles_the_parts_it_is_given(monkeypatch):
     from pumasim import _warmup
     ran = []
-    for name in ("control", "physics", "state"):
+    for name in ("control", "physics", "loop"):
         monkeypatch.setattr(_warmup, name, lambda name=name: ran.append(name))
-    _warmup.main("physics,state")
-    assert ran == ["physics", "state"]
+    _warmup.main("loop,physics")
+    assert ran == ["physics", "loop"]           # in the order of _warm.PARTS
     ran.clear()
     _warmup.main()
-    assert ran == ["control", "physics", "state"]
+    assert ran == ["control", "physics", "loop"]
 
 
 def test_warm_up_process_and_a_placeholder_state_buffer_exit_cleanly():
@@ -99,12 +99,11 @@ def test_warm_up_process_and_a_placeholder_state_buffer_exit_cleanly():
             "w._no_kinematics()                 # as in a warm-up process\n"
             "w.main()\n"
             "assert not kn.b_xj.signatures, kn.b_xj.signatures   # no Robot kernel here\n"
-            "sim, sp, kp, kv, W = w._setup()\n"
-            "L = sim.law_record('proj2', kp, kv)\n"
+            "sim, args, sigs = w._setup()\n"
+            "K, P, L, _, SP, q, dq, t0, every, R, W = args\n"
             "before = L.state.copy()\n"
             "for _ in range(50):\n"
-            "    fill_state(sim.robot.kernel_model, L, sim.q.copy(), sim.dq.copy(), 0.0, 0.0,\n"
-            "               sk.Setpoints(*sp, 3), 0, W)\n"
+            "    fill_state(K, L, q, dq, 0.0, 0.0, SP, 0, W)\n"
             "assert (L.state == before).all()\n"
             "import gc; gc.collect()\n")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

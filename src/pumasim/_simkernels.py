@@ -19,7 +19,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from . import _warm
 from .recording import RECORD_FIELDS
@@ -30,6 +32,31 @@ from ._kernels import (OP_POSITION_QUATERNION, chain, chol_solve, crba, dyn_work
 _OPT = dict(cache=True, nogil=True, error_model="numpy")
 _INL = dict(_OPT, inline="always")
 _RAW = dict(_OPT, _nrt=False)
+# a part of the loop that run_ticks calls through its address (pumasim.servostate): never
+# called from Python, so without the wrapper that would unbox its arguments there
+_PART = dict(_RAW, no_cpython_wrapper=True)
+
+@intrinsic
+def _ref(typingctx, value):
+    """``_ref(v)`` in compiled code: a pointer to a copy of ``v`` (a tuple of arrays, a
+    record) in the calling function's frame, valid until it returns. The loop passes its
+    records to its parts (:func:`run_ticks`) by these pointers: numba passes a tuple of
+    arrays as all their fields, 360 words a physics call with the model and the work
+    arrays, about 6 % of a tick."""
+    def codegen(context, builder, signature, args):
+        slot = cgutils.alloca_once(builder, args[0].type)
+        builder.store(args[0], slot)
+        return slot
+    return types.CPointer(value)(value), codegen
+
+
+@intrinsic
+def _deref(typingctx, ptr):
+    """The value a pointer of :func:`_ref` points to."""
+    def codegen(context, builder, signature, args):
+        return builder.load(args[0])
+    return ptr.dtype(ptr), codegen
+
 
 V_STICK = 1e-3          # rad/s: below this a joint may stick
 
@@ -97,12 +124,16 @@ def _accel(K, q, dq, tau, fr, friction, locked, pushdir, W, kin, out):
     chol_solve(A, rhs, out, L)
 
 
-@njit(**_RAW)
-def physics_tick(K, fr, q, dq, tau, dt, nsub, friction, stops, dq_bound, fresh, W):
-    """Advance (q, dq) in place by one tick of length dt. fr = (viscous, coulomb, static,
-    q_min, q_max); W = work(n, m). fresh: W's T, S6 and Iw hold the kinematics at q already
-    (the built-in law computed them this tick), so the first evaluation at q skips them (one
-    of the tick's five: about a tenth of it). Returns OK or DIVERGED."""
+@njit(**_PART)
+def physics_tick(Kp, Pp, q, dq, tau, fresh, Wp):
+    """Advance (q, dq) in place by one tick (torque tau) of the physics record P (Physics);
+    Kp, Pp, Wp point (:func:`_ref`) to the model, P and W = work(n, m). fresh: W's T, S6
+    and Iw hold the kinematics at q already (the built-in law computed them this tick), so
+    the first evaluation at q skips them (one of the tick's five: about a tenth of it).
+    Returns OK or DIVERGED."""
+    K, P, W = _deref(Kp), _deref(Pp), _deref(Wp)
+    fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
+    dt, nsub, dq_bound, friction, stops = P.dt, P.nsub, P.dq_bound, P.flags[0], P.flags[2]
     n = q.shape[0]
     A, h = W[4], W[5]
     locked, pushdir, V = W[12], W[13], W[14]
@@ -238,13 +269,18 @@ def _saturate(v, k, dxmax, wmax):
         v[i] *= s
 
 
-@njit(**_RAW)
-def control(K, law, q, dq, kp, kv, qd, dqd, ddqd, xd, dxd, ddxd, lim, dqmax, obst, line,
-            after_end, tau, xout, dxout, smin_out, W):
-    """Built-in control law selected by ``law`` (pumasim.modes.law_flags: family, decoupled,
-    gravity, saturate, feedforward, obstacles, line, float_after_end) at state (q, dq). Writes
-    tau, and x, dx (J_x dq) of the tip. lim = (dxmax, wmax, sbound, rho0, eta). obst (k, 4)
-    spheres (centre, radius); line (6,) = point, direction. W = work(n, m)."""
+@njit(**_PART)
+def control(Kp, Lp, SPp, k, q, dq, tau, xout, dxout, smin_out, Wp):
+    """Built-in control law of the law record L (Law; its flags: pumasim.modes.law_flags:
+    family, decoupled, gravity, saturate, feedforward, obstacles, line, float_after_end) at
+    state (q, dq), towards the setpoint of tick k of SP (Setpoints). Writes tau, and x, dx
+    (J_x dq) of the tip. Kp, Lp, SPp, Wp point (:func:`_ref`) to the model, L, SP and
+    W = work(n, m). L.lim = (dxmax, wmax, sbound, rho0, eta); L.obst (k, 4) spheres
+    (centre, radius); L.line (6,) = point, direction."""
+    K, L, SP, W = _deref(Kp), _deref(Lp), _deref(SPp), _deref(Wp)
+    law, kp, kv, lim, dqmax, obst, line = L.flags, L.kp, L.kv, L.lim, L.dq_max, L.obst, L.line
+    qd, dqd, ddqd, xd, dxd, ddxd = SP.q[k], SP.dq[k], SP.ddq[k], SP.x[k], SP.dx[k], SP.ddx[k]
+    after_end = k >= SP.end
     n = q.shape[0]
     m = xout.shape[0]
     mt = dxd.shape[0]
@@ -499,12 +535,21 @@ def record_row(R, row, t, q, dq, tau, SP, k, x, dx):
 
 
 @njit(**_RAW)
-def run_ticks(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
+def run_ticks(K, P, L, fns, SP, q, dq, t0, every, R, W):
     """Run len(SP.q) ticks from (q, dq) at time t0 (both updated in place): the law (L), the
     joint-limit potential and torque limits, the recording of every ``every``-th tick into R,
     the drag spring and the physics (P). W = work(n, m): nothing is allocated here. Returns
     (status, ticks done, records written); status LAW_FAILED + the law's code when a compiled
-    user law failed at the tick returned."""
+    user law failed at the tick returned.
+
+    fns = (the user's law, state_part, control, physics_tick) as first-class functions
+    (pumasim.servostate.loop_functions), given the records by pointers (:func:`_ref`):
+    called through their addresses, they are compiled (and cached) on their own, and this
+    loop does not carry a copy of them. Compiled with them as ordinary calls, it
+    re-optimised and re-emitted all their code (2.3 of its 3.2 CPU-s to compile), and a run
+    with a built-in law had to compile the servo state too."""
+    law_fn, state_fn, control_fn, physics_fn = fns
+    Kp, Pp, Lp, SPp, Wp = _ref(K), _ref(P), _ref(L), _ref(SP), _ref(W)
     n = q.shape[0]
     nt = SP.q.shape[0]
     m = R.x.shape[1]
@@ -513,12 +558,12 @@ def run_ticks(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
     rec = 0
     fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
     flags = P.flags
-    friction, tlim, stops, jlp, spr = flags[0], flags[1], flags[2], flags[3], flags[4]
+    tlim, jlp, spr = flags[1], flags[3], flags[4]
     for k in range(nt):
         t = t0 + k * P.dt
         fresh = True                        # the law's kinematics at q are in W (below)
         if L.user:
-            fresh = servo_state(K, L, q, dq, t, L.mode_time0 + k * P.dt, SP, k, W)
+            fresh = state_fn(Kp, Lp, q, dq, t, L.mode_time0 + k * P.dt, SPp, k, Wp)
             code = law_fn(L.state, tau)
             if code != 0:
                 return LAW_FAILED + code, k, rec
@@ -527,9 +572,7 @@ def run_ticks(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
                 x[i] = L.state[ox + i]
                 dx[i] = L.state[odx + i]
         else:
-            control(K, L.flags, q, dq, L.kp, L.kv, SP.q[k], SP.dq[k], SP.ddq[k], SP.x[k],
-                    SP.dx[k], SP.ddx[k], L.lim, L.dq_max, L.obst, L.line, k >= SP.end, tau, x,
-                    dx, sm, W)
+            control_fn(Kp, Lp, SPp, k, q, dq, tau, x, dx, sm, Wp)
         if not finish_torque(q, tau, fr, P.tau_max, P.jl, jlp, tlim):
             return DIVERGED, k, rec
         if k % every == 0 and rec < R.t.shape[0]:
@@ -539,8 +582,7 @@ def run_ticks(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
             ext[j] = tau[j]
         if spr:
             spring_torque(K, q, int(P.spring[0]), P.spring, ext, W[0])
-        st = physics_tick(K, fr, q, dq, ext, P.dt, P.nsub, friction, stops, P.dq_bound,
-                          fresh, W)
+        st = physics_fn(Kp, Pp, q, dq, ext, fresh, Wp)
         if st != OK:
             return DIVERGED, k + 1, rec
     return OK, nt, rec
@@ -617,6 +659,13 @@ def servo_state(K, L, q, dq, t, mode_time, SP, k, W):
     return True
 
 
+@njit(**_PART)
+def state_part(Kp, Lp, q, dq, t, mode_time, SPp, k, Wp):
+    """:func:`servo_state` as run_ticks calls it (the records by pointers, :func:`_ref`)."""
+    return servo_state(_deref(Kp), _deref(Lp), q, dq, t, mode_time, _deref(SPp), k,
+                       _deref(Wp))
+
+
 @njit(**_RAW)
 def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
     """The rest of tick k after a Python law returned ``tau`` for the state in L.state: the
@@ -638,8 +687,7 @@ def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
         ext[j] = tau[j]
     if flags[4]:
         spring_torque(K, q, int(P.spring[0]), P.spring, ext, W[0])
-    st = physics_tick(K, fr, q, dq, ext, P.dt, P.nsub, flags[0], flags[2], P.dq_bound, False,
-                      W)
+    st = physics_tick(_ref(K), _ref(P), q, dq, ext, False, _ref(W))
     if st != OK:
         return DIVERGED
     if k + 1 < SP.q.shape[0]:

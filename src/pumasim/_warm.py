@@ -7,10 +7,10 @@ when it does not, prints one line to stderr before the first compile, so that no
 silent for half a minute. Commands call it where they are about to compile (``pumasim
 report``, the Simulator's first run; the shell, the view and ``pumasim run`` should too).
 
-``pumasim report`` also starts a process (:func:`start`) that compiles the servo loop (the
-control laws, the physics step, then the loop itself) on the second core while the report's
-kinematics sections compile and draw; the report's process then compiles the compiled-law
-state (:data:`HERE`) and loads the rest from the cache. With a warm cache nothing starts.
+``pumasim report`` also starts a process (:func:`start`) that compiles the servo loop's
+control laws and then the loop itself on the second core while the report's kinematics
+sections compile and draw; the report's process then compiles the physics step
+(:data:`HERE`) and loads the rest from the cache. With a warm cache nothing starts.
 A failure here only means compiling later. What each process runs is in
 :mod:`pumasim._warmup` (it builds a Simulator; this module imports none of pumasim, so that
 the Simulator can call :func:`announce`).
@@ -21,12 +21,15 @@ import os
 import subprocess
 import sys
 
-PARTS = ("control", "physics", "state", "loop")
+# the servo loop's parts that a run with a built-in law compiles (pumasim._warmup has a
+# function for each); a compiled user law's state compiles on its first run
+PARTS = ("control", "physics", "loop")
 
 # CPU seconds each kernel group takes to compile (measured cold on the 2-core machine of
-# benchmarks/: the servo loop with its parts 17 s, the Robot's kernels 6.5 s; a cold report
-# compiles them at the same time, one in a warm-up process, and took 19 to 20 s)
-COMPILE_S = {"loop": 17.0, "robot": 6.5}
+# benchmarks/: the servo loop with the parts a built-in law uses 13 s (the control laws 8.5,
+# the physics step 2.5, the loop 1.8), the Robot's kernels 6.5 s; a cold report compiles them
+# at the same time, in a warm-up process and in the report's, and took about 15 s)
+COMPILE_S = {"loop": 13.0, "robot": 6.5}
 
 _announced = []          # the groups checked (announced, or found cached) in this process
 # the kernel groups and the dispatchers that stand for them, registered by _kernels ("robot")
@@ -122,17 +125,16 @@ def start():
     return procs
 
 
-# the part the report's own process compiles (pumasim._warmup.finish) while the warm-up
-# process compiles the others (the loop, compiled last there, finds it in the cache)
-HERE = ("state",)
+# the part the report's own process compiles (pumasim._warmup.finish) once its kinematics
+# sections are done, while the warm-up process compiles the others (the loop calls its
+# parts through their addresses, so it compiles without them)
+HERE = ("physics",)
 
 
 def groups(ncpu):
     """The parts each warm-up process compiles, in order. On two cores or more: one process,
     every part but HERE's, which the report's own process compiles once its kinematics
-    sections are done. Measured on 2 cores (cold report, 3 runs each): the same wall time
-    (21 to 22 s) with one process as with two (control and the loop; physics and the
-    state), for 28 CPU-s instead of 34. On one core: one process, every part."""
+    sections are done. On one core: one process, every part."""
     if ncpu < 2:
         return [list(PARTS)]
     return [[p for p in PARTS if p not in HERE]]

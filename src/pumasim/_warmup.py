@@ -1,6 +1,6 @@
 """What a warm-up process of :func:`pumasim._warm.start` runs: ``python -m pumasim._warmup PARTS``
-compiles parts of the servo loop (the control laws, the physics step, the compiled-law state,
-the loop itself) into numba's cache, with the exact argument types the loop passes them.
+compiles parts of the servo loop that a run with a built-in law needs (the control laws, the
+physics step, the loop itself) into numba's cache, with the exact types the loop passes them.
 """
 from __future__ import annotations
 
@@ -23,54 +23,55 @@ def _no_kinematics():
 
 
 def _setup():
-    """A proj2 simulator and the exact arguments its compiled loop passes to its parts."""
+    """A proj2 simulator and the arguments of its compiled loop (sk.run_ticks, as
+    Simulator._run_chunk passes them, without the first-class functions), and the
+    signatures of the loop's parts (pumasim.servostate.loop_signatures)."""
     import numpy as np
+    from . import _simkernels as sk
+    from .servostate import loop_signatures
     from .sim import Simulator
     sim = Simulator("puma3")
     sim.set_mode("proj2")
     sp = sim.plan_setpoints(sim.dt * np.arange(2))
     kp, kv = (np.array(g, float) for g in sim.gains["proj2"])
-    return sim, sp, kp, kv, sim.work_arrays()
+    K, P, L, W = sim.robot.kernel_model, sim.physics_record(), sim.law_record("proj2", kp, kv), \
+        sim.work_arrays()
+    SP = sk.Setpoints(*sp, 3)
+    args = (K, P, L, None, SP, sim.q.copy(), sim.dq.copy(), 0.0, 1,
+            sk.Record(*sim._scratch_rec(2)), W)
+    return sim, args, loop_signatures(K, P, L, SP, args[5], W)
 
 
 def control():
     from . import _simkernels as sk
-    sim, sp, kp, kv, W = _setup()
-    L = sim.law_record("proj2", kp, kv)
-    sk.control(sim.robot.kernel_model, L.flags, sim.q.copy(), sim.dq.copy(), L.kp, L.kv,
-               *(a[0] for a in sp), L.lim, L.dq_max, L.obst, L.line, False, W[22][0],
-               W[23][0], W[23][1], W[24], W)
+    sk.control.get_compile_result(_setup()[2]["control"])
 
 
 def physics():
+    """The physics step, after the two small parts the loop calls directly (first, so that
+    the loop compiling in the warm-up process meanwhile finds them in the cache)."""
     from . import _simkernels as sk
-    sim, sp, kp, kv, W = _setup()
-    P = sim.physics_record()
+    sim, args, sigs = _setup()
+    P, W = args[1], args[10]
     fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
-    q, dq, tau = sim.q.copy(), sim.dq.copy(), W[22][1]
+    q, tau = sim.q.copy(), W[22][1]
     tau[:] = 0.0
-    sk.physics_tick(sim.robot.kernel_model, fr, q, dq, tau, P.dt, P.nsub, P.flags[0], P.flags[2],
-                    P.dq_bound, False, W)
     sk.finish_torque(q, tau, fr, P.tau_max, P.jl, P.flags[3], P.flags[1])
     sk.spring_torque(sim.robot.kernel_model, q, int(P.spring[0]), P.spring, tau, W[0])
-
-
-def state():
-    """The compiled user law's state (sk.servo_state), with the types the loop passes, into a
-    state buffer of a law's layout (a built-in law's record has a 1-element placeholder)."""
-    from . import _simkernels as sk
-    from .servostate import PythonLawLayout, fill_state
-    sim, sp, kp, kv, W = _setup()
-    L = sim.law_record("proj2", kp, kv, PythonLawLayout([], sim.robot, len(kp)))
-    SP = sk.Setpoints(*sp, 3)
-    fill_state(sim.robot.kernel_model, L, sim.q.copy(), sim.dq.copy(), 0.0, 0.0, SP, 0, W)
+    sk.physics_tick.get_compile_result(sigs["physics"])
 
 
 def loop():
-    """The servo loop around the parts (sk.run_ticks, through a Simulator's run): it loads
-    the parts that are in the cache by now and compiles the others."""
-    sim = _setup()[0]
-    sim.run_ticks(2, keep=False)
+    """The servo loop around the parts (sk.run_ticks), with the stand-ins a built-in law
+    gives it for a user law and the servo state: compiled without its parts (it calls them
+    through their addresses), so it needs none of them compiled first."""
+    from . import servostate
+    sim, args, sigs = _setup()
+    fns = servostate.loop_functions()
+    for name, fn in zip(servostate.LOOP_FUNCTIONS, fns):
+        if name in ("law", "state"):
+            fn.get_compile_result(sigs[name])
+    servostate.compile_loop(args)
 
 
 def finish(procs, timeout=300):

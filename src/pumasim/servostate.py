@@ -20,6 +20,7 @@ A, B and Lambda, mu, p cost time: the loop computes them only when the law file 
 from __future__ import annotations
 
 import collections
+import contextlib
 import types as pytypes
 
 import numpy as np
@@ -230,39 +231,109 @@ def _no_law(buf, out):
     return 0
 
 
-_BUILTIN = None
+def _no_state(Kp, Lp, q, dq, t, mode_time, SPp, k, Wp):
+    return False
+
+
+def _no_control(Kp, Lp, SPp, k, q, dq, tau, xout, dxout, smin_out, Wp):
+    return None
+
+
+_PLACEHOLDERS = {}
+
+
+def _placeholder(fn, sig=None):
+    """A compiled stand-in for a first-class function the loop is given but never calls (a
+    built-in law gets no user law and no servo state; a user law no built-in control): so
+    that a first run compiles only what it runs."""
+    got = _PLACEHOLDERS.get(fn.__name__)
+    if got is None:
+        from numba import njit
+        opt = dict(cache=True, no_cpython_wrapper=True)
+        got = _PLACEHOLDERS[fn.__name__] = (njit(sig, **opt) if sig else njit(**opt))(fn)
+    return got
 
 
 def builtin_law():
     """The placeholder the loop gets with a built-in law (never called)."""
-    global _BUILTIN
-    if _BUILTIN is None:
-        from numba import njit
-        _BUILTIN = njit(LAW_SIG, cache=True)(_no_law)
-    return _BUILTIN
+    return _placeholder(_no_law, LAW_SIG)
+
+
+def loop_functions(law=None):
+    """run_ticks' first-class functions (its ``fns``, in the order of LOOP_FUNCTIONS): the
+    user's compiled law, the servo state, the built-in control, the physics. ``law=None``: a built-in law runs (the user
+    law and the servo state are stand-ins); otherwise ``law`` runs (the control is)."""
+    if law is None:
+        return (builtin_law(), _placeholder(_no_state), sk.control, sk.physics_tick)
+    return (law, sk.state_part, _placeholder(_no_control), sk.physics_tick)
+
+
+def loop_signatures(K, P, L, SP, q, W):
+    """The signatures run_ticks calls its first-class functions with, by name ("law",
+    "state", "control", "physics"), from the types of run_ticks' own arguments (a mismatch
+    is a typing error when the loop compiles, naming the call)."""
+    from numba import typeof, types
+
+    def row(a):                 # a row of a 2-D array, as run_ticks slices it
+        return typeof(a[0])
+    b1, f8, i8 = types.boolean, types.float64, types.int64
+    pK, pP, pL, pSP, pW = (types.CPointer(typeof(r)) for r in (K, P, L, SP, W))
+    tq = typeof(q)
+    return {"law": LAW_SIG,
+            "state": b1(pK, pL, tq, tq, f8, f8, pSP, i8, pW),
+            "control": types.none(pK, pL, pSP, i8, tq, tq, row(W[22]), row(W[23]),
+                                  row(W[23]), typeof(W[24]), pW),
+            "physics": i8(pK, pP, tq, tq, row(W[22]), b1, pW)}
+
+
+def loop_type(K, P, L, SP, q, W):
+    """The numba type of run_ticks' ``fns`` (:func:`loop_functions`)."""
+    from numba import types
+    sigs = loop_signatures(K, P, L, SP, q, W)
+    with _quiet():
+        return types.Tuple(tuple(types.FunctionType(sigs[f]) for f in LOOP_FUNCTIONS))
+
+
+LOOP_FUNCTIONS = ("law", "state", "control", "physics")       # the order of ``fns``
 
 
 _ENTRIES = {}
 _RUN_LOCK = __import__("threading").Lock()
 
 
-def _signature_of(args, law_slot):
+def _signature_of(args, slot, slot_type):
     import numba
-    from numba import types
-    return tuple(types.FunctionType(LAW_SIG) if i == law_slot else numba.typeof(a)
-                 for i, a in enumerate(args))
+    return tuple(slot_type() if i == slot else numba.typeof(a) for i, a in enumerate(args))
 
 
-def entry(kernel, args, law_slot=None):
+def compile_kernel(kernel, sig):
+    """Compile ``kernel`` for ``sig`` (or load it from numba's cache). No KeyboardInterrupt
+    inside llvmlite (Ctrl-C waits for the end), and no numba warning that first-class
+    functions are experimental (run_ticks takes its parts as such)."""
+    with interrupts_when_safe(), _quiet():
+        kernel.compile(sig)
+
+
+@contextlib.contextmanager
+def _quiet():
+    """No numba warning that first-class functions are experimental in here."""
+    import warnings
+    from numba.core.errors import NumbaExperimentalFeatureWarning
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
+        yield
+
+
+def entry(kernel, args, slot=None, slot_type=None):
     """Call a compiled kernel of the servo loop through its overload's entry point.
 
     The kernel is compiled (or loaded from numba's cache) once, for the types of the first
-    call (a first-class law argument typed ``FunctionType(LAW_SIG)``), then called without
-    numba's type dispatch: that would specialise the loop on each law, and dispatching these
-    records costs milliseconds a call. The entry point trusts the types, so every record is
-    built with fixed dtypes and layouts (``Simulator.physics_record``, ``law_record``,
-    ``_setpoints``, ``pack``, ``work``); with ``PUMASIM_CHECK_TYPES=1`` (the test suite sets it) every call is
-    checked against the compiled signature."""
+    call (the argument at ``slot``, first-class functions, typed ``slot_type()``), then called
+    without numba's type dispatch: that would specialise the loop on each law, and
+    dispatching these records costs milliseconds a call. The entry point trusts the types,
+    so every record is built with fixed dtypes and layouts (``Simulator.physics_record``,
+    ``law_record``, ``_setpoints``, ``pack``, ``work``); with ``PUMASIM_CHECK_TYPES=1`` (the
+    test suite sets it) every call is checked against the compiled signature."""
     name = kernel.__name__
     got = _ENTRIES.get(name)
     if got is None:
@@ -270,20 +341,19 @@ def entry(kernel, args, law_slot=None):
             if name not in _ENTRIES:
                 from ._warm import announce
                 announce()          # a cold cache says so, once a process (batches too)
-                sig = _signature_of(args, law_slot)
-                with interrupts_when_safe():    # no KeyboardInterrupt inside llvmlite
-                    kernel.compile(sig)
+                sig = _signature_of(args, slot, slot_type)
+                compile_kernel(kernel, sig)
                 _ENTRIES[name] = (sig, kernel.overloads[sig].entry_point)
             got = _ENTRIES[name]
     if _CHECK:
-        want = _signature_of(args, law_slot)
+        want = _signature_of(args, slot, slot_type)
         if want != got[0]:
             bad = [(i, a, b) for i, (a, b) in enumerate(zip(want, got[0])) if a != b]
             raise TypeError(f"{name} argument types changed: {bad}")
-    if law_slot is None:
+    if slot is None:
         return got[1](*args)
-    with signals_held():       # numba unboxes the law argument in Python: no handler may
-        return got[1](*args)   # raise in there (it has crashed the interpreter)
+    with signals_held():       # numba unboxes the first-class functions in Python: no
+        return got[1](*args)   # handler may raise in there (it has crashed the interpreter)
 
 
 def kernels_ready():
@@ -292,9 +362,22 @@ def kernels_ready():
     return len(_ENTRIES)
 
 
-def run_loop(K, P, L, law_fn, SP, q, dq, t0, every, R, W):
-    """``_simkernels.run_ticks`` with the law as a first-class function (see :func:`entry`)."""
-    return entry(sk.run_ticks, (K, P, L, law_fn, SP, q, dq, t0, every, R, W), law_slot=3)
+def run_loop(K, P, L, fns, SP, q, dq, t0, every, R, W):
+    """``_simkernels.run_ticks``; ``fns``: :func:`loop_functions` (see :func:`entry`)."""
+    args = (K, P, L, fns, SP, q, dq, t0, every, R, W)
+    return entry(sk.run_ticks, args, 3, _fns_type(args))
+
+
+def compile_loop(args):
+    """Compile (or load) ``_simkernels.run_ticks`` for the types of ``args`` (its arguments,
+    the first-class functions at 3 typed by :func:`loop_type`), as :func:`run_loop`'s first
+    call does: it needs none of the functions compiled."""
+    compile_kernel(sk.run_ticks, _signature_of(args, 3, _fns_type(args)))
+
+
+def _fns_type(args):
+    K, P, L, _, SP, q, _, _, _, _, W = args
+    return lambda: loop_type(K, P, L, SP, q, W)
 
 
 def fill_state(K, L, q, dq, t, mode_time, SP, k, W):

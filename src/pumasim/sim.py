@@ -28,8 +28,8 @@ import numpy as np
 from . import _simkernels as sk
 from . import orientation as ori
 from .modes import MODES as MODE_TABLE, NAMES, gain_size, law_flags
-from .servostate import (FAILURES, LawCompileError, PythonLawLayout, builtin_law, compile_law,
-                         fill_state, python_tick, run_loop)
+from .servostate import (FAILURES, LawCompileError, PythonLawLayout, compile_law, fill_state,
+                         loop_functions, python_tick, run_loop)
 from .settings import Settings, check_gains, setting_property, validate
 from .recording import RECORD_FIELDS, RECORD_LAYOUT, Recording, row_width
 from .robot import InputError, Robot, check_vec, robot as get_robot
@@ -1174,7 +1174,7 @@ class Simulator:
         q, dq = self.q.copy(), self.dq.copy()
         # record indexes are aligned to the global tick count
         status, done, count = run_loop(
-            r.kernel_model, P, L, compiled.fn if compiled else builtin_law(),
+            r.kernel_model, P, L, loop_functions(compiled.fn if compiled else None),
             _setpoints(sp, sp_end), q, dq, float(self.t), 1,
             sk.Record(*self._scratch_rec(nt)), self.work_arrays())
         R2 = self._gather(first, every, done)
@@ -1395,7 +1395,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     done = np.zeros(N, np.int64)
     K, P = r.kernel_model, sim.physics_record()
     SP = _setpoints(sp, sp_end)
-    law = builtin_law() if compiled is None else compiled.fn
+    law = loop_functions(None if compiled is None else compiled.fn)
 
     def block(lo, hi):
         # the compiled loop releases the GIL: blocks of runs go in parallel on threads
