@@ -44,17 +44,23 @@ def _ref(typingctx, value):
     arrays as all their fields, 360 words a physics call with the model and the work
     arrays, about 6 % of a tick."""
     def codegen(context, builder, signature, args):
-        slot = cgutils.alloca_once(builder, args[0].type)
-        builder.store(args[0], slot)
+        data = context.data_model_manager[signature.args[0]].as_data(builder, args[0])
+        slot = cgutils.alloca_once(builder, data.type)
+        builder.store(data, slot)
         return slot
     return types.CPointer(value)(value), codegen
 
 
 @intrinsic
 def _deref(typingctx, ptr):
-    """The value a pointer of :func:`_ref` points to."""
+    """The value a pointer of :func:`_ref` points to. A new reference, as numba expects of a
+    function's result (the loop's kernels run without reference counts; in a function
+    with them, the array members would otherwise be released once too often)."""
     def codegen(context, builder, signature, args):
-        return builder.load(args[0])
+        val = context.data_model_manager[ptr.dtype].from_data(builder, builder.load(args[0]))
+        if context.enable_nrt:
+            context.nrt.incref(builder, ptr.dtype, val)
+        return val
     return ptr.dtype(ptr), codegen
 
 
@@ -695,4 +701,7 @@ def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
     return OK
 
 
-_warm.register("loop", run_ticks, physics_tick, control)
+# the loop's group: the kernels every run compiles (a compiled law never compiles the
+# built-in control, so that it does not count: a run with a compiled law would otherwise
+# find the group cold at every start)
+_warm.register("loop", run_ticks, physics_tick)

@@ -365,7 +365,43 @@ def kernels_ready():
 def run_loop(K, P, L, fns, SP, q, dq, t0, every, R, W):
     """``_simkernels.run_ticks``; ``fns``: :func:`loop_functions` (see :func:`entry`)."""
     args = (K, P, L, fns, SP, q, dq, t0, every, R, W)
+    args = args[:3] + (_parts(fns, args),) + args[4:]
     return entry(sk.run_ticks, args, 3, _fns_type(args))
+
+
+class _Part:
+    """A part of the loop as run_ticks is given it: numba's wrapper-address protocol, with
+    the address of the part's compiled version looked up once. Given the dispatchers
+    themselves, numba looked each up twice a call (hashing the records' types): 0.35 ms a
+    call of run_ticks for the four, which doubled the cost of a ``step()``."""
+
+    __slots__ = ("fn", "address")
+
+    def __init__(self, fn, sig):
+        self.fn = fn                                # (keeps the compiled code alive)
+        cres = fn.get_compile_result(sig)
+        self.address = cres.library.get_pointer_to_function(
+            cres.fndesc.llvm_cfunc_wrapper_name)
+
+    def __wrapper_address__(self):
+        return self.address
+
+
+_PARTS = {}             # loop_functions' tuple -> its _Part tuple
+
+
+def _parts(fns, args):
+    """``fns`` (dispatchers) as run_ticks takes them: :class:`_Part` objects for the
+    signatures of this loop (compiled, or loaded from numba's cache, on first use). The
+    loop's argument types are the same for every call in a process (:func:`entry`)."""
+    got = _PARTS.get(fns)
+    if got is None:
+        K, P, L, _, SP, q, _, _, _, _, W = args
+        sigs = loop_signatures(K, P, L, SP, q, W)
+        with interrupts_when_safe():
+            got = _PARTS[fns] = tuple(_Part(f, sigs[name])
+                                      for name, f in zip(LOOP_FUNCTIONS, fns))
+    return got
 
 
 def compile_loop(args):
