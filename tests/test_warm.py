@@ -19,7 +19,7 @@ def test_an_empty_cache_is_cold_and_says_so_once(tmp_path):
     p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                        timeout=120)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.strip() == "['loop', 'robot']"
+    assert p.stdout.strip() == "['control', 'loop', 'python', 'robot', 'state']"
     lines = [ln for ln in p.stderr.splitlines() if "compiling" in ln]
     assert len(lines) == 1
     assert lines[0].startswith("pumasim: compiling pumasim's kernels once, about ")
@@ -35,14 +35,52 @@ def test_a_warm_cache_is_silent(monkeypatch):
     sim = pumasim.Simulator("puma3")
     sim.set_mode("proj2")
     sim.run(0.01)                       # compiled (or loaded) and cached by now
-    assert _warm.cold() == []
+    assert _warm.cold(_warm.REPORT) == []
     monkeypatch.setattr(_warm, "_announced", [])
     buf = io.StringIO()
-    assert _warm.announce(stream=buf) is None and buf.getvalue() == ""
+    assert _warm.announce(stream=buf, groups=_warm.REPORT) is None and buf.getvalue() == ""
     monkeypatch.setattr(_warm, "_announced", [])
-    monkeypatch.setattr(_warm, "cold", lambda: ["loop"])
+    monkeypatch.setattr(_warm, "cold", lambda groups=None: ["loop"])
     assert "about" in _warm.announce(stream=buf) and buf.getvalue().count("\n") == 1
-    assert _warm.estimate(["loop", "robot"], parallel=2) >= sum(_warm.COMPILE_S.values()) / 2
+    c = _warm.COMPILE_S
+    if (os.cpu_count() or 1) > 1:       # two processes: the longest, or the sum shared out
+        assert _warm.estimate(["loop", "robot"], parallel=2) >= max(
+            c["robot"], (c["loop"] + c["robot"]) / 2)
+
+
+def test_a_run_announces_only_what_its_law_compiles(monkeypatch, tmp_path):
+    """One line a process, for what is about to compile; a run with a compiled law never
+    compiles the built-in control laws, so their group staying cold is never announced
+    (it was, at every start of a compiled-law user's process)."""
+    from pumasim import _simkernels as sk
+    from pumasim import servostate
+    only = {"cold": ()}
+    monkeypatch.setattr(_warm, "cold",
+                        lambda groups=None: sorted(set(groups or _warm.GROUPS) & only["cold"]))
+
+    def run(sim, announced=()):
+        monkeypatch.setattr(_warm, "_announced", list(announced))
+        buf = io.StringIO()
+        monkeypatch.setattr(sys, "stderr", buf)
+        sim.set_mode("proj2")
+        sim.run(0.004)
+        return buf.getvalue().count("compiling")
+    sim = pumasim.Simulator("puma3")
+    only["cold"] = {"control", "loop", "robot"}
+    assert run(sim) == 1                                  # one line for the three
+    assert sorted(_warm._announced) == sorted(_warm.GROUPS)
+    law = tmp_path / "laws.py"
+    law.write_text("import numpy as np\n"
+                   "def proj2(s):\n"
+                   "    return s.G - s.kv * s.dq\n")
+    sim.load_controller(law, compile=True)
+    only["cold"] = {"control"}                            # what a compiled-law user leaves
+    assert run(sim) == 0
+    assert "control" not in _warm._announced
+    only["cold"] = {"state"}
+    assert run(sim) == 1
+    parts = servostate._PARTS[servostate.loop_functions(sim.compiled_laws["proj2"].fn)]
+    assert parts[1].fn is sk.state_part and parts[2].fn is not sk.control
 
 
 def test_warm_up_parts_are_shared_out_between_the_processes():

@@ -701,7 +701,10 @@ def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
     return OK
 
 
-# the loop's group: the kernels every run compiles (a compiled law never compiles the
-# built-in control, so that it does not count: a run with a compiled law would otherwise
-# find the group cold at every start)
+# the kernel groups (pumasim._warm): what every run compiles, and what its law needs (a
+# compiled law never compiles the built-in control: in one group, a run with a compiled law
+# found the loop cold at every start)
 _warm.register("loop", run_ticks, physics_tick)
+_warm.register("control", control)
+_warm.register("state", state_part)
+_warm.register("python", python_tick)

@@ -24,16 +24,18 @@ import sys
 # the servo loop's parts that a run with a built-in law compiles (pumasim._warmup has a
 # function for each); a compiled user law's state compiles on its first run
 PARTS = ("control", "physics", "loop")
+REPORT = ("robot", "loop", "control")      # the kernel groups a report compiles
 
-# CPU seconds each kernel group takes to compile (measured cold on the 2-core machine of
-# benchmarks/: the servo loop with the parts a built-in law uses 13 s (the control laws 8.5,
-# the physics step 2.5, the loop 1.8), the Robot's kernels 6.5 s; a cold report compiles them
-# at the same time, in a warm-up process and in the report's, and took about 15 s)
-COMPILE_S = {"loop": 13.0, "robot": 6.5}
+# CPU seconds each kernel group takes to compile, measured cold on the 2-core machine of
+# benchmarks/: "loop" (the loop and the physics step, which every run compiles) 4.5, the
+# built-in "control" laws 8.5, the compiled law's "state" 3, the Python law's tick
+# ("python") 3.5, the Robot's kernels ("robot") 6.5. A cold report compiles the loop, the
+# control laws and the Robot's kernels in two processes, and took about 15 s in all.
+COMPILE_S = {"loop": 4.5, "control": 8.5, "state": 3.0, "python": 3.5, "robot": 6.5}
 
 _announced = []          # the groups checked (announced, or found cached) in this process
 # the kernel groups and the dispatchers that stand for them, registered by _kernels ("robot")
-# and _simkernels ("loop") when imported (so that this module imports none of pumasim)
+# and _simkernels (the others) when imported (so that this module imports none of pumasim)
 GROUPS = {}
 
 
@@ -55,10 +57,11 @@ def _cached(dispatcher):
         return None
 
 
-def cold():
-    """The registered kernel groups ("loop", "robot": those of the kernel modules imported so
-    far) that are not in numba's cache yet."""
-    return sorted(g for g, fns in GROUPS.items() if any(_cached(f) is False for f in fns))
+def cold(groups=None):
+    """The registered kernel groups (of ``groups``, or all those of the kernel modules
+    imported so far: COMPILE_S names them) that are not in numba's cache yet."""
+    return sorted(g for g, fns in GROUPS.items() if (groups is None or g in groups) and
+                  any(_cached(f) is False for f in fns))
 
 
 def cache_dir():
@@ -70,9 +73,10 @@ def cache_dir():
 
 
 def estimate(groups, parallel=1):
-    """Seconds the compile of ``groups`` takes on this machine. ``parallel`` > 1: the groups
-    compile at the same time (a cold ``pumasim report``: the loop in a warm-up process, the
-    Robot's kernels in the report's), so the longest counts; otherwise their sum. Stretched
+    """Seconds the compile of ``groups`` takes on this machine. ``parallel`` > 1: that many
+    processes share them out (a cold ``pumasim report``: the control laws and the loop in a
+    warm-up process, the Robot's kernels and the physics step in the report's), so the
+    longest group or the sum shared out, whichever is more; otherwise their sum. Stretched
     by the load: a busy machine gives each process less of a core."""
     ncpu = os.cpu_count() or 1
     try:
@@ -82,18 +86,23 @@ def estimate(groups, parallel=1):
     cost = [COMPILE_S[g] for g in groups]
     if not cost:
         return 0.0
-    return (max(cost) if parallel > 1 and ncpu > 1 else sum(cost)) * busy
+    if parallel > 1 and ncpu > 1:
+        return max(max(cost), sum(cost) / min(parallel, ncpu)) * busy
+    return sum(cost) * busy
 
 
-def announce(parallel=1, stream=None):
+def announce(parallel=1, stream=None, groups=None):
     """Print "compiling pumasim's kernels once, about N s" to stderr when numba's cache lacks
-    them (once per process and group; nothing when they are cached). Returns the line, or
-    None. Called before the first compile of each group: the Robot's first kernel call, the
-    servo loop's first run."""
-    if all(g in _announced for g in GROUPS):
+    the kernel groups about to compile (``groups``, or all). One line a process: once it has
+    printed, it stays silent; a call that finds its groups cached stays silent for them.
+    Returns the line, or None. Called before the first compile: the Robot's first kernel
+    call (its kernels and the loop's: a simulation usually follows), a run (the groups its
+    law needs), the servo loop's parts."""
+    want = [g for g in GROUPS if (groups is None or g in groups) and g not in _announced]
+    if not want:
         return None
-    groups = [g for g in cold() if g not in _announced]
-    _announced.extend(g for g in GROUPS if g not in _announced)
+    groups = cold(want)
+    _announced.extend(GROUPS if groups else want)
     if not groups:
         return None
     n = estimate(groups, parallel)
@@ -110,7 +119,7 @@ def announce(parallel=1, stream=None):
 def start():
     """Start the warm-up processes; returns them (an empty list if they could not start, or
     when the servo loop is already cached)."""
-    if "loop" not in cold():
+    if not cold(REPORT):
         return []
     procs = []
     for group in groups(os.cpu_count() or 1):

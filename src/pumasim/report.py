@@ -1029,7 +1029,7 @@ def generate(out="pumasim-report", progress=True):
     t_start = time.perf_counter()
     bar = None
     from . import _warm
-    _warm.announce(parallel=2)          # a cold cache says so: one line, with how long
+    _warm.announce(parallel=2, groups=_warm.REPORT)     # a cold cache says so: one line
     if progress:
         from tqdm.auto import tqdm
         bar = tqdm(total=len(SECTIONS) + 1, desc="pumasim report", unit="step")

@@ -20,11 +20,12 @@ A, B and Lambda, mu, p cost time: the loop computes them only when the law file 
 from __future__ import annotations
 
 import collections
-import contextlib
+import warnings
 import types as pytypes
 
 import numpy as np
 from numba.core import types as nbtypes
+from numba.core.errors import NumbaExperimentalFeatureWarning
 from numba.extending import intrinsic
 
 from . import _simkernels as sk
@@ -32,6 +33,12 @@ from ._signals import interrupts_when_safe, signals_held
 
 __all__ = ["CompiledLaw", "LawCompileError", "compile_law", "layout", "DATA_SIZE",
            "builtin_law"]
+
+# run_ticks takes its parts as first-class functions on purpose: numba's warning that they
+# are experimental says nothing a user can act on (a filter of this one message, for the
+# process: a context manager around the compile is not thread-safe, and leaked it)
+warnings.filterwarnings("ignore", ".*First-class function type feature is experimental",
+                        NumbaExperimentalFeatureWarning)
 
 DATA_SIZE = 64
 CompiledState = collections.namedtuple("CompiledState", sk.STATE_FIELDS)
@@ -290,8 +297,7 @@ def loop_type(K, P, L, SP, q, W):
     """The numba type of run_ticks' ``fns`` (:func:`loop_functions`)."""
     from numba import types
     sigs = loop_signatures(K, P, L, SP, q, W)
-    with _quiet():
-        return types.Tuple(tuple(types.FunctionType(sigs[f]) for f in LOOP_FUNCTIONS))
+    return types.Tuple(tuple(types.FunctionType(sigs[f]) for f in LOOP_FUNCTIONS))
 
 
 LOOP_FUNCTIONS = ("law", "state", "control", "physics")       # the order of ``fns``
@@ -307,21 +313,12 @@ def _signature_of(args, slot, slot_type):
 
 
 def compile_kernel(kernel, sig):
-    """Compile ``kernel`` for ``sig`` (or load it from numba's cache). No KeyboardInterrupt
-    inside llvmlite (Ctrl-C waits for the end), and no numba warning that first-class
-    functions are experimental (run_ticks takes its parts as such)."""
-    with interrupts_when_safe(), _quiet():
+    """Compile ``kernel`` for ``sig`` (or load it from numba's cache), with no
+    KeyboardInterrupt inside llvmlite (Ctrl-C waits for the end)."""
+    with interrupts_when_safe():
         kernel.compile(sig)
 
 
-@contextlib.contextmanager
-def _quiet():
-    """No numba warning that first-class functions are experimental in here."""
-    import warnings
-    from numba.core.errors import NumbaExperimentalFeatureWarning
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
-        yield
 
 
 def entry(kernel, args, slot=None, slot_type=None):
@@ -340,7 +337,7 @@ def entry(kernel, args, slot=None, slot_type=None):
         with _RUN_LOCK:
             if name not in _ENTRIES:
                 from ._warm import announce
-                announce()          # a cold cache says so, once a process (batches too)
+                announce(groups=("loop", "python"))     # (once a process, batches too)
                 sig = _signature_of(args, slot, slot_type)
                 compile_kernel(kernel, sig)
                 _ENTRIES[name] = (sig, kernel.overloads[sig].entry_point)
@@ -396,6 +393,9 @@ def _parts(fns, args):
     loop's argument types are the same for every call in a process (:func:`entry`)."""
     got = _PARTS.get(fns)
     if got is None:
+        from ._warm import announce
+        announce(groups=("loop",) + tuple(g for g, f in (("control", sk.control),
+                                                          ("state", sk.state_part)) if f in fns))
         K, P, L, _, SP, q, _, _, _, _, W = args
         sigs = loop_signatures(K, P, L, SP, q, W)
         with interrupts_when_safe():

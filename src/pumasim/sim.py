@@ -1042,7 +1042,9 @@ class Simulator:
             meta=run_meta)
         failures0 = self._law_failures[0]
         from ._warm import announce
-        announce()                  # the first compile says so (once a process, if cold)
+        law = ("control",) if self.mode not in self.user_laws else \
+            ("state",) if self.mode in self.compiled_laws else ("python",)
+        announce(groups=("robot", "loop") + law)    # a first compile says so (if cold)
         chunks, err, stop = [], None, None
         bar = None
         done = 0
