@@ -28,6 +28,17 @@ def test_an_empty_cache_is_cold_and_says_so_once(tmp_path):
         not f.name.endswith(".nbc") for f in tmp_path.rglob("*"))
 
 
+def _fresh(monkeypatch, cold=None):
+    """This process as if it had announced nothing; ``cold``: the kernels to count as not
+    in numba's cache (None: ask the cache)."""
+    monkeypatch.setattr(_warm, "_state", {"printed": False, "checked": set()})
+    if cold is not None:
+        monkeypatch.setattr(_warm, "_cached", lambda f: f not in cold)
+    buf = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", buf)
+    return buf
+
+
 def test_a_warm_cache_is_silent(monkeypatch):
     r = pumasim.robot("puma3")
     r.x(np.zeros(3))
@@ -36,51 +47,59 @@ def test_a_warm_cache_is_silent(monkeypatch):
     sim.set_mode("proj2")
     sim.run(0.01)                       # compiled (or loaded) and cached by now
     assert _warm.cold(_warm.REPORT) == []
-    monkeypatch.setattr(_warm, "_announced", [])
-    buf = io.StringIO()
-    assert _warm.announce(stream=buf, groups=_warm.REPORT) is None and buf.getvalue() == ""
-    monkeypatch.setattr(_warm, "_announced", [])
-    monkeypatch.setattr(_warm, "cold", lambda groups=None: ["loop"])
-    assert "about" in _warm.announce(stream=buf) and buf.getvalue().count("\n") == 1
+    buf = _fresh(monkeypatch)
+    assert _warm.announce(groups=_warm.REPORT) is None and buf.getvalue() == ""
+    from pumasim import _simkernels as sk
+    buf = _fresh(monkeypatch, cold={sk.run_ticks})
+    assert "about" in _warm.announce() and buf.getvalue().count("\n") == 1
+    assert _warm.announce() is None                 # one line a process
     c = _warm.COMPILE_S
     if (os.cpu_count() or 1) > 1:       # two processes: the longest, or the sum shared out
         assert _warm.estimate(["loop", "robot"], parallel=2) >= max(
             c["robot"], (c["loop"] + c["robot"]) / 2)
 
 
-def test_a_run_announces_only_what_its_law_compiles(monkeypatch, tmp_path):
-    """One line a process, for what is about to compile; a run with a compiled law never
-    compiles the built-in control laws, so their group staying cold is never announced
-    (it was, at every start of a compiled-law user's process)."""
+def test_a_start_announces_only_what_it_compiles(monkeypatch, tmp_path):
+    """One line a process, before a kernel that is not cached compiles; kernels a process
+    does not compile are never asked about (a compiled law never compiles the built-in
+    control laws, a run never the Robot's frames, a Python law never the loop): each of
+    these printed a line at every start of such a process."""
+    from pumasim import _kernels as kn
     from pumasim import _simkernels as sk
     from pumasim import servostate
-    only = {"cold": ()}
-    monkeypatch.setattr(_warm, "cold",
-                        lambda groups=None: sorted(set(groups or _warm.GROUPS) & only["cold"]))
-
-    def run(sim, announced=()):
-        monkeypatch.setattr(_warm, "_announced", list(announced))
-        buf = io.StringIO()
-        monkeypatch.setattr(sys, "stderr", buf)
-        sim.set_mode("proj2")
-        sim.run(0.004)
-        return buf.getvalue().count("compiling")
-    sim = pumasim.Simulator("puma3")
-    only["cold"] = {"control", "loop", "robot"}
-    assert run(sim) == 1                                  # one line for the three
-    assert sorted(_warm._announced) == sorted(_warm.GROUPS)
     law = tmp_path / "laws.py"
     law.write_text("import numpy as np\n"
                    "def proj2(s):\n"
                    "    return s.G - s.kv * s.dq\n")
+
+    def start(cold, compiled=None):
+        buf = _fresh(monkeypatch, cold)
+        sim = pumasim.Simulator("puma3")
+        if compiled is not None:
+            sim.load_controller(law, compile=compiled)
+        sim.set_mode("proj2")
+        sim.run(0.004)
+        return buf.getvalue().count("compiling")
+    everything = {f for fns in _warm.GROUPS.values() for f in fns}
+    assert start(everything) == 1                         # a cold machine: one line
+    never = {kn.b_frames}                                 # (a run draws no frames)
+    # what each kind of run never compiles, left cold: silent; what it compiles: a line
+    assert start(never | {sk.state_part, sk.python_tick, sk.servo_state}) == 0
+    assert start(never | {sk.control, sk.python_tick, sk.servo_state}, compiled=True) == 0
+    assert start(never | {sk.control, sk.state_part}, compiled=False) == 0
+    assert start({sk.control}) == 1
+    assert start({sk.state_part}, compiled=True) == 1
+    assert start({sk.python_tick}, compiled=False) == 1
+    sim = pumasim.Simulator("puma3")
     sim.load_controller(law, compile=True)
-    only["cold"] = {"control"}                            # what a compiled-law user leaves
-    assert run(sim) == 0
-    assert "control" not in _warm._announced
-    only["cold"] = {"state"}
-    assert run(sim) == 1
+    sim.set_mode("proj2")
+    sim.run(0.004)
     parts = servostate._PARTS[servostate.loop_functions(sim.compiled_laws["proj2"].fn)]
     assert parts[1].fn is sk.state_part and parts[2].fn is not sk.control
+    r = pumasim.robot("puma3")
+    buf = _fresh(monkeypatch, {sk.run_ticks, sk.physics_tick, kn.b_xj})
+    r.fk(np.zeros(3))                         # fk alone: the loop and x stay cold, silent
+    assert buf.getvalue() == ""
 
 
 def test_warm_up_parts_are_shared_out_between_the_processes():

@@ -707,4 +707,4 @@ def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
 _warm.register("loop", run_ticks, physics_tick)
 _warm.register("control", control)
 _warm.register("state", state_part)
-_warm.register("python", python_tick)
+_warm.register("python", python_tick, servo_state)

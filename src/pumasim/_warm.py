@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import threading
 
 # the servo loop's parts that a run with a built-in law compiles (pumasim._warmup has a
 # function for each); a compiled user law's state compiles on its first run
@@ -33,7 +34,9 @@ REPORT = ("robot", "loop", "control")      # the kernel groups a report compiles
 # control laws and the Robot's kernels in two processes, and took about 15 s in all.
 COMPILE_S = {"loop": 4.5, "control": 8.5, "state": 3.0, "python": 3.5, "robot": 6.5}
 
-_announced = []          # the groups checked (announced, or found cached) in this process
+# this process: whether it printed the line, and the kernels it found cached
+_state = {"printed": False, "checked": set()}
+_LOCK = threading.Lock()
 # the kernel groups and the dispatchers that stand for them, registered by _kernels ("robot")
 # and _simkernels (the others) when imported (so that this module imports none of pumasim)
 GROUPS = {}
@@ -64,6 +67,11 @@ def cold(groups=None):
                   any(_cached(f) is False for f in fns))
 
 
+def group_of(kernel):
+    """The registered groups ``kernel`` stands for (a tuple, maybe empty)."""
+    return tuple(g for g, fns in GROUPS.items() if kernel in fns)
+
+
 def cache_dir():
     """Where numba keeps pumasim's compiled kernels."""
     from numba.core.config import CACHE_DIR
@@ -91,20 +99,26 @@ def estimate(groups, parallel=1):
     return sum(cost) * busy
 
 
-def announce(parallel=1, stream=None, groups=None):
-    """Print "compiling pumasim's kernels once, about N s" to stderr when numba's cache lacks
-    the kernel groups about to compile (``groups``, or all). One line a process: once it has
-    printed, it stays silent; a call that finds its groups cached stays silent for them.
-    Returns the line, or None. Called before the first compile: the Robot's first kernel
-    call (its kernels and the loop's: a simulation usually follows), a run (the groups its
-    law needs), the servo loop's parts."""
-    want = [g for g in GROUPS if (groups is None or g in groups) and g not in _announced]
-    if not want:
-        return None
-    groups = cold(want)
-    _announced.extend(GROUPS if groups else want)
-    if not groups:
-        return None
+def announce(parallel=1, stream=None, groups=None, kernels=None):
+    """Print "compiling pumasim's kernels once, about N s" to stderr when a kernel about to
+    compile is not in numba's cache: one of ``kernels`` (dispatchers; by default those that
+    stand for ``groups``), with the estimate of ``groups`` (the kernel groups this first
+    compile is part of; default all) that are not cached. One line a process: once it has
+    printed, it stays silent; a kernel found cached is not checked again. Returns the line,
+    or None. Called before a first compile: the Simulator's (its robot and the loop with a
+    built-in law), a run's (the groups its law needs), the Robot's kernels', the report's."""
+    with _LOCK:
+        if _state["printed"]:
+            return None
+        groups = list(GROUPS) if groups is None else [g for g in groups if g in GROUPS]
+        if kernels is None:
+            kernels = [f for g in groups for f in GROUPS[g]]
+        todo = [k for k in kernels if k not in _state["checked"]]
+        _state["checked"].update(todo)
+        if not any(_cached(k) is False for k in todo):
+            return None
+        _state["printed"] = True
+        groups = cold(groups) or groups
     n = estimate(groups, parallel)
     line = (f"pumasim: compiling pumasim's kernels once, about {n:.0f} s "
             f"(numba, cached in {cache_dir()})")
@@ -119,7 +133,7 @@ def announce(parallel=1, stream=None, groups=None):
 def start():
     """Start the warm-up processes; returns them (an empty list if they could not start, or
     when the servo loop is already cached)."""
-    if not cold(REPORT):
+    if not cold(("loop", "control")):        # what the warm-up process compiles
         return []
     procs = []
     for group in groups(os.cpu_count() or 1):

@@ -44,7 +44,7 @@ class _EntryPoints:
         def first(*args):
             from ._warm import announce
             from ._signals import interrupts_when_safe
-            announce(groups=("robot", "loop"))  # a cold cache says so before the first compile
+            announce(groups=("robot",), kernels=(kernel,))  # a first compile says so
             with interrupts_when_safe():    # no KeyboardInterrupt inside llvmlite
                 status = kernel(*args)
             try:

@@ -297,7 +297,9 @@ def loop_type(K, P, L, SP, q, W):
     """The numba type of run_ticks' ``fns`` (:func:`loop_functions`)."""
     from numba import types
     sigs = loop_signatures(K, P, L, SP, q, W)
-    return types.Tuple(tuple(types.FunctionType(sigs[f]) for f in LOOP_FUNCTIONS))
+    with warnings.catch_warnings():     # (the filter above is gone where a caller, pytest
+        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)     # say, reset them)
+        return types.Tuple(tuple(types.FunctionType(sigs[f]) for f in LOOP_FUNCTIONS))
 
 
 LOOP_FUNCTIONS = ("law", "state", "control", "physics")       # the order of ``fns``
@@ -336,8 +338,8 @@ def entry(kernel, args, slot=None, slot_type=None):
     if got is None:
         with _RUN_LOCK:
             if name not in _ENTRIES:
-                from ._warm import announce
-                announce(groups=("loop", "python"))     # (once a process, batches too)
+                from ._warm import announce, group_of
+                announce(groups=group_of(kernel), kernels=(kernel,))    # (batches too)
                 sig = _signature_of(args, slot, slot_type)
                 compile_kernel(kernel, sig)
                 _ENTRIES[name] = (sig, kernel.overloads[sig].entry_point)
@@ -393,9 +395,8 @@ def _parts(fns, args):
     loop's argument types are the same for every call in a process (:func:`entry`)."""
     got = _PARTS.get(fns)
     if got is None:
-        from ._warm import announce
-        announce(groups=("loop",) + tuple(g for g, f in (("control", sk.control),
-                                                          ("state", sk.state_part)) if f in fns))
+        from ._warm import announce, group_of
+        announce(groups=sum((group_of(f) for f in fns), ()), kernels=fns)
         K, P, L, _, SP, q, _, _, _, _, W = args
         sigs = loop_signatures(K, P, L, SP, q, W)
         with interrupts_when_safe():

@@ -518,6 +518,12 @@ class Simulator:
     def __init__(self, robot="puma3", dt=0.002, friction=True, torque_limits=True,
                  joint_stops=False, substeps=1, record_every=1, dq_bound=100.0, gains=None,
                  orientation=None):
+        from ._kernels import b_xj
+        from ._warm import announce
+        # a cold cache says so before the first compile, with what a first run compiles
+        # (the robot's kernels, the loop with a built-in law)
+        announce(groups=("robot", "loop", "control"),
+                 kernels=(b_xj, sk.run_ticks, sk.physics_tick))
         self.robot = robot if isinstance(robot, Robot) else get_robot(robot)
         # x's orientation at the edges (goals, sim.x, recordings; default: the robot's);
         # self.robot is the quaternion Robot the compiled loop works with
@@ -1041,10 +1047,11 @@ class Simulator:
             out, r.name, r.dof, self.op_robot.m, self.modes, self.op_robot.x_names,
             meta=run_meta)
         failures0 = self._law_failures[0]
-        from ._warm import announce
-        law = ("control",) if self.mode not in self.user_laws else \
-            ("state",) if self.mode in self.compiled_laws else ("python",)
-        announce(groups=("robot", "loop") + law)    # a first compile says so (if cold)
+        from ._warm import announce, group_of
+        law = sk.control if self.mode not in self.user_laws else \
+            sk.state_part if self.mode in self.compiled_laws else sk.python_tick
+        announce(groups=("loop",) + group_of(law),             # a first compile says so
+                 kernels=(sk.run_ticks, sk.physics_tick, law))
         chunks, err, stop = [], None, None
         bar = None
         done = 0
