@@ -31,7 +31,7 @@ def test_an_empty_cache_is_cold_and_says_so_once(tmp_path):
 def _fresh(monkeypatch, cold=None):
     """This process as if it had announced nothing; ``cold``: the kernels to count as not
     in numba's cache (None: ask the cache)."""
-    monkeypatch.setattr(_warm, "_state", {"printed": False, "checked": set()})
+    monkeypatch.setattr(_warm, "_state", {"printed": set(), "checked": set()})
     if cold is not None:
         monkeypatch.setattr(_warm, "_cached", lambda f: f not in cold)
     buf = io.StringIO()
@@ -87,6 +87,8 @@ def test_a_start_announces_only_what_it_compiles(monkeypatch, tmp_path):
     assert start(never | {sk.state_part, sk.python_tick, sk.servo_state}) == 0
     assert start(never | {sk.control, sk.python_tick, sk.servo_state}, compiled=True) == 0
     assert start(never | {sk.control, sk.state_part}, compiled=False) == 0
+    # a Python law never compiles the loop either (it printed at every start)
+    assert start(never | {sk.run_ticks, sk.control, sk.state_part}, compiled=False) == 0
     assert start({sk.control}) == 1
     assert start({sk.state_part}, compiled=True) == 1
     assert start({sk.python_tick}, compiled=False) == 1
@@ -100,6 +102,14 @@ def test_a_start_announces_only_what_it_compiles(monkeypatch, tmp_path):
     buf = _fresh(monkeypatch, {sk.run_ticks, sk.physics_tick, kn.b_xj})
     r.fk(np.zeros(3))                         # fk alone: the loop and x stay cold, silent
     assert buf.getvalue() == ""
+    # kinematics first, then a simulation: told about each compile (the Robot's, the loop's)
+    buf = _fresh(monkeypatch, {sk.run_ticks, kn.b_xj})
+    _warm.announce(groups=("robot",), kernels=(kn.b_xj,))     # as the Robot's first x
+    assert buf.getvalue().count("compiling") == 1
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("proj2")
+    sim.run(0.004)
+    assert buf.getvalue().count("compiling") == 2
 
 
 def test_warm_up_parts_are_shared_out_between_the_processes():

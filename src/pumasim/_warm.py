@@ -35,7 +35,7 @@ REPORT = ("robot", "loop", "control")      # the kernel groups a report compiles
 COMPILE_S = {"loop": 4.5, "control": 8.5, "state": 3.0, "python": 3.5, "robot": 6.5}
 
 # this process: whether it printed the line, and the kernels it found cached
-_state = {"printed": False, "checked": set()}
+_state = {"printed": set(), "checked": set()}
 _LOCK = threading.Lock()
 # the kernel groups and the dispatchers that stand for them, registered by _kernels ("robot")
 # and _simkernels (the others) when imported (so that this module imports none of pumasim)
@@ -80,18 +80,23 @@ def cache_dir():
     return os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__")
 
 
-def estimate(groups, parallel=1):
+def _phase(group):
+    return "robot" if group == "robot" else "loop"
+
+
+def estimate(groups, parallel=1, share=None):
     """Seconds the compile of ``groups`` takes on this machine. ``parallel`` > 1: that many
     processes share them out (a cold ``pumasim report``: the control laws and the loop in a
     warm-up process, the Robot's kernels and the physics step in the report's), so the
-    longest group or the sum shared out, whichever is more; otherwise their sum. Stretched
-    by the load: a busy machine gives each process less of a core."""
+    longest group or the sum shared out, whichever is more; otherwise their sum. ``share``:
+    the part of each group that compiles (default all of it). Stretched by the load: a
+    busy machine gives each process less of a core."""
     ncpu = os.cpu_count() or 1
     try:
         busy = max(1.0, os.getloadavg()[0] / ncpu)
     except (OSError, AttributeError):
         busy = 1.0
-    cost = [COMPILE_S[g] for g in groups]
+    cost = [COMPILE_S[g] * (share or {}).get(g, 1.0) for g in groups]
     if not cost:
         return 0.0
     if parallel > 1 and ncpu > 1:
@@ -102,24 +107,32 @@ def estimate(groups, parallel=1):
 def announce(parallel=1, stream=None, groups=None, kernels=None):
     """Print "compiling pumasim's kernels once, about N s" to stderr when a kernel about to
     compile is not in numba's cache: one of ``kernels`` (dispatchers; by default those that
-    stand for ``groups``), with the estimate of ``groups`` (the kernel groups this first
-    compile is part of; default all) that are not cached. One line a process: once it has
-    printed, it stays silent; a kernel found cached is not checked again. Returns the line,
-    or None. Called before a first compile: the Simulator's (its robot and the loop with a
-    built-in law), a run's (the groups its law needs), the Robot's kernels', the report's."""
+    stand for ``groups``), with the estimate of ``groups`` (the kernel groups this compile
+    is part of; default all), counting the share of each group that is not cached. At most
+    one line a process for each phase, the Robot's kernels ("robot") and the servo loop (the
+    other groups): a script that computes kinematics before it simulates is told about each
+    compile, a first simulation (or report) once about both. A kernel found cached is not
+    checked again. Returns the line, or None."""
     with _LOCK:
-        if _state["printed"]:
-            return None
         groups = list(GROUPS) if groups is None else [g for g in groups if g in GROUPS]
+        phases = {_phase(g) for g in groups}
+        if phases <= _state["printed"]:
+            return None
         if kernels is None:
             kernels = [f for g in groups for f in GROUPS[g]]
         todo = [k for k in kernels if k not in _state["checked"]]
         _state["checked"].update(todo)
         if not any(_cached(k) is False for k in todo):
             return None
-        _state["printed"] = True
-        groups = cold(groups) or groups
-    n = estimate(groups, parallel)
+        _state["printed"] |= phases
+        share = {}
+        for g in groups:
+            n_cold = sum(_cached(f) is not True for f in GROUPS[g])
+            if n_cold:
+                share[g] = n_cold / len(GROUPS[g])
+        if not share:                  # a kernel of no group: count its groups whole
+            share = dict.fromkeys(groups, 1.0)
+    n = max(1.0, estimate(list(share), parallel, share))
     line = (f"pumasim: compiling pumasim's kernels once, about {n:.0f} s "
             f"(numba, cached in {cache_dir()})")
     stream = sys.stderr if stream is None else stream

@@ -72,6 +72,8 @@ def _batched(kernel, K, N, *args):
     if N < 2 * _PAR_MIN or _CPUS == 1:
         _call(kernel, K, *args)
         return
+    from ._warm import announce
+    announce(groups=("robot",), kernels=(kernel,))  # (the threads below compile it)
     workers = min(_CPUS, N // _PAR_MIN)
     if _pool is None:
         from concurrent.futures import ThreadPoolExecutor

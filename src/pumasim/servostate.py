@@ -317,7 +317,9 @@ def _signature_of(args, slot, slot_type):
 def compile_kernel(kernel, sig):
     """Compile ``kernel`` for ``sig`` (or load it from numba's cache), with no
     KeyboardInterrupt inside llvmlite (Ctrl-C waits for the end)."""
-    with interrupts_when_safe():
+    with interrupts_when_safe(), warnings.catch_warnings():
+        # (the filter above is gone where a caller, pytest say, resets them)
+        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
         kernel.compile(sig)
 
 

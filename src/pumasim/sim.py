@@ -520,10 +520,9 @@ class Simulator:
                  orientation=None):
         from ._kernels import b_xj
         from ._warm import announce
-        # a cold cache says so before the first compile, with what a first run compiles
-        # (the robot's kernels, the loop with a built-in law)
-        announce(groups=("robot", "loop", "control"),
-                 kernels=(b_xj, sk.run_ticks, sk.physics_tick))
+        # a cold cache says so before the first compile (the robot's x), with what a first
+        # run compiles: the robot's kernels and the loop with a built-in law
+        announce(groups=("robot", "loop", "control"), kernels=(b_xj,))
         self.robot = robot if isinstance(robot, Robot) else get_robot(robot)
         # x's orientation at the edges (goals, sim.x, recordings; default: the robot's);
         # self.robot is the quaternion Robot the compiled loop works with
@@ -1048,10 +1047,14 @@ class Simulator:
             meta=run_meta)
         failures0 = self._law_failures[0]
         from ._warm import announce, group_of
-        law = sk.control if self.mode not in self.user_laws else \
-            sk.state_part if self.mode in self.compiled_laws else sk.python_tick
-        announce(groups=("loop",) + group_of(law),             # a first compile says so
-                 kernels=(sk.run_ticks, sk.physics_tick, law))
+        # a first compile says so: the loop and the law's part, or a Python law's tick
+        if self.mode not in self.user_laws or self.mode in self.compiled_laws:
+            law = sk.control if self.mode not in self.user_laws else sk.state_part
+            announce(groups=("loop",) + group_of(law),
+                     kernels=(sk.run_ticks, sk.physics_tick, law))
+        else:
+            announce(groups=("python",), kernels=(sk.python_tick, sk.servo_state,
+                                                  sk.physics_tick))
         chunks, err, stop = [], None, None
         bar = None
         done = 0
