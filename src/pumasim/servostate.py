@@ -20,6 +20,7 @@ A, B and Lambda, mu, p cost time: the loop computes them only when the law file 
 from __future__ import annotations
 
 import collections
+import contextlib
 import warnings
 import types as pytypes
 
@@ -35,10 +36,19 @@ __all__ = ["CompiledLaw", "LawCompileError", "compile_law", "layout", "DATA_SIZE
            "builtin_law"]
 
 # run_ticks takes its parts as first-class functions on purpose: numba's warning that they
-# are experimental says nothing a user can act on (a filter of this one message, for the
-# process: a context manager around the compile is not thread-safe, and leaked it)
+# are experimental says nothing a user can act on. A filter of this one message for the
+# process (a context manager alone is not thread-safe: Dask's threads leaked it), and
+# _no_first_class_warning where the loop's type is built or compiled (for callers that
+# reset the filters, as pytest does around each test)
 warnings.filterwarnings("ignore", ".*First-class function type feature is experimental",
                         NumbaExperimentalFeatureWarning)
+
+
+@contextlib.contextmanager
+def _no_first_class_warning():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
+        yield
 
 DATA_SIZE = 64
 CompiledState = collections.namedtuple("CompiledState", sk.STATE_FIELDS)
@@ -268,8 +278,9 @@ def builtin_law():
 
 def loop_functions(law=None):
     """run_ticks' first-class functions (its ``fns``, in the order of LOOP_FUNCTIONS): the
-    user's compiled law, the servo state, the built-in control, the physics. ``law=None``: a built-in law runs (the user
-    law and the servo state are stand-ins); otherwise ``law`` runs (the control is)."""
+    user's compiled law, the servo state, the built-in control, the physics. ``law=None``:
+    a built-in law runs (the user law and the servo state are stand-ins); otherwise ``law``
+    runs (the control is)."""
     if law is None:
         return (builtin_law(), _placeholder(_no_state), sk.control, sk.physics_tick)
     return (law, sk.state_part, _placeholder(_no_control), sk.physics_tick)
@@ -297,8 +308,7 @@ def loop_type(K, P, L, SP, q, W):
     """The numba type of run_ticks' ``fns`` (:func:`loop_functions`)."""
     from numba import types
     sigs = loop_signatures(K, P, L, SP, q, W)
-    with warnings.catch_warnings():     # (the filter above is gone where a caller, pytest
-        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)     # say, reset them)
+    with _no_first_class_warning():
         return types.Tuple(tuple(types.FunctionType(sigs[f]) for f in LOOP_FUNCTIONS))
 
 
@@ -317,12 +327,8 @@ def _signature_of(args, slot, slot_type):
 def compile_kernel(kernel, sig):
     """Compile ``kernel`` for ``sig`` (or load it from numba's cache), with no
     KeyboardInterrupt inside llvmlite (Ctrl-C waits for the end)."""
-    with interrupts_when_safe(), warnings.catch_warnings():
-        # (the filter above is gone where a caller, pytest say, resets them)
-        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
+    with interrupts_when_safe(), _no_first_class_warning():
         kernel.compile(sig)
-
-
 
 
 def entry(kernel, args, slot=None, slot_type=None):
@@ -397,14 +403,21 @@ def _parts(fns, args):
     loop's argument types are the same for every call in a process (:func:`entry`)."""
     got = _PARTS.get(fns)
     if got is None:
-        from ._warm import announce, group_of
-        announce(groups=sum((group_of(f) for f in fns), ()), kernels=fns)
+        announce_loop(fns)
         K, P, L, _, SP, q, _, _, _, _, W = args
         sigs = loop_signatures(K, P, L, SP, q, W)
         with interrupts_when_safe():
             got = _PARTS[fns] = tuple(_Part(f, sigs[name])
                                       for name, f in zip(LOOP_FUNCTIONS, fns))
     return got
+
+
+def announce_loop(fns):
+    """Say so before the loop with the parts ``fns`` (:func:`loop_functions`) compiles for
+    the first time (pumasim._warm.announce: the loop and its parts, and their groups)."""
+    from ._warm import announce, group_of
+    kernels = (sk.run_ticks,) + tuple(fns)
+    announce(groups=sum((group_of(f) for f in kernels), ()), kernels=kernels)
 
 
 def compile_loop(args):

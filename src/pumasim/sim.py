@@ -28,8 +28,8 @@ import numpy as np
 from . import _simkernels as sk
 from . import orientation as ori
 from .modes import MODES as MODE_TABLE, NAMES, gain_size, law_flags
-from .servostate import (FAILURES, LawCompileError, PythonLawLayout, compile_law, fill_state,
-                         loop_functions, python_tick, run_loop)
+from .servostate import (FAILURES, LawCompileError, PythonLawLayout, announce_loop,
+                         compile_law, fill_state, loop_functions, python_tick, run_loop)
 from .settings import Settings, check_gains, setting_property, validate
 from .recording import RECORD_FIELDS, RECORD_LAYOUT, Recording, row_width
 from .robot import InputError, Robot, check_vec, robot as get_robot
@@ -1046,15 +1046,15 @@ class Simulator:
             out, r.name, r.dof, self.op_robot.m, self.modes, self.op_robot.x_names,
             meta=run_meta)
         failures0 = self._law_failures[0]
-        from ._warm import announce, group_of
-        # a first compile says so: the loop and the law's part, or a Python law's tick
-        if self.mode not in self.user_laws or self.mode in self.compiled_laws:
-            law = sk.control if self.mode not in self.user_laws else sk.state_part
-            announce(groups=("loop",) + group_of(law),
-                     kernels=(sk.run_ticks, sk.physics_tick, law))
-        else:
+        # a first compile says so (before a progress bar): the loop with the law's parts
+        # (as _run_chunk runs it), or a Python law's tick
+        compiled = self.compiled_laws.get(self.mode) if self.mode in self.user_laws else None
+        if self.mode in self.user_laws and compiled is None:
+            from ._warm import announce
             announce(groups=("python",), kernels=(sk.python_tick, sk.servo_state,
                                                   sk.physics_tick))
+        else:
+            announce_loop(loop_functions(compiled.fn if compiled else None))
         chunks, err, stop = [], None, None
         bar = None
         done = 0
