@@ -241,3 +241,36 @@ def test_the_servo_loop_s_gravity_kernel_is_the_rnea_at_rest(name):
             kn._rnea(K[5], g, S6, Iw, zero, zero, 1.0, tau, vel, acc, f)
             np.testing.assert_array_equal(G, tau)
             assert np.abs(G).max() > 0.1
+
+
+@pytest.mark.parametrize("name", ["rrr", "puma3", "puma560"])
+def test_the_servo_physics_bias_variant_is_the_full_rnea(name):
+    """The servo loop's physics calls the RNEA with ddq, vel and acc None (the bias B + G
+    only, a variant compiled with those terms pruned): the same torques bit for bit as the
+    full RNEA at ddq = 0, and the full RNEA's vel and acc are the bodies' velocities (v of
+    the last body = J_geo dq in spatial form) and accelerations at ddq = 0."""
+    from pumasim import _kernels as kn
+    r = pumasim.robot(name)
+    K = r.kernel_model
+    n = r.dof
+    rng = np.random.default_rng(11)
+    T, S6, Iw = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10))
+    full, bias = np.empty(n), np.empty(n)
+    vel, acc, f = np.empty((n, 6)), np.empty((n, 6)), np.empty((n + 2, 6))
+    zero = np.zeros(n)
+    for gscale in (1.0, 0.0):
+        for _ in range(20):
+            q, dq = rng.uniform(-3, 3, n), rng.uniform(-2, 2, n)
+            kn._chain(K[0], K[1], q, T)
+            kn._spatial(K[2], K[3], K[4], T, n, S6, Iw)
+            kn._rnea(K[5], K[6], S6, Iw, dq, zero, gscale, full, vel, acc, f)
+            kn._rnea(K[5], K[6], S6, Iw, dq, None, gscale, bias, None, None, f)
+            np.testing.assert_array_equal(bias, full)
+            np.testing.assert_allclose(full, r.bias(q, dq) + gscale * r.gravity(q),
+                                       rtol=1e-12, atol=1e-12)
+            # the last body's spatial velocity (w, v_O) gives the tip's velocity
+            p = T[n, :3, 3]
+            w, vO = vel[n - 1, :3], vel[n - 1, 3:]
+            Jg = r.jacobian_geometric(q)
+            np.testing.assert_allclose(vO + np.cross(w, p), Jg[:3] @ dq, atol=1e-12)
+            np.testing.assert_allclose(w, Jg[3:] @ dq, atol=1e-12)

@@ -335,6 +335,9 @@ def _rnea(arm, g, S6, Iw, dq, ddq, gscale, tau, vel, acc, f):
     """Recursive Newton-Euler: tau = A(q) ddq + B(q, dq) + gscale * G(q), motor inertia
     included. vel / acc (n, 6) receive each body's spatial velocity and acceleration (the
     acceleration with gravity removed when gscale = 0). f: (n + 2, 6) scratch.
+    ddq None: ddq = 0 (the bias B + gscale G); vel and acc None: not kept. The servo
+    loop's physics wants only the bias, 4 times a tick: this variant (a compile of its own,
+    the same code with those terms pruned) saves about a tenth of the tick.
     The body's velocity and acceleration are carried in scalars from body to body: written
     with array rows, every store could alias the next load and the compiled code re-read
     them (this kernel took twice as long)."""
@@ -344,7 +347,8 @@ def _rnea(arm, g, S6, Iw, dq, ddq, gscale, tau, vel, acc, f):
     a3, a4, a5 = -gscale * g[0], -gscale * g[1], -gscale * g[2]
     for j in range(n):
         s0, s1, s2, s3, s4, s5 = S6[j, 0], S6[j, 1], S6[j, 2], S6[j, 3], S6[j, 4], S6[j, 5]
-        qd, qdd = dq[j], ddq[j]
+        qd = dq[j]
+        qdd = 0.0 if ddq is None else ddq[j]
         if j == 0:
             v0, v1, v2, v3, v4, v5 = s0 * qd, s1 * qd, s2 * qd, s3 * qd, s4 * qd, s5 * qd
         else:
@@ -357,14 +361,18 @@ def _rnea(arm, g, S6, Iw, dq, ddq, gscale, tau, vel, acc, f):
         c3 = v1 * s5 - v2 * s4 + v4 * s2 - v5 * s1
         c4 = v2 * s3 - v0 * s5 + v5 * s0 - v3 * s2
         c5 = v0 * s4 - v1 * s3 + v3 * s1 - v4 * s0
-        a0 += s0 * qdd + c0 * qd
-        a1 += s1 * qdd + c1 * qd
-        a2 += s2 * qdd + c2 * qd
-        a3 += s3 * qdd + c3 * qd
-        a4 += s4 * qdd + c4 * qd
-        a5 += s5 * qdd + c5 * qd
-        vel[j, 0], vel[j, 1], vel[j, 2], vel[j, 3], vel[j, 4], vel[j, 5] = v0, v1, v2, v3, v4, v5
-        acc[j, 0], acc[j, 1], acc[j, 2], acc[j, 3], acc[j, 4], acc[j, 5] = a0, a1, a2, a3, a4, a5
+        a0 += c0 * qd if ddq is None else s0 * qdd + c0 * qd
+        a1 += c1 * qd if ddq is None else s1 * qdd + c1 * qd
+        a2 += c2 * qd if ddq is None else s2 * qdd + c2 * qd
+        a3 += c3 * qd if ddq is None else s3 * qdd + c3 * qd
+        a4 += c4 * qd if ddq is None else s4 * qdd + c4 * qd
+        a5 += c5 * qd if ddq is None else s5 * qdd + c5 * qd
+        if vel is not None:
+            vel[j, 0], vel[j, 1], vel[j, 2], vel[j, 3], vel[j, 4], vel[j, 5] = \
+                v0, v1, v2, v3, v4, v5
+        if acc is not None:
+            acc[j, 0], acc[j, 1], acc[j, 2], acc[j, 3], acc[j, 4], acc[j, 5] = \
+                a0, a1, a2, a3, a4, a5
         I = (Iw[j, 0], Iw[j, 1], Iw[j, 2], Iw[j, 3], Iw[j, 4], Iw[j, 5], Iw[j, 6], Iw[j, 7],
              Iw[j, 8], Iw[j, 9])
         p0, p1, p2, p3, p4, p5 = _ixm(I, (a0, a1, a2, a3, a4, a5))      # I a
@@ -385,7 +393,9 @@ def _rnea(arm, g, S6, Iw, dq, ddq, gscale, tau, vel, acc, f):
             F0, F1, F2 = f[j, 0] + F0, f[j, 1] + F1, f[j, 2] + F2
             F3, F4, F5 = f[j, 3] + F3, f[j, 4] + F4, f[j, 5] + F5
         tau[j] = (S6[j, 0] * F0 + S6[j, 1] * F1 + S6[j, 2] * F2 + S6[j, 3] * F3 +
-                  S6[j, 4] * F4 + S6[j, 5] * F5) + arm[j] * ddq[j]
+                  S6[j, 4] * F4 + S6[j, 5] * F5)
+        if ddq is not None:
+            tau[j] += arm[j] * ddq[j]
 
 
 @njit(**_INL)

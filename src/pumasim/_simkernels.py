@@ -92,14 +92,13 @@ def work(n, m):
 def _dyn(K, q, dq, W, kin):
     """A and h = B + G at (q, dq) into W's A and h. kin: compute the kinematics at q (T, S6,
     Iw of W) first; False when W holds them already."""
-    T, S6, Iw, Ic, A, h, vel, acc, f, zero = W[0], W[1], W[2], W[3], W[4], W[5], W[6], W[7], \
-        W[8], W[9]
+    T, S6, Iw, Ic, A, h, f = W[0], W[1], W[2], W[3], W[4], W[5], W[8]
     n = q.shape[0]
     if kin:
         chain(K, q, T)
         spatial(K, T, n, S6, Iw)
     crba(K, S6, Iw, A, Ic)
-    rnea(K, S6, Iw, dq, zero, 1.0, h, vel, acc, f)
+    rnea(K, S6, Iw, dq, None, 1.0, h, None, None, f)      # the bias only
 
 
 @njit(**_INL)
