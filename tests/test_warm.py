@@ -176,3 +176,34 @@ def test_warm_up_process_and_a_placeholder_state_buffer_exit_cleanly():
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=300)
     assert p.returncode == 0, (p.returncode, p.stderr[-2000:])
+
+
+def test_the_warm_up_compiles_the_control_laws_helpers_first_with_their_own_types(tmp_path):
+    """The warm-up compiles the control laws' helpers one by one before the laws (the
+    report's process, compiling its first sections meanwhile, then finds the kinematics
+    helpers in the cache): given the types the laws pass them, the laws then compile none
+    of them again (on an empty cache, the compile events of numba say which functions
+    compiled)."""
+    code = ("from numba.core import event as ev\n"
+            "import pumasim._warmup as w\n"
+            "from pumasim import _simkernels as sk\n"
+            "w._no_kinematics()\n"
+            "sim, args, sigs = w._setup()\n"
+            "w._helpers_first(sim, args)\n"
+            "seen = []\n"
+            "class L(ev.Listener):\n"
+            "    def on_start(self, e):\n"
+            "        seen.append(e.data['dispatcher'].py_func.__qualname__)\n"
+            "    def on_end(self, e):\n"
+            "        pass\n"
+            "ev.register('numba:compile', L())\n"
+            "sk.control.get_compile_result(sigs['control'])\n"
+            "print(sorted(set(seen)))\n")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    compiled = eval(p.stdout.strip().splitlines()[-1])
+    # numba's own small overloads (min, max) compile inside it; no pumasim helper does
+    assert "control" in compiled
+    assert [f for f in compiled if f != "control" and not f.startswith("ol_")] == [], compiled
