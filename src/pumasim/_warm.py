@@ -4,11 +4,13 @@ pumasim's kernels are compiled by numba on first use and cached on disk (numba's
 the package, or ``NUMBA_CACHE_DIR``). :func:`announce` is the one place that finds out whether
 that cache holds them (numba's own index files, checked against this source and this CPU) and,
 when it does not, prints one line to stderr before the first compile, so that no command sits
-silent for half a minute. Commands call it where they are about to compile (``pumasim
-report``, the Simulator's first run; the shell, the view and ``pumasim run`` should too).
+silent for half a minute. The code about to compile calls it: ``pumasim report``, the
+Simulator and its runs (so the shell, the view and ``pumasim run`` too), the Robot's first
+call of each kernel.
 
 ``pumasim report`` also starts a process (:func:`start`) that compiles the servo loop's
-control laws and then the loop itself on the second core while the report's kinematics
+control laws (their helpers first, the kinematics ones the report's process needs too
+before the rest) and then the loop itself on the second core while the report's kinematics
 sections compile and draw; the report's process then compiles the physics step
 (:data:`HERE`) and loads the rest from the cache. With a warm cache nothing starts.
 A failure here only means compiling later. What each process runs is in
