@@ -184,9 +184,9 @@ def test_long_waits_hold_one_block_at_a_time():
     sizes = []
     run = live.sim.run_ticks
 
-    def spy(n, keep=True):
+    def spy(n, keep=True, **kw):
         sizes.append(n)
-        return run(n, keep=keep)
+        return run(n, keep=keep, **kw)
     live.sim.run_ticks = spy
     live.wait(30.0)
     assert max(sizes) <= BLOCK and sum(sizes) == 15000
@@ -392,3 +392,84 @@ def test_first_calls_take_ctrl_c_only_where_it_is_safe():
             assert signal.getsignal(signal.SIGINT) is mine
     finally:
         signal.signal(signal.SIGINT, old)
+
+
+# -- a signal at any point of a chunk: the rows kept are the ticks the state advanced past ----
+def _signal_at(monkeypatch, cls, name, after=2):
+    """SIGINT (the default handler: KeyboardInterrupt) raised from inside ``cls.name`` on
+    its call number ``after`` + 1, once: where a signal can land between a chunk's run and
+    the keeping of its rows."""
+    orig = getattr(cls, name)
+    calls = []
+
+    def wrapped(*a, **kw):
+        calls.append(1)
+        if len(calls) == after + 1:
+            signal.raise_signal(signal.SIGINT)
+        return orig(*a, **kw)
+    monkeypatch.setattr(cls, name, wrapped)
+    return calls
+
+
+@pytest.mark.parametrize("where", ["_rec", "append"])
+def test_a_signal_while_a_chunk_is_kept_loses_no_ticks(tmp_path, monkeypatch, where):
+    """Ticks the state has advanced past are all in the recording, in memory and in the
+    file, whatever bytecode a signal lands on: after the chunk's state update (in building
+    its recording) or while its rows stream to the .part file. Either lost the chunk's 4096
+    ticks (seen from the command line, 2 times in about 15 SIGTERMs)."""
+    from pumasim.sim import Simulator
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("proj2")
+    _signal_at(monkeypatch, Simulator if where == "_rec" else RecordingStream, where)
+    with pytest.raises(KeyboardInterrupt) as e:
+        sim.run(60.0, out=tmp_path / "run.npz")
+    ticks = int(round(sim.t / sim.dt))
+    assert ticks >= 2 * 4096                        # (the signal came at the third chunk)
+    assert len(sim.recording) == ticks
+    assert sim.recording.t[-1] == pytest.approx(sim.t - sim.dt)
+    assert len(e.value.recording) == ticks          # (for callers with keep=False)
+    saved = load_recording(tmp_path / "run.npz")
+    assert len(saved) == ticks and saved.status == "interrupted"
+    np.testing.assert_array_equal(saved.q[-1], sim.recording.q[-1])
+
+
+def test_a_signal_inside_a_python_law_keeps_the_ticks_of_its_chunk(tmp_path):
+    """Ctrl-C inside a Python law (here: its 1000th call, mid-chunk) ends the run with the
+    ticks before it recorded: the state and the recording agree."""
+    law = tmp_path / "laws.py"
+    law.write_text("import signal\n"
+                   "calls = [0]\n"
+                   "def slow(s):\n"
+                   "    calls[0] += 1\n"
+                   "    if calls[0] == 1000:\n"
+                   "        signal.raise_signal(signal.SIGINT)\n"
+                   "    return s.G\n")
+    sim = pumasim.Simulator("puma3")
+    sim.load_controller(law, compile=False)
+    sim.set_mode("slow")
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(20.0, out=tmp_path / "run.csv")
+    ticks = int(round(sim.t / sim.dt))
+    assert ticks == 999                    # the 1000th call did not finish its tick
+    assert len(sim.recording) == ticks
+    assert len(load_recording(tmp_path / "run.csv")) == ticks
+
+
+@pytest.mark.parametrize("where", ["_rec", "_flush_events"])
+def test_a_signal_during_a_gather_keeps_the_interrupted_block(tmp_path, monkeypatch, where):
+    """LiveSim (the prompt's wait, the view) runs blocks with keep=False: the block a
+    signal ends goes into the gather too, and so does a block whose run had ended when the
+    signal came (between the run and the gather's keeping of it: a lost block, seen from
+    the command line)."""
+    from pumasim.sim import Simulator
+    live = LiveSim("puma3")
+    live.sim.set_mode("proj2")
+    live.gather_start(str(tmp_path / "g.npz"))
+    _signal_at(monkeypatch, Simulator if where == "_rec" else LiveSim, where, after=1)
+    with pytest.raises(KeyboardInterrupt):
+        live.advance(3 * BLOCK)
+    ticks = int(round(live.sim.t / live.sim.dt))
+    assert BLOCK < ticks < 3 * BLOCK
+    path, n = live.gather_stop()
+    assert n == ticks and len(load_recording(path)) == ticks

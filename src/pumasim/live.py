@@ -163,20 +163,19 @@ class LiveSim:
             with self.lock:
                 sim = self.sim
                 seen = len(sim.events)
-                try:
-                    rec = sim.run_ticks(nt, keep=False)
+                try:        # each piece of the run is absorbed as the run keeps it
+                    rec = sim.run_ticks(nt, keep=False, _sink=self._absorb)
                 except SimulationError as e:
                     rec = e.recording
-                self._flush_events(seen)
-                if rec is not None and len(rec):
-                    self._absorb(rec)
+                finally:    # (Ctrl-C, a signal: what ran is in the gather already)
+                    self._flush_events(seen)
+                if rec is not None and rec.status != "ok" and self._gather is not None:
+                    self._gather[2][:] = [rec.status, rec.meta.get("error")]  # for reload
                 self._tick_event.notify_all()
 
     def _absorb(self, rec):
         if self._gather is not None:
             self._gather[1].append(rec)
-            if rec.status != "ok":              # say on reload how the gather went
-                self._gather[2][:] = [rec.status, rec.meta.get("error")]
         self.last_tau = rec.tau[-1].copy()
         self.last = {f: np.array(getattr(rec, f)[-1]) for f in
                      ("q", "dq", "tau", "qd", "x", "dx", "xd")}
@@ -323,6 +322,11 @@ class LiveSim:
     @property
     def gathering(self):
         return None if self._gather is None else self._gather[0]
+
+    @property
+    def gathered(self):
+        """Rows of the gather in progress so far (0 when not gathering)."""
+        return 0 if self._gather is None else self._gather[1].rows
 
     def gather_stop(self, status="ok", error=None):
         """Stop gathering and save; returns (path, rows) or None if nothing was gathered.

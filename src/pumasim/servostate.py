@@ -341,6 +341,20 @@ def entry(kernel, args, slot=None, slot_type=None):
     so every record is built with fixed dtypes and layouts (``Simulator.physics_record``,
     ``law_record``, ``_setpoints``, ``pack``, ``work``); with ``PUMASIM_CHECK_TYPES=1`` (the
     test suite sets it) every call is checked against the compiled signature."""
+    got = _entry_point(kernel, args, slot, slot_type)
+    if _CHECK:
+        want = _signature_of(args, slot, slot_type)
+        if want != got[0]:
+            bad = [(i, a, b) for i, (a, b) in enumerate(zip(want, got[0])) if a != b]
+            raise TypeError(f"{kernel.__name__} argument types changed: {bad}")
+    if slot is None:
+        return got[1](*args)
+    with signals_held():       # numba unboxes the first-class functions in Python: no
+        return got[1](*args)   # handler may raise in there (it has crashed the interpreter)
+
+
+def _entry_point(kernel, args, slot, slot_type):
+    """(signature, entry point) of ``kernel`` for :func:`entry`, compiled on first use."""
     name = kernel.__name__
     got = _ENTRIES.get(name)
     if got is None:
@@ -352,15 +366,7 @@ def entry(kernel, args, slot=None, slot_type=None):
                 compile_kernel(kernel, sig)
                 _ENTRIES[name] = (sig, kernel.overloads[sig].entry_point)
             got = _ENTRIES[name]
-    if _CHECK:
-        want = _signature_of(args, slot, slot_type)
-        if want != got[0]:
-            bad = [(i, a, b) for i, (a, b) in enumerate(zip(want, got[0])) if a != b]
-            raise TypeError(f"{name} argument types changed: {bad}")
-    if slot is None:
-        return got[1](*args)
-    with signals_held():       # numba unboxes the first-class functions in Python: no
-        return got[1](*args)   # handler may raise in there (it has crashed the interpreter)
+    return got
 
 
 def kernels_ready():
@@ -374,6 +380,15 @@ def run_loop(K, P, L, fns, SP, q, dq, t0, every, R, W):
     args = (K, P, L, fns, SP, q, dq, t0, every, R, W)
     args = args[:3] + (_parts(fns, args),) + args[4:]
     return entry(sk.run_ticks, args, 3, _fns_type(args))
+
+
+def prepare_loop(K, P, L, fns, SP, q, dq, t0, every, R, W):
+    """Compile (or load) what :func:`run_loop` with these arguments runs, without running
+    it: the caller can then hold signals around the run alone (a first compile stays
+    interruptible; ``Simulator._run_chunk``)."""
+    args = (K, P, L, fns, SP, q, dq, t0, every, R, W)
+    args = args[:3] + (_parts(fns, args),) + args[4:]
+    _entry_point(sk.run_ticks, args, 3, _fns_type(args))
 
 
 class _Part:

@@ -36,6 +36,8 @@ __all__ = ["Shell", "main"]
 
 PROMPT = "pumasim> "
 WAIT_MAX = 1e6              # seconds of simulated time one 'wait' may ask for
+SAY_SAVING = 200_000        # gathered rows from which a signal's save says it is saving (the
+                            # .part of 700,000 rows took 4 to 12 s to become the file)
 
 
 class CommandError(ValueError):
@@ -831,6 +833,9 @@ def main(a):
             why = Interrupted(signum).name
             status = "interrupted"
         finally:
+            if rc >= 128 and live.gathered >= SAY_SAVING:    # (seconds of writing: say so)
+                print(f"pumasim shell: {why}: saving {live.gathered} gathered ticks to "
+                      f"{live.gathering}...", file=sys.stderr, flush=True)
             try:
                 res = live.stop(status, why and f"the session ended by {why} at t = "
                                 f"{live.sim.t:.3f} s")   # saves a gather in progress

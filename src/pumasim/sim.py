@@ -12,6 +12,7 @@ the laws, the physics and the behaviour near singularities.
 """
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import dataclasses
 import json
@@ -29,12 +30,13 @@ from . import _simkernels as sk
 from . import orientation as ori
 from .modes import MODES as MODE_TABLE, NAMES, gain_size, law_flags
 from .servostate import (FAILURES, LawCompileError, PythonLawLayout, announce_loop,
-                         compile_law, fill_state, loop_functions, python_tick, run_loop)
+                         compile_law, fill_state, loop_functions, prepare_loop, python_tick,
+                         run_loop)
 from .settings import Settings, check_gains, setting_property, validate
 from .recording import RECORD_FIELDS, RECORD_LAYOUT, Recording, row_width
 from .robot import InputError, Robot, check_vec, robot as get_robot
 from .trajectory import LSPB, Circle, ConstantRate, Cubic, min_duration
-from ._signals import first_call_safe
+from ._signals import first_call_safe, signals_held
 
 __all__ = ["Simulator", "SimulationError", "MODES", "simulate_batch", "ServoState",
            "default_gains", "CIRCLE"]
@@ -992,11 +994,11 @@ class Simulator:
         """Advance one servo tick; returns the recording of that tick."""
         return self.run(self.dt, keep=keep, _ticks=1)
 
-    def run_ticks(self, ticks, keep=True):
+    def run_ticks(self, ticks, keep=True, _sink=None):
         """Advance ``ticks`` servo ticks (as :meth:`run`)."""
         if not (isinstance(ticks, (int, np.integer)) and ticks >= 0):
             raise InputError(f"ticks must be an integer >= 0, got {ticks!r}")
-        return self.run(ticks * self.dt, keep=keep, _ticks=int(ticks))
+        return self.run(ticks * self.dt, keep=keep, _ticks=int(ticks), _sink=_sink)
 
     max_recording_bytes = 2 * 1024 ** 3    # a run's recording in memory; beyond: out= streams
 
@@ -1006,7 +1008,7 @@ class Simulator:
         rows = -(-int(ticks) // self.record_every)
         return rows * 8 * row_width(r.dof, r.m)
 
-    def run(self, duration, progress=False, out=None, keep=True, _ticks=None):
+    def run(self, duration, progress=False, out=None, keep=True, _ticks=None, _sink=None):
         """Run for ``duration`` seconds of simulated time; returns the Recording of this run
         (also kept, appended, in ``sim.recording`` unless ``keep=False``, which long live
         sessions use to bound memory). A zero duration returns an empty recording.
@@ -1020,7 +1022,11 @@ class Simulator:
         Ctrl-C (and SIGTERM / SIGHUP in the CLI) ends the run: what was recorded is kept
         and saved (status "interrupted"), then the interrupt goes on. Raises SimulationError
         (with the recording so far, status "diverged") when the simulation diverges; a user
-        law that failed gives status "law failed"."""
+        law that failed gives status "law failed".
+
+        ``_sink(rec)``: also given each piece of the recording as it is kept, with signals
+        held (``LiveSim``'s gather: a signal between the run's end and the caller's keeping
+        of its recording lost it)."""
         from .recording import RecordingStream, format_of
         if _ticks is None:
             if isinstance(duration, bool) or not (
@@ -1058,6 +1064,18 @@ class Simulator:
         chunks, err, stop = [], None, None
         bar = None
         done = 0
+
+        def commit(rec, ticks):
+            """Keep a piece of the run: its rows (streamed, and in memory) and its ticks. The
+            chunks call it with the simulator's state already advanced past those ticks, with
+            signals held (a signal between the two lost a chunk's rows: 4096 ticks)."""
+            nonlocal chunks, done
+            if stream is not None:
+                stream.append(rec)
+            chunks = chunks + [rec] if in_memory else [rec]
+            done += ticks
+            if _sink is not None and len(rec):
+                _sink(rec)
         try:
             if progress:
                 from tqdm.auto import tqdm
@@ -1066,11 +1084,7 @@ class Simulator:
             while done < _ticks:
                 nt = min(4096, _ticks - done)
                 ready = kernels_ready()
-                rec, status, k = self._run_chunk(nt)
-                if stream is not None:
-                    stream.append(rec)
-                chunks = chunks + [rec] if in_memory else [rec]
-                done += k if status != sk.OK else nt
+                status = self._run_chunk(nt, commit)
                 if bar is not None:
                     if kernels_ready() > ready:    # this chunk compiled (or loaded) the loop:
                         bar.reset(total=_ticks)    # its time says nothing of the rate
@@ -1078,7 +1092,7 @@ class Simulator:
                     else:
                         bar.update(nt)
                 if status != sk.OK:
-                    err = (status, k)
+                    err = status
                     break
         except BaseException as e:       # Ctrl-C, a signal, an error: keep what was recorded
             stop = e
@@ -1127,6 +1141,8 @@ class Simulator:
                     raise
                 self.events.append((self.t, f"could not save {out}: {e}"))
         if stop is not None:
+            with contextlib.suppress(AttributeError):
+                stop.recording = rec            # for a caller with keep=False (LiveSim)
             raise stop
         if err is not None:
             tick = int(round(self.t / self.dt))
@@ -1160,7 +1176,9 @@ class Simulator:
                          robot=self.robot.name, mode_names=tuple(self.modes),
                          x_names=tuple(self.op_robot.x_names))
 
-    def _run_chunk(self, nt):
+    def _run_chunk(self, nt, commit):
+        """Run ``nt`` ticks, handing each piece of the recording to ``commit(rec, ticks)``
+        (see :meth:`run`) as soon as the state has advanced past it; returns the status."""
         r = self.robot
         every = self.record_every
         k0 = int(round(self.t / self.dt))
@@ -1175,7 +1193,7 @@ class Simulator:
         if mode in self.user_laws:
             compiled = self.compiled_laws.get(mode)
             if compiled is None:
-                return self._run_python(nt, sp, every, k0, P)
+                return self._run_python(nt, sp, every, k0, P, commit)
             size = compiled.shapes["kp"][0]
             kp, kv = self.gains.get(mode, (np.full(size, 400.0), np.full(size, 40.0)))
             kp = check_gains("kp", kp, size, mode)
@@ -1185,14 +1203,16 @@ class Simulator:
         L = self.law_record(mode, kp, kv, compiled, self.t - self._mode_t0)
         q, dq = self.q.copy(), self.dq.copy()
         # record indexes are aligned to the global tick count
-        status, done, count = run_loop(
-            r.kernel_model, P, L, loop_functions(compiled.fn if compiled else None),
-            _setpoints(sp, sp_end), q, dq, float(self.t), 1,
-            sk.Record(*self._scratch_rec(nt)), self.work_arrays())
-        R2 = self._gather(first, every, done)
-        self._q, self._dq = q, dq               # (may be non-finite after a divergence)
-        self.t = self.t + done * self.dt
-        rec = self._rec(R2, len(R2["t"]), mode)
+        args = (r.kernel_model, P, L, loop_functions(compiled.fn if compiled else None),
+                _setpoints(sp, sp_end), q, dq, float(self.t), 1,
+                sk.Record(*self._scratch_rec(nt)), self.work_arrays())
+        prepare_loop(*args)         # a first compile (outside the hold: Ctrl-C stays prompt)
+        with signals_held():        # a signal meanwhile waits until the chunk is kept
+            status, done, count = run_loop(*args)
+            R2 = self._gather(first, every, done)
+            self._q, self._dq = q, dq           # (may be non-finite after a divergence)
+            self.t = self.t + done * self.dt
+            commit(self._rec(R2, len(R2["t"]), mode), done)
         if status >= sk.LAW_FAILED:
             # the compiled law failed at tick `done`: run it in Python there for the real
             # error (reported, the mode becomes float), then the rest of the chunk in float
@@ -1201,10 +1221,8 @@ class Simulator:
                 code = status - sk.LAW_FAILED
                 self._fail_user(compiled.python, f"the compiled law "
                                 f"{FAILURES.get(code, f'failed ({code})')}")
-            more, status, kk = self._run_chunk(nt - done)
-            parts = [p for p in (rec, more) if len(p)]
-            return (Recording.concatenate(parts) if parts else rec), status, done + kk
-        return rec, status, done
+            return self._run_chunk(nt - done, commit)
+        return status
 
     def work_arrays(self):
         """The compiled loop's scratch arrays (allocated once per simulator)."""
@@ -1234,7 +1252,7 @@ class Simulator:
             self._py_layouts[mode] = lay
         return lay[1]
 
-    def _run_python(self, nt, sp, every, k0, P):
+    def _run_python(self, nt, sp, every, k0, P, commit):
         """A chunk of a Python law: per tick, the law on a state computed in one compiled
         call, then one compiled call for the torque limits, the record, the physics and the
         next tick's state (pumasim.servostate)."""
@@ -1261,27 +1279,36 @@ class Simulator:
         def part(rows):
             sel = slice((-k0) % every, rows, every)
             return self._rec({a: v[sel] for a, v in S.items()}, len(S["t"][sel]), mode, goal)
-        for k in range(nt):
-            self._t = t0 + k * dt
-            tau = self._call_user(fn, sp=_IN_BUFFER, buf=L.state, layout=lay,
-                                  constants=constants)
-            if tau is None:
-                # the law failed at this tick (reported; the mode is now float): keep the
-                # ticks recorded so far and run the rest of the chunk in float
-                rec = part(k)
-                more, status, kk = self._run_chunk(nt - k)
-                parts = [p for p in (rec, more) if len(p)]
-                return (Recording.concatenate(parts) if parts else rec), status, k + kk
-            code = python_tick(K, P, L, SP, k, self._q, self._dq, float(self._t),
-                               np.ascontiguousarray(tau), R, W)
-            if code == sk.TAU_NONFINITE:
-                return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode, goal), \
-                    sk.DIVERGED, k
-            self._t = t0 + (k + 1) * dt
-            if code != sk.OK:
-                return (self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode, goal),
-                        code, k + 1)
-        return part(nt), sk.OK, nt
+        try:
+            for k in range(nt):
+                self._t = t0 + k * dt
+                tau = self._call_user(fn, sp=_IN_BUFFER, buf=L.state, layout=lay,
+                                      constants=constants)
+                if tau is None:
+                    # the law failed at this tick (reported; the mode is now float): keep
+                    # the ticks recorded so far and run the rest of the chunk in float
+                    commit(part(k), k)
+                    return self._run_chunk(nt - k, commit)
+                code = python_tick(K, P, L, SP, k, self._q, self._dq, float(self._t),
+                                   np.ascontiguousarray(tau), R, W)
+                if code == sk.TAU_NONFINITE:
+                    commit(self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode, goal),
+                           k)
+                    return sk.DIVERGED
+                self._t = t0 + (k + 1) * dt
+                if code != sk.OK:
+                    commit(self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode, goal),
+                           k + 1)
+                    return code
+        except BaseException:
+            # Ctrl-C or a signal inside the law or between ticks: keep the ticks the state
+            # has advanced past (those recorded), then let it go on
+            with signals_held():
+                k = int(round((self._t - t0) / dt))
+                commit(part(k), k)
+            raise
+        commit(part(nt), nt)
+        return sk.OK
 
 
 def course_circle(mode="proj2"):
