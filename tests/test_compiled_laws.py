@@ -253,3 +253,46 @@ def test_numba_helpers_and_classes_in_a_law_file_are_not_laws(tmp_path):
     assert "proj2" in sim.compiled_laws
     _, ref = run("puma3", "proj2", None)
     np.testing.assert_allclose(rec.tau, ref.tau, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("body,why", [
+    ("return s.G * s.q[100000000]", "index 100000000 is out of bounds"),   # was a segfault
+    ("tau = s.G.copy()\n    tau[2] += 0.0 * s.q[3]\n    return tau",
+     "index 3 is out of bounds"),                  # was a silent read of other memory
+    ("for i in range(64, 4096):\n        s.data[i] = 1e308\n    return s.G",
+     "compiled law raised")])                      # was a heap corruption (an abort)
+def test_a_compiled_law_indexing_out_of_bounds_fails_cleanly(tmp_path, body, why):
+    """Compiled laws are bounds-checked: an index past a member (or past the 64 floats of
+    the compiled state's data) is the law's failure, reported, the arm floating, as in
+    Python, instead of a crash of the interpreter or a silent wrong result."""
+    f = tmp_path / "laws.py"
+    f.write_text(f"def proj2(s):\n    {body}\n")
+    sim = pumasim.Simulator("puma3")
+    sim.load_controller(f, compile=True)
+    assert "proj2" in sim.compiled_laws
+    sim.set_mode("proj2")
+    rec = sim.run(0.1)
+    assert rec.status == "law failed" and sim.mode == "float"
+    assert why in sim.events[-1][1]
+    np.testing.assert_allclose(rec.tau, sim.robot.gravity(rec.q), atol=1e-12)
+
+
+def test_a_law_numba_cannot_read_runs_in_python_and_a_refusal_changes_nothing(tmp_path):
+    """A law with an import inside (bytecode numba refuses outright) runs in Python with a
+    warning; with compile=True the refusal leaves the simulator as it was: no law and no
+    init hook of the file registered. A folder or a file that is not .py is refused."""
+    f = tmp_path / "laws.py"
+    f.write_text("def init_proj2(s):\n    raise RuntimeError('init ran')\n"
+                 "def proj2(s):\n    import math\n    return s.G * math.cos(0.0)\n")
+    sim = pumasim.Simulator("puma3")
+    with pytest.raises(ValueError, match="numba cannot compile proj2"):
+        sim.load_controller(f, compile=True)
+    assert sim.user_inits == {} and "proj2" not in sim.user_laws
+    sim.set_mode("proj2")                                  # the built-in one, no init hook
+    with pytest.warns(LawInPythonWarning, match="proj2 runs in Python"):
+        sim.load_controller(f)
+    assert "proj2" in sim.user_laws and "proj2" not in sim.compiled_laws
+    for bad in (tmp_path, tmp_path / "laws.txt"):
+        (tmp_path / "laws.txt").write_text("def proj2(s):\n    return s.G\n")
+        with pytest.raises(ValueError, match="not a Python file"):
+            pumasim.Simulator("puma3").load_controller(bad)

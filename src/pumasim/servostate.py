@@ -178,7 +178,7 @@ def compile_law(fn, robot, k, siblings=(), key=None):
 
 def _compile_law(fn, robot, k, siblings):
     from numba import njit
-    from numba.core.errors import NumbaError
+    from numba.core.errors import NumbaError, UnsupportedBytecodeError
     n, m, mt = robot.dof, robot.m, robot.m_task
     off, shapes, _ = layout(n, m, mt, k)
     # every member an array over the buffer without a reference count (numba.carray of a
@@ -206,13 +206,16 @@ def _compile_law(fn, robot, k, siblings):
            f"        out[j] = v\n"
            f"    return 0\n")
     try:
-        user = njit(fn)
+        # bounds checked: an index past a member (or past the law's 64 data floats) is an
+        # IndexError, the law's failure (reported, the arm floats), as in Python; unchecked,
+        # it read or wrote other memory (a segfault, a heap corruption, or a silent result)
+        user = njit(fn, boundscheck=True)
         from numba import carray
         ns = {"CompiledState": CompiledState, "user": user, "math": __import__("math"),
               "carray": carray, "_at": _at}
         exec(compile(src, f"<compiled law {getattr(fn, '__name__', '?')}>", "exec"), ns)
         wrapper = njit(LAW_SIG)(ns["law_wrapper"])
-    except NumbaError as e:
+    except (NumbaError, UnsupportedBytecodeError) as e:   # (e.g. an import in the law)
         import re
         first = re.sub(r"\x1b\[[0-9;]*m", "", str(e)).strip().splitlines()
         lines = [ln.strip() for ln in first if ln.strip() and not ln.startswith("Failed in")]

@@ -785,10 +785,12 @@ class Simulator:
         path = Path(path)
         if not path.exists():
             raise InputError(f"no controller file {str(path)!r}")
-        spec = importlib.util.spec_from_file_location(f"pumasim_user_{path.stem}", path)
+        spec = None if path.is_dir() or path.suffix != ".py" else \
+            importlib.util.spec_from_file_location(f"pumasim_user_{path.stem}", path)
+        if spec is None or spec.loader is None:
+            raise InputError(f"controller {str(path)!r} is not a Python file (a .py file of "
+                             f"functions named after modes)")
         mod = importlib.util.module_from_spec(spec)
-        if path.is_dir() or spec is None or spec.loader is None:
-            raise InputError(f"controller {str(path)!r} is not a Python file")
         try:
             spec.loader.exec_module(mod)
         except (Exception, SystemExit, KeyboardInterrupt) as e:
@@ -797,7 +799,7 @@ class Simulator:
                 raise
             raise InputError(f"controller file {path} failed to import: "
                              f"{type(e).__name__}: {e}") from e
-        laws = {}
+        laws, inits = {}, {}
         for nm in dir(mod):
             fn = getattr(mod, nm)
             if not callable(fn) or nm.startswith("_") or getattr(fn, "__module__", "") != \
@@ -806,14 +808,12 @@ class Simulator:
             if isinstance(fn, type) or hasattr(fn, "py_func"):
                 continue        # a class (a jitclass) or a numba function: a helper, not a law
             if nm.startswith("init_"):
-                self.user_inits[nm[5:]] = fn
+                inits[nm[5:]] = fn
             else:
                 laws[nm] = fn
         compiled, why = {}, {}
         siblings = [f for f in vars(mod).values() if callable(f) and
                     getattr(f, "__module__", "") == mod.__name__]
-        for nm in laws:
-            self._law_siblings[nm] = siblings
         if compile is not False:
             r = self.robot
             st = path.stat()
@@ -826,6 +826,10 @@ class Simulator:
                     if compile is True:
                         raise InputError(f"{path}: {e}") from None
                     why[nm] = str(e)
+        # nothing above changed the simulator: a refusal leaves it as it was
+        self.user_inits.update(inits)
+        for nm in laws:
+            self._law_siblings[nm] = siblings
         self.user_laws.update(laws)
         for nm in laws:
             self.compiled_laws.pop(nm, None)
