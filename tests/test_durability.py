@@ -473,3 +473,55 @@ def test_a_signal_during_a_gather_keeps_the_interrupted_block(tmp_path, monkeypa
     assert BLOCK < ticks < 3 * BLOCK
     path, n = live.gather_stop()
     assert n == ticks and len(load_recording(path)) == ticks
+
+
+def test_a_run_refused_at_its_start_leaves_the_file_and_the_recording_alone(tmp_path):
+    """A setting or gain refused when the run builds its records (here: a bad obstacle, a
+    gain of the wrong type) raises before the run opens its file: the previous file stays,
+    and so do the simulator's recording and state."""
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("proj1")
+    sim.run(0.5).save(tmp_path / "prev.csv")
+    before = (tmp_path / "prev.csv").read_bytes()
+    rec0, t0 = sim.recording, sim.t
+    for spoil in (lambda: setattr(sim, "obstacles", ["bad"]),
+                  lambda: sim.gains.__setitem__("proj1", ("x", "y"))):
+        spoil()
+        with pytest.raises(ValueError):
+            sim.run(0.2, out=tmp_path / "prev.csv")
+        assert (tmp_path / "prev.csv").read_bytes() == before
+        assert not (tmp_path / "prev.csv.part").exists()
+        assert sim.recording is rec0 and sim.t == t0 and rec0.status == "ok"
+        sim.obstacles = []
+        sim.gains.pop("proj1", None)
+
+
+def test_a_part_file_left_by_a_killed_run_is_not_overwritten(tmp_path):
+    """The .part of a run whose process was killed holds its ticks: a new recording to the
+    same target is refused, naming it, and the .part still loads."""
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("proj1")
+    st = RecordingStream(tmp_path / "run.csv", "puma3", 3, 3, sim.modes,
+                         sim.op_robot.x_names)
+    st.append(sim.run(0.1))
+    st.flush()                                       # (and then the process "dies")
+    before = (tmp_path / "run.csv.part").read_bytes()
+    with pytest.raises(SaveError, match="did not finish"):
+        sim.run(0.1, out=tmp_path / "run.csv")
+    assert (tmp_path / "run.csv.part").read_bytes() == before
+    assert len(load_recording(tmp_path / "run.csv.part")) == 50
+
+
+def test_a_divergence_whose_save_fails_still_puts_the_arm_at_rest(tmp_path, monkeypatch):
+    """A run that diverges raises SimulationError (with its recording) and the arm rests in
+    float even when the save of its file fails; the failure is in the message."""
+    sim = pumasim.Simulator("puma3", torque_limits=False)
+    sim.set_mode("njmove", 0.5, 0.5, 0.5, kp=1e9, kv=0)
+
+    def full(*a, **k):
+        raise SaveError("cannot write: No space left on device")
+    monkeypatch.setattr(pumasim.Recording, "save", full)
+    with pytest.raises(pumasim.SimulationError, match="could not save") as e:
+        sim.run(1.0, out=tmp_path / "div.csv")
+    assert sim.mode == "float" and np.all(np.isfinite(sim.q)) and np.all(sim.dq == 0)
+    assert len(e.value.recording) > 0

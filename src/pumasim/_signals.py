@@ -124,6 +124,8 @@ class signals_held:
         if _threading.current_thread() is _threading.main_thread():
             for sig in _HELD:
                 h = _signal.getsignal(sig)
+                if getattr(h, "__func__", None) is signals_held._hold:
+                    continue            # inside another hold already: it waits there
                 if callable(h):
                     with contextlib.suppress(ValueError, OSError):
                         _signal.signal(sig, self._hold)

@@ -411,7 +411,18 @@ class RecordingStream:
         self.error = None               # the first write error (the rows stay in memory)
         self._mem = []                  # rows that could not be written
         try:
-            self._fh = open(self.part, "wb")
+            # "x": a .part left by a process that was killed holds its ticks (load_recording
+            # reads it); a new recording to the same target must not overwrite them
+            self._fh = open(self.part, "xb")
+        except FileExistsError:
+            raise SaveError(f"{str(self.part)!r} holds the ticks of a recording to "
+                            f"{str(self.target)!r} that did not finish (its process was "
+                            f"killed): read it with pumasim.load_recording, or move or "
+                            f"delete it, before recording to {str(self.target)!r} again") \
+                from None
+        except OSError as e:
+            raise SaveError(f"cannot write {str(self.target)!r}: {e.strerror or e}") from None
+        try:
             self._fh.write(PART_MAGIC + json.dumps(self.head).encode() + b"\n")
             self._fh.flush()
         except OSError as e:

@@ -1041,6 +1041,9 @@ class Simulator:
             _ticks = int(round(float(duration) / self.dt))
         if out is not None:
             format_of(out)
+        # a setting, gain or law array refused: before any file or state changes (the
+        # first chunk uses these records)
+        first_records = self._records() if _ticks else None
         need = self.recording_bytes(_ticks)
         in_memory = need <= self.max_recording_bytes
         if not in_memory and out is None:
@@ -1088,7 +1091,8 @@ class Simulator:
             while done < _ticks:
                 nt = min(4096, _ticks - done)
                 ready = kernels_ready()
-                status = self._run_chunk(nt, commit)
+                status = self._run_chunk(nt, commit, first_records)
+                first_records = None
                 if bar is not None:
                     if kernels_ready() > ready:    # this chunk compiled (or loaded) the loop:
                         bar.reset(total=_ticks)    # its time says nothing of the rate
@@ -1141,9 +1145,13 @@ class Simulator:
                 else:
                     stream.finish(rec.status, rec.meta.get("error"), meta=rec.meta)
             except OSError as e:
-                if stop is None:
+                if stop is None and err is None:
                     raise
+                # (an interrupt goes on, a divergence still puts the arm at rest, below; the
+                # recording stays in memory: the exception carries it)
                 self.events.append((self.t, f"could not save {out}: {e}"))
+                if msg is not None:
+                    msg = f"{msg}; could not save {out}: {e}"
         if stop is not None:
             with contextlib.suppress(AttributeError):
                 stop.recording = rec            # for a caller with keep=False (LiveSim)
@@ -1180,9 +1188,30 @@ class Simulator:
                          robot=self.robot.name, mode_names=tuple(self.modes),
                          x_names=tuple(self.op_robot.x_names))
 
-    def _run_chunk(self, nt, commit):
+    def _records(self):
+        """(P, L, compiled) of the compiled loop for the current mode: the physics and law
+        records (Simulator.physics_record, law_record) and its compiled user law (or None);
+        L is None for a Python law. Building them checks the settings, gains and the law's
+        arrays: :meth:`run` does so before it opens its file (a refusal changes nothing)."""
+        P = self.physics_record()
+        mode = self.mode
+        compiled = None
+        if mode in self.user_laws:
+            compiled = self.compiled_laws.get(mode)
+            if compiled is None:
+                return P, None, None
+            size = compiled.shapes["kp"][0]
+            kp, kv = self.gains.get(mode, (np.full(size, 400.0), np.full(size, 40.0)))
+            kp = check_gains("kp", kp, size, mode)
+            kv = check_gains("kv", kv, size, mode)
+        else:
+            kp, kv = self._checked_gains(mode)                      # one compiled signature
+        return P, self.law_record(mode, kp, kv, compiled, self.t - self._mode_t0), compiled
+
+    def _run_chunk(self, nt, commit, records=None):
         """Run ``nt`` ticks, handing each piece of the recording to ``commit(rec, ticks)``
-        (see :meth:`run`) as soon as the state has advanced past it; returns the status."""
+        (see :meth:`run`) as soon as the state has advanced past it; returns the status.
+        ``records``: :meth:`_records` of this moment, if the caller has them."""
         r = self.robot
         every = self.record_every
         k0 = int(round(self.t / self.dt))
@@ -1191,20 +1220,10 @@ class Simulator:
         sp_end = int(np.searchsorted(trel, self._plan.end, side="right")) \
             if math.isfinite(self._plan.end) else nt + 1
         first = (-k0) % every
-        P = self.physics_record()
         mode = self.mode
-        compiled = None
-        if mode in self.user_laws:
-            compiled = self.compiled_laws.get(mode)
-            if compiled is None:
-                return self._run_python(nt, sp, every, k0, P, commit)
-            size = compiled.shapes["kp"][0]
-            kp, kv = self.gains.get(mode, (np.full(size, 400.0), np.full(size, 40.0)))
-            kp = check_gains("kp", kp, size, mode)
-            kv = check_gains("kv", kv, size, mode)
-        else:
-            kp, kv = self._checked_gains(mode)                      # one compiled signature
-        L = self.law_record(mode, kp, kv, compiled, self.t - self._mode_t0)
+        P, L, compiled = self._records() if records is None else records
+        if L is None:
+            return self._run_python(nt, sp, every, k0, P, commit)
         q, dq = self.q.copy(), self.dq.copy()
         # record indexes are aligned to the global tick count
         args = (r.kernel_model, P, L, loop_functions(compiled.fn if compiled else None),
