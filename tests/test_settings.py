@@ -128,3 +128,46 @@ def test_validate_names_the_range():
     with pytest.raises(ValueError, match="unknown setting 'vmx'"):
         validate("vmx", 1)
     assert validate("speed", "max") == math.inf and validate("jlimit", "on") is True
+
+
+def test_servo_settings_are_checked_when_assigned_and_in_batches():
+    """dt, substeps and record_every are checked when assigned as when the simulator is
+    built (unchecked, substeps = 10**9 hung the next run, record_every = -1 recorded
+    nothing, dt = 5 ran no tick), and so are simulate_batch's duration, dt and
+    record_every; a refusal names the value and the range and changes nothing."""
+    sim = pumasim.Simulator("puma3")
+    for attr, bad in [("substeps", 10 ** 9), ("substeps", 0), ("substeps", 2.5),
+                      ("record_every", -1), ("record_every", 0), ("dt", 5), ("dt", 0),
+                      ("dt", float("nan")), ("dt", True)]:
+        with pytest.raises(ValueError, match=attr):
+            setattr(sim, attr, bad)
+    assert (sim.dt, sim.substeps, sim.record_every) == (0.002, 1, 1)
+    sim.substeps, sim.record_every, sim.dt = 4, 2, 0.001
+    sim.set_mode("proj1")
+    rec = sim.run(0.01)
+    assert len(rec) == 5 and rec.t[1] - rec.t[0] == pytest.approx(0.002)
+    for kw, what in [(dict(duration=-1), "duration"), (dict(duration=float("inf")), "duration"),
+                     (dict(duration=None), "duration"), (dict(record_every=0), "record_every"),
+                     (dict(record_every=1.5), "record_every"), (dict(dt=0), "dt"),
+                     (dict(duration=1e7), "max_recording_bytes"),
+                     (dict(q0=np.zeros((0, 3))), "at least one run"),
+                     (dict(client="localhost"), "dask.distributed.Client")]:
+        with pytest.raises(ValueError, match=what):
+            pumasim.simulate_batch("puma3", "jhold", **kw)
+
+
+def test_mode_durations_and_times_out_of_range_are_refused():
+    """A spline shorter than a tick (1e-300 s gave infinite accelerations, then NaN in every
+    later run), a negative or absurd duration, and a time at which t + dt == t are refused;
+    0 is a step."""
+    sim = pumasim.Simulator("puma3")
+    for bad in (1e-300, -5, "x", 1e300):
+        with pytest.raises(ValueError, match="duration"):
+            sim.set_mode("njmove", 0.1, 0.1, 0.1, duration=bad)
+    assert sim.mode == "float"
+    for bad in (1e20, float("inf")):
+        with pytest.raises(ValueError, match="t must"):
+            sim.reset(t=bad)
+    sim.set_mode("njmove", 0.1, 0.1, 0.1, duration=0)
+    rec = sim.run(0.01)
+    assert rec.status == "ok" and np.all(rec.qd == 0.1)

@@ -184,6 +184,48 @@ def _real(name, value):
     return v
 
 
+def _size(nbytes):
+    """A size in bytes for a message: MB from 1 MB, else bytes (not "0 MB")."""
+    return f"{nbytes / 1e6:,.0f} MB" if nbytes >= 1e6 else f"{int(nbytes):,} bytes"
+
+
+T_MAX = 1e9             # s: |sim.t| accepted (beyond, t + dt == t: time would stand still)
+DURATION_MAX = 1e9      # s of simulated time one run, mode spline or batch may ask for
+
+
+def _in_range(name, value, lo, hi, what="a number"):
+    """A real number in [lo, hi], else InputError naming the value and the range."""
+    v = _real(name, value)
+    if not lo <= v <= hi:
+        raise InputError(f"{name} must be {what} in [{lo:g}, {hi:g}], got {value!r}")
+    return v
+
+
+def _count(name, value, lo, hi):
+    """An integer (no bool) in lo..hi, else InputError naming the value and the range."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or \
+            not lo <= value <= hi:
+        raise InputError(f"{name} must be an integer in {lo}..{int(hi):,}, got {value!r}")
+    return int(value)
+
+
+# the servo settings the constructor, their setters and simulate_batch check (one place)
+def check_dt(v):
+    return _in_range("dt", v, 1e-5, 0.1, "a servo period (s)")
+
+
+def check_substeps(v):
+    return _count("substeps", v, 1, 1000)
+
+
+def check_record_every(v):
+    return _count("record_every", v, 1, 1e9)
+
+
+def check_duration(v, name="duration"):
+    return _in_range(name, v, 0.0, DURATION_MAX, "a number of seconds")
+
+
 def _scalar(name, lo, hi=math.inf, lo_open=True, doc=""):
     """A validated float attribute of the Simulator (it feeds the compiled loop)."""
     key = "_" + name
@@ -531,13 +573,7 @@ class Simulator:
         self._orientation = self.robot.with_orientation(
             self.robot.orientation if orientation is None else orientation).orientation
         self.robot = self.robot.with_orientation("quaternion")
-        if not (isinstance(dt, (int, float)) and 1e-5 <= dt <= 0.1):
-            raise InputError(f"dt must be a servo period in [1e-5, 0.1] s, got {dt!r}")
-        if not (isinstance(substeps, int) and 1 <= substeps <= 1000):
-            raise InputError(f"substeps must be an integer in 1..1000, got {substeps!r}")
-        if not (isinstance(record_every, int) and record_every >= 1):
-            raise InputError(f"record_every must be an integer >= 1, got {record_every!r}")
-        self.dt, self.substeps, self.record_every = float(dt), substeps, record_every
+        self.dt, self.substeps, self.record_every = dt, substeps, record_every   # (checked)
         self.friction, self.torque_limits, self.joint_stops = friction, torque_limits, joint_stops
         self.dq_bound = dq_bound
         r = self.robot
@@ -569,12 +605,26 @@ class Simulator:
         self.reset()
 
     # -- state ------------------------------------------------------------------------------
+    # the servo period, RK4 sub-steps a tick and the recording's stride: checked when set
+    # (the compiled loop reads them; substeps = 10**9 hung it, record_every = -1 recorded
+    # nothing, dt = 5 ran no tick)
+    dt = property(lambda self: self._dt,
+                  lambda self, v: setattr(self, "_dt", check_dt(v)),
+                  doc="servo period (s), in [1e-5, 0.1]")
+    substeps = property(lambda self: self._substeps,
+                        lambda self, v: setattr(self, "_substeps", check_substeps(v)),
+                        doc="RK4 sub-steps a servo tick, 1..1000")
+    record_every = property(lambda self: self._record_every,
+                            lambda self, v: setattr(self, "_record_every",
+                                                    check_record_every(v)),
+                            doc="record every k-th tick, k >= 1")
+
     def reset(self, q=None, dq=None, t=0.0):
         """Put the arm at rest at q (default zeros) and switch to float."""
         n = self.robot.dof
         q = np.zeros(n) if q is None else check_vec("q", q, n, batch=False)[0][0].copy()
         dq = np.zeros(n) if dq is None else check_vec("dq", dq, n, batch=False)[0][0].copy()
-        t = _real("t", t)                     # (everything checked before anything changes)
+        t = _in_range("t", t, -T_MAX, T_MAX, "a time (s)")   # (all checked before any change)
         self.q, self.dq, self.t = q, dq, t
         self.recording = None
         self._chunks = []
@@ -679,6 +729,11 @@ class Simulator:
             def gain(label, v, old):
                 return old if v is None else check_gains(label, v, size, name)
             new_gains = (gain("kp", kp, okp), gain("kv", kv, okv))
+        if duration is not None:
+            duration = check_duration(duration)
+            if 0 < duration < self.dt:      # (1e-300 gave infinite accelerations: NaN)
+                raise InputError(f"duration must be 0 (a step) or at least one servo tick "
+                                 f"({self.dt:g} s), got {duration!r}")
         goal = self._goal_in_quaternion(name, goal)
         plan = self._make_plan(name, goal, duration, elbow)   # checks before any change
         if new_gains is not None:
@@ -726,7 +781,7 @@ class Simulator:
         """Cubic from q0 to qd, its duration from dq_max / ddq_max (or ``duration``)."""
         T = min_duration(q0, qd, self.dq_max, self.ddq_max)
         if duration is not None:
-            T = float(duration)
+            T = float(duration)     # (checked by set_mode)
         if T <= 0:
             return _Plan(self.robot, q=qd)
         return _Plan(self.robot, joint=Cubic(q0, qd, T), end=T, info={"tf": T, "qd": qd})
@@ -1033,12 +1088,7 @@ class Simulator:
         of its recording lost it)."""
         from .recording import RecordingStream, format_of
         if _ticks is None:
-            if isinstance(duration, bool) or not (
-                    isinstance(duration, (int, float, np.integer, np.floating)) and
-                    math.isfinite(duration) and duration >= 0):
-                raise InputError(f"duration must be a finite number of seconds >= 0, got "
-                                 f"{duration!r}")
-            _ticks = int(round(float(duration) / self.dt))
+            _ticks = int(round(check_duration(duration) / self.dt))
         if out is not None:
             format_of(out)
         # a setting, gain or law array refused: before any file or state changes (the
@@ -1048,8 +1098,8 @@ class Simulator:
         in_memory = need <= self.max_recording_bytes
         if not in_memory and out is None:
             raise InputError(
-                f"a {_ticks * self.dt:g} s run records {need / 1e6:,.0f} MB, over the limit of "
-                f"{self.max_recording_bytes / 1e6:,.0f} MB (sim.max_recording_bytes): record "
+                f"a {_ticks * self.dt:g} s run records {_size(need)}, over the limit of "
+                f"{_size(self.max_recording_bytes)} (sim.max_recording_bytes): record "
                 f"every k-th tick (Simulator(record_every=k)), run shorter pieces, or give "
                 f"out= to stream it to a file")
         r = self.robot
@@ -1368,6 +1418,9 @@ def batch_runs(mode, q0=None, dq0=None, kp=None, kv=None, controller=None):
         if a is not None and np.ndim(a) == 2:
             sizes.append(np.shape(a)[0])
     N = max(sizes)
+    if min(sizes) == 0:
+        raise InputError(f"a batch needs at least one run: a per-run argument has 0 rows "
+                         f"(sizes {sizes})")
     if any(s not in (1, N) for s in sizes):
         raise InputError(f"batch sizes disagree: {sizes}")
     if sizes[0] > 1 and (mode not in MODE_TABLE or MODE_TABLE[mode].uses_start):
@@ -1389,7 +1442,9 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
 
     ``kp``, ``kv``: (N, size) or (size,); ``q0``, ``dq0``: (n,) or (N, n). Returns a dict of
     arrays with a leading run axis: t (T,), q, dq, tau, qd (N, T, n), x, dx, xd (N, T, m),
-    status (N,) (0 ok, 1 diverged) and ticks (N,) completed.
+    status (N,) and ticks (N,) completed. A status is 0 (ok), 1 (diverged) or, for a
+    compiled law that failed (the run stops there), 16 + the failure's code: 17 it raised,
+    18 it returned the wrong shape, 19 a non-finite torque (``pumasim.servostate.FAILURES``).
 
     ``client``: a ``dask.distributed.Client``: the runs go in chunks to its workers, each
     chunk one call of this function there; the result is the same, in the same order
@@ -1399,11 +1454,15 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     ``threads``: how many threads run the runs locally (default: one per core).
     """
     N = batch_runs(mode, q0, dq0, kp, kv, controller)
+    duration, dt = check_duration(duration), check_dt(dt)
+    record_every = check_record_every(record_every)
     if threads is not None and (isinstance(threads, bool) or
                                 not isinstance(threads, (int, np.integer)) or threads < 1):
         raise InputError(f"threads must be an integer >= 1 (or None: one per core), "
                          f"got {threads!r}")
     if client is not None:
+        if not callable(getattr(client, "submit", None)):
+            raise InputError(f"client must be a dask.distributed.Client, got {client!r}")
         kw = {k: v for k, v in locals().items()
               if k not in ("robot", "mode", "goal", "client", "N")}
         kw["threads"] = 1                   # a chunk a worker thread
@@ -1444,12 +1503,19 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     Q0 = rows(Q0, None, r.dof, "q0")
     DQ0 = rows(dq0, np.zeros(r.dof), r.dof, "dq0")
     nt = int(round(duration / dt))
+    nrec = len(range(0, nt, record_every))
+    n, m = r.dof, r.m
+    # the records, and the setpoints of every tick (q, dq, ddq, x, dx, ddx), in memory
+    need = N * nrec * 8 * row_width(n, m) + nt * 8 * (3 * n + 3 * m + 1)
+    if need > Simulator.max_recording_bytes:
+        raise InputError(f"{N} run{'s' * (N > 1)} of {duration:g} s need {_size(need)}, "
+                         f"over the limit of {_size(Simulator.max_recording_bytes)} "
+                         f"(Simulator.max_recording_bytes): record every k-th tick "
+                         f"(record_every=k), fewer or shorter runs, or split the batch")
     trel = dt * np.arange(nt)
     sp = sim._plan.setpoints(trel)
     sp_end = int(np.searchsorted(trel, sim._plan.end, side="right")) \
         if math.isfinite(sim._plan.end) else nt + 1
-    nrec = len(range(0, nt, record_every))
-    n, m = r.dof, r.m
     width = {"joint": n, "op": m}
     out = {f: np.full((N, nrec, width[kind]) if kind else (N, nrec), np.nan)   # NaN after a stop
            for f, kind in RECORD_LAYOUT}
