@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 from pathlib import Path
@@ -127,7 +128,8 @@ def _proj1_q(r):
 def _cmd_run(a):
     import numpy as np
     from .recording import Interrupted
-    from .sim import SimulationError, Simulator, goal_from_user
+    from .robot import InputError
+    from .sim import SimulationError, Simulator, goal_from_user, split_elbow
     if a.out:
         from .recording import check_writable, format_of
         format_of(a.out)
@@ -138,10 +140,14 @@ def _cmd_run(a):
     if a.controller:
         sim.load_controller(a.controller)
     if a.q0:
-        sim.reset(_floats(a.q0.replace(",", " ").split(), a.deg, "--q0"))
+        try:
+            sim.reset(_floats(a.q0.replace(",", " ").split(), a.deg, "--q0"))
+        except InputError as e:
+            raise InputError(f"--q0: {e}") from None
     r = sim.robot
-    goal = goal_from_user(sim.op_robot, a.mode, _floats(a.args, False, "goal value"), a.deg)
-    kw = {}
+    words, elbow = split_elbow(sim.op_robot, a.mode, a.args)    # (an IK mode's branch)
+    goal = goal_from_user(sim.op_robot, a.mode, _floats(words, False, "goal value"), a.deg)
+    kw = {} if elbow is None else {"elbow": elbow}
     if a.kp:
         kw["kp"] = _floats(a.kp.replace(",", " ").split(), False, "--kp")
     if a.kv:
@@ -276,8 +282,7 @@ def _cmd_bench(a):
         raise FileNotFoundError("the benchmark suite lives in the source tree (benchmarks/): "
                                 "run 'pumasim bench' from a checkout of pumasim, after "
                                 "pip install -e '.[bench]'")
-    sys.argv = ["benchmarks"] + (["--quick"] if a.quick else []) + \
-        (["--json", a.json] if a.json else []) + (["--only", a.only] if a.only else [])
+    sys.argv = ["benchmarks"] + list(a.args)          # its own options (and --help)
     runpy.run_module("benchmarks", run_name="__main__")
 
 
@@ -388,12 +393,10 @@ def build_parser():
     s = sub.add_parser("view", help="the live 3D view of the arm in the browser")
     _live_args(s, "1", "sim speed: 0.1 .. max")
     s.set_defaults(fn=_cmd_view)
-    s = sub.add_parser("bench", help="run the benchmark suite")
-    s.add_argument("--quick", action="store_true", help="smaller cases, under 2 minutes")
-    s.add_argument("--json", help="also write the table to this file")
-    s.add_argument("--only", help="only the case groups whose name contains this "
-                   "(single, batch, proj3, sweep, trajectory, report)")
-    s.set_defaults(fn=_cmd_bench)
+    s = sub.add_parser("bench", add_help=False,
+                       help="run the benchmark suite (from a checkout; its options: "
+                            "pumasim bench --help)")
+    s.set_defaults(fn=_cmd_bench)      # (its options pass through: main)
     from .cli_teach import add_subcommands
     add_subcommands(sub)          # derive, check, grade
     return p
@@ -403,14 +406,31 @@ def main(argv=None):
     """``pumasim``: 0 on success; 2 for a wrong argument (one line, no traceback); 1 when the
     work failed (a file that cannot be written, a diverged run, a failing user law); 130 /
     143 / 129 after Ctrl-C / SIGTERM / SIGHUP (what was recorded is saved first)."""
-    import os
-    from .recording import Interrupted, interrupts
+    import warnings
     p = build_parser()
-    a = p.parse_args(argv)
+    a, rest = p.parse_known_args(argv)
+    if getattr(a, "cmd", None) == "bench":      # the suite's own options, its --help too
+        a.args = rest
+    elif rest:
+        p.parse_args(argv)                      # (the usual error for unknown arguments)
     if not getattr(a, "fn", None):
         p.print_help()
         return 0
     name = f"pumasim {a.cmd}"
+
+    def note(message, category, filename, lineno, file=None, line=None):
+        print(f"{name}: note: {message}", file=sys.stderr)   # (not a source line: a user's
+    shown = warnings.showwarning                            # command, not their code)
+    warnings.showwarning = note
+    try:
+        return _main(a, name)
+    finally:
+        warnings.showwarning = shown
+
+
+def _main(a, name):
+    import os
+    from .recording import Interrupted, interrupts
     with interrupts():
         try:
             rc = a.fn(a)
@@ -426,6 +446,11 @@ def main(argv=None):
                 print(f"usage: pumasim run {usage} [options]  (pumasim run --help)",
                       file=sys.stderr)
             return 2
+        except BrokenPipeError:          # the reader went away (``| head``): quietly
+            with contextlib.suppress(OSError, ValueError):
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, sys.stdout.fileno())   # (no second error at exit's flush)
+            return 141                   # 128 + SIGPIPE, as a program killed by it
         except OSError as e:             # includes SaveError and FileNotFoundError
             print(f"{name}: error: {e}", file=sys.stderr)
             return 1

@@ -30,7 +30,7 @@ from .modes import MODES
 from .recording import Interrupted, SaveError, interrupts
 from .robot import InputError
 from .settings import SETTINGS, check_gains
-from .sim import goal_angles, goal_from_user, load_gains, save_gains
+from .sim import goal_angles, goal_from_user, load_gains, save_gains, split_elbow
 
 __all__ = ["Shell", "main"]
 
@@ -340,33 +340,13 @@ class Shell:
         self.out(f"angles in {self._au}; positions in m; commands may be joined with ';'")
 
     def c_mode(self, name, args):
-        elbow = None
-        m = MODES.get(name)
-        if m is not None and m.plan == "ik_spline" and args and \
-                (not _isnum(args[-1]) or len(args) == self.sim.op_robot.m + 1):
-            elbow, args = self._elbow(args[-1]), args[:-1]
+        args, elbow = split_elbow(self.sim.op_robot, name, args)
         goal = goal_from_user(self.sim.op_robot, name, _nums(args, name), self.deg)
         with self.live.lock:
             self.sim.set_mode(name, *goal, elbow=elbow)
             info = self.sim.plan_info
         extra = f" (spline {info['tf']:.3f} s)" if "tf" in info else ""
         self.out(f"mode {name}{extra}")
-
-    def _elbow(self, text):
-        """An IK branch as typed: a name, a part of one, or its number (configuration bits)."""
-        names = branch_names(self.sim.robot)
-        if _isnum(text):
-            v = float(text)
-            if v != int(v) or not 0 <= v < len(names):
-                raise CommandError(f"ELBOW number must be an integer 0..{len(names) - 1} "
-                                   f"({', '.join(f'{i} {n}' for i, n in enumerate(names))}), "
-                                   f"got {text!r}")
-            return names[int(v)]
-        parts = {p for n in names for p in n.split("-")}
-        if text not in names and text not in parts:
-            raise CommandError(f"ELBOW must be one of {', '.join(names)} (or its number), got "
-                               f"{text!r}")
-        return text
 
     def c_gain(self, which, args):
         sim = self.sim
@@ -492,9 +472,14 @@ class Shell:
             with self.live.lock:
                 self.live.settings.set(s.name, value)
         except (InputError, ValueError, TypeError, AttributeError) as e:
-            typed = f" (typed {' '.join(vals)} {self._sunit(s)})" if s.angle and self.deg \
-                else ""
-            raise CommandError(f"{e}{typed}") from None
+            n_ok = len(vals) == (1 if s.shape == "scalar" else self.sim.robot.dof)
+            if s.angle and self.deg and not (n_ok and all(s.lo <= v <= s.hi for v in x)):
+                # (the range and the values as typed, in degrees; other rules' errors as is)
+                shape = "a value" if s.shape == "scalar" else \
+                    f"{self.sim.robot.dof} values (one per joint), each"
+                raise CommandError(f"setting {s.name} must be {shape} in {self._srange(s)}, "
+                                   f"got {' '.join(vals)}") from None
+            raise CommandError(str(e)) from None
         self.c_get("get", [s.name])
 
     def c_get(self, _, args):

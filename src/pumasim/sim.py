@@ -68,6 +68,38 @@ def goal_angles(robot, mode):
 GOAL_MAX = 1e3          # |goal value| accepted (rad or m): beyond is a typo, not a goal
 
 
+def split_elbow(robot, mode, args):
+    """(goal words, elbow) of a mode command as typed (the prompt, ``pumasim run``): an IK
+    mode's last word may name its branch (a name of pumasim.ik.branch_names, a part of one,
+    or its number); the elbow is None when not given."""
+    from .ik import branch_names
+
+    def isnum(w):
+        try:
+            float(w)
+            return True
+        except ValueError:
+            return False
+    m = MODE_TABLE.get(mode)
+    r = robot if isinstance(robot, Robot) else get_robot(robot)
+    if m is None or m.plan != "ik_spline" or not args or \
+            (isnum(args[-1]) and len(args) != r.m + 1):
+        return list(args), None
+    text, names = args[-1], branch_names(r)
+    if isnum(text):
+        v = float(text)
+        if v != int(v) or not 0 <= v < len(names):
+            raise InputError(f"ELBOW number must be an integer 0..{len(names) - 1} "
+                             f"({', '.join(f'{i} {n}' for i, n in enumerate(names))}), "
+                             f"got {text!r}")
+        return list(args[:-1]), names[int(v)]
+    parts = {p for n in names for p in n.split("-")}
+    if text not in names and text not in parts:
+        raise InputError(f"ELBOW must be one of {', '.join(names)} (or its number), got "
+                         f"{text!r}")
+    return list(args[:-1]), text
+
+
 def goal_from_user(robot, mode, values, deg):
     """Goal values as typed (degrees for angles when ``deg``) -> SI / radians."""
     g = check_vec("goal", list(values) or [0.0], max(1, len(values)), batch=False)[0][0]
@@ -193,11 +225,11 @@ T_MAX = 1e9             # s: |sim.t| accepted (beyond, t + dt == t: time would s
 DURATION_MAX = 1e9      # s of simulated time one run, mode spline or batch may ask for
 
 
-def _in_range(name, value, lo, hi, what="a number"):
+def _in_range(name, value, lo, hi, what="a number", unit=""):
     """A real number in [lo, hi], else InputError naming the value and the range."""
     v = _real(name, value)
     if not lo <= v <= hi:
-        raise InputError(f"{name} must be {what} in [{lo:g}, {hi:g}], got {value!r}")
+        raise InputError(f"{name} must be {what} in [{lo:g}, {hi:g}]{unit}, got {value!r}")
     return v
 
 
@@ -211,7 +243,9 @@ def _count(name, value, lo, hi):
 
 # the servo settings the constructor, their setters and simulate_batch check (one place)
 def check_dt(v):
-    return _in_range("dt", v, 1e-5, 0.1, "a servo period (s)")
+    if isinstance(v, (int, float, np.integer, np.floating)) and not 1e-5 <= v <= 0.1:
+        raise InputError(f"dt must be a servo period in [1e-5, 0.1] s, got {v!r}")
+    return _in_range("dt", v, 1e-5, 0.1, "a servo period", " s")
 
 
 def check_substeps(v):
@@ -624,7 +658,7 @@ class Simulator:
         n = self.robot.dof
         q = np.zeros(n) if q is None else check_vec("q", q, n, batch=False)[0][0].copy()
         dq = np.zeros(n) if dq is None else check_vec("dq", dq, n, batch=False)[0][0].copy()
-        t = _in_range("t", t, -T_MAX, T_MAX, "a time (s)")   # (all checked before any change)
+        t = _in_range("t", t, -T_MAX, T_MAX, "a time", " s")  # (all checked before any change)
         self.q, self.dq, self.t = q, dq, t
         self.recording = None
         self._chunks = []
@@ -729,6 +763,9 @@ class Simulator:
             def gain(label, v, old):
                 return old if v is None else check_gains(label, v, size, name)
             new_gains = (gain("kp", kp, okp), gain("kv", kv, okv))
+        if name in MODE_TABLE and MODE_TABLE[name].line and self.line is None:
+            raise InputError(f"mode {name} needs a line: set sim.line = (point, direction) "
+                             f"first (world, m; at the prompt: line X Y Z DX DY DZ)")
         if duration is not None:
             duration = check_duration(duration)
             if 0 < duration < self.dt:      # (1e-300 gave infinite accelerations: NaN)

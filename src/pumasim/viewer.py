@@ -1003,8 +1003,9 @@ class Viewer:
             pass
         webbrowser.open(self.url)
 
-    def __repr__(self):
-        return f"<pumasim.Viewer of {self.live.robot.name} on {self.url.split('?')[0]}>"
+    def __repr__(self):        # (not the token itself: a repr lands in logs and outputs)
+        return (f"<pumasim.Viewer of {self.live.robot.name} on {self.url.split('?')[0]}: "
+                f"open .url (it carries the access token) or call .show()>")
 
     def close(self):
         self._stop.set()
