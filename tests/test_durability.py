@@ -525,3 +525,26 @@ def test_a_divergence_whose_save_fails_still_puts_the_arm_at_rest(tmp_path, monk
         sim.run(1.0, out=tmp_path / "div.csv")
     assert sim.mode == "float" and np.all(np.isfinite(sim.q)) and np.all(sim.dq == 0)
     assert len(e.value.recording) > 0
+
+
+def test_a_compiled_law_that_never_returns_still_ends_on_sigterm(tmp_path):
+    """Python runs a signal handler only between bytecodes, so a compiled law stuck in a
+    loop made `pumasim run` deaf to SIGTERM and Ctrl-C (SIGKILL the only way out). A
+    watchdog ends it STUCK_S seconds after the signal, saying why, with the signal's exit
+    code; the run's .part stays."""
+    from pumasim.recording import STUCK_S
+    (tmp_path / "loop.py").write_text("def proj2(state):\n    x = 0.0\n"
+                                      "    while x >= 0:\n        x += 1.0\n"
+                                      "    return state.G\n")
+    p = _cli(["run", "proj2", "--controller", "loop.py", "--duration", "1", "--out",
+              "lc.csv", "--quiet"], tmp_path)
+    assert _wait_for(lambda: (tmp_path / "lc.csv.part").exists())
+    import time
+    time.sleep(2.0)                                  # (the law compiles, then loops)
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 143, err
+    assert STUCK_S <= time.monotonic() - t0 < STUCK_S + 10
+    assert "has not returned from compiled code" in err
+    assert load_recording(tmp_path / "lc.csv.part").status == "interrupted"

@@ -22,6 +22,7 @@ import contextlib
 import json
 import os
 import secrets
+import sys
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -99,16 +100,29 @@ class Interrupted(KeyboardInterrupt):
 from ._signals import raise_is_safe, redeliver, signals_held  # noqa: E402,F401
 
 
+STUCK_S = 5.0     # s a signal may wait for the main thread before the process exits anyway
+
+
 class _Signals:
     """While active (main thread only): SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted`
     once; further signals are ignored until :meth:`rearm` (so the save that follows is not cut
-    short)."""
+    short).
+
+    A watchdog thread hears every such signal too (``signal.set_wakeup_fd``). Python runs
+    a handler only between bytecodes of the main thread, so a main thread stuck in compiled
+    code (a compiled user law that never returns) made the process deaf to Ctrl-C and
+    SIGTERM, SIGKILL the only way out. When the handler has not run :data:`STUCK_S` seconds
+    after a first signal, the watchdog says so and ends the process with the signal's exit
+    code; what a run streamed stays in its ``.part`` file."""
 
     def __init__(self):
         self.raised = None
         self._old = {}
+        self._heard = 0          # signals the handler ran for (the watchdog compares)
+        self._wake = None
 
     def _handler(self, signum, frame):
+        self._heard += 1
         if self.raised is not None:
             return
         if not raise_is_safe(frame):    # come back in a moment, outside that code
@@ -131,7 +145,52 @@ class _Signals:
                         self._old[sig] = signal.signal(sig, self._handler)
                     except (ValueError, OSError):
                         pass
+            if self._old:
+                self._watch()
         return self
+
+    def _watch(self):
+        import signal
+        import threading
+        try:
+            r, w = os.pipe()
+            os.set_blocking(w, False)
+            old = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        except (ValueError, OSError, AttributeError):   # (no pipes, or not allowed here)
+            return
+        self._wake = (r, w, old)
+        threading.Thread(target=self._watchdog, args=(r,), daemon=True,
+                         name="pumasim-signals").start()
+
+    def _watchdog(self, r):
+        import time
+        while True:
+            try:
+                got = os.read(r, 64)
+            except OSError:
+                return
+            if not got:                      # the write end closed: __exit__
+                with contextlib.suppress(OSError):
+                    os.close(r)
+                return
+            if self.raised is not None:      # (handled already: what runs now is the save,
+                continue                     # which a second signal must not cut short)
+            heard = self._heard
+            deadline = time.monotonic() + STUCK_S
+            while time.monotonic() < deadline:
+                if self._heard > heard or self._wake is None:
+                    break
+                time.sleep(0.05)
+            else:
+                signum = got[-1]
+                name = Interrupted(signum).name
+                with contextlib.suppress(Exception):
+                    sys.stderr.write(f"pumasim: {name}: the main thread has not returned from "
+                                     f"compiled code for {STUCK_S:g} s (a compiled law that "
+                                     f"never returns?): exiting; a run's ticks so far stay "
+                                     f"in its .part file\n")
+                    sys.stderr.flush()
+                os._exit(128 + signum)
 
     def __exit__(self, *exc):
         import signal
@@ -139,6 +198,13 @@ class _Signals:
             with contextlib.suppress(ValueError, OSError):
                 signal.signal(sig, h)
         self._old = {}
+        if self._wake is not None:
+            r, w, old = self._wake
+            self._wake = None
+            with contextlib.suppress(ValueError, OSError):
+                signal.set_wakeup_fd(old)
+            with contextlib.suppress(OSError):
+                os.close(w)                  # (the watchdog's read returns: it ends)
         return False
 
 
