@@ -222,3 +222,20 @@ def test_files_from_before_the_goal_columns_still_load(tmp_path):
     back = load_recording(tmp_path / "x.csv.part")
     np.testing.assert_array_equal(back.tau, rec.tau)
     np.testing.assert_array_equal(back.goal, rec.qd)
+
+
+def test_a_gather_file_in_another_orientation_reads_back(tmp_path):
+    """The gather format has no header; a puma560 recording whose x is not in the robot's
+    default orientation (43 columns, not 46) writes one '%' line with its x names, so it
+    reads back (it could not: 'a puma560 gather file has 46'); the default stays bare."""
+    sim = pumasim.Simulator("puma560", orientation="euler_zyx")
+    sim.set_mode("njmove", *([0.1] * 6))
+    rec = sim.run(0.02)
+    rec.save(tmp_path / "e.txt")
+    assert (tmp_path / "e.txt").read_text().startswith("% pumasim robot=puma560 x_names=")
+    back = pumasim.load_recording(tmp_path / "e.txt")
+    assert back.x_names == rec.x_names and back.x.shape == rec.x.shape
+    np.testing.assert_allclose(back.x, rec.x, atol=1e-6)
+    pumasim.Simulator("puma560").run(0.02).save(tmp_path / "q.txt")
+    assert not (tmp_path / "q.txt").read_text().startswith("%")
+    assert pumasim.load_recording(tmp_path / "q.txt").m == 7

@@ -213,6 +213,15 @@ def interrupts():
     return _Signals()
 
 
+def _default_x_names(robot):
+    """The x names of ``robot`` (a name) in its default orientation; () if unknown."""
+    try:
+        from .robot import robot as get_robot
+        return tuple(get_robot(robot).x_names)
+    except Exception:           # (a model file that moved: no header then, as before)
+        return ()
+
+
 def _check_folder(path):
     path = Path(path)
     d = path.parent
@@ -432,10 +441,18 @@ class Recording:
                 savemat(fh, d)
         else:
             data = self.gather_columns()
+            head = []                            # MATLAB's load skips '%' lines, as we do
+            if self.status != "ok":
+                head += [f"status={_quote(self.status)}",
+                         f"error={_quote(self.meta.get('error', ''))}"]
+            if self.x_names and tuple(self.x_names) != _default_x_names(self.robot):
+                # x in another orientation than the robot's default: its width and names
+                # (else the file could not be read back: 43 columns for a puma560)
+                head += [f"robot={_quote(self.robot)}",
+                         f"x_names={_quote(','.join(self.x_names))}"]
             with atomic_write(path) as fh:
-                if self.status != "ok":          # MATLAB's load skips '%' lines, as we do
-                    fh.write(f"% pumasim status={_quote(self.status)} "
-                             f"error={_quote(self.meta.get('error', ''))}\n")
+                if head:
+                    fh.write(f"% pumasim {' '.join(head)}\n")
                 _write_gather_rows(fh, data)
         return path
 
@@ -774,13 +791,16 @@ def _load(path, kind, robot):
         data = np.loadtxt(path, ndmin=2, comments=("%", "#"))
     if data.size == 0:
         raise _not_a_recording(path, "no data rows")
+    x_names = tuple(meta.pop("x_names").split(",")) if meta.get("x_names") else None
+    robot = robot or meta.pop("robot", None)
     if robot is None:
         robot = {22: "puma3", 8: "puma1", 29: "puma4", 46: "puma560"}.get(data.shape[1])
         if robot is None:
             raise ValueError(f"{path}: {data.shape[1]} columns; pass robot= to read it")
+    meta.pop("robot", None)
     from .robot import robot as get_robot
     r = get_robot(robot)
-    n, m = r.dof, r.m
+    n, m = r.dof, (len(x_names) if x_names else r.m)
     want = 1 + 4 * n + 3 * m
     if data.shape[1] != want:
         raise ValueError(f"{path}: {data.shape[1]} columns, but a {robot} gather file has "
@@ -789,4 +809,4 @@ def _load(path, kind, robot):
     # the original's qd column is the goal (the setpoint it followed is not in the file)
     return Recording(t=data[:, 0], q=c[0], dq=c[1], qd=c[2], tau=c[3], x=c[4], dx=c[5],
                      xd=c[6], mode=np.full(len(data), -1), robot=robot,
-                     x_names=tuple(r.x_names), meta=meta)
+                     x_names=x_names or tuple(r.x_names), meta=meta)
