@@ -137,6 +137,7 @@ def test_simulator_refuses_hostile_input_before_changing_state(tmp_path):
 def test_hand_edited_settings_are_refused_at_the_compiled_boundary(i):
     name, fn = EDIT_CASES[i]
     sim = pumasim.Simulator("puma3")
+    sim.line = ((0.6, 0.15, 0.4), (1.0, 0.0, 0.0))      # (mode line needs one to start)
     sim.set_mode("njmove" if "gains" in name else "pfmove" if "obst" in name else "line",
                  *([0.1, 0.2, 0.3] if "gains" in name else [0.6, 0.4, 0.0] if "obst" in name
                    else []))

@@ -58,6 +58,12 @@ def test_every_mode_runs_with_its_goal_kind(robot):
             continue
         goal = {"joint": list(sim.q + 0.05), "op": list(r.x(sim.q + 0.05)),
                 "none": [], "optional": []}[m.goal]
+        if m.line:
+            sim.line = None
+            with pytest.raises(ValueError, match="needs a line"):   # (it dragged the tip
+                sim.set_mode(m.name, *goal)                         # to the origin)
+            tip = r.fk(sim.q)[:3, 3]
+            sim.line = (tip, np.array([1.0, 0.0, 0.0]))
         sim.set_mode(m.name, *goal)
         rec = sim.run_ticks(50)
         assert len(rec) == 50 and rec.status == "ok", m.name

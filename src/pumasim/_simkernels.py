@@ -274,6 +274,31 @@ def _saturate(v, k, dxmax, wmax):
         v[i] *= s
 
 
+def control_helpers(K, q, W, m, mt):
+    """The compiled helpers :func:`control` calls (not inlined), each with values of the
+    types it passes them (the model K, the work arrays W = work(n, m) and their slices; m,
+    mt: the robot's x and task sizes): (dispatcher, values) pairs, the kinematics helpers
+    that the Robot's kernels share first. pumasim._warmup compiles them in this order."""
+    from . import _kernels as kn
+    n = q.shape[0]
+    T, Jg, Jx, X, N3 = W[0], W[15], W[16], W[17], W[18]
+    S = K[7:11]                                     # selection, weights, optype, has_angle
+    return (
+        (kn._chain, (K[0], K[1], q, T)),
+        (kn.jac_geo, (T, n, Jg)),
+        (kn._task_jac, (*S, Jg, Jx[:mt])),
+        (kn._opspace_jac, (*S, T, Jg, Jx[:m])),
+        (kn._opspace_x, (*S, T, q, X[3, :m])),
+        (kn.opspace, (Jx[:mt], W[4], N3[1], N3[0], X[7, :mt], 0.0, W[19][:mt, :mt],
+                      X[5, :mt], X[6, :mt], W[20], W[21])),
+        (_task_error, (K[7], K[9], X[0], X[1], X[2])),
+        (kn._tip_bias, (K[7], K[9], T, n, W[6], W[7], X[7, :mt])),
+        (kn._rnea, (K[5], K[6], W[1], W[2], q, W[9], 0.0, N3[1], W[6], W[7], W[8])),
+        (kn._crba, (K[5], W[1], W[2], W[4], W[3])),
+        (kn._spatial, (K[2], K[3], K[4], T, n, W[1], W[2])),
+        (kn._gravity, (K[6], W[1], W[2], N3[0])))
+
+
 @njit(**_PART)
 def control(Kp, Lp, SPp, k, q, dq, tau, xout, dxout, smin_out, Wp):
     """Built-in control law of the law record L (Law; its flags: pumasim.modes.law_flags:

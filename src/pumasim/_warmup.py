@@ -43,39 +43,17 @@ def _setup():
 
 
 def _helpers_first(sim, args):
-    """Compile the helpers of the control laws one by one before the laws themselves: first
-    those the report's own process needs for its first sections too (the chain, the
-    Jacobians, x), then the others (the op-space terms, the task error, the tip's bias, the
-    RNEA, the mass matrix, the spatial inertias and gravity). Compiled inside the control
-    laws, they came after the laws' typing, and both processes compiled the kinematics
-    helpers at the same time (about 2 CPU-s). The types are those of the values the
-    control laws pass them (the work arrays W and their slices): a helper given other types
-    only compiles a variant for nothing (tests/test_warm.py checks that none recompiles)."""
+    """Compile the control laws' helpers one by one before the laws themselves
+    (_simkernels.control_helpers: the kinematics ones the report's own process needs too
+    come first). Compiled inside the laws, they came after the laws' typing, and both
+    processes compiled the kinematics helpers at the same time (about 2 CPU-s). A helper
+    given other types than the laws pass it would only compile a variant for nothing
+    (tests/test_warm.py checks that none recompiles)."""
     from numba import typeof, types
-    from . import _kernels as kn, _simkernels as sk
+    from . import _simkernels as sk
     K, q, W = args[0], args[5], args[10]
-    n, m, mt = q.shape[0], sim.robot.m, sim.robot.m_task
-    T, Jg, Jx, X, N3 = W[0], W[15], W[16], W[17], W[18]
-    S = K[7:11]                                     # selection, weights, optype, has_angle
-
-    def ty(v):
-        return types.none if v is None else typeof(v)
-    calls = (
-        (kn._chain, (K[0], K[1], q, T)),
-        (kn.jac_geo, (T, n, Jg)),
-        (kn._task_jac, (*S, Jg, Jx[:mt])),
-        (kn._opspace_jac, (*S, T, Jg, Jx[:m])),
-        (kn._opspace_x, (*S, T, q, X[3, :m])),
-        (kn.opspace, (Jx[:mt], W[4], N3[1], N3[0], X[7, :mt], 0.0, W[19][:mt, :mt],
-                      X[5, :mt], X[6, :mt], W[20], W[21])),
-        (sk._task_error, (K[7], K[9], X[0], X[1], X[2])),
-        (kn._tip_bias, (K[7], K[9], T, n, W[6], W[7], X[7, :mt])),
-        (kn._rnea, (K[5], K[6], W[1], W[2], q, W[9], 0.0, N3[1], W[6], W[7], W[8])),
-        (kn._crba, (K[5], W[1], W[2], W[4], W[3])),
-        (kn._spatial, (K[2], K[3], K[4], T, n, W[1], W[2])),
-        (kn._gravity, (K[6], W[1], W[2], N3[0])))
-    for fn, values in calls:
-        fn.compile(tuple(ty(v) for v in values))
+    for fn, values in sk.control_helpers(K, q, W, sim.robot.m, sim.robot.m_task):
+        fn.compile(tuple(types.none if v is None else typeof(v) for v in values))
 
 
 def control():
