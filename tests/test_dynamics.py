@@ -218,20 +218,23 @@ def test_christoffel_coriolis_matrix(name, rng):
         r.coriolis_matrix(q, dq, form="hand")
 
 
+def _kernel_scratch(name):
+    """robot, its kernel model, n and the kernels' scratch (T, S6, Iw, vel, acc, f, zero)."""
+    from pumasim import _kernels as kn
+    r = pumasim.robot(name)
+    T, S6, Iw, _, _, _, vel, acc, f, zero, _, _ = kn.dyn_work.py_func(r.dof)
+    return r, r.kernel_model, r.dof, (T, S6, Iw, vel, acc, f, zero)
+
+
 @pytest.mark.parametrize("name", ["rrr", "puma1", "puma3", "puma560"])
 def test_the_servo_loop_s_gravity_kernel_is_the_rnea_at_rest(name):
     """The servo loop's G (kernels.gravity_torque, the RNEA without the terms that vanish at
     dq = ddq = 0) equals the full RNEA's, bit for bit, for the model's gravity and a tilted
     one."""
     from pumasim import _kernels as kn
-    r = pumasim.robot(name)
-    K = r.kernel_model
-    n = r.dof
+    r, K, n, (T, S6, Iw, vel, acc, f, zero) = _kernel_scratch(name)
     rng = np.random.default_rng(7)
-    T, S6, Iw = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10))
     G, tau = np.empty(n), np.empty(n)
-    vel, acc, f = np.empty((n, 6)), np.empty((n, 6)), np.empty((n + 2, 6))
-    zero = np.zeros(n)
     for g in (K[6], np.array([1.3, -2.1, -9.2])):
         for _ in range(20):
             q = rng.uniform(-3, 3, n)
@@ -250,14 +253,9 @@ def test_the_servo_physics_bias_variant_is_the_full_rnea(name):
     full RNEA at ddq = 0, and the full RNEA's vel and acc are the bodies' velocities (v of
     the last body = J_geo dq in spatial form) and accelerations at ddq = 0."""
     from pumasim import _kernels as kn
-    r = pumasim.robot(name)
-    K = r.kernel_model
-    n = r.dof
+    r, K, n, (T, S6, Iw, vel, acc, f, zero) = _kernel_scratch(name)
     rng = np.random.default_rng(11)
-    T, S6, Iw = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10))
     full, bias = np.empty(n), np.empty(n)
-    vel, acc, f = np.empty((n, 6)), np.empty((n, 6)), np.empty((n + 2, 6))
-    zero = np.zeros(n)
     for gscale in (1.0, 0.0):
         for _ in range(20):
             q, dq = rng.uniform(-3, 3, n), rng.uniform(-2, 2, n)
