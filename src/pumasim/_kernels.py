@@ -648,30 +648,14 @@ def opspace(J, A, B, G, Jdqd, damping, Lam, mu, p, OM, OV):
     return math.sqrt(emin)
 
 
-@njit(**_INL)
+@njit(**_OPT)
 def dyn_work(n):
     """Scratch of the dynamics kernels for n joints: (T, S6, Iw, Ic, A, h, vel, acc, f, zero,
-    rhs, L), allocated once per loop, or per call of the Robot's kernels: views of one
-    allocation (twelve allocations cost a single call about 0.4 us); zero is zeros."""
-    o1 = 16 * (n + 1)               # where each array starts in the allocation
-    o2 = o1 + 6 * n
-    o3 = o2 + 10 * n
-    o4 = o3 + 10 * (n + 1)
-    o5 = o4 + n * n
-    o6 = o5 + n
-    o7 = o6 + 6 * n
-    o8 = o7 + 6 * n
-    o9 = o8 + 6 * (n + 2)
-    o10 = o9 + n
-    o11 = o10 + n
-    buf = np.empty(o11 + n * (n + 1))
-    zero = buf[o9:o10]
-    zero[:] = 0.0
-    return (buf[:o1].reshape((n + 1, 4, 4)), buf[o1:o2].reshape((n, 6)),
-            buf[o2:o3].reshape((n, 10)), buf[o3:o4].reshape((n + 1, 10)),
-            buf[o4:o5].reshape((n, n)), buf[o5:o6], buf[o6:o7].reshape((n, 6)),
-            buf[o7:o8].reshape((n, 6)), buf[o8:o9].reshape((n + 2, 6)), zero,
-            buf[o10:o11], buf[o11:].reshape((n, n + 1)))
+    rhs, L), allocated once per loop."""
+    return (np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10)),
+            np.empty((n + 1, 10)), np.empty((n, n)), np.empty(n), np.empty((n, 6)),
+            np.empty((n, 6)), np.empty((n + 2, 6)), np.zeros(n), np.empty(n),
+            np.empty((n, n + 1)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -786,7 +770,8 @@ def b_rnea(Kf, Q, DQ, DDQ, gscale, out):
         return 1
     K = unpack(Kf)
     N, n = Q.shape
-    T, S6, Iw, _, _, _, vel, acc, f, _, _, _ = dyn_work(n)
+    T, S6, Iw = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10))
+    vel, acc, f = np.empty((n, 6)), np.empty((n, 6)), np.empty((n + 2, 6))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
@@ -800,7 +785,8 @@ def b_crba(Kf, Q, out):
         return 1
     K = unpack(Kf)
     N, n = Q.shape
-    T, S6, Iw, Ic, _, _, _, _, _, _, _, _ = dyn_work(n)
+    T, S6, Iw = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10))
+    Ic = np.empty((n + 1, 10))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
@@ -814,7 +800,7 @@ def b_coriolis(Kf, Q, DQ, out):
         return 1
     K = unpack(Kf)
     N, n = Q.shape
-    T, S6, Iw, _, _, _, _, _, _, _, _, _ = dyn_work(n)
+    T, S6, Iw = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
@@ -848,7 +834,9 @@ def b_energy(Kf, Q, DQ, out):
     K = unpack(Kf)
     N, n = Q.shape
     mass, com, g = K[2], K[3], K[6]
-    T, S6, Iw, Ic, A, _, _, _, _, _, _, _ = dyn_work(n)
+    T, S6, Iw = np.empty((n + 1, 4, 4)), np.empty((n, 6)), np.empty((n, 10))
+    Ic = np.empty((n + 1, 10))
+    A = np.empty((n, n))
     for k in range(N):
         chain(K, Q[k], T)
         spatial(K, T, n, S6, Iw)
