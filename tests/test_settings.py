@@ -171,3 +171,17 @@ def test_mode_durations_and_times_out_of_range_are_refused():
     sim.set_mode("njmove", 0.1, 0.1, 0.1, duration=0)
     rec = sim.run(0.01)
     assert rec.status == "ok" and np.all(rec.qd == 0.1)
+
+
+def test_constructor_gains_are_checked_and_go_over_the_defaults():
+    """Simulator(gains=...) takes {mode: (kp, kv)} over the defaults, checked when built
+    (gains=5 was accepted, and every later run failed naming sim.gains)."""
+    for bad, what in [(5, "must be a dict"), ({"proj2": 3}, "must be a pair"),
+                      ({"fly": (1, 2)}, "unknown mode"), ({"proj2": ([1, 2], 1)}, "kp")]:
+        with pytest.raises(ValueError, match=what):
+            pumasim.Simulator("puma3", gains=bad)
+    sim = pumasim.Simulator("puma3", gains={"njmove": ([100] * 3, 20)})
+    np.testing.assert_array_equal(sim.gains["njmove"][1], [20.0] * 3)
+    assert "proj2" in sim.gains                        # (the other modes keep theirs)
+    sim.set_mode("njmove", 0.1, 0.1, 0.1)
+    assert sim.run(0.01).status == "ok"

@@ -626,7 +626,21 @@ class Simulator:
         self.spring = None            # (body, point(3), dest(3), springk)
         self.obstacles = []           # spheres (centre(3), radius)
         self.line = None              # (point(3), direction(3))
-        self.gains = default_gains(r.name) if gains is None else gains
+        self.gains = default_gains(r.name)
+        if gains is not None:         # {mode: (kp, kv)} over the defaults, checked now
+            if not isinstance(gains, dict):
+                raise InputError(f"gains must be a dict {{mode: (kp, kv)}}, got {gains!r}")
+            for mode, pair in gains.items():
+                if mode not in MODE_TABLE:
+                    raise InputError(f"gains: unknown mode {mode!r}")
+                try:
+                    kp, kv = pair
+                except (TypeError, ValueError):
+                    raise InputError(f"gains[{mode!r}] must be a pair (kp, kv), got "
+                                     f"{pair!r}") from None
+                size = gain_size(mode, r)
+                self.gains[mode] = (check_gains("kp", kp, size, mode),
+                                    check_gains("kv", kv, size, mode))
         self.user_laws, self.user_inits = {}, {}
         self.compiled_laws = {}       # mode -> CompiledLaw (pumasim.servostate)
         self._py_layouts, self._law_siblings = {}, {}
