@@ -278,3 +278,14 @@ def test_course_proj3_profile_unchanged():
     th, dth, _ = prof.sample(t)
     np.testing.assert_allclose(th[:, 0], want, atol=1e-12)
     np.testing.assert_allclose(dth[:, 0], [0, 2 * a, 5 * a, 5 * a, 2.5 * a, 0, 0], atol=1e-12)
+
+
+def test_limits_and_segments_too_small_for_floats_are_refused():
+    """A via segment of 1e-300 s gave NaN coefficients, a limit of 1e-300 an OverflowError:
+    both are refused by name, with the smallest accepted value."""
+    with pytest.raises(TrajectoryError, match="at least 1e-09 s"):
+        CubicVia([[0], [1], [2]], [0, 1e-300, 1])
+    with pytest.raises(TrajectoryError, match="dqmax must be > 0 and at least 1e-09"):
+        CubicVia.from_limits([[0, 0], [1, 1]], [1e-300, 1], [1, 1])
+    assert np.all(np.isfinite(CubicVia([[0], [1], [2]], [0, 1e-6, 1]).sample(
+        np.linspace(0, 1, 5))[0]))

@@ -47,10 +47,17 @@ def _vec(name, v, n=None):
     return a if n is None else np.broadcast_to(a, (n,)).copy()
 
 
+LIMIT_MIN = 1e-9      # a speed or acceleration limit below this is a typo (1e-300 overflowed)
+SEGMENT_MIN = 1e-9    # s: a shorter segment has no finite cubic in floats (1e-300: NaN)
+
+
 def _positive(name, v, n):
     a = _vec(name, v, n)
     if np.any(a <= 0):
         raise TrajectoryError(f"{name} must be > 0, got {a.tolist()}")
+    if np.any(a < LIMIT_MIN):
+        raise TrajectoryError(f"{name} must be > 0 and at least {LIMIT_MIN:g}, got "
+                              f"{a.tolist()}")
     return a
 
 
@@ -260,6 +267,9 @@ class CubicVia(_Profile):
             raise TrajectoryError("points and times must be finite")
         if np.any(np.diff(T) <= 0):
             raise TrajectoryError(f"times must be strictly increasing, got {T.tolist()}")
+        if np.any(np.diff(T) < SEGMENT_MIN):
+            raise TrajectoryError(f"times must be strictly increasing, by at least "
+                                  f"{SEGMENT_MIN:g} s from point to point, got {T.tolist()}")
         if velocities is None:
             velocities = "heuristic"
         if isinstance(velocities, str):
