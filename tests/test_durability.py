@@ -548,3 +548,9 @@ def test_a_compiled_law_that_never_returns_still_ends_on_sigterm(tmp_path):
     assert STUCK_S <= time.monotonic() - t0 < STUCK_S + 10
     assert "has not returned from compiled code" in err
     assert load_recording(tmp_path / "lc.csv.part").status == "interrupted"
+
+
+def test_a_file_name_too_long_for_the_file_system_is_a_save_error(tmp_path):
+    rec = _rec(0.02)
+    with pytest.raises(SaveError, match="too long"):
+        rec.save(tmp_path / ("a" * 300 + ".csv"))

@@ -225,12 +225,17 @@ def _default_x_names(robot):
 def _check_folder(path):
     path = Path(path)
     d = path.parent
-    if not d.exists():
-        raise SaveError(f"cannot write {str(path)!r}: folder {str(d)!r} does not exist")
-    if not d.is_dir():
-        raise SaveError(f"cannot write {str(path)!r}: {str(d)!r} is not a folder")
-    if path.is_dir():
-        raise SaveError(f"cannot write {str(path)!r}: it is a folder")
+    try:
+        if not d.exists():
+            raise SaveError(f"cannot write {str(path)!r}: folder {str(d)!r} does not exist")
+        if not d.is_dir():
+            raise SaveError(f"cannot write {str(path)!r}: {str(d)!r} is not a folder")
+        if path.is_dir():
+            raise SaveError(f"cannot write {str(path)!r}: it is a folder")
+    except SaveError:
+        raise
+    except OSError as e:            # (a name too long for the file system, say)
+        raise SaveError(f"cannot write {str(path)!r}: {e.strerror or e}") from None
 
 
 def check_writable(path):
