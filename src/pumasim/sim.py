@@ -29,9 +29,9 @@ import numpy as np
 from . import _simkernels as sk
 from . import orientation as ori
 from .modes import MODES as MODE_TABLE, NAMES, gain_size, law_flags
-from .servostate import (FAILURES, LawCompileError, PythonLawLayout, announce_loop,
-                         compile_law, fill_state, loop_functions, prepare_loop, python_tick,
-                         run_loop)
+from .servostate import (FAIL_RAISED, FAILURES, LawCompileError, PythonLawLayout,
+                         announce_loop, compile_law, fill_state, loop_functions, prepare_loop,
+                         python_tick, run_loop)
 from .settings import Settings, check_gains, setting_property, validate
 from .recording import RECORD_FIELDS, RECORD_LAYOUT, Recording, row_width
 from .robot import InputError, Robot, check_vec, robot as get_robot
@@ -1343,8 +1343,11 @@ class Simulator:
             spk = tuple(a[done] for a in sp)
             if self._call_user(compiled.python, sp=spk) is not None:
                 code = status - sk.LAW_FAILED
-                self._fail_user(compiled.python, f"the compiled law "
-                                f"{FAILURES.get(code, f'failed ({code})')}")
+                why = FAILURES.get(code, f"failed ({code})")
+                if code == FAIL_RAISED:     # (the same law in Python did not raise)
+                    why += (" that the same law in Python does not (compiled, state.data is "
+                            "64 floats, not a dict, and an index past an array raises)")
+                self._fail_user(compiled.python, f"the compiled law {why}")
             return self._run_chunk(nt - done, commit)
         return status
 
