@@ -554,3 +554,56 @@ def test_a_file_name_too_long_for_the_file_system_is_a_save_error(tmp_path):
     rec = _rec(0.02)
     with pytest.raises(SaveError, match="too long"):
         rec.save(tmp_path / ("a" * 300 + ".csv"))
+
+
+def _python_law(tmp_path):
+    (tmp_path / "laws.py").write_text("def half(s):\n    return 0.5 * s.G\n")
+    sim = pumasim.Simulator("puma3")
+    sim.load_controller(tmp_path / "laws.py", compile=False)
+    sim.set_mode("half")
+    return sim
+
+
+def test_a_signal_right_after_a_python_laws_tick_keeps_state_and_rows_together(
+        tmp_path, monkeypatch):
+    """A signal that comes during a Python law's compiled tick lands right after it: the
+    tick ran (q moved, its row written) before t advanced. The rows kept, t and q all
+    describe the same tick (q was one tick ahead)."""
+    import pumasim.sim as S
+    sim = _python_law(tmp_path)
+    orig, calls = S.python_tick, []
+
+    def tick_then_signal(*a):
+        code = orig(*a)
+        calls.append(1)
+        if len(calls) == 100:
+            signal.raise_signal(signal.SIGINT)     # (lands before `code` is assigned)
+        return code
+    monkeypatch.setattr(S, "python_tick", tick_then_signal)
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(1.0)
+    ticks = int(round(sim.t / sim.dt))
+    assert ticks == len(sim.recording) == 100
+    monkeypatch.undo()
+    ref = _python_law(tmp_path)
+    ref.run_ticks(ticks)
+    np.testing.assert_array_equal(sim.q, ref.q)
+
+
+@pytest.mark.parametrize("where", ["_rec", "concatenate"])
+def test_a_signal_as_a_run_ends_keeps_and_saves_every_tick(tmp_path, monkeypatch, where):
+    """The end of a run (a Python law's last piece, the recording's concatenation, its
+    keeping and save) runs with signals held: a signal there (as a re-sent Ctrl-C did after
+    a cold compile) kept no rows, wrote no file and left a .part that blocked the next run."""
+    from pumasim.sim import Simulator
+    sim = _python_law(tmp_path)
+    if where == "_rec":
+        _signal_at(monkeypatch, Simulator, "_rec", after=0)
+    else:
+        _signal_at(monkeypatch, pumasim.Recording, "concatenate", after=0)
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(0.3, out=tmp_path / "r.csv")
+    ticks = int(round(sim.t / sim.dt))
+    assert ticks == 150 and len(sim.recording) == ticks
+    assert len(load_recording(tmp_path / "r.csv")) == ticks
+    assert not (tmp_path / "r.csv.part").exists()

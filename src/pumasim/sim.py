@@ -33,7 +33,7 @@ from .servostate import (FAIL_RAISED, FAILURES, LawCompileError, PythonLawLayout
                          announce_loop, compile_law, fill_state, loop_functions, prepare_loop,
                          python_tick, run_loop)
 from .settings import Settings, check_gains, setting_property, validate
-from .recording import RECORD_FIELDS, RECORD_LAYOUT, Recording, row_width
+from .recording import RECORD_FIELDS, RECORD_LAYOUT, Recording, SaveError, row_width
 from .robot import InputError, Robot, check_vec, robot as get_robot
 from .trajectory import LSPB, Circle, ConstantRate, Cubic, min_duration
 from ._signals import first_call_safe, signals_held
@@ -1156,9 +1156,6 @@ class Simulator:
         r = self.robot
         run_meta = {"dt": self.dt, "substeps": self.substeps, "friction": int(self.friction),
                     "torque_limits": int(self.torque_limits)}
-        stream = None if out is None else RecordingStream(
-            out, r.name, r.dof, self.op_robot.m, self.modes, self.op_robot.x_names,
-            meta=run_meta)
         failures0 = self._law_failures[0]
         # a first compile says so (before a progress bar): the loop with the law's parts
         # (as _run_chunk runs it), or a Python law's tick
@@ -1169,7 +1166,7 @@ class Simulator:
                                                   sk.physics_tick))
         else:
             announce_loop(loop_functions(compiled.fn if compiled else None))
-        chunks, err, stop = [], None, None
+        chunks, err, stop, stream = [], None, None, None
         bar = None
         done = 0
 
@@ -1184,6 +1181,15 @@ class Simulator:
             done += ticks
             if _sink is not None and len(rec):
                 _sink(rec)
+        if out is not None:         # (refused, or a signal meanwhile: no .part left behind)
+            try:
+                with signals_held():
+                    stream = RecordingStream(out, r.name, r.dof, self.op_robot.m, self.modes,
+                                             self.op_robot.x_names, meta=run_meta)
+            except BaseException:
+                if stream is not None:
+                    stream.discard()
+                raise
         try:
             if progress:
                 from tqdm.auto import tqdm
@@ -1208,11 +1214,27 @@ class Simulator:
         finally:
             if bar is not None:
                 bar.close()
+        with signals_held():    # what was run is kept, saved and (diverged) put to rest whole
+            rec, msg = self._end_run(chunks, run_meta, in_memory, out, stream, keep, err, stop,
+                                     failures0, done)
+        if stop is not None:
+            with contextlib.suppress(AttributeError):
+                stop.recording = rec            # for a caller with keep=False
+            raise stop
+        if err is not None:
+            raise SimulationError(msg, recording=rec, tick=int(round(self.t / self.dt)))
+        return rec
+
+    def _end_run(self, chunks, run_meta, in_memory, out, stream, keep, err, stop, failures0,
+                 done):
+        """The end of :meth:`run` (with signals held): the run's Recording and its message;
+        kept in ``sim.recording``, saved to ``out``, and after a divergence the arm put to
+        rest in float."""
         chunks = [c for c in chunks if len(c)]
         rec = Recording.concatenate(chunks) if chunks else \
             self._rec(self._empty_rec(0), 0, self.mode)
         rec.meta.update(run_meta)
-        if not in_memory:
+        if not in_memory and stream is not None:
             rec.meta.update({"streamed": str(out), "rows": stream.rows})
         msg = None
         if err is not None:
@@ -1237,11 +1259,17 @@ class Simulator:
         if keep and in_memory:
             self.recording = rec if self.recording is None else \
                 Recording.concatenate([self.recording, rec])
-        if stream is not None:
+        if stream is not None and stop is not None and done == 0:
+            stream.discard()            # stopped before a tick: nothing to save, FILE alone
+        elif stream is not None:
             try:
                 if in_memory:
                     stream.close()
-                    rec.save(out)
+                    try:
+                        rec.save(out)
+                    except OSError as e:        # (the rows stay in the .part: say so)
+                        raise SaveError(f"{e}; the ticks are kept in {str(stream.part)!r}") \
+                            from None
                     stream.discard()
                 else:
                     stream.finish(rec.status, rec.meta.get("error"), meta=rec.meta)
@@ -1253,12 +1281,7 @@ class Simulator:
                 self.events.append((self.t, f"could not save {out}: {e}"))
                 if msg is not None:
                     msg = f"{msg}; could not save {out}: {e}"
-        if stop is not None:
-            with contextlib.suppress(AttributeError):
-                stop.recording = rec            # for a caller with keep=False (LiveSim)
-            raise stop
         if err is not None:
-            tick = int(round(self.t / self.dt))
             # at rest where the arm was last finite (no jump to the limits or to zero)
             q = self.q
             if not np.all(np.isfinite(q)):
@@ -1266,8 +1289,7 @@ class Simulator:
                 q = rec.q[fin[-1]] if len(fin) else np.zeros_like(q)
             self.q, self.dq = np.array(q, float), np.zeros_like(q)
             self.set_mode("float")
-            raise SimulationError(msg, recording=rec, tick=tick)
-        return rec
+        return rec, msg
 
     def _empty_rec(self, N):
         width = {"joint": self.robot.dof, "op": self.robot.m}
@@ -1406,35 +1428,52 @@ class Simulator:
         def part(rows):
             sel = slice((-k0) % every, rows, every)
             return self._rec({a: v[sel] for a, v in S.items()}, len(S["t"][sel]), mode, goal)
+        tcol = S["t"]
+        kept = False            # (each piece is kept once, with signals held)
         try:
             for k in range(nt):
                 self._t = t0 + k * dt
+                tcol[k] = math.nan      # (set by the tick: it ran, if a signal follows it)
                 tau = self._call_user(fn, sp=_IN_BUFFER, buf=L.state, layout=lay,
                                       constants=constants)
                 if tau is None:
                     # the law failed at this tick (reported; the mode is now float): keep
                     # the ticks recorded so far and run the rest of the chunk in float
-                    commit(part(k), k)
+                    with signals_held():
+                        commit(part(k), k)
+                        kept = True
                     return self._run_chunk(nt - k, commit)
                 code = python_tick(K, P, L, SP, k, self._q, self._dq, float(self._t),
                                    np.ascontiguousarray(tau), R, W)
                 if code == sk.TAU_NONFINITE:
-                    commit(self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode, goal),
-                           k)
+                    with signals_held():
+                        commit(self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode,
+                                         goal), k)
+                        kept = True
                     return sk.DIVERGED
                 self._t = t0 + (k + 1) * dt
                 if code != sk.OK:
-                    commit(self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode, goal),
-                           k + 1)
+                    with signals_held():
+                        commit(self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode,
+                                         goal), k + 1)
+                        kept = True
                     return code
+            with signals_held():
+                commit(part(nt), nt)
+                kept = True
         except BaseException:
             # Ctrl-C or a signal inside the law or between ticks: keep the ticks the state
-            # has advanced past (those recorded), then let it go on
-            with signals_held():
-                k = int(round((self._t - t0) / dt))
-                commit(part(k), k)
+            # has advanced past (those recorded), then let it go on. A signal that came
+            # during a tick's compiled call lands right after it: the tick ran (its row is
+            # written, q and dq moved) though t was not advanced yet
+            if not kept:
+                with signals_held():
+                    k = int(round((self._t - t0) / dt))
+                    if k < nt and not math.isnan(tcol[k]):
+                        k += 1
+                        self._t = t0 + k * dt
+                    commit(part(k), k)
             raise
-        commit(part(nt), nt)
         return sk.OK
 
 
