@@ -506,7 +506,7 @@ def test_a_part_file_left_by_a_killed_run_is_not_overwritten(tmp_path):
     st.append(sim.run(0.1))
     st.flush()                                       # (and then the process "dies")
     before = (tmp_path / "run.csv.part").read_bytes()
-    with pytest.raises(SaveError, match="did not finish"):
+    with pytest.raises(SaveError, match="was not finished"):
         sim.run(0.1, out=tmp_path / "run.csv")
     assert (tmp_path / "run.csv.part").read_bytes() == before
     assert len(load_recording(tmp_path / "run.csv.part")) == 50
@@ -536,8 +536,12 @@ def test_a_compiled_law_that_never_returns_still_ends_on_sigterm(tmp_path):
     (tmp_path / "loop.py").write_text("def proj2(state):\n    x = 0.0\n"
                                       "    while x >= 0:\n        x += 1.0\n"
                                       "    return state.G\n")
-    p = _cli(["run", "proj2", "--controller", "loop.py", "--duration", "1", "--out",
-              "lc.csv", "--quiet"], tmp_path)
+    stuck = 3.0                                      # (PUMASIM_STUCK_S; STUCK_S is 30)
+    assert STUCK_S == 30.0
+    p = subprocess.Popen([sys.executable, "-m", "pumasim.cli", "run", "proj2", "--controller",
+                          "loop.py", "--duration", "1", "--out", "lc.csv", "--quiet"],
+                         cwd=tmp_path, env=dict(ENV, PUMASIM_STUCK_S=str(stuck)),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert _wait_for(lambda: (tmp_path / "lc.csv.part").exists())
     import time
     time.sleep(2.0)                                  # (the law compiles, then loops)
@@ -545,7 +549,7 @@ def test_a_compiled_law_that_never_returns_still_ends_on_sigterm(tmp_path):
     p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 143, err
-    assert STUCK_S <= time.monotonic() - t0 < STUCK_S + 10
+    assert stuck <= time.monotonic() - t0 < stuck + 10
     assert "has not returned from compiled code" in err
     assert load_recording(tmp_path / "lc.csv.part").status == "interrupted"
 
@@ -607,3 +611,29 @@ def test_a_signal_as_a_run_ends_keeps_and_saves_every_tick(tmp_path, monkeypatch
     assert ticks == 150 and len(sim.recording) == ticks
     assert len(load_recording(tmp_path / "r.csv")) == ticks
     assert not (tmp_path / "r.csv.part").exists()
+
+
+WATCH = r"""
+import os, signal, sys, time
+from pumasim.recording import Interrupted, interrupts
+with interrupts() as sig:
+    signal.signal(signal.SIGUSR1, lambda *a: None)      # another handler's signal
+    os.kill(os.getpid(), signal.SIGUSR1)
+    try:                                                # a Ctrl-C handled, then re-armed
+        os.kill(os.getpid(), signal.SIGINT)             # (as the prompt does)
+        time.sleep(0.5)
+    except Interrupted:
+        sig.rearm()
+    time.sleep(2.0)
+print("alive")
+"""
+
+
+def test_the_watchdog_leaves_handled_and_other_signals_alone(tmp_path):
+    """The watchdog ends only a process whose handler did not run for one of its signals:
+    not for another handler's signal (SIGUSR1 killed it), nor for a Ctrl-C the handler ran
+    before the watchdog saw it, then re-armed (it waited for a second handling)."""
+    (tmp_path / "w.py").write_text(WATCH)
+    p = subprocess.run([sys.executable, str(tmp_path / "w.py")], capture_output=True,
+                       text=True, timeout=60, env=dict(ENV, PUMASIM_STUCK_S="0.5"))
+    assert p.returncode == 0 and p.stdout.strip() == "alive", (p.returncode, p.stderr)

@@ -100,7 +100,11 @@ class Interrupted(KeyboardInterrupt):
 from ._signals import raise_is_safe, redeliver, signals_held  # noqa: E402,F401
 
 
-STUCK_S = 5.0     # s a signal may wait for the main thread before the process exits anyway
+# s a signal may wait for the main thread before the process exits anyway: longer than any
+# honest compiled chunk (signals wait for the end of one: 4096 ticks, 6.5 s for a compiled
+# law of 1.6 ms a tick, 11 s for a puma560 at 1000 substeps)
+STUCK_S = float(os.environ.get("PUMASIM_STUCK_S", 30.0))   # (tests shorten it)
+_WATCHED = (2, 15, 1)     # SIGINT, SIGTERM, SIGHUP: the handler's signals
 
 
 class _Signals:
@@ -113,12 +117,15 @@ class _Signals:
     code (a compiled user law that never returns) made the process deaf to Ctrl-C and
     SIGTERM, SIGKILL the only way out. When the handler has not run :data:`STUCK_S` seconds
     after a first signal, the watchdog says so and ends the process with the signal's exit
-    code; what a run streamed stays in its ``.part`` file."""
+    code; the chunks a run finished stay in its ``.part`` file. The interactive prompt's
+    line editor (prompt_toolkit, through asyncio) takes the wakeup fd over: there the
+    watchdog hears nothing, and Ctrl-C is the editor's."""
 
     def __init__(self):
         self.raised = None
         self._old = {}
-        self._heard = 0          # signals the handler ran for (the watchdog compares)
+        self._heard = 0          # signals the handler ran for, and that the watchdog saw:
+        self._seen = 0           # a signal seen and not yet handled is _seen > _heard
         self._wake = None
 
     def _handler(self, signum, frame):
@@ -173,22 +180,26 @@ class _Signals:
                 with contextlib.suppress(OSError):
                     os.close(r)
                 return
+            mine = [b for b in got if b in _WATCHED]     # (another handler's signals pass)
+            if not mine:
+                continue
+            self._seen += len(mine)
             if self.raised is not None:      # (handled already: what runs now is the save,
                 continue                     # which a second signal must not cut short)
-            heard = self._heard
             deadline = time.monotonic() + STUCK_S
             while time.monotonic() < deadline:
-                if self._heard > heard or self._wake is None:
+                # handled (the handler may have run before this thread saw the signal)
+                if self._heard >= self._seen or self._wake is None:
                     break
                 time.sleep(0.05)
             else:
-                signum = got[-1]
+                signum = mine[-1]
                 name = Interrupted(signum).name
                 with contextlib.suppress(Exception):
                     sys.stderr.write(f"pumasim: {name}: the main thread has not returned from "
                                      f"compiled code for {STUCK_S:g} s (a compiled law that "
-                                     f"never returns?): exiting; a run's ticks so far stay "
-                                     f"in its .part file\n")
+                                     f"never returns?): exiting; the chunks a run finished "
+                                     f"stay in its .part file\n")
                     sys.stderr.flush()
                 os._exit(128 + signum)
 
@@ -504,10 +515,10 @@ class RecordingStream:
             self._fh = open(self.part, "xb")
         except FileExistsError:
             raise SaveError(f"{str(self.part)!r} holds the ticks of a recording to "
-                            f"{str(self.target)!r} that did not finish (its process was "
-                            f"killed): read it with pumasim.load_recording, or move or "
-                            f"delete it, before recording to {str(self.target)!r} again") \
-                from None
+                            f"{str(self.target)!r} that was not finished (its process was "
+                            f"killed, or its save failed): read it with "
+                            f"pumasim.load_recording, or move or delete it, before "
+                            f"recording to {str(self.target)!r} again") from None
         except OSError as e:
             raise SaveError(f"cannot write {str(self.target)!r}: {e.strerror or e}") from None
         try:

@@ -88,7 +88,7 @@ def split_elbow(robot, mode, args):
     text, names = args[-1], branch_names(r)
     if isnum(text):
         v = float(text)
-        if v != int(v) or not 0 <= v < len(names):
+        if not math.isfinite(v) or v != int(v) or not 0 <= v < len(names):
             raise InputError(f"ELBOW number must be an integer 0..{len(names) - 1} "
                              f"({', '.join(f'{i} {n}' for i, n in enumerate(names))}), "
                              f"got {text!r}")
@@ -1547,6 +1547,9 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     ``threads``: how many threads run the runs locally (default: one per core).
     """
     N = batch_runs(mode, q0, dq0, kp, kv, controller)
+    if mode in MODE_TABLE and MODE_TABLE[mode].line:
+        raise InputError(f"simulate_batch cannot run mode {mode}: it needs a line "
+                         f"(Simulator.line), which a batch has no way to give")
     duration, dt = check_duration(duration), check_dt(dt)
     record_every = check_record_every(record_every)
     if threads is not None and (isinstance(threads, bool) or
