@@ -176,6 +176,22 @@ def compile_law(fn, robot, k, siblings=(), key=None):
     return out
 
 
+@contextlib.contextmanager
+def _all_bounds_checked():
+    """numba's bounds checks on for every function compiled meanwhile: a law's ``@njit``
+    helpers compile (on first use) inside its compile, with their own options, and one that
+    indexed past ``state.data`` segfaulted. A helper compiled before, elsewhere, stays as it
+    was. (numba's process-wide switch: a kernel of pumasim compiling at the same moment on
+    another thread would be checked too, a little slower, and cached apart.)"""
+    from numba.core import config
+    old = config.BOUNDSCHECK
+    config.BOUNDSCHECK = 1
+    try:
+        yield
+    finally:
+        config.BOUNDSCHECK = old
+
+
 def _compile_law(fn, robot, k, siblings):
     from numba import njit
     from numba.core.errors import NumbaError, UnsupportedBytecodeError
@@ -214,7 +230,8 @@ def _compile_law(fn, robot, k, siblings):
         ns = {"CompiledState": CompiledState, "user": user, "math": __import__("math"),
               "carray": carray, "_at": _at}
         exec(compile(src, f"<compiled law {getattr(fn, '__name__', '?')}>", "exec"), ns)
-        wrapper = njit(LAW_SIG)(ns["law_wrapper"])
+        with _all_bounds_checked():     # (the law's own @njit helpers compile now too)
+            wrapper = njit(LAW_SIG)(ns["law_wrapper"])
     except (NumbaError, UnsupportedBytecodeError) as e:   # (e.g. an import in the law)
         import re
         first = re.sub(r"\x1b\[[0-9;]*m", "", str(e)).strip().splitlines()
