@@ -53,3 +53,15 @@ def said(sh):
     text = "\n".join(sh.lines)
     sh.lines.clear()
     return text
+
+
+def law_sim(tmp_path, source, mode, compile=True, robot="puma3"):
+    """A Simulator with the law file ``source`` (written to tmp_path/laws.py) loaded
+    (``compile`` as load_controller's) and in ``mode``."""
+    import pumasim
+    f = tmp_path / "laws.py"
+    f.write_text(source)
+    sim = pumasim.Simulator(robot)
+    sim.load_controller(f, compile=compile)
+    sim.set_mode(mode)
+    return sim

@@ -301,14 +301,10 @@ def test_a_law_numba_cannot_read_runs_in_python_and_a_refusal_changes_nothing(tm
 def test_a_laws_own_njit_helper_is_bounds_checked_too(tmp_path):
     """A law's @njit helper compiles inside the law's compile, bounds-checked as the law:
     one that wrote past state.data segfaulted the process."""
-    f = tmp_path / "laws.py"
-    f.write_text("from numba import njit\n"
-                 "@njit\n"
-                 "def poke(d, i):\n    d[i] = 1.0\n    return d[0]\n"
-                 "def proj2(s):\n    poke(s.data, 50000000)\n    return s.G\n")
-    sim = pumasim.Simulator("puma3")
-    sim.load_controller(f, compile=True)
-    sim.set_mode("proj2")
+    from helpers import law_sim
+    sim = law_sim(tmp_path, "from numba import njit\n@njit\n"
+                  "def poke(d, i):\n    d[i] = 1.0\n    return d[0]\n"
+                  "def proj2(s):\n    poke(s.data, 50000000)\n    return s.G\n", "proj2")
     rec = sim.run(0.05)
     assert rec.status == "law failed" and sim.mode == "float"
     np.testing.assert_allclose(rec.tau, sim.robot.gravity(rec.q), atol=1e-12)

@@ -10,7 +10,7 @@ import pytest
 
 import pumasim
 from pumasim.live import BLOCK, LiveSim
-from helpers import wait_until
+from helpers import law_sim, wait_until
 from pumasim.recording import (RecordingStream, SaveError, atomic_write, load_recording)
 
 FORMATS = ("csv", "npz", "mat", "txt")
@@ -437,17 +437,10 @@ def test_a_signal_while_a_chunk_is_kept_loses_no_ticks(tmp_path, monkeypatch, wh
 def test_a_signal_inside_a_python_law_keeps_the_ticks_of_its_chunk(tmp_path):
     """Ctrl-C inside a Python law (here: its 1000th call, mid-chunk) ends the run with the
     ticks before it recorded: the state and the recording agree."""
-    law = tmp_path / "laws.py"
-    law.write_text("import signal\n"
-                   "calls = [0]\n"
-                   "def slow(s):\n"
-                   "    calls[0] += 1\n"
-                   "    if calls[0] == 1000:\n"
-                   "        signal.raise_signal(signal.SIGINT)\n"
-                   "    return s.G\n")
-    sim = pumasim.Simulator("puma3")
-    sim.load_controller(law, compile=False)
-    sim.set_mode("slow")
+    sim = law_sim(tmp_path, "import signal\ncalls = [0]\ndef slow(s):\n"
+                  "    calls[0] += 1\n    if calls[0] == 1000:\n"
+                  "        signal.raise_signal(signal.SIGINT)\n    return s.G\n", "slow",
+                  compile=False)
     with pytest.raises(KeyboardInterrupt):
         sim.run(20.0, out=tmp_path / "run.csv")
     ticks = int(round(sim.t / sim.dt))
@@ -561,11 +554,7 @@ def test_a_file_name_too_long_for_the_file_system_is_a_save_error(tmp_path):
 
 
 def _python_law(tmp_path):
-    (tmp_path / "laws.py").write_text("def half(s):\n    return 0.5 * s.G\n")
-    sim = pumasim.Simulator("puma3")
-    sim.load_controller(tmp_path / "laws.py", compile=False)
-    sim.set_mode("half")
-    return sim
+    return law_sim(tmp_path, "def half(s):\n    return 0.5 * s.G\n", "half", compile=False)
 
 
 def test_a_signal_right_after_a_python_laws_tick_keeps_state_and_rows_together(
