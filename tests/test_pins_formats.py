@@ -239,3 +239,12 @@ def test_a_gather_file_in_another_orientation_reads_back(tmp_path):
     pumasim.Simulator("puma560").run(0.02).save(tmp_path / "q.txt")
     assert not (tmp_path / "q.txt").read_text().startswith("%")
     assert pumasim.load_recording(tmp_path / "q.txt").m == 7
+
+
+def test_a_gather_file_of_a_robot_its_columns_would_not_name_reads_back(tmp_path):
+    """rrr's gather text has puma3's 22 columns: it gets the header line, so it reads back
+    as rrr (it read as puma3)."""
+    sim = pumasim.Simulator("rrr")
+    sim.set_mode("njmove", 0.1, 0.2, 0.3)
+    sim.run(0.02).save(tmp_path / "r.txt")
+    assert pumasim.load_recording(tmp_path / "r.txt").robot == "rrr"

@@ -224,6 +224,11 @@ def interrupts():
     return _Signals()
 
 
+# the robot a header-less gather text is read as, by its column count (the original's
+# files have no header; a file of another robot gets one: Recording.save)
+GATHER_ROBOTS = {22: "puma3", 8: "puma1", 29: "puma4", 46: "puma560"}
+
+
 def _default_x_names(robot):
     """The x names of ``robot`` (a name) in its default orientation; () if unknown."""
     try:
@@ -461,7 +466,9 @@ class Recording:
             if self.status != "ok":
                 head += [f"status={_quote(self.status)}",
                          f"error={_quote(self.meta.get('error', ''))}"]
-            if self.x_names and tuple(self.x_names) != _default_x_names(self.robot):
+            if (self.x_names and tuple(self.x_names) != _default_x_names(self.robot)) or \
+                    GATHER_ROBOTS.get(data.shape[1]) != self.robot:
+                # (or a robot the column count would not name: an rrr read back as puma3)
                 # x in another orientation than the robot's default: its width and names
                 # (else the file could not be read back: 43 columns for a puma560)
                 head += [f"robot={_quote(self.robot)}",
@@ -810,7 +817,7 @@ def _load(path, kind, robot):
     x_names = tuple(meta.pop("x_names").split(",")) if meta.get("x_names") else None
     robot = robot or meta.pop("robot", None)
     if robot is None:
-        robot = {22: "puma3", 8: "puma1", 29: "puma4", 46: "puma560"}.get(data.shape[1])
+        robot = GATHER_ROBOTS.get(data.shape[1])
         if robot is None:
             raise ValueError(f"{path}: {data.shape[1]} columns; pass robot= to read it")
     meta.pop("robot", None)

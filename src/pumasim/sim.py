@@ -229,7 +229,9 @@ def _in_range(name, value, lo, hi, what="a number", unit=""):
     """A real number in [lo, hi], else InputError naming the value and the range."""
     v = _real(name, value)
     if not lo <= v <= hi:
-        raise InputError(f"{name} must be {what} in [{lo:g}, {hi:g}]{unit}, got {value!r}")
+        got = f"{value!r}" + (f" (= {v!r} as a float64)" if isinstance(value, np.floating)
+                              else "")
+        raise InputError(f"{name} must be {what} in [{lo:g}, {hi:g}]{unit}, got {got}")
     return v
 
 
@@ -243,8 +245,10 @@ def _count(name, value, lo, hi):
 
 # the servo settings the constructor, their setters and simulate_batch check (one place)
 def check_dt(v):
-    if isinstance(v, (int, float, np.integer, np.floating)) and not 1e-5 <= v <= 0.1:
-        raise InputError(f"dt must be a servo period in [1e-5, 0.1] s, got {v!r}")
+    if isinstance(v, (int, float, np.integer, np.floating)) and not 1e-5 <= float(v) <= 0.1:
+        raise InputError(f"dt must be a servo period in [1e-5, 0.1] s, got {v!r}" +
+                         (f" (= {float(v)!r} as a float64)" if isinstance(v, np.floating)
+                          else ""))
     return _in_range("dt", v, 1e-5, 0.1, "a servo period", " s")
 
 
