@@ -703,14 +703,15 @@ def _sniff(path):
     text = head.decode("ascii", errors="replace")
     first = next((ln for ln in text.splitlines() if ln.strip() and not ln.startswith("%")), "")
     if "\t" in first or (first and "," not in first and
-                         all(_is_number(tok) for tok in first.split())):
+                         all(is_number(tok) for tok in first.split())):
         return "gather"
     return None
 
 
-def _is_number(tok):
+def is_number(word):
+    """A number as typed (nan and inf count: the validators refuse them by name)."""
     try:
-        float(tok)
+        float(word)
         return True
     except ValueError:
         return False

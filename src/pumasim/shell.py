@@ -27,7 +27,7 @@ from .ik import branch_names
 from .live import LawInterrupted, LiveSim
 from .model import available_models
 from .modes import MODES
-from .recording import Interrupted, SaveError, interrupts
+from .recording import Interrupted, SaveError, interrupts, is_number
 from .robot import InputError
 from .settings import SETTINGS, check_gains
 from .sim import goal_angles, goal_from_user, load_gains, save_gains, split_elbow
@@ -54,7 +54,7 @@ def _nums(args, what):
     try:
         vals = [float(a) for a in args]
     except ValueError:
-        bad = next(a for a in args if not _isnum(a))
+        bad = next(a for a in args if not is_number(a))
         raise CommandError(f"{what}: {bad!r} is not a number") from None
     for a, v in zip(args, vals):
         if not math.isfinite(v):
@@ -62,13 +62,6 @@ def _nums(args, what):
     return vals
 
 
-def _isnum(s):
-    """A number as typed (nan and inf count: the validators refuse them by name)."""
-    try:
-        float(s)
-        return True
-    except ValueError:
-        return False
 
 
 class Shell:
@@ -351,7 +344,7 @@ class Shell:
     def c_gain(self, which, args):
         sim = self.sim
         mode = sim.mode
-        if args and not _isnum(args[0]):
+        if args and not is_number(args[0]):
             mode, args = args[0], args[1:]
             if mode not in sim.gains:
                 raise CommandError(f"no gains for mode {mode!r}")
@@ -456,7 +449,7 @@ class Shell:
         elif s.name == "speed" and len(vals) == 1 and vals[0].lower() in ("max", "inf"):
             value = "max"
         else:
-            bad = [v for v in vals if not _isnum(v)]
+            bad = [v for v in vals if not is_number(v)]
             if bad:
                 raise CommandError(f"{s.name}: {bad[0]!r} is not a number")
             x = np.array([float(v) for v in vals])

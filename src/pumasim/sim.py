@@ -33,7 +33,8 @@ from .servostate import (FAIL_RAISED, FAILURES, LawCompileError, PythonLawLayout
                          announce_loop, compile_law, fill_state, loop_functions, prepare_loop,
                          python_tick, run_loop)
 from .settings import Settings, check_gains, setting_property, validate
-from .recording import RECORD_FIELDS, RECORD_LAYOUT, Recording, SaveError, row_width
+from .recording import (RECORD_FIELDS, RECORD_LAYOUT, Recording, SaveError, is_number,
+                        row_width)
 from .robot import InputError, Robot, check_vec, robot as get_robot
 from .trajectory import LSPB, Circle, ConstantRate, Cubic, min_duration
 from ._signals import first_call_safe, signals_held
@@ -73,20 +74,13 @@ def split_elbow(robot, mode, args):
     mode's last word may name its branch (a name of pumasim.ik.branch_names, a part of one,
     or its number); the elbow is None when not given."""
     from .ik import branch_names
-
-    def isnum(w):
-        try:
-            float(w)
-            return True
-        except ValueError:
-            return False
     m = MODE_TABLE.get(mode)
     r = robot if isinstance(robot, Robot) else get_robot(robot)
     if m is None or m.plan != "ik_spline" or not args or \
-            (isnum(args[-1]) and len(args) != r.m + 1):
+            (is_number(args[-1]) and len(args) != r.m + 1):
         return list(args), None
     text, names = args[-1], branch_names(r)
-    if isnum(text):
+    if is_number(text):
         v = float(text)
         if not math.isfinite(v) or v != int(v) or not 0 <= v < len(names):
             raise InputError(f"ELBOW number must be an integer 0..{len(names) - 1} "
@@ -225,13 +219,15 @@ T_MAX = 1e9             # s: |sim.t| accepted (beyond, t + dt == t: time would s
 DURATION_MAX = 1e9      # s of simulated time one run, mode spline or batch may ask for
 
 
-def _in_range(name, value, lo, hi, what="a number", unit=""):
-    """A real number in [lo, hi], else InputError naming the value and the range."""
+def _in_range(name, value, lo, hi, what="a number", unit="", rng=None):
+    """A real number in [lo, hi], else InputError naming the value and the range (``rng``:
+    the range as the message writes it, default [lo, hi] and the unit)."""
     v = _real(name, value)
     if not lo <= v <= hi:
         got = f"{value!r}" + (f" (= {v!r} as a float64)" if isinstance(value, np.floating)
                               else "")
-        raise InputError(f"{name} must be {what} in [{lo:g}, {hi:g}]{unit}, got {got}")
+        rng = rng or f"[{lo:g}, {hi:g}]{unit}"
+        raise InputError(f"{name} must be {what} in {rng}, got {got}")
     return v
 
 
@@ -245,11 +241,7 @@ def _count(name, value, lo, hi):
 
 # the servo settings the constructor, their setters and simulate_batch check (one place)
 def check_dt(v):
-    if isinstance(v, (int, float, np.integer, np.floating)) and not 1e-5 <= float(v) <= 0.1:
-        raise InputError(f"dt must be a servo period in [1e-5, 0.1] s, got {v!r}" +
-                         (f" (= {float(v)!r} as a float64)" if isinstance(v, np.floating)
-                          else ""))
-    return _in_range("dt", v, 1e-5, 0.1, "a servo period", " s")
+    return _in_range("dt", v, 1e-5, 0.1, "a servo period", rng="[1e-5, 0.1] s")
 
 
 def check_substeps(v):
@@ -1434,6 +1426,15 @@ class Simulator:
             return self._rec({a: v[sel] for a, v in S.items()}, len(S["t"][sel]), mode, goal)
         tcol = S["t"]
         kept = False            # (each piece is kept once, with signals held)
+
+        def keep(rec, ticks):
+            nonlocal kept
+            with signals_held():
+                commit(rec, ticks)
+                kept = True
+
+        def all_rows(k):        # the rows up to and with tick k (divergence, a failure)
+            return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode, goal)
         try:
             for k in range(nt):
                 self._t = t0 + k * dt
@@ -1443,28 +1444,18 @@ class Simulator:
                 if tau is None:
                     # the law failed at this tick (reported; the mode is now float): keep
                     # the ticks recorded so far and run the rest of the chunk in float
-                    with signals_held():
-                        commit(part(k), k)
-                        kept = True
+                    keep(part(k), k)
                     return self._run_chunk(nt - k, commit)
                 code = python_tick(K, P, L, SP, k, self._q, self._dq, float(self._t),
                                    np.ascontiguousarray(tau), R, W)
                 if code == sk.TAU_NONFINITE:
-                    with signals_held():
-                        commit(self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode,
-                                         goal), k)
-                        kept = True
+                    keep(all_rows(k), k)
                     return sk.DIVERGED
                 self._t = t0 + (k + 1) * dt
                 if code != sk.OK:
-                    with signals_held():
-                        commit(self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode,
-                                         goal), k + 1)
-                        kept = True
+                    keep(all_rows(k), k + 1)
                     return code
-            with signals_held():
-                commit(part(nt), nt)
-                kept = True
+            keep(part(nt), nt)
         except BaseException:
             # Ctrl-C or a signal inside the law or between ticks: keep the ticks the state
             # has advanced past (those recorded), then let it go on. A signal that came
