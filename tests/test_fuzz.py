@@ -347,6 +347,98 @@ def test_random_bytes_never_crash_the_loaders(tmp_path_factory, blob, ext):
         pass
 
 
+def _mat_tags(path, monkeypatch):
+    """The bytes of the MAT-file at path and the offset of every element tag that the
+    check reads (uncompressed, little-endian): pumasim._matfile's walk, recorded."""
+    from pumasim import _matfile as mf
+    tags = []
+
+    class Walk(mf._Elements):
+        def tag(self, small_ok=True, into=False):
+            tags.append(self.pos)
+            return super().tag(small_ok, into)
+    with monkeypatch.context() as m:
+        m.setattr(mf, "_Elements", Walk)
+        mf.check(path, {"t", "q", "dq", "tau", "qd", "x", "dx", "xd", "goal", "mode",
+                        "robot", "mode_names", "x_names", "meta"})
+    return path.read_bytes(), tags
+
+
+def test_a_damaged_mat_file_is_refused_not_a_crash(tmp_path, monkeypatch):
+    """scipy's loadmat segfaults when an element's data-type code is out of range (its C
+    reader indexes a table of 20 pointers with it): pumasim checks the file's structure
+    first. Every tag of a recording gets each bad code, and huge or negative sizes; all
+    the files load in one child process, which must survive them."""
+    good = _good_files(tmp_path)[2]
+    buf, tags = _mat_tags(good, monkeypatch)
+    assert len(tags) > 40
+    bad = []
+    for k, off in enumerate(tags):
+        for code in (0, 8, 10, 11, 14, 15, 19, 20, 36, 255):
+            b = bytearray(buf)
+            if b[off + 2] or b[off + 3]:          # a small element: its type is 2 bytes
+                b[off:off + 2] = code.to_bytes(2, "little")
+            else:
+                b[off:off + 4] = code.to_bytes(4, "little")
+            bad.append(bytes(b))
+        for size in (0x7FFFFFFF, 0xFFFFFFF8, 0x80000000):       # byte counts
+            b = bytearray(buf)
+            if not (b[off + 2] or b[off + 3]):
+                b[off + 4:off + 8] = size.to_bytes(4, "little")
+                bad.append(bytes(b))
+    # dimensions: the int32 pairs after each array's flags (negative, huge)
+    for k, off in enumerate(tags[:-1]):
+        if int.from_bytes(buf[off:off + 4], "little") == 5:      # miINT32 dims
+            for dims in ((-1, 5), (1, 1 << 30), (1 << 16, 1 << 16)):
+                b = bytearray(buf)
+                b[off + 8:off + 16] = b"".join(d.to_bytes(4, "little", signed=True)
+                                               for d in dims)
+                bad.append(bytes(b))
+    for i, b in enumerate(bad):
+        (tmp_path / f"bad{i}.mat").write_bytes(b)
+    code = f"""
+import sys, pumasim
+ok = refused = 0
+for i in range({len(bad)}):
+    try:
+        pumasim.load_recording(r"{tmp_path}/bad%d.mat" % i)
+        ok += 1
+    except ValueError as e:
+        assert "bad%d.mat" % i in str(e), e
+        refused += 1
+print(ok, refused)
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    ok, refused = map(int, r.stdout.split())
+    assert ok + refused == len(bad) and refused > 0.8 * len(bad), (ok, refused)
+    msg = str(pytest.raises(ValueError, load_recording, tmp_path / "bad0.mat").value)
+    assert "bad0.mat" in msg and "pumasim recording" in msg
+
+
+def test_mat_files_that_matlab_or_scipy_rewrite_still_load(tmp_path):
+    """The check refuses damage, not other writers: a recording re-saved compressed (as
+    MATLAB's save does), or with extra variables of classes a recording never holds
+    (structs, sparse, complex), loads the same; a v4 file (no cells) says what it lacks."""
+    import scipy.io as sio
+    import scipy.sparse as sp
+    good = _good_files(tmp_path)[2]
+    rec = load_recording(good)
+    d = {k: v for k, v in sio.loadmat(good).items() if not k.startswith("__")}
+    extra = dict(d, notes={"who": "me", "n": 3}, S=sp.eye(3).tocsc(), z=np.array([1 + 2j]))
+    for name, dd, comp in (("zip", d, True), ("extra", extra, False),
+                           ("extrazip", extra, True)):
+        sio.savemat(tmp_path / f"{name}.mat", dd, do_compression=comp)
+        r2 = load_recording(tmp_path / f"{name}.mat")
+        assert np.array_equal(r2.q, rec.q) and r2.mode_names == rec.mode_names
+        assert r2.x_names == rec.x_names and r2.robot == rec.robot
+    sio.savemat(tmp_path / "v4.mat", {k: v for k, v in d.items() if v.dtype != object},
+                format="4")
+    with pytest.raises(ValueError, match="no variable mode_names, x_names"):
+        load_recording(tmp_path / "v4.mat")
+
+
 # -- the command line, each case in its own process --------------------------------------------
 CLI_CASES = [
     ["run", "fly"], ["run", "njmove", "1", "2"], ["run", "njmove", "a", "b", "c"],

@@ -752,7 +752,16 @@ def _load(path, kind, robot):
                          x_names=tuple(meta.pop("x_names")), meta=meta)
     if kind == "mat":
         from scipy.io import loadmat
-        d = loadmat(path, squeeze_me=False)
+        from scipy.io.matlab import matfile_version
+        from ._matfile import check
+        names = _ARRAYS + ("robot", "mode_names", "x_names", "meta")
+        if matfile_version(path)[0] == 1:     # level 5 (v4 has no C reader; v7.3 is HDF5)
+            check(path, names)               # scipy's reader crashes on some damage
+        d = loadmat(path, squeeze_me=False, variable_names=names)
+        missing = [a for a in names if a not in d and a not in ("goal", "meta")]
+        if missing:
+            raise _not_a_recording(path, f"no variable {', '.join(missing)} (a recording "
+                                   f"has {', '.join(names)})")
 
         def strings(a):
             out = []

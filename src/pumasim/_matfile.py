@@ -1,0 +1,149 @@
+"""A structural check of a MAT-file (level 5) before scipy reads it.
+
+scipy's ``loadmat`` is not hardened against damaged files (its docstring says so): an
+element whose data-type code is out of range indexes past a table of pointers in its C
+reader, and the interpreter dies (a segfault; one single-byte change in about 30 did it to
+a pumasim recording). :func:`check` walks the file's elements with bounds checks and
+refuses, with a reason, anything the reader would not handle safely, for the variables
+pumasim reads; :func:`pumasim.recording.load_recording` then asks ``loadmat`` for those
+variables only (the others are skipped by their headers, which scipy checks itself).
+
+What it accepts for those variables is what a recording holds: numeric, char and cell
+arrays (MATLAB's ``save`` of a loaded recording writes the same, compressed or not).
+"""
+import struct
+import zlib
+
+MI_INT8, MI_INT32, MI_UINT32, MI_MATRIX, MI_COMPRESSED, MI_UTF8 = 1, 5, 6, 14, 15, 16
+ITEMSIZE = {1: 1, 2: 1, 3: 2, 4: 2, 5: 4, 6: 4, 7: 4, 9: 8, 12: 8, 13: 8,   # numeric
+            16: 1, 17: 2, 18: 4}                                            # UTF-8/16/32
+NUMERIC = {k for k in ITEMSIZE if k < 16}
+TEXT = set(ITEMSIZE)                  # char data: a numeric code (bytes, uint16) or UTF
+CELL, CHAR = 1, 4
+NUMERIC_CLASSES = range(6, 16)        # mxDOUBLE .. mxUINT64
+MAX_DIMS = 32
+MAX_INFLATE = 1 << 31                 # bytes one compressed variable may inflate to
+
+
+class MatError(ValueError):
+    """The MAT-file is damaged or holds what a recording does not (the message says which)."""
+
+
+class _Elements:
+    """Data elements of buf[pos:end] in the byte order bo ('<' or '>')."""
+
+    def __init__(self, buf, pos, end, bo, where):
+        self.buf, self.pos, self.end, self.bo, self.where = buf, pos, end, bo, where
+
+    def fail(self, why):
+        raise MatError(f"{why} (at byte {self.pos}{self.where})")
+
+    def tag(self, small_ok=True, into=False):
+        """(type, data start, byte count) of the next element; moves past it (into: to
+        its data, for a matrix inside a cell, which scipy reads on from there)."""
+        if self.pos + 8 > self.end:
+            self.fail("the file ends inside an element's tag")
+        word, count = struct.unpack_from(self.bo + "II", self.buf, self.pos)
+        if word >> 16:                                     # small data element
+            if not small_ok or word >> 16 > 4:
+                self.fail(f"a malformed small element (tag {word:#x})")
+            mdtype, count, start = word & 0xFFFF, word >> 16, self.pos + 4
+            self.pos += 8
+            return mdtype, start, count
+        start = self.pos + 8
+        if start + count > self.end:
+            self.fail(f"an element of {count} bytes runs past the end")
+        self.pos = start if into else start + count + (-count % 8 if word not in (MI_MATRIX, MI_COMPRESSED) else 0)
+        return word, start, count
+
+    def int32s(self, what):
+        mdtype, start, count = self.tag()
+        if mdtype not in (MI_INT32, MI_UINT32) or count % 4 or count > 4 * MAX_DIMS:
+            self.fail(f"the {what} are not a short list of int32 (type {mdtype})")
+        vals = struct.unpack_from(f"{self.bo}{count // 4}i", self.buf, start)
+        if any(v < 0 for v in vals):
+            self.fail(f"negative {what} {vals}")
+        return vals
+
+
+def _matrix(el):
+    """Check the body of the miMATRIX element whose tag el has just read, as scipy reads
+    it: array flags, dimensions, name, then the data of a numeric, char or cell array."""
+    mdtype, start, count = el.tag(small_ok=False)
+    if mdtype != MI_UINT32 or count != 8:
+        el.fail("the array flags are missing")
+    flags = struct.unpack_from(el.bo + "I", el.buf, start)[0]
+    cls, complex_ = flags & 0xFF, flags >> 11 & 1
+    dims = el.int32s("dimensions")
+    size = 1
+    for d in dims:
+        size *= d
+    mdtype, _, _ = el.tag()
+    if mdtype not in (MI_INT8, MI_UTF8):
+        el.fail(f"the array name has type {mdtype}")
+    if cls in NUMERIC_CLASSES:
+        for _ in range(1 + complex_):
+            mdtype, _, count = el.tag()
+            if mdtype not in NUMERIC or count != size * ITEMSIZE[mdtype]:
+                el.fail(f"numeric data of type {mdtype} and {count} bytes for dimensions "
+                        f"{dims}")
+    elif cls == CHAR:
+        mdtype, _, count = el.tag()
+        if count and (mdtype not in TEXT or size > count) or size > max(count, 1 << 20):
+            el.fail(f"text of type {mdtype} and {count} bytes for dimensions {dims}")
+    elif cls == CELL:
+        if size * 8 > el.end - el.pos:
+            el.fail(f"a cell array of dimensions {dims} in {el.end - el.pos} bytes")
+        for _ in range(size):
+            mdtype, start, count = el.tag(small_ok=False, into=True)
+            if mdtype != MI_MATRIX:
+                el.fail(f"a cell holds type {mdtype}")
+            if count:
+                _matrix(el)
+    else:
+        el.fail(f"array class {cls} (a recording holds numeric, text and cell arrays)")
+
+
+def _name(buf, bo, start, end):
+    """The variable name of the miMATRIX body buf[start:end] (None when unreadable)."""
+    el = _Elements(buf, start, end, bo, "")
+    try:
+        el.tag(small_ok=False)
+        el.int32s("dimensions")
+        mdtype, s, count = el.tag()
+    except MatError:
+        return None
+    return bytes(buf[s:s + count]).decode("latin1") if mdtype in (MI_INT8, MI_UTF8) else None
+
+
+def check(path, names):
+    """Check the MAT-file at path for a safe read of the variables in names (the others
+    are left to scipy's own header checks). Raises MatError naming what is wrong."""
+    with open(path, "rb") as fh:
+        buf = fh.read()
+    if len(buf) < 128:
+        raise MatError(f"{len(buf)} bytes: shorter than a MAT-file's header")
+    if buf[126:128] not in (b"IM", b"MI"):
+        raise MatError("not a MAT-file of level 5 (no byte-order mark in its header)")
+    bo = "<" if buf[126:128] == b"IM" else ">"
+    top = _Elements(buf, 128, len(buf), bo, "")
+    while top.pos < top.end:
+        mdtype, start, count = top.tag(small_ok=False)
+        body, bstart, bend, where = buf, start, start + count, ""
+        if mdtype == MI_COMPRESSED:
+            z = zlib.decompressobj()
+            try:
+                body = z.decompress(buf[start:start + count], MAX_INFLATE)
+            except zlib.error as e:
+                raise MatError(f"a compressed variable is damaged ({e}) (at byte "
+                               f"{start})") from None
+            if z.unconsumed_tail:
+                raise MatError(f"a compressed variable inflates past {MAX_INFLATE} bytes")
+            where = f" of the variable compressed at byte {start}"
+            inner = _Elements(body, 0, len(body), bo, where)
+            mdtype, bstart, count = inner.tag(small_ok=False)
+            bend = bstart + count
+        if mdtype != MI_MATRIX:
+            top.fail(f"a variable of type {mdtype} (MAT-files hold arrays)")
+        if count and _name(body, bo, bstart, bend) in names:
+            _matrix(_Elements(body, bstart, bend, bo, where))
