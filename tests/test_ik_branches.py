@@ -93,3 +93,47 @@ def test_xtrack_with_an_elbow_stays_put_when_unreachable():
     assert "unreachable" in sim.events[-1][1]
     np.testing.assert_allclose(sim.run(0.1).qd, np.broadcast_to(q0, (50, 3)))
     assert sim.plan_end == np.inf and "Simulator 'puma3'" in repr(sim)
+
+
+@pytest.mark.parametrize("mode", ["goto", "ngoto", "track", "ntrack", "pfmove"])
+def test_an_op_space_goal_out_of_reach_is_said(mode):
+    """The op-space laws drive towards any goal; one that no joint angles reach is said
+    when the mode starts (as the user typed it: Euler angles here), and the tip stops at
+    the workspace's edge. A reachable goal says nothing."""
+    sim = pumasim.Simulator("puma560", orientation="euler_zyz", friction=False)
+    with pytest.warns(RuntimeWarning, match=r"goal x = \[3.0, 0.0, 0.2, 0.0, 0.0, 0.0\] is "
+                      r"out of reach \(wrist-centre distance 2.99\d* m is outside the "
+                      r"reachable range \[.*\] m\)"):
+        sim.set_mode(mode, 3.0, 0.0, 0.2, 0.0, 0.0, 0.0)
+    assert "out of reach" in sim.events[-1][1]
+    n = len(sim.events)
+    sim.set_mode(mode, *sim.op_robot.x(np.array([0.3, -0.4, 0.5, 0.1, 0.2, 0.3])))
+    assert len(sim.events) == n
+    sim3 = pumasim.Simulator("puma3", friction=False)
+    sim3.warn = False
+    sim3.set_mode(mode, 5.0, 5.0, 0.0)
+    assert "out of reach (wrist distance 6.95" in sim3.events[-1][1]
+    sim3.run(2.0)
+    # stretched towards it, 6 m short: its reach is 0.865 m to the wrist and 0.16 m of hand
+    assert 0.8 < np.linalg.norm(sim3.x[:2]) < 0.865375 + 0.16
+
+
+def test_a_goal_reached_only_outside_the_joint_limits_is_said():
+    sim = pumasim.Simulator("puma3")
+    sim.warn = False
+    x = sim.robot.x([0.0, 1.0, 2.6])                   # q3 beyond its limit of 1.745
+    assert np.all(np.isnan(sim.robot.ik(x, within_limits=True)))
+    sim.set_mode("goto", *x)
+    assert "only joint angles outside the joint limits reach it" in sim.events[-1][1]
+
+
+def test_within_limits_takes_a_joint_angle_by_its_turns():
+    """q1 = -3.5 rad is inside puma3's range [-3.89, 0.75]; IK gives it as 2.78 in
+    (-pi, pi], outside that range. within_limits gives the turn that is inside."""
+    r = pumasim.robot("puma3")
+    q = np.array([-3.5, -0.6, 1.7])
+    S = r.ik(r.x(q), within_limits=True)
+    assert np.any(np.all(np.abs(S - q) < 1e-9, axis=1))
+    assert np.all(np.isnan(S) | ((S >= r.model.q_min) & (S <= r.model.q_max)))
+    Sw = r.ik(r.x(q))
+    assert not np.any(np.all(np.abs(Sw - q) < 1e-9, axis=1))    # wrapped: 2.78

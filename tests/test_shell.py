@@ -224,3 +224,17 @@ def test_ctrl_c_stops_a_user_law_stuck_in_a_loop(tmp_path):
         time.sleep(0.05)
     assert live.sim.t > t + 0.05
     live.stop()
+
+
+def test_a_goal_out_of_reach_is_said_at_the_prompt(sh):
+    """What set_mode reports reaches the prompt's listeners (it used to stay in
+    sim.events): an op-space goal out of reach, and xtrack staying put."""
+    lines = []
+    sh.live.listeners.append(lines.append)
+    sh.execute("goto 5 5 0")
+    sh.execute("xtrack 5 5 0")
+    sh.execute("goto 0.6 0.4 10")
+    assert len(lines) == 2, lines
+    assert "goto: goal x = [5.0, 5.0, 0.0] is out of reach" in lines[0]
+    assert "xtrack: goal [5.0, 5.0, 0.0] is unreachable; staying put" in lines[1]
+    assert said(sh).splitlines() == ["mode goto", "mode xtrack", "mode goto"]

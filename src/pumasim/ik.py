@@ -31,7 +31,9 @@ __all__ = ["UnreachableError", "solve", "branch_names"]
 
 
 class UnreachableError(InputError):
-    """The goal is outside the workspace (the message gives the reachable range)."""
+    """The goal is outside the workspace (the message gives the reachable range; ``why``
+    holds that reason alone: which distance, its value and the range)."""
+    why = ""
 
 
 def _wrap(a):
@@ -96,10 +98,13 @@ def branch_names(robot):
 
 def _raise_unreachable(ok, x, what, reach, dist):
     bad = int(np.argmin(ok.reshape(-1)))
-    raise UnreachableError(
-        f"goal x = {np.round(x.reshape(-1, x.shape[-1])[bad], 6).tolist()} (batch entry {bad}) "
-        f"is unreachable: {what} distance {float(dist.reshape(-1)[bad]):.6g} m is outside the "
-        f"reachable range [{reach[0]:.6g}, {reach[1]:.6g}] m")
+    entry = f" (batch entry {bad})" if ok.size > 1 else ""
+    why = (f"{what} distance {float(dist.reshape(-1)[bad]):.6g} m is outside the reachable "
+           f"range [{reach[0]:.6g}, {reach[1]:.6g}] m")
+    e = UnreachableError(f"goal x = {np.round(x.reshape(-1, x.shape[-1])[bad], 6).tolist()}"
+                         f"{entry} is unreachable: {why}")
+    e.why = why
+    raise e
 
 
 def _planar_solutions(robot, X, nan_unreachable):
@@ -233,8 +238,9 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
     with ``elbow`` (a branch name, or +1 / -1 for "up" / "down") only that branch (..., n).
 
     Unreachable goals raise :class:`UnreachableError` naming the goal and the reachable range
-    (or give NaN rows with ``nan_unreachable=True``). ``within_limits=True`` replaces
-    solutions outside [q_min, q_max] by NaN.
+    (or give NaN rows with ``nan_unreachable=True``). ``within_limits=True`` gives each
+    joint angle as its first turn (by 2 pi) inside [q_min, q_max], and NaN rows for the
+    solutions that have none.
 
     >>> import pumasim
     >>> r = pumasim.robot("rrr")
@@ -257,8 +263,10 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
     else:
         raise NotImplementedError(f"no analytic IK for {robot.name!r}; pumasim solves puma1, "
                                   f"puma3, puma4, rrr and puma560")
-    if within_limits:
-        bad = np.any((S < robot.model.q_min) | (S > robot.model.q_max), axis=-1)
+    if within_limits:           # a joint angle is also its turns by 2 pi: the first one in
+        lo, hi = robot.model.q_min, robot.model.q_max             # range, if any
+        S = np.where((S >= lo) & (S <= hi), S, lo + (S - lo) % (2 * np.pi))
+        bad = np.any(~(S <= hi), axis=-1)
         S = np.where(bad[..., None], np.nan, S)
     names = branch_names(robot)
     if elbow is not None:

@@ -150,6 +150,17 @@ class LiveSim:
         for t, msg in self.sim.events[seen:]:
             self.emit(f"[t = {t:.3f} s] {msg.rstrip()}")
 
+    def set_mode(self, name, *goal, **kw):
+        """``sim.set_mode`` under the lock; what it reports (a goal out of reach) goes to
+        the listeners. Returns the plan's info (``tf``: a spline's duration)."""
+        with self.lock:
+            seen = len(self.sim.events)
+            try:
+                self.sim.set_mode(name, *goal, **kw)
+            finally:
+                self._flush_events(seen)
+            return dict(self.sim.plan_info)
+
     # -- time -------------------------------------------------------------------------------
     def advance(self, ticks):
         """Run ``ticks`` servo ticks now (under the lock). A divergence is reported and the

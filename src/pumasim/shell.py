@@ -335,9 +335,7 @@ class Shell:
     def c_mode(self, name, args):
         args, elbow = split_elbow(self.sim.op_robot, name, args)
         goal = goal_from_user(self.sim.op_robot, name, _nums(args, name), self.deg)
-        with self.live.lock:
-            self.sim.set_mode(name, *goal, elbow=elbow)
-            info = self.sim.plan_info
+        info = self.live.set_mode(name, *goal, elbow=elbow)
         extra = f" (spline {info['tf']:.3f} s)" if "tf" in info else ""
         self.out(f"mode {name}{extra}")
 

@@ -35,6 +35,7 @@ from .servostate import (FAIL_RAISED, FAILURES, LawCompileError, PythonLawLayout
 from .settings import Settings, check_gains, setting_property, validate
 from .recording import (RECORD_FIELDS, RECORD_LAYOUT, Recording, SaveError, is_number,
                         row_width)
+from .ik import UnreachableError
 from .robot import InputError, Robot, check_vec, robot as get_robot
 from .trajectory import LSPB, Circle, ConstantRate, Cubic, min_duration
 from ._signals import first_call_safe, signals_held
@@ -858,11 +859,37 @@ class Simulator:
         return _Plan(self.robot, x=x0)
 
     def _plan_op_goal(self, name, goal, *_):
-        return _Plan(self.robot, x=goal)
+        plan = _Plan(self.robot, x=goal)
+        self._note_reach(name, goal)
+        return plan
 
     def _plan_op_spline(self, name, xg, q0, x0, *_):
         op, T = _op_cubic(self.robot, x0, xg, self.dx_max, self.w_max, self.ddx_max)
-        return _Plan(self.robot, op=op, end=T, info={"tf": T})
+        plan = _Plan(self.robot, op=op, end=T, info={"tf": T})
+        self._note_reach(name, xg)
+        return plan
+
+    def _note_reach(self, name, xg):
+        """Report an op-space goal that no joint angles reach, or only angles outside the
+        joint limits: the law drives towards it all the same and the tip stops short (at the
+        workspace's edge, or at a limit). Robots without analytic IK are not checked."""
+        r = self.op_robot                       # the goal as the user gave it
+        if self._orientation != "quaternion":
+            xg = ori.x_from_quaternion(self._orientation, np.asarray(xg, float),
+                                       len(r.model.position_axes))
+        try:
+            r.ik(xg)
+            sols = r.ik(xg, within_limits=True)
+        except NotImplementedError:
+            return
+        except UnreachableError as e:
+            why, sols = e.why, None
+        else:
+            why = None if np.any(np.all(np.isfinite(sols), axis=-1)) else \
+                "only joint angles outside the joint limits reach it"
+        if why:
+            self._report(f"{name}: goal x = {np.round(xg, 6).tolist()} is out of reach "
+                         f"({why}); the tip will stop short of it")
 
     def _plan_circle(self, name, goal, *_):
         r = self.robot

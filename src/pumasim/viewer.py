@@ -610,7 +610,7 @@ class Viewer:
         live = self.live
         with live.lock:
             goal = goal_from_user(live.sim.op_robot, name, values, deg=True)
-            live.sim.set_mode(name, *goal)
+            live.set_mode(name, *goal)
 
     def _start(self):
         name = self.g_mode.value
