@@ -157,6 +157,27 @@ def test_divergence_stops_cleanly_and_keeps_recording(tmp_path):
     assert sim.mode == "float"
 
 
+@pytest.mark.parametrize("every", [1, 3])
+def test_a_diverging_python_law_records_as_its_compiled_twin(tmp_path, every):
+    """The rows kept when a law's run diverges follow record_every in Python as compiled
+    (the Python path kept every tick of the last chunk: 7 rows for 3 at every = 3)."""
+    f = tmp_path / "laws.py"
+    f.write_text("def jhold(s):\n    return s.G * (1e12 if s.t > 0.0101 else 1.0)\n")
+    recs = []
+    for comp in (True, False):
+        sim = pumasim.Simulator("puma3", record_every=every, torque_limits=False)
+        sim.warn = False
+        sim.load_controller(f, compile=comp)
+        sim.set_mode("jhold")
+        with pytest.raises(pumasim.SimulationError, match="diverged") as ei:
+            sim.run(0.1)
+        recs.append(ei.value.recording)
+    a, b = recs
+    assert len(a) == len(b) == (7 if every == 1 else 3)
+    np.testing.assert_array_equal(a.t, b.t)
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-9)
+
+
 def test_user_controller_and_failure(tmp_path):
     f = tmp_path / "laws.py"
     f.write_text(

@@ -1460,8 +1460,6 @@ class Simulator:
                 commit(rec, ticks)
                 kept = True
 
-        def all_rows(k):        # the rows up to and with tick k (divergence, a failure)
-            return self._rec({a: v[:k + 1] for a, v in S.items()}, k + 1, mode, goal)
         try:
             for k in range(nt):
                 self._t = t0 + k * dt
@@ -1475,12 +1473,12 @@ class Simulator:
                     return self._run_chunk(nt - k, commit)
                 code = python_tick(K, P, L, SP, k, self._q, self._dq, float(self._t),
                                    np.ascontiguousarray(tau), R, W)
-                if code == sk.TAU_NONFINITE:
-                    keep(all_rows(k), k)
+                if code == sk.TAU_NONFINITE:       # (refused before its row, as compiled)
+                    keep(part(k), k)
                     return sk.DIVERGED
                 self._t = t0 + (k + 1) * dt
                 if code != sk.OK:
-                    keep(all_rows(k), k + 1)
+                    keep(part(k + 1), k + 1)
                     return code
             keep(part(nt), nt)
         except BaseException:
