@@ -139,6 +139,23 @@ def test_round_trip_every_field_by_value(tmp_path, ext, robot):
         assert tuple(back.x_names) == rec.x_names
 
 
+@pytest.mark.parametrize("ext", [".csv", ".npz", ".mat", ".txt"])
+@pytest.mark.parametrize("robot", ["rrr", "puma560"])
+def test_a_recording_of_no_rows_reads_back_in_every_format(tmp_path, ext, robot):
+    """A run of duration 0 saves a recording of no rows; it reads back as one (a gather
+    text then starts with its '%' line naming the robot: no rows name none)."""
+    sim = pumasim.Simulator(robot)
+    rec = sim.run(0.0)
+    back = load_recording(rec.save(tmp_path / f"empty{ext}"))
+    assert len(back) == 0 and back.robot == robot and back.status == "ok"
+    assert back.q.shape == (0, sim.robot.dof) and back.x.shape == (0, sim.robot.m)
+    if ext == ".txt":
+        assert (tmp_path / "empty.txt").read_text().startswith(f"% pumasim robot={robot} ")
+        (tmp_path / "blank.txt").write_text("")
+        with pytest.raises(ValueError, match="no data rows"):      # names no robot
+            load_recording(tmp_path / "blank.txt")
+
+
 def test_simulated_recording_fields_mean_what_they_say():
     """A real run saved and reloaded: tau is the torque applied (float: G of the same row),
     qd the setpoint, x the tip of q, dx = J dq, xd the op-space setpoint."""

@@ -467,8 +467,9 @@ class Recording:
                 head += [f"status={_quote(self.status)}",
                          f"error={_quote(self.meta.get('error', ''))}"]
             if (self.x_names and tuple(self.x_names) != _default_x_names(self.robot)) or \
-                    GATHER_ROBOTS.get(data.shape[1]) != self.robot:
-                # (or a robot the column count would not name: an rrr read back as puma3)
+                    GATHER_ROBOTS.get(data.shape[1]) != self.robot or not len(data):
+                # (or a robot the column count would not name: an rrr read back as puma3;
+                # or no rows, which name nothing)
                 # x in another orientation than the robot's default: its width and names
                 # (else the file could not be read back: 43 columns for a puma560)
                 head += [f"robot={_quote(self.robot)}",
@@ -822,10 +823,14 @@ def _load(path, kind, robot):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         data = np.loadtxt(path, ndmin=2, comments=("%", "#"))
-    if data.size == 0:
-        raise _not_a_recording(path, "no data rows")
     x_names = tuple(meta.pop("x_names").split(",")) if meta.get("x_names") else None
     robot = robot or meta.pop("robot", None)
+    if data.size == 0:
+        if robot is None:
+            raise _not_a_recording(path, "no data rows")
+        from .robot import robot as get_robot
+        r = get_robot(robot)
+        data = np.empty((0, 1 + 4 * r.dof + 3 * (len(x_names) if x_names else r.m)))
     if robot is None:
         robot = GATHER_ROBOTS.get(data.shape[1])
         if robot is None:
