@@ -267,8 +267,8 @@ def _scalar(name, lo, hi=math.inf, lo_open=True, doc=""):
     def set_(self, value):
         v = _real(name, value)
         if not (v > lo if lo_open else v >= lo) or v > hi:
-            raise InputError(f"{name} must be in {'(' if lo_open else '['}{lo:g}, {hi:g}], "
-                             f"got {value!r}")
+            raise InputError(f"{name} must be in {'(' if lo_open else '['}{lo:g}, {hi:g}"
+                             f"{')' if math.isinf(hi) else ']'}, got {value!r}")
         setattr(self, key, v)
     return property(get, set_, doc=doc)
 
