@@ -169,6 +169,22 @@ def test_plot_recording_separates_units(tmp_path):
     plots._plt().close("all")
 
 
+@pytest.mark.parametrize("orient, label", [
+    ("quaternion", "qw, qx, qy, qz"), ("euler_zyz", "zyz_alpha, zyz_beta, zyz_gamma (rad)"),
+    ("axis_angle", "rotvec_x, rotvec_y, rotvec_z (rad)")])
+def test_a_puma560s_orientation_has_its_own_panel_and_unit(orient, label):
+    """Quaternion components are pure numbers (no "(rad)"); Euler angles and axis-angle are
+    rad, in a panel of their own (they were drawn with the positions, in m)."""
+    import pumasim
+    from pumasim import plots
+    sim = pumasim.Simulator("puma560", orientation=orient)
+    sim.set_mode("jhold")
+    fig = plots.plot_recording(sim.run(0.05), "x,error")
+    err = "error" if orient == "quaternion" else "error (rad)"
+    assert [a.get_ylabel() for a in fig.axes] == ["x, y, z (m)", label, "error (mm)", err]
+    plots._plt().close("all")
+
+
 @pytest.fixture
 def browser():
     d = start_browser("1200,900")

@@ -18,7 +18,6 @@ __all__ = ["figure", "plot_recording", "plot_trajectory", "draw_arm", "lspb_cons
 
 WHAT = ("q", "dq", "tau", "x", "error", "xy")
 DPI = 110
-_ANGULAR = ("alpha", "qw", "qx", "qy", "qz", "wx", "wy", "wz")
 
 
 def _plt():
@@ -387,14 +386,23 @@ def _names(rec):
 
 
 def _xunit(name):
-    return "rad" if name in _ANGULAR else "m"
+    """The unit of the op-space coordinate ``name``: m, rad (the planar alpha, Euler angles,
+    axis-angle), or 1 for a quaternion's components (pumasim.orientation.NAMES)."""
+    from .orientation import NAMES
+    if name in NAMES["quaternion"]:
+        return "1"
+    return "rad" if name == "alpha" or any(name in v for v in NAMES.values()) else "m"
 
 
 def _groups(names):
     """Op-space coordinates split by unit: [(unit, [indices])], linear first."""
-    lin = [i for i, nm in enumerate(names) if _xunit(nm) == "m"]
-    ang = [i for i, nm in enumerate(names) if _xunit(nm) == "rad"]
-    return [(u, ix) for u, ix in (("m", lin), ("rad", ang)) if ix]
+    return [(u, ix) for u in ("m", "rad", "1")
+            if (ix := [i for i, nm in enumerate(names) if _xunit(nm) == u])]
+
+
+def _in(unit):
+    """' (unit)' for an axis label; nothing for a pure number."""
+    return "" if unit == "1" else f" ({unit})"
 
 
 def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, tau_max=None):
@@ -458,18 +466,18 @@ def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, 
                 line, = ax.plot(t, rec.x[:, k], label=xn[k])
                 ax.plot(t, rec.xd[:, k], "--", color=line.get_color(), lw=1,
                         label=f"{xn[k]} desired")
-            ax.set_ylabel(f"{', '.join(xn[k] for k in ix)} ({unit})")
+            ax.set_ylabel(f"{', '.join(xn[k] for k in ix)}{_in(unit)}")
             ax.set_title(("tip position" if unit == "m" else "orientation") +
                          " (dashed: desired)", fontsize=10)
         elif w == "error":
             unit, ix = g
-            sc, u = (1000.0, "mm") if unit == "m" else (1.0, "rad")
+            sc, u = (1000.0, "mm") if unit == "m" else (1.0, unit)
             e = rec.x - rec.xd
             for k in ix:
                 ax.plot(t, e[:, k] * sc, label=f"{xn[k]} - {xn[k]}d")
-            ax.set_ylabel(f"error ({u})")
-            ax.set_title(("position" if unit == "m" else "orientation") + f" tracking error ({u})",
-                         fontsize=10)
+            ax.set_ylabel(f"error{_in(u)}")
+            ax.set_title(("position" if unit == "m" else "orientation") +
+                         f" tracking error{_in(u)}", fontsize=10)
         ax.set_xlabel("time (s)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=3, loc="best")
