@@ -390,3 +390,17 @@ def test_traj_plot_has_a_legend_and_via_markers(tmp_path, monkeypatch):
     assert png.read_bytes()[:4] == b"\x89PNG"
     assert seen["kw"]["deg"] is True and "via" in seen["kw"]["title"]
     assert any(seen["legend"]) and seen["markers"] >= 3
+
+
+def test_traj_prints_one_line_a_joint_with_units(capsys):
+    """cubic: a2 = 3 D / T^2, a3 = -2 D / T^3 per joint; lspb on one joint prints numbers,
+    not one-element lists: tb = T/2 - sqrt(a^2 T^2 - 4 a D) / (2 a)."""
+    assert main(["traj", "cubic", "0,0", "1,2", "--tf", "2"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out == ["q(t) = a0 + a1 t + a2 t^2 + a3 t^3 (rad, s)",
+                   "  joint 1: a0..a3 = [0.0, 0.0, 0.75, -0.25]",
+                   "  joint 2: a0..a3 = [0.0, 0.0, 1.5, -0.5]"]
+    assert main(["traj", "lspb", "0", "1", "--tf", "2", "--amax", "2"]) == 0
+    tb = 1 - math.sqrt(16 - 8) / 4
+    assert capsys.readouterr().out.strip() == (
+        f"tf = 2 s, tb = {tb:.6f} s, cruise v = {2 * tb:.6f} rad/s, a = 2 rad/s^2")

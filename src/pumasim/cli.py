@@ -207,6 +207,24 @@ def _cmd_plot(a):
     print(f"wrote {out}")
 
 
+_CUBIC = "q(t) = a0 + a1 t + a2 t^2 + a3 t^3 (rad, s)"
+
+
+def _per_joint(v):
+    """A value per joint as printed: one number for one joint, else the list."""
+    import numpy as np
+    v = np.round(np.ravel(v), 6).tolist()
+    return f"{v[0]:g}" if len(v) == 1 else str(v)
+
+
+def _print_coeffs(c):
+    """A cubic's coefficients (4, joints) or (4,), one line a joint."""
+    import numpy as np
+    c = np.asarray(c).reshape(4, -1)
+    for j in range(c.shape[1]):
+        print(f"  joint {j + 1}: a0..a3 = {np.round(c[:, j], 6).tolist()}")
+
+
 def _cmd_traj(a):
     import numpy as np
     from . import trajectory as tr
@@ -225,21 +243,24 @@ def _cmd_traj(a):
         if len(times) != len(pts):
             raise UsageError(f"--times has {len(times)} values for {len(pts)} points")
         prof = tr.CubicVia(pts, times, velocities=a.velocities)
-        print(f"via velocities (rad/s):\n{np.array2string(prof.velocities, precision=6)}")
+        print(f"via velocities (rad/s), one row per point:\n"
+              f"{np.array2string(np.asarray(prof.velocities), precision=6)}")
+        print(_CUBIC + ", t from the segment's start")
         for i, c in enumerate(prof.coeffs):
-            print(f"segment {i + 1} [{times[i]:g}, {times[i + 1]:g}] s, a0..a3 per joint:")
-            print(np.array2string(c, precision=6))
+            print(f"segment {i + 1} [{times[i]:g}, {times[i + 1]:g}] s:")
+            _print_coeffs(c)
     elif a.kind == "cubic":
         prof = tr.Cubic(pts[0], pts[1], a.tf)
-        print("a0..a3 per joint:\n" + np.array2string(prof.coeffs, precision=6))
+        print(_CUBIC)
+        _print_coeffs(prof.coeffs)
     else:
         kw = {"tf": a.tf, "amax": a.amax, "vmax": a.vmax}
         if a.deg:
             kw["amax"] = None if a.amax is None else math.radians(a.amax)
             kw["vmax"] = None if a.vmax is None else math.radians(a.vmax)
         prof = tr.LSPB(pts[0], pts[1], **{k: v for k, v in kw.items() if v is not None})
-        print(f"tf = {prof.tf:.6g} s, tb = {np.round(prof.tb, 6).tolist()} s, cruise v = "
-              f"{np.round(prof.v, 6).tolist()} rad/s, a = {np.round(prof.a, 6).tolist()}")
+        print(f"tf = {prof.tf:.6g} s, tb = {_per_joint(prof.tb)} s, cruise v = "
+              f"{_per_joint(prof.v)} rad/s, a = {_per_joint(prof.a)} rad/s^2")
     if a.plot:
         from .plots import plot_trajectory
         title = {"cubic": "cubic", "cubic-via": "cubic through via points",
