@@ -156,6 +156,21 @@ def test_a_recording_of_no_rows_reads_back_in_every_format(tmp_path, ext, robot)
             load_recording(tmp_path / "blank.txt")
 
 
+def test_meta_comes_back_with_its_types(tmp_path):
+    """int and float meta read back as numbers from a CSV too (they came back as strings);
+    text keys stay text; a gather text has no mode column: mode -1 on every row."""
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("jhold")
+    rec = sim.run(0.01)
+    rec.meta.update(note="a b = c, 'd'", n=7, gain=2.5e-3)
+    for ext in (".csv", ".npz", ".mat"):
+        back = load_recording(rec.save(tmp_path / f"m{ext}"))
+        assert back.meta == rec.meta, ext
+        assert type(back.meta["dt"]) is float and type(back.meta["substeps"]) is int
+    txt = load_recording(rec.save(tmp_path / "m.txt"))
+    np.testing.assert_array_equal(txt.mode, np.full(len(rec), -1))
+
+
 def test_simulated_recording_fields_mean_what_they_say():
     """A real run saved and reloaded: tau is the torque applied (float: G of the same row),
     qd the setpoint, x the tip of q, dx = J dq, xd the op-space setpoint."""

@@ -21,6 +21,7 @@ import ast
 import contextlib
 import json
 import os
+import re
 import secrets
 import sys
 import time
@@ -651,12 +652,22 @@ def _from_columns(data, n, m, robot, mode_names, x_names, meta):
                      x_names=x_names, meta=meta)
 
 
+_TEXT_META = ("robot", "status", "error", "modes", "xnames", "x_names", "source")
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+
+
 def _meta_from_header(line):
+    """The key=value pairs of a CSV's first line (or a gather text's '%' line). A value
+    that reads as a number is one again (meta holds str, int and float), but for the keys
+    that are always text."""
     meta = {}
-    for tok in line.lstrip("#%").split()[2:]:
+    for tok in line.lstrip("#%").split():        # (the words without '=': "pumasim" ...)
         if "=" in tok:
             k, v = tok.split("=", 1)
-            meta[k] = unquote(v)
+            v = unquote(v)
+            if k not in _TEXT_META and _NUMBER.fullmatch(v):
+                v = int(v) if v.lstrip("+-").isdigit() else float(v)
+            meta[k] = v
     return meta
 
 
@@ -817,9 +828,7 @@ def _load(path, kind, robot):
     with open(path, encoding="utf-8", errors="replace") as fh:
         first = fh.readline()
     if first.startswith("% pumasim "):
-        for tok in first.split()[2:]:
-            k, _, v = tok.partition("=")
-            meta[k] = unquote(v)
+        meta.update(_meta_from_header(first))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         data = np.loadtxt(path, ndmin=2, comments=("%", "#"))
