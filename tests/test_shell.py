@@ -238,3 +238,28 @@ def test_a_goal_out_of_reach_is_said_at_the_prompt(sh):
     assert "goto: goal x = [5.0, 5.0, 0.0] is out of reach" in lines[0]
     assert "xtrack: goal [5.0, 5.0, 0.0] is unreachable; staying put" in lines[1]
     assert said(sh).splitlines() == ["mode goto", "mode xtrack", "mode goto"]
+
+
+def test_status_has_no_torque_before_a_tick_or_after_reset(sh):
+    """tau is the last tick's: none before the first, none after reset (it showed zeros,
+    then the previous mode's torque)."""
+    sh.execute("status")
+    assert "tau = none yet" in said(sh)
+    sh.execute("njmove 10 20 30; wait 0.2; tau")
+    tau = said(sh).splitlines()[-1]
+    assert tau.startswith("tau = [") and "N m" in tau
+    sh.execute("reset; status")
+    out = said(sh)
+    assert "tau = none yet" in out and "F = " not in out
+    sh.execute("wait 0.1; status")
+    assert "tau = [" in said(sh)
+
+
+def test_obstacle_echo_and_angle_rules_in_the_units_typed(sh):
+    """A planar arm's obstacle comes back as typed (x, y) and as the world point; a rule
+    between angle settings (qmin < qmax) speaks degrees at a degrees prompt."""
+    sh.execute("obstacle add 0.5 0.3 0.1")
+    assert said(sh) == "obstacle 0: centre (x 0.500, y 0.300) m, world [0.500, 0.150, " \
+                       "0.300] m, radius 0.100 m"
+    sh.execute("set qmin 300 0 0")
+    assert "got qmin [300.000, 0.000, 0.000], qmax [43.000, 240.000, 100.000] deg" in said(sh)

@@ -150,6 +150,14 @@ class LiveSim:
         for t, msg in self.sim.events[seen:]:
             self.emit(f"[t = {t:.3f} s] {msg.rstrip()}")
 
+    def reset(self, q=None):
+        """The arm at rest at q (sim.reset's default without one), in float; time goes on.
+        The last tick is forgotten: until the next one there is no torque to show."""
+        with self.lock:
+            self.sim.reset(q=q, t=self.sim.t)
+            self.last_tau = np.zeros(self.sim.robot.dof)
+            self.last = None
+
     def set_mode(self, name, *goal, **kw):
         """``sim.set_mode`` under the lock; what it reports (a goal out of reach) goes to
         the listeners. Returns the plan's info (``tf``: a spline's duration)."""

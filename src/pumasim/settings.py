@@ -163,20 +163,29 @@ def validate(name, value, n=None, owner=None):
     return a
 
 
+def _rule_error(name, rule, values, angle=False):
+    """InputError for a rule between settings; it keeps the rule, the values (rad for
+    angles: ``angle``) for a front end that shows them in its own units."""
+    e = InputError(f"setting {name}: {rule}, got " +
+                   ", ".join(f"{k} {np.round(v, 6).tolist()}" for k, v in values.items()))
+    e.rule, e.values, e.angle = rule, values, angle
+    return e
+
+
 def _cross_check(name, a, sim):
     """Rules between settings: qmin < qmax; static >= coulomb."""
     if name in ("qmin", "qmax"):
         lo = a if name == "qmin" else sim.q_min
         hi = a if name == "qmax" else sim.q_max
         if not np.all(lo < hi):
-            raise InputError(f"setting {name}: qmin must be < qmax on every joint, got qmin "
-                             f"{np.round(lo, 6).tolist()}, qmax {np.round(hi, 6).tolist()}")
+            raise _rule_error(name, "qmin must be < qmax on every joint",
+                              {"qmin": lo, "qmax": hi}, angle=True)
     if name in ("static", "coulomb"):
         st = a if name == "static" else sim.static
         co = a if name == "coulomb" else sim.coulomb
         if not np.all(st >= co):
-            raise InputError(f"setting {name}: static friction must be >= the Coulomb one on "
-                             f"every joint, got static {st.tolist()}, coulomb {co.tolist()}")
+            raise _rule_error(name, "static friction must be >= the Coulomb one on every "
+                              "joint", {"static": st, "coulomb": co})
 
 
 def check_gains(label, value, size, mode=""):

@@ -463,6 +463,9 @@ class Shell:
             with self.live.lock:
                 self.live.settings.set(s.name, value)
         except (InputError, ValueError, TypeError, AttributeError) as e:
+            if getattr(e, "angle", False) and self.deg:      # a rule between angle settings
+                got = ", ".join(f"{k} {self._fmt(np.degrees(v), 3)}" for k, v in e.values.items())
+                raise CommandError(f"setting {s.name}: {e.rule}, got {got} deg") from None
             n_ok = len(vals) == (1 if s.shape == "scalar" else self.sim.robot.dof)
             if s.angle and self.deg and not (n_ok and all(s.lo <= v <= s.hi for v in x)):
                 # (the range and the values as typed, in degrees; other rules' errors as is)
@@ -508,11 +511,22 @@ class Shell:
         tip = self.sim.robot.fk(self.sim.q)[:3, 3]
         return self.live.world_point(tip, np.asarray(vals))
 
+    def _centre(self, c):
+        """A world point as typed (op-space position coordinates), and for a planar arm
+        the world point too (its plane fills in the third coordinate)."""
+        r = self.sim.robot
+        k = len(r.model.position_axes)
+        typed = r.model.selection @ np.asarray(c, float)
+        if k == 3 and tuple(r.x_names[:3]) == tuple(r.model.position_axes):
+            return f"{self._fmt(typed, 3)} m"
+        named = ", ".join(f"{nm} {v:.3f}" for nm, v in zip(r.x_names[:k], typed))
+        return f"({named}) m, world {self._fmt(c, 3)} m"
+
     def c_obstacle(self, _, args):
         sim = self.sim
         if not args or args[0] == "list":
             for i, (c, rad) in enumerate(sim.obstacles):
-                self.out(f"  {i}: centre {self._fmt(c, 3)} m, radius {rad:.3f} m")
+                self.out(f"  {i}: centre {self._centre(c)}, radius {rad:.3f} m")
             if not sim.obstacles:
                 self.out("no obstacles")
             return
@@ -525,7 +539,7 @@ class Shell:
             c = self._pos(vals[:-1])
             with self.live.lock:
                 sim.obstacles.append((c, float(vals[-1])))
-            self.out(f"obstacle {len(sim.obstacles) - 1}: centre {self._fmt(c, 3)} m, "
+            self.out(f"obstacle {len(sim.obstacles) - 1}: centre {self._centre(c)}, "
                      f"radius {vals[-1]:.3f} m")
         elif args[0] == "del":
             with self.live.lock:
@@ -605,7 +619,13 @@ class Shell:
             elif name == "x":
                 self.out(f"x = {self._xfmt(sim.x)}")
             else:
-                self.out(f"tau = {self._fmt(self.live.last_tau, 3)} N m")
+                self.out(f"tau = {self._tau()}")
+
+    def _tau(self):
+        """The last tick's torque, or that there was none (before the first, after reset)."""
+        if self.live.last is None:
+            return "none yet (no servo tick since the start or the reset)"
+        return f"{self._fmt(self.live.last_tau, 3)} N m"
 
     def c_status(self, _, args):
         with self.live.lock:
@@ -617,9 +637,9 @@ class Shell:
             self.out(f"q = {self._fmt(self._ang(sim.q))} {self._au}   dq = "
                      f"{self._fmt(self._ang(sim.dq))} {self._au}/s")
             self.out(f"x: {self._xfmt(sim.x)}")
-            self.out(f"tau = {self._fmt(self.live.last_tau, 3)} N m   F = "
-                     f"{self._fmt(self.live.opspace_force(), 3)}   kp = {self._fmt(kp, 1)}  "
-                     f"kv = {self._fmt(kv, 1)}")
+            F = "" if self.live.last is None else \
+                f"   F = {self._fmt(self.live.opspace_force(), 3)}"
+            self.out(f"tau = {self._tau()}{F}   kp = {self._fmt(kp, 1)}  kv = {self._fmt(kv, 1)}")
             self.out(f"friction {'on' if sim.friction else 'off'}, torque limits "
                      f"{'on' if sim.torque_limits else 'off'}, joint-limit potential "
                      f"{'on' if sim.joint_limit_potential else 'off'}, stops "
@@ -706,8 +726,7 @@ class Shell:
             if len(vals) != r.dof:
                 raise CommandError(f"reset takes {r.dof} joint angles")
             q = np.radians(vals) if self.deg else np.asarray(vals)
-        with self.live.lock:
-            self.sim.reset(q=q, t=self.sim.t)
+        self.live.reset(q)
         self.out(f"at rest, float, q = {self._fmt(self._ang(self.sim.q))} {self._au}")
 
     def c_pause(self, name, args):
