@@ -1,6 +1,7 @@
 """pumasim grade: the course's tasks with a student's laws, checked against the criteria."""
 import json
 import math
+import time
 from pathlib import Path
 
 import pytest
@@ -199,3 +200,30 @@ def test_assignment2_walkthrough_runs(tmp_path):
     assert "det J = L1*L2*cos(q2)" in p.stdout
     assert "T01: 2 entries differ" in p.stdout and "T_0E: correct" in p.stdout
     assert p.stdout.rstrip().endswith("score 16 / 16: PASS")
+
+
+def test_one_submission_with_a_timeout_is_graded_apart_and_a_hang_still_scores(tmp_path,
+                                                                                capsys):
+    """An autograder runs `pumasim grade FILE --gradescope results.json`: with --timeout, a
+    law that never returns is stopped and scored 0 with the reason, and results.json is
+    written (in-process, the grader hung with it). A good law grades the same apart."""
+    hang = tmp_path / "hang.py"
+    hang.write_text("def proj2(s):\n    while True:\n        pass\n    return s.G\n")
+    gs = tmp_path / "results.json"
+    t0 = time.monotonic()
+    rc = main(["grade", str(hang), "--task", "proj2", "--timeout", "20", "--gradescope",
+               str(gs)])
+    assert rc == 1 and time.monotonic() - t0 < 60
+    out = capsys.readouterr().out
+    assert "timed out after 20 s" in out
+    r = json.loads(gs.read_text())
+    assert r["score"] == 0 and all("timed out" in t["output"] for t in r["tests"])
+    good = tmp_path / "good.py"
+    good.write_text(CORRECT)
+    js = tmp_path / "g.json"
+    assert main(["grade", str(good), "--task", "proj2", "--timeout", "120", "--json",
+                 str(js)]) == 0
+    assert json.loads(js.read_text())["passed"] is True
+    capsys.readouterr()
+    assert main(["grade", str(good), "--timeout", "0"]) == 2
+    assert "--timeout must be a number of seconds > 0, got 0" in capsys.readouterr().err

@@ -7,6 +7,7 @@ ValueError handling).
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -65,9 +66,20 @@ def _cmd_grade(a):
                          "or --builtin for the built-in laws")
     if len(files) > 1 and (a.gradescope or a.html):
         raise ValueError("--gradescope and --html grade one submission at a time")
+    if a.timeout is not None and not (0 < a.timeout < math.inf):
+        raise ValueError(f"--timeout must be a number of seconds > 0, got {a.timeout:g}")
     if len(files) == 1:
-        g = gr.grade_file(files[0], crit, tasks, keep_recordings=bool(a.html))
-        results = [g.as_dict()]
+        if a.timeout is not None and files[0] is not None:
+            # in a process of its own, as several submissions are: a law that hangs fails
+            # with the reason, and the results (Gradescope's too) are still written
+            if a.html:
+                raise ValueError("--html grades in this process (it draws the recordings): "
+                                 "leave out --timeout, or grade without --html")
+            g = gr.grade_many(files, a.criteria, tasks, jobs=1, timeout=a.timeout)[0]
+            results = [g]
+        else:
+            g = gr.grade_file(files[0], crit, tasks, keep_recordings=bool(a.html))
+            results = [g.as_dict()]
         print(gr.table(g))
         if a.html:
             page = gr.write_html(g, a.html)
@@ -78,7 +90,8 @@ def _cmd_grade(a):
     else:
         if None in files:
             raise ValueError("--builtin grades the built-in laws alone")
-        results = gr.grade_many(files, a.criteria, tasks, jobs=a.jobs, timeout=a.timeout)
+        results = gr.grade_many(files, a.criteria, tasks, jobs=a.jobs,
+                                timeout=300.0 if a.timeout is None else a.timeout)
         print(gr.summary_table(results))
     if a.json:
         write_text(a.json, json.dumps(results[0] if len(results) == 1 else results, indent=2))
@@ -117,6 +130,8 @@ def add_subcommands(sub):
     s.add_argument("--html", help="write index.html and plots into this folder")
     s.add_argument("--gradescope", help="write Gradescope's results.json")
     s.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPUs)")
-    s.add_argument("--timeout", type=float, default=300.0,
-                   help="seconds per submission (several submissions; default 300)")
+    s.add_argument("--timeout", type=float, default=None,
+                   help="seconds per submission, each graded in a process of its own (several "
+                   "submissions: default 300; one: given, it too runs apart, and a law that "
+                   "hangs fails with the reason)")
     s.set_defaults(fn=_cmd_grade)
