@@ -57,10 +57,18 @@ def test_browser_draws_the_arm_and_a_mode_change_moves_it(viewer, browser, tmp_p
         "the arm (link colour) is not drawn"
     before = _arm_pixels(browser.get_screenshot_as_png())
     q0 = live.snapshot()["q"]
-    assert live.sim.mode == "jhold"
-    # type a goal into the page and press Start: the arm must go there in njgoto
+    assert live.sim.mode == "jhold" and viewer.g_mode.value == "jhold"   # (the picker too)
+    assert not viewer.g_goal.visible                                   # jhold takes no goal
+    # pick njgoto (its goal field starts at the present angles), type a goal into the page
+    # and press Start: the arm must go there in njgoto
+    viewer.g_mode.value = "njgoto"
+    assert wait_until(lambda: viewer.g_goal.visible and viewer.g_goal.value, 5)
+    shown = viewer.g_goal.value
+    assert np.allclose([float(v) for v in shown.split()], np.degrees(live.sim.q), atol=0.01)
+    assert wait_until(lambda: any(i.get_attribute("value") == shown for i in
+                                  browser.find_elements(By.TAG_NAME, "input")), 10)
     goal = next(i for i in browser.find_elements(By.TAG_NAME, "input")
-                if i.get_attribute("value") == "0 0 0")
+                if i.get_attribute("value") == shown)
     goal.send_keys(Keys.CONTROL, "a")
     goal.send_keys("40 30 -20")
     goal.send_keys(Keys.TAB)

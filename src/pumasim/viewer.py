@@ -476,7 +476,8 @@ class Viewer:
             self.g_orient = gui.add_dropdown("orientation", ori.REPRESENTATIONS,
                                              initial_value=sim.orientation,
                                              visible=self._has_pose())
-            self.g_mode = gui.add_dropdown("mode", list(sim.modes), initial_value="njgoto")
+            self.g_mode = gui.add_dropdown("mode", list(sim.modes), initial_value=sim.mode
+                                           if sim.mode in sim.modes else "njgoto")
             self.g_law = gui.add_markdown("")
             self.g_goal = gui.add_text("goal", "0 0 0", hint="goal values: degrees for "
                                        "angles, metres for positions")
@@ -507,6 +508,7 @@ class Viewer:
         self.g_start.on_click(lambda e: self._guard(self._start))
         self.g_float.on_click(lambda e: self._guard(lambda: self._set_mode("float", [])))
         self.g_mode.on_update(lambda e: self._guard(self._mode_picked))
+        self._guard(self._mode_picked)          # the picker starts on the running mode
         self.g_robot.on_update(lambda e: self._guard(lambda: self._robot_picked(e)))
         self.g_orient.on_update(lambda e: self._guard(lambda: self._robot_picked(e)))
         self.g_setgains.on_click(lambda e: self._guard(self._set_gains))
