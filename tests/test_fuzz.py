@@ -381,7 +381,7 @@ def test_a_damaged_mat_file_is_refused_not_a_crash(tmp_path, monkeypatch):
             else:
                 b[off:off + 4] = code.to_bytes(4, "little")
             bad.append(bytes(b))
-        for size in (0x7FFFFFFF, 0xFFFFFFF8, 0x80000000):       # byte counts
+        for size in (0, 1, 4, 0x7FFFFFFF, 0xFFFFFFF8, 0x80000000):       # byte counts
             b = bytearray(buf)
             if not (b[off + 2] or b[off + 3]):
                 b[off + 4:off + 8] = size.to_bytes(4, "little")
@@ -437,6 +437,143 @@ def test_mat_files_that_matlab_or_scipy_rewrite_still_load(tmp_path):
                 format="4")
     with pytest.raises(ValueError, match="no variable mode_names, x_names"):
         load_recording(tmp_path / "v4.mat")
+
+
+def _refused(path, match):
+    with pytest.raises(ValueError, match=match) as ei:
+        load_recording(path)
+    assert str(path) in str(ei.value)
+
+
+def test_files_that_are_not_regular_or_name_a_path_are_refused_unread(tmp_path):
+    """A FIFO blocked the first read forever, /dev/zero read until memory ran out, and a
+    gather text's '% pumasim robot=PATH' line made the loader open PATH as a model file."""
+    fifo = tmp_path / "x.npz"
+    os.mkfifo(fifo)
+    _refused(fifo, "not a regular file")
+    (tmp_path / "zero.csv").symlink_to("/dev/zero")
+    _refused(tmp_path / "zero.csv", "not a regular file")
+    good = load_recording(_good_files(tmp_path)[3])
+    txt = tmp_path / "good.txt"
+    body = txt.read_text()
+    (tmp_path / "model.toml").symlink_to(fifo)          # a model "file" that would block
+    txt.write_text(f"% pumasim robot={tmp_path}/model.toml\n" + body)
+    _refused(txt, "is not a robot's name")
+    assert len(good) == 25
+
+
+def test_archives_that_declare_more_than_they_hold_are_refused_before_inflating(tmp_path,
+                                                                              monkeypatch):
+    """An .npz of 3 MB inflated to 3 GB before its shapes were checked; one declaring a
+    shape of 1e10 rows asked for 224 GiB; a deeply nested meta gave a bare MemoryError."""
+    import io
+    import zipfile
+    npz = _good_files(tmp_path)[1]
+    from pumasim.sim import Simulator
+    monkeypatch.setattr(Simulator, "max_recording_bytes", 4000)
+    _refused(npz, r"inflate to more than 4000 bytes \(the recording limit")
+    monkeypatch.undo()
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False,
+                                              "shape": (10 ** 10, 3)})
+    with zipfile.ZipFile(npz, "a") as z:
+        z.writestr("big.npy", buf.getvalue() + b"\0" * 64)
+    _refused(npz, r"big.npy declares \(10000000000, 3\) of float64")
+    rec = load_recording(_good_files(tmp_path)[1])
+    deep = tmp_path / "deep.npz"
+    np.savez(deep, **{a: getattr(rec, a) for a in ("t", "q", "dq", "tau", "qd", "x", "dx",
+                                                    "xd", "goal", "mode")},
+             meta=np.array("-" * 200000 + "1"))
+    _refused(deep, "meta is nested too deep|meta is not a dict")
+
+
+def test_a_mat_files_ignored_variables_are_not_inflated(tmp_path):
+    """Only the recording's variables are inflated in full (a 1.9 MB .mat with a big
+    variable of zeros beside them peaked at 3.9 GB); one of them past the limit is refused."""
+    import scipy.io as sio
+    from pumasim import _matfile as mf
+    good = _good_files(tmp_path)[2]
+    d = {k: v for k, v in sio.loadmat(good).items() if not k.startswith("__")}
+    d["junk"] = np.zeros((1000, 1000))
+    sio.savemat(tmp_path / "junk.mat", d, do_compression=True)
+    names = {"t", "q", "dq", "tau", "qd", "x", "dx", "xd", "goal", "mode", "robot",
+             "mode_names", "x_names", "meta"}
+    mf.check(tmp_path / "junk.mat", names, inflate_max=200_000)     # junk: 8 MB inflated
+    with pytest.raises(mf.MatError, match="inflates past 200000 bytes"):
+        mf.check(tmp_path / "junk.mat", names | {"junk"}, inflate_max=200_000)
+    assert load_recording(tmp_path / "junk.mat").robot == "puma3"
+
+
+def test_damage_that_would_load_wrong_data_is_refused(tmp_path):
+    """Each of these loaded, with data shifted, swapped or meaningless."""
+    csv, npz, mat, txt = _good_files(tmp_path)
+    text = csv.read_text()
+    for name, bad, why in (
+            ("flip", text.replace("qgoal1", "qgoa11", 1), "column 23 of the names .* is "
+                                                          "'qgoa11'"),
+            ("swap", text.replace("q1,q2,q3,dq1", "dq1,q2,q3,q1", 1), "column 2 of the names"),
+            ("xn", text.replace("xnames=x,y,alpha", "xnames=x,y", 1), "column"),
+            ("torn", text[:len(text) * 2 // 3].rsplit(",", 3)[0] + "\n",
+             r"data row \d+ has \d+ numbers, the rows before it 26 \(a file cut off")):
+        (tmp_path / f"{name}.csv").write_text(bad)
+        _refused(tmp_path / f"{name}.csv", why)
+    rec = load_recording(npz)
+    arrays = {a: getattr(rec, a) for a in ("t", "q", "dq", "tau", "qd", "x", "dx", "xd",
+                                             "goal", "mode")}
+    for name, change, why in (
+            ("robot", {"robot": "puma1"}, "robot puma1 has 1 joints, the data 3"),
+            ("path", {"robot": "/etc/passwd"}, "is not a robot's name"),
+            ("xnames", {"x_names": ["x"]}, r"x_names \('x',\) do not name the 3 columns"),
+            ("blank", {"mode_names": ["nocontrol", ""]}, "mode_names"),
+            ("tstr", {"t": rec.t.astype(str)}, "t is not numeric"),
+            ("tnan", {"t": np.where(rec.t > 0.02, np.nan, rec.t)}, "t is not finite"),
+            ("mode", {"mode": rec.mode + 0.5}, "mode is not a mode number"),
+            ("modebig", {"mode": rec.mode + 100}, "has no name")):
+        meta = dict(rec._file_meta())
+        a = dict(arrays)
+        for k, v in change.items():
+            (a if k in a else meta)[k] = v
+        np.savez(tmp_path / f"{name}.npz", **a, meta=np.array(repr(meta)))
+        _refused(tmp_path / f"{name}.npz", why)
+    meta = dict(rec._file_meta(), robot="my_arm")       # a user's model: loads without it
+    np.savez(tmp_path / "user.npz", **arrays, meta=np.array(repr(meta)))
+    assert load_recording(tmp_path / "user.npz").robot == "my_arm"
+    again = dict(arrays, t=np.concatenate([rec.t[:10], rec.t[:15]]))    # two runs joined:
+    np.savez(tmp_path / "joined.npz", **again, meta=np.array(repr(rec._file_meta())))
+    assert len(load_recording(tmp_path / "joined.npz")) == 25      # t restarts, and loads
+    from pumasim.recording import RecordingStream
+    stream = RecordingStream(tmp_path / "run.csv", "puma3", 3, 3, rec.mode_names, rec.x_names)
+    stream.append(rec)
+    stream.close()
+    raw = stream.part.read_bytes()
+    for name, bad in (("magic", raw.replace(b"PUMASIM-PART 2", b"PUMASIM-PART 1", 1)),
+                      ("n", raw.replace(b'"n": 3', b'"n": 2', 1))):
+        (tmp_path / f"{name}.part").write_bytes(bad)        # rows sliced at the wrong width
+        _refused(tmp_path / f"{name}.part", "t does not increase")
+
+
+def test_plot_never_writes_over_its_recording_and_says_when_it_has_no_rows(tmp_path,
+                                                                         capsys):
+    """Files are recognised by content: `pumasim plot run.png` of a gather text named
+    run.png wrote its PNG over it; `plot proj.v1/gather` wrote proj.png in the parent."""
+    from pumasim.cli import main
+    txt = _good_files(tmp_path)[3]
+    keep = txt.read_bytes()
+    (tmp_path / "run.png").write_bytes(keep)
+    assert main(["plot", str(tmp_path / "run.png")]) == 0
+    assert (tmp_path / "run.png").read_bytes() == keep
+    assert (tmp_path / "run.png.png").read_bytes()[:4] == b"\x89PNG"
+    assert main(["plot", str(tmp_path / "run.png"), "--out", str(tmp_path / "run.png")]) == 2
+    assert "would overwrite the recording" in capsys.readouterr().err
+    (tmp_path / "proj.v1").mkdir()
+    (tmp_path / "proj.v1" / "gather").write_bytes(keep)
+    assert main(["plot", str(tmp_path / "proj.v1" / "gather")]) == 0
+    assert (tmp_path / "proj.v1" / "gather.png").exists() and not (tmp_path / "proj.png").exists()
+    empty = tmp_path / "empty.csv"
+    empty.write_text("".join(_good_files(tmp_path)[0].read_text().splitlines(True)[:2]))
+    assert len(load_recording(empty)) == 0
+    assert main(["plot", str(empty)]) == 2
+    assert "the recording has no rows: nothing to plot" in capsys.readouterr().err
 
 
 # -- the command line, each case in its own process --------------------------------------------

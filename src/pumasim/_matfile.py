@@ -11,6 +11,7 @@ variables only (the others are skipped by their headers, which scipy checks itse
 What it accepts for those variables is what a recording holds: numeric, char and cell
 arrays (MATLAB's ``save`` of a loaded recording writes the same, compressed or not).
 """
+import math
 import struct
 import zlib
 
@@ -58,8 +59,9 @@ class _Elements:
 
     def int32s(self, what):
         mdtype, start, count = self.tag()
-        if mdtype not in (MI_INT32, MI_UINT32) or count % 4 or count > 4 * MAX_DIMS:
-            self.fail(f"the {what} are not a short list of int32 (type {mdtype})")
+        if mdtype not in (MI_INT32, MI_UINT32) or count % 4 or not 8 <= count <= 4 * MAX_DIMS:
+            self.fail(f"the {what} are not 2 to {MAX_DIMS} int32 (type {mdtype}, {count} "
+                      f"bytes)")
         vals = struct.unpack_from(f"{self.bo}{count // 4}i", self.buf, start)
         if any(v < 0 for v in vals):
             self.fail(f"negative {what} {vals}")
@@ -104,21 +106,23 @@ def _matrix(el):
         el.fail(f"array class {cls} (a recording holds numeric, text and cell arrays)")
 
 
-def _name(buf, bo, start, end):
-    """The variable name of the miMATRIX body buf[start:end] (None when unreadable)."""
-    el = _Elements(buf, start, end, bo, "")
-    try:
-        el.tag(small_ok=False)
-        el.int32s("dimensions")
-        mdtype, s, count = el.tag()
-    except MatError:
-        return None
-    return bytes(buf[s:s + count]).decode("latin1") if mdtype in (MI_INT8, MI_UTF8) else None
+def _name(el):
+    """The variable name of the miMATRIX body at el (el is not moved). A header that does
+    not read is refused: scipy reads some such headers otherwise, and then the data."""
+    el = _Elements(el.buf, el.pos, el.end, el.bo, el.where)
+    el.tag(small_ok=False)
+    el.int32s("dimensions")
+    mdtype, s, count = el.tag()
+    if mdtype not in (MI_INT8, MI_UTF8):
+        el.fail(f"a variable's name has type {mdtype}")
+    return bytes(el.buf[s:s + count]).decode("latin1")
 
 
-def check(path, names):
+def check(path, names, inflate_max=MAX_INFLATE):
     """Check the MAT-file at path for a safe read of the variables in names (the others
-    are left to scipy's own header checks). Raises MatError naming what is wrong."""
+    are left to scipy's own header checks, once their headers read). A compressed variable
+    is inflated only as far as its name unless it is one of names, and then to at most
+    inflate_max bytes. Raises MatError naming what is wrong."""
     with open(path, "rb") as fh:
         buf = fh.read()
     if len(buf) < 128:
@@ -129,21 +133,40 @@ def check(path, names):
     top = _Elements(buf, 128, len(buf), bo, "")
     while top.pos < top.end:
         mdtype, start, count = top.tag(small_ok=False)
-        body, bstart, bend, where = buf, start, start + count, ""
-        if mdtype == MI_COMPRESSED:
-            z = zlib.decompressobj()
-            try:
-                body = z.decompress(buf[start:start + count], MAX_INFLATE)
-            except zlib.error as e:
-                raise MatError(f"a compressed variable is damaged ({e}) (at byte "
-                               f"{start})") from None
-            if z.unconsumed_tail:
-                raise MatError(f"a compressed variable inflates past {MAX_INFLATE} bytes")
+        if mdtype == MI_COMPRESSED:        # inflated as far as the name, then if ours all
             where = f" of the variable compressed at byte {start}"
-            inner = _Elements(body, 0, len(body), bo, where)
-            mdtype, bstart, count = inner.tag(small_ok=False)
-            bend = bstart + count
+            packed = buf[start:start + count]
+            for most, whole in ((1 << 16, False), (inflate_max, True)):
+                body = _inflate(packed, most, whole, where)     # (a prefix ends before
+                inner = _Elements(body, 0, len(body) if whole else math.inf, bo, where)
+                mdtype, bstart, bcount = inner.tag(small_ok=False, into=True)
+                if mdtype != MI_MATRIX:
+                    inner.fail(f"a variable of type {mdtype} (MAT-files hold arrays)")
+                if not whole:
+                    inner.end = min(bstart + bcount, len(body))
+                    if not bcount or _name(inner) not in names:
+                        break
+                else:
+                    inner.end = bstart + bcount
+                    if inner.end > len(body):
+                        inner.fail("a compressed variable is shorter than it says")
+                    _matrix(inner)
+            continue
         if mdtype != MI_MATRIX:
             top.fail(f"a variable of type {mdtype} (MAT-files hold arrays)")
-        if count and _name(body, bo, bstart, bend) in names:
-            _matrix(_Elements(body, bstart, bend, bo, where))
+        el = _Elements(buf, start, start + count, bo, "")
+        if count and _name(el) in names:
+            _matrix(el)
+
+
+def _inflate(data, most, whole, where):
+    """data inflated (zlib) to at most ``most`` bytes; ``whole``: refused when it holds
+    more (else the first ``most`` bytes: a variable's header)."""
+    z = zlib.decompressobj()
+    try:
+        out = z.decompress(data, most)
+    except zlib.error as e:
+        raise MatError(f"a compressed variable is damaged ({e}){where}") from None
+    if whole and z.unconsumed_tail:
+        raise MatError(f"a compressed variable inflates past {most} bytes{where}")
+    return out

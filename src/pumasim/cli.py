@@ -199,10 +199,10 @@ def _unsaved(sim):
 
 
 def _cmd_plot(a):
-    from .plots import plot_recording
+    from .plots import figure_path, plot_recording
     from .recording import load_recording
+    out = figure_path(a.recording, a.out)         # (refused before the load if it is it)
     rec = load_recording(a.recording, robot=a.robot)
-    out = a.out or str(a.recording).rsplit(".", 1)[0] + ".png"
     plot_recording(rec, a.what, out)
     print(f"wrote {out}")
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import textwrap
+from pathlib import Path
 
 import numpy as np
 
@@ -405,6 +406,20 @@ def _in(unit):
     return "" if unit == "1" else f" ({unit})"
 
 
+def figure_path(recording, out=None):
+    """Where the plot of the recording file goes: ``out``, or beside it with .png for its
+    suffix (``run.png`` itself a recording: ``run.png.png``). Never the recording itself:
+    files are recognised by their content, so a recording can carry any name."""
+    src = Path(recording)
+    dst = Path(out) if out else src.with_suffix(".png")
+    if not out and dst.name == src.name:
+        dst = src.with_name(src.name + ".png")
+    if dst.exists() and os.path.samefile(dst, src):
+        raise ValueError(f"the plot would overwrite the recording {str(src)!r}: give another "
+                         f"output file")
+    return dst
+
+
 def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, tau_max=None):
     """Figure of a recording: comma-separated panels among q, dq, tau, x, error, xy.
 
@@ -417,6 +432,8 @@ def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, 
     if bad or not parts:
         raise ValueError(f"--what takes a comma-separated list of {', '.join(WHAT)}; "
                          f"got {what!r}")
+    if not len(rec):
+        raise ValueError("the recording has no rows: nothing to plot")
     t = rec.t - (rec.t[0] if t0 is None else t0)
     xn = _names(rec)
     groups = _groups(xn)
@@ -491,12 +508,12 @@ def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, 
             ax.plot(rec.xd[fin[-1], 0], rec.xd[fin[-1], 1], "x", color="gray", ms=8, mew=2,
                     label="desired, last")
         ax.set_aspect("equal", adjustable="box")
-        pad = 0.1 * max(np.ptp(rec.xd[:, 0]) if np.all(np.isfinite(rec.xd[:, 0])) else 0,
-                        np.ptp(rec.x[:, 0]), np.ptp(rec.x[:, 1]), 0.01)
-        allx = np.concatenate([rec.x[:, 0], rec.xd[np.isfinite(rec.xd[:, 0]), 0]])
-        ally = np.concatenate([rec.x[:, 1], rec.xd[np.isfinite(rec.xd[:, 1]), 1]])
-        ax.set_xlim(allx.min() - pad, allx.max() + pad)
-        ax.set_ylim(ally.min() - pad, ally.max() + pad)
+        allx, ally = (np.concatenate([rec.x[:, i], rec.xd[:, i]]) for i in (0, 1))
+        allx, ally = allx[np.isfinite(allx)], ally[np.isfinite(ally)]   # (a NaN setpoint,
+        if len(allx) and len(ally):                                       # a diverged x)
+            pad = 0.1 * max(np.ptp(allx), np.ptp(ally), 0.01)
+            ax.set_xlim(allx.min() - pad, allx.max() + pad)
+            ax.set_ylim(ally.min() - pad, ally.max() + pad)
         ax.set_xlabel(f"{xn[0]} (m)")
         ax.set_ylabel(f"{xn[1]} (m)")
         ax.set_title("tip path (equal scales)", fontsize=10)

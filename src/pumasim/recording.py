@@ -55,6 +55,19 @@ def row_width(n, m, goal=True):
     return 2 + (5 if goal else 4) * n + 3 * m
 
 
+def column_names(n, m, x_names=(), goal=True):
+    """The CSV's column names (:meth:`Recording.columns`): t, q1.., dq1.., tau1.., qd1..,
+    the x names, d + each, each + _d, qgoal1.. (``goal``), mode."""
+    names = ["t"]
+    for a in ("q", "dq", "tau", "qd"):
+        names += [f"{a}{i + 1}" for i in range(n)]
+    xn = list(x_names) or [f"x{i + 1}" for i in range(m)]
+    names += xn + [f"d{nm}" for nm in xn] + [f"{nm}_d" for nm in xn]
+    if goal:
+        names += [f"qgoal{i + 1}" for i in range(n)]
+    return names + ["mode"]
+
+
 def format_of(path):
     """The recording format ("csv", "npz", "mat", "gather", "part") that ``path``'s extension
     names; ValueError naming the accepted extensions for any other."""
@@ -401,19 +414,9 @@ class Recording:
 
     # -- columns ----------------------------------------------------------------------------
     def columns(self):
-        names, cols = ["t"], [self.t[:, None]]
-        for a in ("q", "dq", "tau", "qd"):
-            names += [f"{a}{i + 1}" for i in range(self.n)]
-            cols.append(getattr(self, a))
-        xn = list(self.x_names) or [f"x{i + 1}" for i in range(self.m)]
-        for a, pre in (("x", ""), ("dx", "d"), ("xd", "")):
-            names += [f"{pre}{nm}{'_d' if a == 'xd' else ''}" for nm in xn]
-            cols.append(getattr(self, a))
-        names += [f"qgoal{i + 1}" for i in range(self.n)]
-        cols.append(self.goal)
-        names.append("mode")
-        cols.append(self.mode[:, None].astype(float))
-        return names, np.hstack(cols)
+        cols = [self.t[:, None], self.q, self.dq, self.tau, self.qd, self.x, self.dx, self.xd,
+                self.goal, self.mode[:, None].astype(float)]
+        return column_names(self.n, self.m, self.x_names), np.hstack(cols)
 
     # -- saving -----------------------------------------------------------------------------
     def _file_meta(self):
@@ -616,7 +619,7 @@ class RecordingStream:
 
 def _load_part(path, keep_status=False, extra=()):
     with open(path, "rb") as fh:
-        first = fh.readline()
+        first = _line(fh, path)
         if not first.startswith((PART_MAGIC, PART_MAGIC_1)):
             raise _not_a_recording(path, "no part header")
         goal = first.startswith(PART_MAGIC)
@@ -631,6 +634,12 @@ def _load_part(path, keep_status=False, extra=()):
     width = row_width(n, m, goal)
     rows = len(raw) // (8 * width)              # a torn last row (a kill mid-write) is dropped
     data = np.frombuffer(raw[:rows * 8 * width], dtype="<f8").reshape(rows, width)
+    t = data[:, 0]          # one run's ticks in order: else the rows are not of this width
+    if rows > 1 and not np.all(t[1:] > t[:-1]):
+        k = int(np.argmin(t[1:] > t[:-1]))
+        raise _not_a_recording(path, f"t does not increase (row {k + 1}: {t[k]:g}, then "
+                               f"{t[k + 1]:g}): its header's sizes (n={n}, m={m}) are not "
+                               f"those of its rows")
     if len(extra):
         data = np.concatenate([data, *extra])
     meta = dict(head.get("meta", {}))
@@ -680,14 +689,19 @@ def load_recording(path, robot=None) -> Recording:
         raise FileNotFoundError(f"no recording at {str(path)!r}")
     if path.is_dir():
         raise ValueError(f"{str(path)!r} is a folder, not a recording")
+    if not path.is_file():          # a FIFO blocks the first read, a device never ends
+        raise ValueError(f"{str(path)!r} is not a regular file (a device or a pipe), not a "
+                         f"recording")
     kind = _sniff(path) or format_of(path)
     try:
         rec = _load(path, kind, robot)
-    except (FileNotFoundError, MemoryError):
+    except FileNotFoundError:
         raise
+    except MemoryError as e:
+        raise MemoryError(f"{str(path)!r}: not enough memory to load it"
+                          + (f" ({e})" if str(e) else "")) from None
     except ValueError as e:
-        if "readable pumasim recording" in str(e) or "columns" in str(e) or \
-                "robot" in str(e):
+        if str(path) in str(e):
             raise
         raise _not_a_recording(path, e) from None
     except Exception as e:              # zip, MATLAB, unicode, ... errors of a corrupt file
@@ -729,6 +743,74 @@ def is_number(word):
         return False
 
 
+def _text_rows(path, how, width=None):
+    """The rows of numbers of a text recording (np.loadtxt with ``how``); a row of another
+    length (a file cut off, or edited) is refused by its line."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)     # "no data": an empty recording
+        try:
+            data = np.loadtxt(path, ndmin=2, **how)
+        except ValueError as e:
+            m = re.search(r"number of columns changed from (\d+) to (\d+) at row (\d+)",
+                          str(e))
+            if not m:
+                raise
+            raise _not_a_recording(path, f"data row {m[3]} has {m[2]} numbers, the rows "
+                                   f"before it {m[1]} (a file cut off or edited?)") from None
+    if data.size == 0 and width is not None:
+        data = np.empty((0, width))
+    return data
+
+
+LINE_MAX = 1 << 20          # bytes of a header line (a CSV's, a part's, a gather text's)
+
+
+def _line(fh, path):
+    """The next line of fh, refused past LINE_MAX (a file with no line ends)."""
+    line = fh.readline(LINE_MAX)
+    if len(line) >= LINE_MAX:
+        raise _not_a_recording(path, f"a header line longer than {LINE_MAX} bytes")
+    return line
+
+
+_ROBOT_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,63}")
+
+
+def _robot_name(path, name):
+    """A recording's robot: a name (a user model's too), never a path or other text."""
+    if not isinstance(name, str) or not _ROBOT_NAME.fullmatch(name):
+        raise _not_a_recording(path, f"robot {name!r} is not a robot's name")
+    return name
+
+
+def _npz_sizes(path, z):
+    """Refuse an .npz whose members would inflate past the recording limit (a small file
+    can declare gigabytes) or whose arrays declare more numbers than their data holds."""
+    from .sim import Simulator
+    limit = Simulator.max_recording_bytes
+    total = 0
+    for info in z.zip.infolist():
+        total += info.file_size
+        if total > limit:
+            raise ValueError(f"its arrays inflate to more than {_mb(limit)} (the recording "
+                             f"limit, Simulator.max_recording_bytes)")
+        if not info.filename.endswith(".npy"):
+            continue
+        with z.zip.open(info) as fh:
+            version = np.lib.format.read_magic(fh)
+            read = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
+                np.lib.format.read_array_header_2_0
+            shape, _, dtype = read(fh, max_header_size=10000)
+            need = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if need > info.file_size:
+                raise ValueError(f"{info.filename} declares {shape} of {dtype} "
+                                 f"({need} bytes) in {info.file_size} bytes")
+
+
+def _mb(n):
+    return f"{n / 1024 ** 2:.0f} MB" if n >= 1024 ** 2 else f"{n} bytes"
+
+
 def _check_consistent(path, rec):
     N = len(rec.t)
     if rec.t.ndim != 1:
@@ -739,15 +821,43 @@ def _check_consistent(path, rec):
             raise _not_a_recording(path, f"{a} has shape {v.shape} for {N} ticks")
         if v.dtype.kind not in "fiu":
             raise _not_a_recording(path, f"{a} is not numeric ({v.dtype})")
+    if rec.t.dtype.kind not in "fiu":
+        raise _not_a_recording(path, f"t is not numeric ({rec.t.dtype})")
     if rec.mode.ndim != 1:
         raise _not_a_recording(path, f"mode has shape {rec.mode.shape}")
+    if N and not np.all(np.isfinite(rec.t)):
+        raise _not_a_recording(path, "t is not finite on every row")
+    if N and not (np.all(np.isfinite(rec.mode)) and np.all(rec.mode == np.round(rec.mode))
+                  and rec.mode.min() >= -1 and rec.mode.max() < 1000):
+        raise _not_a_recording(path, "mode is not a mode number (an integer -1..999) on "
+                               "every row")
     shapes = {a: getattr(rec, a).shape[1] for a in ("q", "dq", "tau", "qd")}
     if len(set(shapes.values())) != 1 or rec.n < 1:
         raise _not_a_recording(path, f"joint columns disagree: {shapes}")
     if not (rec.x.shape[1] == rec.dx.shape[1] == rec.xd.shape[1]) or rec.m < 1:
         raise _not_a_recording(path, "op-space columns disagree")
-    if not isinstance(rec.robot, str):
-        raise _not_a_recording(path, f"robot {rec.robot!r}")
+    _robot_name(path, rec.robot)
+    dof = _known_dof(rec.robot)
+    if dof is not None and dof != rec.n:
+        raise _not_a_recording(path, f"robot {rec.robot} has {dof} joints, the data {rec.n}")
+    for what, names, size in (("x_names", rec.x_names, rec.m),
+                              ("mode_names", rec.mode_names, None)):
+        if not all(isinstance(v, str) and v for v in names) or \
+                (size is not None and names and len(names) != size):
+            raise _not_a_recording(path, f"{what} {tuple(names)!r} do not name the {size or ''}"
+                                   f" columns".replace("  ", " "))
+    if N and rec.mode_names and rec.mode.max() >= len(rec.mode_names):
+        raise _not_a_recording(path, f"mode {int(rec.mode.max())} has no name (there are "
+                               f"{len(rec.mode_names)})")
+
+
+def _known_dof(name):
+    """The joint count of a robot pumasim knows by this name (a built-in or a loaded model),
+    else None (a recording of a user's model loads without it)."""
+    from .robot import available_models, robot as get_robot, _user_robots
+    if name not in available_models() and name not in _user_robots:
+        return None
+    return get_robot(name).dof
 
 
 def _load(path, kind, robot):
@@ -755,7 +865,14 @@ def _load(path, kind, robot):
         return _load_part(path)
     if kind == "npz":
         with np.load(path, allow_pickle=False) as z:
-            meta = ast.literal_eval(str(z["meta"]))
+            _npz_sizes(path, z)
+            text = str(z["meta"])
+            if len(text) > 1 << 20:
+                raise ValueError(f"meta of {len(text)} characters")
+            try:
+                meta = ast.literal_eval(text)
+            except (MemoryError, RecursionError):
+                raise ValueError("meta is nested too deep to read") from None
             if not isinstance(meta, dict):
                 raise ValueError("meta is not a dict")
             arrays = {a: z[a] for a in _ARRAYS if a in z.files}
@@ -768,21 +885,21 @@ def _load(path, kind, robot):
         from ._matfile import check
         names = _ARRAYS + ("robot", "mode_names", "x_names", "meta")
         if matfile_version(path)[0] == 1:     # level 5 (v4 has no C reader; v7.3 is HDF5)
-            check(path, names)               # scipy's reader crashes on some damage
+            from .sim import Simulator      # scipy's reader crashes on some damage
+            check(path, names, inflate_max=Simulator.max_recording_bytes)
         d = loadmat(path, squeeze_me=False, variable_names=names)
         missing = [a for a in names if a not in d and a not in ("goal", "meta")]
         if missing:
             raise _not_a_recording(path, f"no variable {', '.join(missing)} (a recording "
                                    f"has {', '.join(names)})")
 
-        def strings(a):
-            out = []
+        def strings(a):         # (a blank keeps its place: the names are by index; an
+            out = []            # empty list was saved as one blank)
             for s in np.asarray(a, dtype=object).ravel():
                 while isinstance(s, np.ndarray):
                     s = s.ravel()[0] if s.size else ""
-                if str(s).strip():
-                    out.append(str(s).strip())
-            return out
+                out.append(str(s).strip())
+            return [] if out == [""] else out
         names, xn = strings(d["mode_names"]), strings(d["x_names"])
         meta = {}
         if "meta" in d:
@@ -798,40 +915,47 @@ def _load(path, kind, robot):
                          x_names=tuple(xn), meta=meta)
     if kind == "csv":
         with open(path, encoding="utf-8") as fh:
-            first = fh.readline()
-            header = fh.readline().strip().split(",")
+            first, header = _line(fh, path), _line(fh, path).strip().split(",")
         if not first.startswith("# pumasim recording"):
             raise _not_a_recording(path, "the first line is not '# pumasim recording ...' "
                                    "(a CSV saved by pumasim has it)")
         meta = _meta_from_header(first)
+        modes = tuple(s for s in meta.pop("modes", "").split(",") if s)
+        xn = tuple(s for s in meta.pop("xnames", "").split(",") if s)
         n = sum(1 for h in header if h.startswith("q") and h[1:].isdigit())
-        goal = "qgoal1" in header
-        m = (len(header) - row_width(n, 0, goal)) // 3
+        if xn:          # the first line names x: its width, and so whether goal columns are
+            m = len(xn)
+            goal = len(header) == row_width(n, m, True)
+        else:
+            goal = "qgoal1" in header
+            m = (len(header) - row_width(n, 0, goal)) // 3
         if header[:1] != ["t"] or header[-1:] != ["mode"] or n < 1 or m < 1 or \
                 len(header) != row_width(n, m, goal):
-            raise _not_a_recording(path, "the second line is not the column names "
-                                   "(t, q1.., dq1.., tau1.., qd1.., x.., dx.., x.._d.., "
-                                   "qgoal1.., mode)")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)     # "no data": an empty recording
-            data = np.loadtxt(path, delimiter=",", skiprows=2, ndmin=2)
-        if data.size == 0:
-            data = np.empty((0, len(header)))
+            raise _not_a_recording(path, f"the second line is not the column names of {n} "
+                                   f"joints and x = {', '.join(xn) or '?'} (t, q1.., dq1.., "
+                                   f"tau1.., qd1.., x.., dx.., x.._d.., qgoal1.., mode)")
+        want = column_names(n, m, xn, goal)
+        if header != want:
+            k = next((i for i, (a, b) in enumerate(zip(header, want)) if a != b),
+                     min(len(header), len(want)))
+            got = repr(header[k]) if k < len(header) else "nothing"
+            raise _not_a_recording(path, f"column {k + 1} of the names (second line) is {got}, "
+                                   f"where {n} joints and x = {', '.join(xn) or m} (first "
+                                   f"line) have {want[k] if k < len(want) else 'no more'!r}")
+        data = _text_rows(path, dict(delimiter=",", skiprows=2), len(header))
         if data.shape[1] != len(header):
             raise _not_a_recording(path, f"{data.shape[1]} columns of data, {len(header)} "
                                    f"names")
-        modes = tuple(s for s in meta.pop("modes", "").split(",") if s)
-        xn = tuple(s for s in meta.pop("xnames", "").split(",") if s)
         return _from_columns(data, n, m, meta.pop("robot", "puma3"), modes, xn, meta)
     # original gather text ('%' lines: comments, as MATLAB's load; pumasim's status line)
     meta = {"source": "gather"}
     with open(path, encoding="utf-8", errors="replace") as fh:
-        first = fh.readline()
+        first = _line(fh, path)
     if first.startswith("% pumasim "):
         meta.update(_meta_from_header(first))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        data = np.loadtxt(path, ndmin=2, comments=("%", "#"))
+        if "robot" in meta:         # a name: a data file does not make us open a model file
+            meta["robot"] = _robot_name(path, meta["robot"])
+    data = _text_rows(path, dict(comments=("%", "#")))
     x_names = tuple(meta.pop("x_names").split(",")) if meta.get("x_names") else None
     robot = robot or meta.pop("robot", None)
     if data.size == 0:

@@ -671,7 +671,7 @@ class Shell:
                  f"   ({MODES[sim.mode].gains if sim.mode in MODES else 'joint'} space)")
 
     def c_plot(self, _, args):
-        from .plots import plot_recording
+        from .plots import figure_path, plot_recording
         from .recording import load_recording
         what, out, files = "q,tau,x,error,xy", None, []
         it = iter(args)
@@ -685,8 +685,8 @@ class Shell:
         src = files[0] if files else self.last_plot_source
         if src is None:
             raise CommandError("nothing to plot: give a recording file or gather one first")
+        out = figure_path(src, out)
         rec = load_recording(src)
-        out = out or str(Path(src).with_suffix(".png"))
         plot_recording(rec, what, out)
         self.out(f"wrote {out}")
 
