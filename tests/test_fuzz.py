@@ -552,6 +552,18 @@ def test_damage_that_would_load_wrong_data_is_refused(tmp_path):
         _refused(tmp_path / f"{name}.part", "t does not increase")
 
 
+def test_a_nan_mode_or_an_unknown_width_is_said_plainly(tmp_path, recwarn):
+    csv = _good_files(tmp_path)[0]
+    lines = csv.read_text().splitlines()
+    lines[3] = lines[3].rsplit(",", 1)[0] + ",nan"
+    (tmp_path / "nan.csv").write_text("\n".join(lines) + "\n")
+    _refused(tmp_path / "nan.csv", "mode is not a mode number")
+    assert not [w for w in recwarn if "invalid value" in str(w.message)]   # (a cast's)
+    (tmp_path / "five.txt").write_text("0 1 2 3 4\n0.1 1 2 3 4\n")
+    _refused(tmp_path / "five.txt", r"its rows have 5 numbers, which no built-in robot's "
+             r"gather text has \(puma3 22, puma1 8, puma4 29, puma560 46\)")
+
+
 def test_plot_never_writes_over_its_recording_and_says_when_it_has_no_rows(tmp_path,
                                                                          capsys):
     """Files are recognised by content: `pumasim plot run.png` of a gather text named

@@ -657,7 +657,8 @@ def _from_columns(data, n, m, robot, mode_names, x_names, meta):
     cols = np.split(data[:, 1:-1], np.cumsum([n, n, n, n, m, m, m]), axis=1)
     return Recording(t=data[:, 0].copy(), q=cols[0], dq=cols[1], tau=cols[2], qd=cols[3],
                      x=cols[4], dx=cols[5], xd=cols[6], goal=cols[7] if goal else None,
-                     mode=data[:, -1].astype(int), robot=robot, mode_names=mode_names,
+                     mode=np.where(np.abs(data[:, -1]) < 1e6, data[:, -1], -2).astype(int),
+                     robot=robot, mode_names=mode_names,
                      x_names=x_names, meta=meta)
 
 
@@ -967,15 +968,18 @@ def _load(path, kind, robot):
     if robot is None:
         robot = GATHER_ROBOTS.get(data.shape[1])
         if robot is None:
-            raise ValueError(f"{path}: {data.shape[1]} columns; pass robot= to read it")
+            known = ", ".join(f"{v} {k}" for k, v in GATHER_ROBOTS.items())
+            raise _not_a_recording(path, f"its rows have {data.shape[1]} numbers, which no "
+                                   f"built-in robot's gather text has ({known}); another "
+                                   f"robot's: give robot= (pumasim plot --robot NAME)")
     meta.pop("robot", None)
     from .robot import robot as get_robot
     r = get_robot(robot)
     n, m = r.dof, (len(x_names) if x_names else r.m)
     want = 1 + 4 * n + 3 * m
     if data.shape[1] != want:
-        raise ValueError(f"{path}: {data.shape[1]} columns, but a {robot} gather file has "
-                         f"1 + 4n + 3m = {want}")
+        raise _not_a_recording(path, f"its rows have {data.shape[1]} numbers, but a {robot} "
+                               f"gather text has 1 + 4n + 3m = {want}")
     c = np.split(data[:, 1:], np.cumsum([n, n, n, n, m, m]), axis=1)
     # the original's qd column is the goal (the setpoint it followed is not in the file)
     return Recording(t=data[:, 0], q=c[0], dq=c[1], qd=c[2], tau=c[3], x=c[4], dx=c[5],
