@@ -448,9 +448,15 @@ def _refused(path, match):
 def test_files_that_are_not_regular_or_name_a_path_are_refused_unread(tmp_path):
     """A FIFO blocked the first read forever, /dev/zero read until memory ran out, and a
     gather text's '% pumasim robot=PATH' line made the loader open PATH as a model file."""
+    import threading
     fifo = tmp_path / "x.npz"
     os.mkfifo(fifo)
-    _refused(fifo, "not a regular file")
+    got = []
+    reader = threading.Thread(target=lambda: got.append(pytest.raises(
+        ValueError, load_recording, fifo).value), daemon=True)
+    reader.start()
+    reader.join(20)                         # (a blocked open would never return)
+    assert got and "not a regular file" in str(got[0])
     (tmp_path / "zero.csv").symlink_to("/dev/zero")
     _refused(tmp_path / "zero.csv", "not a regular file")
     good = load_recording(_good_files(tmp_path)[3])
@@ -458,20 +464,21 @@ def test_files_that_are_not_regular_or_name_a_path_are_refused_unread(tmp_path):
     body = txt.read_text()
     (tmp_path / "model.toml").symlink_to(fifo)          # a model "file" that would block
     txt.write_text(f"% pumasim robot={tmp_path}/model.toml\n" + body)
-    _refused(txt, "is not a robot's name")
+    _refused(txt, "names a file; a recording names its robot")
     assert len(good) == 25
 
 
 def test_archives_that_declare_more_than_they_hold_are_refused_before_inflating(tmp_path,
                                                                               monkeypatch):
-    """An .npz of 3 MB inflated to 3 GB before its shapes were checked; one declaring a
-    shape of 1e10 rows asked for 224 GiB; a deeply nested meta gave a bare MemoryError."""
+    """An .npz of 3 MB inflated to 3 GB before its shapes were checked (now: never past this
+    machine's memory); one declaring a shape of 1e10 rows asked for 224 GiB; a deeply
+    nested meta gave a bare MemoryError."""
     import io
     import zipfile
     npz = _good_files(tmp_path)[1]
-    from pumasim.sim import Simulator
-    monkeypatch.setattr(Simulator, "max_recording_bytes", 4000)
-    _refused(npz, r"inflate to more than 4000 bytes \(the recording limit")
+    from pumasim import recording
+    monkeypatch.setattr(recording, "load_limit", lambda: 4000)     # (the machine's memory)
+    _refused(npz, r"inflate to more than 4000 bytes, this machine's memory")
     monkeypatch.undo()
     buf = io.BytesIO()
     np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False,
@@ -522,13 +529,14 @@ def test_damage_that_would_load_wrong_data_is_refused(tmp_path):
                                              "goal", "mode")}
     for name, change, why in (
             ("robot", {"robot": "puma1"}, "robot puma1 has 1 joints, the data 3"),
-            ("path", {"robot": "/etc/passwd"}, "is not a robot's name"),
+            ("path", {"robot": "/dev/zero.toml"}, "names a file"),
+            ("lines", {"robot": "a\nb"}, "is not a robot's name"),
             ("xnames", {"x_names": ["x"]}, r"x_names \('x',\) do not name the 3 columns"),
             ("blank", {"mode_names": ["nocontrol", ""]}, "mode_names"),
             ("tstr", {"t": rec.t.astype(str)}, "t is not numeric"),
             ("tnan", {"t": np.where(rec.t > 0.02, np.nan, rec.t)}, "t is not finite"),
             ("mode", {"mode": rec.mode + 0.5}, "mode is not a mode number"),
-            ("modebig", {"mode": rec.mode + 100}, "has no name")):
+            ("modebig", {"mode": rec.mode + 1000}, "mode is not a mode number")):
         meta = dict(rec._file_meta())
         a = dict(arrays)
         for k, v in change.items():

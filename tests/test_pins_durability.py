@@ -48,9 +48,10 @@ def test_a_hold_holds_sigterm_and_sighup_as_well_as_ctrl_c(sig):
 def test_a_handler_set_inside_a_hold_stays_after_it():
     """(`if cur == self._hold` -> `if True`: the old handler was put back over it.)"""
     mine = lambda s, f: None                                    # noqa: E731
-    old = signal.getsignal(signal.SIGTERM)
+    old = signal.signal(signal.SIGTERM, lambda s, f: None)      # a handler the hold holds
     try:
         with _signals.signals_held():
+            assert signal.getsignal(signal.SIGTERM) is not mine
             signal.signal(signal.SIGTERM, mine)
         assert signal.getsignal(signal.SIGTERM) is mine
     finally:
@@ -226,3 +227,74 @@ def test_a_streamed_run_leaves_sim_recording_alone(tmp_path, monkeypatch):
     assert rec.meta["streamed"] == str(tmp_path / "big.npz")
     assert len(sim.recording) == before
     assert len(load_recording(tmp_path / "big.npz")) == 10000
+
+
+# -- a run's pieces, kept once ------------------------------------------------------------------
+def _raise_in(monkeypatch, cls, name, call=1, after=False):
+    """SIGINT (default handler) from inside ``cls.name`` at its call number ``call``
+    (``after``: once the real call has returned)."""
+    orig, calls = getattr(cls, name), []
+
+    def wrapped(*a, **kw):
+        calls.append(1)
+        if len(calls) == call and not after:
+            signal.raise_signal(signal.SIGINT)
+        out = orig(*a, **kw)
+        if len(calls) == call and after:
+            signal.raise_signal(signal.SIGINT)
+        return out
+    monkeypatch.setattr(cls, name, wrapped)
+
+
+def test_a_signal_as_the_stream_opens_leaves_no_part_behind(tmp_path, monkeypatch):
+    """(Without the hold around the stream's opening, a signal right after the .part was
+    created left it, and the next run to that file was refused.)"""
+    sim = pumasim.Simulator("puma3")
+    _raise_in(monkeypatch, RecordingStream, "__init__", after=True)
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(0.5, out=tmp_path / "run.csv")
+    assert list(tmp_path.iterdir()) == []
+    monkeypatch.undo()
+    sim.run(0.1, out=tmp_path / "run.csv")
+    assert len(load_recording(tmp_path / "run.csv")) == 50
+
+
+def _python_law(tmp_path, body):
+    f = tmp_path / "laws.py"
+    f.write_text(body)
+    sim = pumasim.Simulator("puma3")
+    sim.warn = False
+    sim.load_controller(f, compile=False)
+    sim.set_mode("mine")
+    return sim
+
+
+def test_a_python_laws_piece_is_kept_once_when_a_signal_ends_its_keeping(tmp_path,
+                                                                      monkeypatch):
+    """A signal that lands as a Python law's chunk is streamed waits for the keeping to end
+    (without the hold in keep(), the run kept the chunk a second time: every row twice in
+    the file)."""
+    sim = _python_law(tmp_path, "def mine(s):\n    return s.G\n")
+    _raise_in(monkeypatch, RecordingStream, "append", after=True)
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(10.0, out=tmp_path / "run.npz")
+    ticks = int(round(sim.t / sim.dt))
+    saved = load_recording(tmp_path / "run.npz")
+    assert len(saved) == len(sim.recording) == ticks > 0
+    assert np.all(np.diff(saved.t) > 0)
+
+
+def test_a_signal_after_a_python_law_failed_keeps_its_piece_once(tmp_path, monkeypatch):
+    """The law fails at its 100th call: the ticks before it are kept, and the rest of the
+    chunk runs in float; a signal there must not keep the first piece again (`if not kept`
+    -> `if True`: its 99 rows twice)."""
+    from pumasim.sim import Simulator
+    sim = _python_law(tmp_path, "calls = [0]\ndef mine(s):\n    calls[0] += 1\n"
+                      "    if calls[0] == 100:\n        raise RuntimeError('a bug')\n"
+                      "    return s.G\n")
+    _raise_in(monkeypatch, Simulator, "_run_chunk", call=2)
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(5.0)
+    t = sim.recording.t
+    assert len(t) == 99 and np.all(np.diff(t) > 0)
+    assert sim.mode == "float"

@@ -280,3 +280,56 @@ def test_a_gather_file_of_a_robot_its_columns_would_not_name_reads_back(tmp_path
     sim.set_mode("njmove", 0.1, 0.2, 0.3)
     sim.run(0.02).save(tmp_path / "r.txt")
     assert pumasim.load_recording(tmp_path / "r.txt").robot == "rrr"
+
+
+def _two_link(name):
+    link = {"alpha": 0, "a": 0, "d": 0, "theta": 0, "mass": 1.0, "com": [0.25, 0, 0],
+            "inertia": [0, 0.005, 0.005]}
+    return pumasim.model.from_dh(
+        [link, dict(link, a=0.5)], end_effector=dict(link, a=0.5, mass=0, com=[0, 0, 0],
+                                                     inertia=[0, 0, 0]),
+        name=name, opspace="planar", position_axes=["x", "y"], angle_weights=[1, 1],
+        gravity=(0, -9.81, 0))
+
+
+@pytest.mark.parametrize("ext", [".csv", ".npz", ".mat"])
+def test_what_pumasim_writes_it_reads_back(tmp_path, ext, monkeypatch):
+    """Files the loader's checks must never refuse: a session's recording with a law added
+    midway (its mode numbered past the first piece's names), a user robot's with a name of
+    any text, meta of inf and nan, and a run streamed past the memory limit."""
+    law = tmp_path / "laws.py"
+    law.write_text("def mylaw(s):\n    return s.G\n")
+    sim = pumasim.Simulator("puma3")
+    sim.run(0.01)
+    sim.load_controller(law)
+    sim.set_mode("mylaw")
+    sim.run(0.01)
+    rec = sim.recording
+    rec.meta.update(big=float("inf"), odd=float("nan"))
+    back = load_recording(rec.save(tmp_path / f"session{ext}"))
+    assert back.mode_name(-1) == "mylaw" and back.mode_name(0) == "float"
+    assert back.meta["big"] == float("inf") and np.isnan(back.meta["odd"])
+    for name in ("two link", "arm (v2)"):
+        user = pumasim.Simulator(pumasim.robot(_two_link(name))).run(0.02)
+        assert load_recording(user.save(tmp_path / f"user{ext}")).robot == name
+    big = pumasim.Simulator("puma3")
+    monkeypatch.setattr(big, "max_recording_bytes", big.recording_bytes(200))
+    big.run(1.0, out=tmp_path / f"big{ext}")
+    assert len(load_recording(tmp_path / f"big{ext}")) == 500
+
+
+def test_a_gather_text_reads_as_a_model_files_robot(tmp_path):
+    """The original's log of another robot: robot= names its model file (what the message
+    for an unknown width says); the recording's robot is the model's name, not the path
+    (which a robot's name check refused)."""
+    from importlib import resources
+    text = resources.files("pumasim.data").joinpath("rrr.toml").read_text()
+    arm = tmp_path / "arm.toml"
+    arm.write_text(text)
+    r = pumasim.robot(str(arm))
+    rec = pumasim.Simulator(r).run(0.02)
+    (tmp_path / "log.txt").write_text("\n".join(
+        "\t".join(f"{v:.9g}" for v in row) for row in rec.gather_columns()) + "\n")
+    back = load_recording(tmp_path / "log.txt", robot=str(arm))
+    assert back.robot == r.name != str(arm) and len(back) == 10
+    np.testing.assert_allclose(back.q, rec.q, atol=1e-8)

@@ -42,7 +42,7 @@ class _Elements:
     def tag(self, small_ok=True, into=False):
         """(type, data start, byte count) of the next element; moves past it (into: to
         its data, for a matrix inside a cell, which scipy reads on from there)."""
-        if self.pos + 8 > self.end:
+        if self.pos + 8 > min(self.end, len(self.buf)):
             self.fail("the file ends inside an element's tag")
         word, count = struct.unpack_from(self.bo + "II", self.buf, self.pos)
         if word >> 16:                                     # small data element
@@ -52,7 +52,7 @@ class _Elements:
             self.pos += 8
             return mdtype, start, count
         start = self.pos + 8
-        if start + count > self.end:
+        if start + count > (self.end if into else min(self.end, len(self.buf))):
             self.fail(f"an element of {count} bytes runs past the end")
         self.pos = start if into else start + count + (-count % 8 if word not in (MI_MATRIX, MI_COMPRESSED) else 0)
         return word, start, count
@@ -148,8 +148,6 @@ def check(path, names, inflate_max=MAX_INFLATE):
                         break
                 else:
                     inner.end = bstart + bcount
-                    if inner.end > len(body):
-                        inner.fail("a compressed variable is shorter than it says")
                     _matrix(inner)
             continue
         if mdtype != MI_MATRIX:

@@ -414,7 +414,7 @@ def figure_path(recording, out=None):
     dst = Path(out) if out else src.with_suffix(".png")
     if not out and dst.name == src.name:
         dst = src.with_name(src.name + ".png")
-    if dst.exists() and os.path.samefile(dst, src):
+    if src.exists() and dst.exists() and os.path.samefile(dst, src):
         raise ValueError(f"the plot would overwrite the recording {str(src)!r}: give another "
                          f"output file")
     return dst

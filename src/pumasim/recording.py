@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import functools
 import json
 import os
 import re
@@ -45,6 +46,8 @@ RECORD_LAYOUT = (("t", ""), ("q", "joint"), ("dq", "joint"), ("tau", "joint"),
                  ("qd", "joint"), ("x", "op"), ("dx", "op"), ("xd", "op"))
 RECORD_FIELDS = tuple(f for f, _ in RECORD_LAYOUT)
 _ARRAYS = RECORD_FIELDS + ("goal", "mode")
+MAT_VARIABLES = _ARRAYS + ("robot", "mode_names", "x_names", "meta")   # a .mat's (save, load)
+MODE_MAX = 999          # mode numbers a file may hold: -1 (unknown: a gather text) .. this
 PART_MAGIC = b"PUMASIM-PART 2 "
 PART_MAGIC_1 = b"PUMASIM-PART 1 "     # written before the goal columns: read, with goal = qd
 
@@ -53,6 +56,11 @@ def row_width(n, m, goal=True):
     """Numbers per row of :meth:`Recording.columns` (and of a ``.part`` file): t, q, dq, tau,
     qd, x, dx, xd, goal, mode (``goal=False``: the layout before the goal columns)."""
     return 2 + (5 if goal else 4) * n + 3 * m
+
+
+def gather_width(n, m):
+    """Numbers per row of a gather text: t, q, dq, goal, tau (n each), x, dx, xd (m each)."""
+    return 1 + 4 * n + 3 * m
 
 
 def column_names(n, m, x_names=(), goal=True):
@@ -400,7 +408,8 @@ class Recording:
         kw = {a: np.concatenate([getattr(r, a) for r in recs]) for a in _ARRAYS}
         meta = dict(recs[0].meta)
         meta.update(recs[-1].meta)
-        return Recording(**kw, robot=recs[0].robot, mode_names=recs[0].mode_names,
+        names = max((r.mode_names for r in recs), key=len)   # (a law added meanwhile)
+        return Recording(**kw, robot=recs[0].robot, mode_names=names,
                          x_names=recs[0].x_names, meta=meta)
 
     def slice(self, t0=-np.inf, t1=np.inf):
@@ -452,7 +461,7 @@ class Recording:
         elif kind == "npz":
             with atomic_write(path, "wb") as fh:
                 np.savez_compressed(fh, **{a: getattr(self, a) for a in _ARRAYS},
-                                    meta=np.array(repr(meta)))
+                                    meta=np.array(json.dumps(meta)))
         elif kind == "mat":
             from scipy.io import savemat
             d = {a: getattr(self, a) for a in _ARRAYS}
@@ -462,6 +471,7 @@ class Recording:
             d["mode_names"] = np.array(self.mode_names or [""], dtype=object)
             d["x_names"] = np.array(self.x_names or [""], dtype=object)
             d["meta"] = json.dumps({k: v for k, v in meta.items() if not isinstance(v, list)})
+            assert set(d) == set(MAT_VARIABLES)
             with atomic_write(path, "wb") as fh:
                 savemat(fh, d)
         else:
@@ -657,13 +667,14 @@ def _from_columns(data, n, m, robot, mode_names, x_names, meta):
     cols = np.split(data[:, 1:-1], np.cumsum([n, n, n, n, m, m, m]), axis=1)
     return Recording(t=data[:, 0].copy(), q=cols[0], dq=cols[1], tau=cols[2], qd=cols[3],
                      x=cols[4], dx=cols[5], xd=cols[6], goal=cols[7] if goal else None,
-                     mode=np.where(np.abs(data[:, -1]) < 1e6, data[:, -1], -2).astype(int),
+                     mode=np.where(np.abs(data[:, -1]) <= MODE_MAX, data[:, -1],
+                                   -2).astype(int),       # (-2: refused by name, no cast)
                      robot=robot, mode_names=mode_names,
                      x_names=x_names, meta=meta)
 
 
 _TEXT_META = ("robot", "status", "error", "modes", "xnames", "x_names", "source")
-_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+_NUMBER = re.compile(r"[-+]?((\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|inf|nan)")
 
 
 def _meta_from_header(line):
@@ -702,7 +713,7 @@ def load_recording(path, robot=None) -> Recording:
         raise MemoryError(f"{str(path)!r}: not enough memory to load it"
                           + (f" ({e})" if str(e) else "")) from None
     except ValueError as e:
-        if str(path) in str(e):
+        if repr(str(path)) in str(e):       # (ours, naming it: pumasim quotes the path)
             raise
         raise _not_a_recording(path, e) from None
     except Exception as e:              # zip, MATLAB, unicode, ... errors of a corrupt file
@@ -774,27 +785,31 @@ def _line(fh, path):
     return line
 
 
-_ROBOT_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,63}")
-
-
-def _robot_name(path, name):
-    """A recording's robot: a name (a user model's too), never a path or other text."""
-    if not isinstance(name, str) or not _ROBOT_NAME.fullmatch(name):
+def _robot_name(path, name, in_file=False):
+    """A recording's robot: a name (a user model's too: any text of one line). Named by the
+    file itself (``in_file``) it is never a model file: what reads or re-saves the recording
+    looks the robot up by it, and a path would be opened."""
+    if not isinstance(name, str) or not name.strip() or len(name) > 200 or \
+            not name.isprintable():
         raise _not_a_recording(path, f"robot {name!r} is not a robot's name")
+    if in_file:
+        from .robot import _file_and_variant
+        if _file_and_variant(name)[0] is not None or any(c in name for c in "/\\"):
+            raise _not_a_recording(path, f"robot {name!r} names a file; a recording names "
+                                   f"its robot (give robot= to read it as a model file's)")
     return name
 
 
 def _npz_sizes(path, z):
     """Refuse an .npz whose members would inflate past the recording limit (a small file
     can declare gigabytes) or whose arrays declare more numbers than their data holds."""
-    from .sim import Simulator
-    limit = Simulator.max_recording_bytes
+    limit = load_limit()
     total = 0
     for info in z.zip.infolist():
         total += info.file_size
         if total > limit:
-            raise ValueError(f"its arrays inflate to more than {_mb(limit)} (the recording "
-                             f"limit, Simulator.max_recording_bytes)")
+            raise ValueError(f"its arrays inflate to more than {_mb(limit)}, this machine's "
+                             f"memory")
         if not info.filename.endswith(".npy"):
             continue
         with z.zip.open(info) as fh:
@@ -806,6 +821,16 @@ def _npz_sizes(path, z):
             if need > info.file_size:
                 raise ValueError(f"{info.filename} declares {shape} of {dtype} "
                                  f"({need} bytes) in {info.file_size} bytes")
+
+
+def load_limit():
+    """Bytes a loaded recording may inflate to: this machine's memory (a recording streamed
+    to a file may be larger than the in-memory limit of a run, but never loads beyond it;
+    16 GiB where the system does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 16 * 1024 ** 3
 
 
 def _mb(n):
@@ -829,15 +854,15 @@ def _check_consistent(path, rec):
     if N and not np.all(np.isfinite(rec.t)):
         raise _not_a_recording(path, "t is not finite on every row")
     if N and not (np.all(np.isfinite(rec.mode)) and np.all(rec.mode == np.round(rec.mode))
-                  and rec.mode.min() >= -1 and rec.mode.max() < 1000):
-        raise _not_a_recording(path, "mode is not a mode number (an integer -1..999) on "
-                               "every row")
+                  and rec.mode.min() >= -1 and rec.mode.max() <= MODE_MAX):
+        raise _not_a_recording(path, f"mode is not a mode number (an integer -1..{MODE_MAX}) "
+                               f"on every row")
     shapes = {a: getattr(rec, a).shape[1] for a in ("q", "dq", "tau", "qd")}
     if len(set(shapes.values())) != 1 or rec.n < 1:
         raise _not_a_recording(path, f"joint columns disagree: {shapes}")
     if not (rec.x.shape[1] == rec.dx.shape[1] == rec.xd.shape[1]) or rec.m < 1:
         raise _not_a_recording(path, "op-space columns disagree")
-    _robot_name(path, rec.robot)
+    _robot_name(path, rec.robot, in_file=True)
     dof = _known_dof(rec.robot)
     if dof is not None and dof != rec.n:
         raise _not_a_recording(path, f"robot {rec.robot} has {dof} joints, the data {rec.n}")
@@ -847,18 +872,21 @@ def _check_consistent(path, rec):
                 (size is not None and names and len(names) != size):
             raise _not_a_recording(path, f"{what} {tuple(names)!r} do not name the {size or ''}"
                                    f" columns".replace("  ", " "))
-    if N and rec.mode_names and rec.mode.max() >= len(rec.mode_names):
-        raise _not_a_recording(path, f"mode {int(rec.mode.max())} has no name (there are "
-                               f"{len(rec.mode_names)})")
 
 
 def _known_dof(name):
     """The joint count of a robot pumasim knows by this name (a built-in or a loaded model),
     else None (a recording of a user's model loads without it)."""
-    from .robot import available_models, robot as get_robot, _user_robots
-    if name not in available_models() and name not in _user_robots:
-        return None
-    return get_robot(name).dof
+    from .robot import _user_robots
+    if name in _user_robots:
+        return _user_robots[name].dof
+    return _builtin_dofs().get(name)
+
+
+@functools.lru_cache(maxsize=None)
+def _builtin_dofs():
+    from .robot import available_models, robot as get_robot
+    return {nm: get_robot(nm).dof for nm in available_models()}
 
 
 def _load(path, kind, robot):
@@ -870,8 +898,9 @@ def _load(path, kind, robot):
             text = str(z["meta"])
             if len(text) > 1 << 20:
                 raise ValueError(f"meta of {len(text)} characters")
-            try:
-                meta = ast.literal_eval(text)
+            try:        # JSON (inf and nan too); files before it: a Python literal
+                meta = json.loads(text) if text.startswith('{"') or text == "{}" else \
+                    ast.literal_eval(text)
             except (MemoryError, RecursionError):
                 raise ValueError("meta is nested too deep to read") from None
             if not isinstance(meta, dict):
@@ -884,10 +913,10 @@ def _load(path, kind, robot):
         from scipy.io import loadmat
         from scipy.io.matlab import matfile_version
         from ._matfile import check
-        names = _ARRAYS + ("robot", "mode_names", "x_names", "meta")
+        names = MAT_VARIABLES
         if matfile_version(path)[0] == 1:     # level 5 (v4 has no C reader; v7.3 is HDF5)
-            from .sim import Simulator      # scipy's reader crashes on some damage
-            check(path, names, inflate_max=Simulator.max_recording_bytes)
+            check(path, names, inflate_max=load_limit())    # scipy's reader crashes on
+                                                            # some damage
         d = loadmat(path, squeeze_me=False, variable_names=names)
         missing = [a for a in names if a not in d and a not in ("goal", "meta")]
         if missing:
@@ -955,7 +984,7 @@ def _load(path, kind, robot):
     if first.startswith("% pumasim "):
         meta.update(_meta_from_header(first))
         if "robot" in meta:         # a name: a data file does not make us open a model file
-            meta["robot"] = _robot_name(path, meta["robot"])
+            meta["robot"] = _robot_name(path, meta["robot"], in_file=True)
     data = _text_rows(path, dict(comments=("%", "#")))
     x_names = tuple(meta.pop("x_names").split(",")) if meta.get("x_names") else None
     robot = robot or meta.pop("robot", None)
@@ -964,7 +993,7 @@ def _load(path, kind, robot):
             raise _not_a_recording(path, "no data rows")
         from .robot import robot as get_robot
         r = get_robot(robot)
-        data = np.empty((0, 1 + 4 * r.dof + 3 * (len(x_names) if x_names else r.m)))
+        data = np.empty((0, gather_width(r.dof, len(x_names) if x_names else r.m)))
     if robot is None:
         robot = GATHER_ROBOTS.get(data.shape[1])
         if robot is None:
@@ -976,12 +1005,12 @@ def _load(path, kind, robot):
     from .robot import robot as get_robot
     r = get_robot(robot)
     n, m = r.dof, (len(x_names) if x_names else r.m)
-    want = 1 + 4 * n + 3 * m
+    want = gather_width(n, m)
     if data.shape[1] != want:
         raise _not_a_recording(path, f"its rows have {data.shape[1]} numbers, but a {robot} "
                                f"gather text has 1 + 4n + 3m = {want}")
     c = np.split(data[:, 1:], np.cumsum([n, n, n, n, m, m]), axis=1)
     # the original's qd column is the goal (the setpoint it followed is not in the file)
     return Recording(t=data[:, 0], q=c[0], dq=c[1], qd=c[2], tau=c[3], x=c[4], dx=c[5],
-                     xd=c[6], mode=np.full(len(data), -1), robot=robot,
+                     xd=c[6], mode=np.full(len(data), -1), robot=r.name,
                      x_names=x_names or tuple(r.x_names), meta=meta)
