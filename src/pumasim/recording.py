@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import ast
 import contextlib
-import functools
 import json
 import os
 import re
@@ -793,8 +792,8 @@ def _robot_name(path, name, in_file=False):
             not name.isprintable():
         raise _not_a_recording(path, f"robot {name!r} is not a robot's name")
     if in_file:
-        from .robot import _file_and_variant
-        if _file_and_variant(name)[0] is not None or any(c in name for c in "/\\"):
+        from .robot import names_a_file
+        if names_a_file(name):
             raise _not_a_recording(path, f"robot {name!r} names a file; a recording names "
                                    f"its robot (give robot= to read it as a model file's)")
     return name
@@ -863,7 +862,8 @@ def _check_consistent(path, rec):
     if not (rec.x.shape[1] == rec.dx.shape[1] == rec.xd.shape[1]) or rec.m < 1:
         raise _not_a_recording(path, "op-space columns disagree")
     _robot_name(path, rec.robot, in_file=True)
-    dof = _known_dof(rec.robot)
+    from .robot import known_dof
+    dof = known_dof(rec.robot)
     if dof is not None and dof != rec.n:
         raise _not_a_recording(path, f"robot {rec.robot} has {dof} joints, the data {rec.n}")
     for what, names, size in (("x_names", rec.x_names, rec.m),
@@ -872,21 +872,6 @@ def _check_consistent(path, rec):
                 (size is not None and names and len(names) != size):
             raise _not_a_recording(path, f"{what} {tuple(names)!r} do not name the {size or ''}"
                                    f" columns".replace("  ", " "))
-
-
-def _known_dof(name):
-    """The joint count of a robot pumasim knows by this name (a built-in or a loaded model),
-    else None (a recording of a user's model loads without it)."""
-    from .robot import _user_robots
-    if name in _user_robots:
-        return _user_robots[name].dof
-    return _builtin_dofs().get(name)
-
-
-@functools.lru_cache(maxsize=None)
-def _builtin_dofs():
-    from .robot import available_models, robot as get_robot
-    return {nm: get_robot(nm).dof for nm in available_models()}
 
 
 def _load(path, kind, robot):

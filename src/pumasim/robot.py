@@ -516,6 +516,25 @@ def _file_and_variant(name):
     return None, None
 
 
+def names_a_file(name):
+    """Whether ``name`` (given where a robot is) is a model file's path, which robot()
+    would open: a .toml or .prm file (with or without :VARIANT), or any path."""
+    return _file_and_variant(name)[0] is not None or any(c in name for c in "/\\")
+
+
+def known_dof(name):
+    """The joint count of the robot pumasim knows by ``name`` (a built-in, or a model loaded
+    in this process), else None."""
+    if name in _user_robots:
+        return _user_robots[name].dof
+    return _builtin_dofs().get(name)
+
+
+@functools.lru_cache(maxsize=None)
+def _builtin_dofs():
+    return {nm: robot(nm).dof for nm in available_models()}
+
+
 def robot(name: str = "puma3", orientation: str = "quaternion") -> Robot:
     """The robot model ``name``: one of ``puma560``, ``puma1``, ``puma3``, ``puma4``, ``rrr``;
     a model file ``my_arm.toml`` (modified or standard DH) or ``puma560.prm`` (the original's
