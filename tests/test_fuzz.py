@@ -445,6 +445,7 @@ def _refused(path, match):
     assert str(path) in str(ei.value)
 
 
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs on this system")
 def test_files_that_are_not_regular_or_name_a_path_are_refused_unread(tmp_path):
     """A FIFO blocked the first read forever, /dev/zero read until memory ran out, and a
     gather text's '% pumasim robot=PATH' line made the loader open PATH as a model file."""

@@ -31,7 +31,8 @@ def _frame_in(folder):
 
 
 # -- signals --------------------------------------------------------------------------------
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+@pytest.mark.parametrize("sig", [getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
+                                 if hasattr(signal, n)])
 def test_a_hold_holds_sigterm_and_sighup_as_well_as_ctrl_c(sig):
     """(_HELD[:1]: only SIGINT held; a SIGTERM while a chunk was kept lost its rows.)"""
     got = []
@@ -79,6 +80,7 @@ def test_a_signal_under_numbas_own_code_is_sent_again_not_raised(folder, monkeyp
     assert sent[-1] == signal.SIGTERM
 
 
+@pytest.mark.skipif(not hasattr(signal, "SIGUSR1"), reason="no SIGUSR1 on this system")
 def test_a_signal_is_not_sent_again_once_its_handler_is_gone(monkeypatch):
     """(_resend without its callable() check: re-sent after the handler was reset to the
     default, the signal killed the process.)"""
