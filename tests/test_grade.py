@@ -227,3 +227,5 @@ def test_one_submission_with_a_timeout_is_graded_apart_and_a_hang_still_scores(t
     capsys.readouterr()
     assert main(["grade", str(good), "--timeout", "0"]) == 2
     assert "--timeout must be a number of seconds > 0, got 0" in capsys.readouterr().err
+    assert main(["grade", "--builtin", "--timeout", "60"]) == 2
+    assert "--timeout is for submission files" in capsys.readouterr().err

@@ -68,6 +68,9 @@ def _cmd_grade(a):
         raise ValueError("--gradescope and --html grade one submission at a time")
     if a.timeout is not None and not (0 < a.timeout < math.inf):
         raise ValueError(f"--timeout must be a number of seconds > 0, got {a.timeout:g}")
+    if a.timeout is not None and files == [None]:
+        raise ValueError("--timeout is for submission files: --builtin grades the built-in "
+                         "laws in this process")
     if len(files) == 1:
         if a.timeout is not None and files[0] is not None:
             # in a process of its own, as several submissions are: a law that hangs fails
