@@ -423,3 +423,25 @@ def test_closing_the_background_saver_leaves_whole_files_only(tmp_path):
     left = sorted(p.name for p in tmp_path.iterdir())
     assert all(n.endswith(".png") and not n.startswith(".") for n in left), left
     assert all((tmp_path / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in left)
+
+
+def test_a_user_models_angle_is_plotted_in_rad_whatever_its_name():
+    """x_names of a model file are the user's: a planar arm's third coordinate named
+    "theta" is its angle (rad), known from the robot's position axes, not from the name."""
+    import pumasim
+    from pumasim import plots
+    link = {"alpha": 0, "a": 0, "d": 0, "theta": 0, "mass": 1.0, "com": [0.25, 0, 0],
+            "inertia": [0, 0.005, 0.005]}
+    arm = pumasim.model.from_dh(
+        [link, dict(link, a=0.5)], end_effector=dict(link, a=0.5, mass=0, com=[0, 0, 0],
+                                                     inertia=[0, 0, 0]),
+        name="thetarm", opspace="planar", position_axes=["x", "y"], angle_weights=[1, 1],
+        gravity=(0, -9.81, 0), variants={"thetarm": {"active": [1, 2], "opspace": "planar",
+                                                     "position_axes": ["x", "y"],
+                                                     "angle_weights": [1, 1],
+                                                     "x_names": ["px", "py", "theta"]}})
+    rec = pumasim.Simulator(pumasim.robot(arm)).run(0.02)
+    assert rec.x_names == ("px", "py", "theta")
+    fig = plots.plot_recording(rec, "x")
+    assert [a.get_ylabel() for a in fig.axes] == ["px, py (m)", "theta (rad)"]
+    plots._plt().close("all")

@@ -386,19 +386,32 @@ def _names(rec):
     return list(rec.x_names) if rec.x_names else [f"x{i + 1}" for i in range(rec.m)]
 
 
-def _xunit(name):
-    """The unit of the op-space coordinate ``name``: m, rad (the planar alpha, Euler angles,
-    axis-angle), or 1 for a quaternion's components (pumasim.orientation.NAMES)."""
+def _xunit(name, i=0, k=None):
+    """The unit of the op-space coordinate ``name`` (number i of x; the robot's first k are
+    positions, when it is known): m, rad (the planar angle, Euler angles, axis-angle), or 1
+    for a quaternion's components (pumasim.orientation.NAMES)."""
     from .orientation import NAMES
+    if k is not None and i < k:
+        return "m"
     if name in NAMES["quaternion"]:
         return "1"
-    return "rad" if name == "alpha" or any(name in v for v in NAMES.values()) else "m"
+    if k is not None or name == "alpha" or any(name in v for v in NAMES.values()):
+        return "rad"
+    return "m"
 
 
-def _groups(names):
+def _groups(names, k=None):
     """Op-space coordinates split by unit: [(unit, [indices])], linear first."""
     return [(u, ix) for u in ("m", "rad", "1")
-            if (ix := [i for i, nm in enumerate(names) if _xunit(nm) == u])]
+            if (ix := [i for i, nm in enumerate(names) if _xunit(nm, i, k) == u])]
+
+
+def _positions(rec):
+    """How many of x's coordinates are positions: the recording's robot's, when pumasim knows
+    it (a user model may name its angle anything), else None (then the names tell)."""
+    from .robot import known_robot
+    r = known_robot(rec.robot)
+    return None if r is None else len(r.model.position_axes)
 
 
 def _in(unit):
@@ -436,7 +449,7 @@ def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, 
         raise ValueError("the recording has no rows: nothing to plot")
     t = rec.t - (rec.t[0] if t0 is None else t0)
     xn = _names(rec)
-    groups = _groups(xn)
+    groups = _groups(xn, _positions(rec))
     panels = []                      # (kind, unit group)
     for w in parts:
         if w in ("x", "error"):

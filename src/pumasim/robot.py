@@ -522,17 +522,23 @@ def names_a_file(name):
     return _file_and_variant(name)[0] is not None or any(c in name for c in "/\\")
 
 
-def known_dof(name):
-    """The joint count of the robot pumasim knows by ``name`` (a built-in, or a model loaded
-    in this process), else None."""
+def known_robot(name):
+    """The Robot pumasim knows by ``name`` (a built-in, or a model loaded in this process),
+    else None; never opens a file."""
     if name in _user_robots:
-        return _user_robots[name].dof
-    return _builtin_dofs().get(name)
+        return _user_robots[name]
+    return robot(name) if name in _builtin_names() else None
+
+
+def known_dof(name):
+    """The joint count of :func:`known_robot` (None for a robot it does not know)."""
+    r = known_robot(name)
+    return None if r is None else r.dof
 
 
 @functools.lru_cache(maxsize=None)
-def _builtin_dofs():
-    return {nm: robot(nm).dof for nm in available_models()}
+def _builtin_names():
+    return frozenset(available_models())
 
 
 def robot(name: str = "puma3", orientation: str = "quaternion") -> Robot:
