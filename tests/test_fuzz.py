@@ -3,6 +3,7 @@ the recording loaders and the command line (each CLI case in its own process). E
 must be refused with a clean error (ValueError / TypeError at the API, one line at the prompt,
 exit 1 or 2 and no traceback on the command line) and must never crash, hang or change state.
 """
+import json
 import math
 import os
 import subprocess
@@ -478,8 +479,12 @@ def test_archives_that_declare_more_than_they_hold_are_refused_before_inflating(
     import zipfile
     npz = _good_files(tmp_path)[1]
     from pumasim import recording
-    monkeypatch.setattr(recording, "load_limit", lambda: 4000)     # (the machine's memory)
-    _refused(npz, r"inflate to more than 4000 bytes, this machine's memory")
+    size = npz.stat().st_size              # (a machine with just the file's size of memory)
+    monkeypatch.setattr(recording, "load_limit", lambda: size)
+    _refused(npz, rf"inflate to more than {size} bytes, this machine's memory")
+    monkeypatch.setattr(recording, "load_limit", lambda: size - 1)
+    with pytest.raises(MemoryError, match="more than this machine's memory"):
+        load_recording(npz)
     monkeypatch.undo()
     buf = io.BytesIO()
     np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False,
@@ -651,3 +656,79 @@ def hostile_count():
     """How many hostile inputs this file tries (without hypothesis' generated ones)."""
     return (len(API_CASES) + len(SIM_CASES) + len(EDIT_CASES) + len(PROMPT_LINES) + 36 + 3 +
             len(CLI_CASES))
+
+
+def test_a_file_swapped_while_it_loads_is_read_once(tmp_path, monkeypatch):
+    """The loader reads the file's bytes from one open: a .mat swapped between the check and
+    scipy's read crashed the interpreter (116 of 300 loads beside a process re-saving it).
+    Here every later open of the path would give the damaged file: none happens."""
+    import builtins
+    good = _good_files(tmp_path)[2]
+    bad = bytearray(good.read_bytes())
+    bad[176:180] = (127).to_bytes(4, "little")           # t's data tag: type 127
+    (tmp_path / "bad.mat").write_bytes(bytes(bad))
+    real_open, opened = builtins.open, []
+
+    def swapped(f, *a, **kw):                            # any open of good.mat: the bad one
+        opened.append(str(f))
+        return real_open(tmp_path / "bad.mat" if str(f) == str(good) else f, *a, **kw)
+    monkeypatch.setattr(builtins, "open", swapped)
+    rec = load_recording(good)
+    assert len(rec) == 25 and str(good) not in opened
+
+
+def test_a_small_archive_whose_t_declares_millions_of_rows_is_refused_uninflated(tmp_path):
+    """Declared row counts are compared before anything is inflated (a 2.7 MB .mat with t
+    of 350 million doubles beside 25 rows of q peaked at 5.6 GB before it was refused)."""
+    import scipy.io as sio
+    import zipfile
+    csv, npz, mat, txt = _good_files(tmp_path)
+    d = {k: v for k, v in sio.loadmat(mat).items() if not k.startswith("__")}
+    d["t"] = np.zeros((3_000_000, 1))
+    sio.savemat(tmp_path / "bomb.mat", d, do_compression=True)
+    _refused(tmp_path / "bomb.mat", r"different row counts: \{'t': 3000000, .*'q': 25")
+    rec = load_recording(npz)
+    arrays = {a: getattr(rec, a) for a in ("q", "dq", "tau", "qd", "x", "dx", "xd", "goal",
+                                             "mode")}
+    np.savez_compressed(tmp_path / "bomb.npz", t=np.zeros(3_000_000), **arrays,
+                        meta=np.array(json.dumps(rec._file_meta())))
+    _refused(tmp_path / "bomb.npz", r"different row counts")
+    with zipfile.ZipFile(tmp_path / "bomb.npz") as z:      # (small on disk, 24 MB inflated)
+        assert z.getinfo("t.npy").compress_size < 100_000
+
+
+def test_odd_arrays_and_names_are_refused_by_name(tmp_path):
+    rec = load_recording(_good_files(tmp_path)[1])
+    arrays = {a: getattr(rec, a) for a in ("t", "q", "dq", "tau", "qd", "x", "dx", "xd",
+                                             "goal", "mode")}
+    for name, change, why in (("q0", {"q": np.array(1.0)}, "q is a single number"),
+                              ("t0", {"t": np.array(1.0)}, "t is a single number"),
+                              ("letters", {"x_names": "xya"}, "x_names is not a list")):
+        meta = dict(rec._file_meta())
+        a = dict(arrays)
+        for k, v in change.items():
+            (a if k in a else meta)[k] = v
+        np.savez(tmp_path / f"{name}.npz", **a, meta=np.array(json.dumps(meta)))
+        _refused(tmp_path / f"{name}.npz", why)
+    np.savez(tmp_path / "noq.npz", **{k: v for k, v in arrays.items() if k != "q"},
+             meta=np.array(json.dumps(rec._file_meta())))
+    _refused(tmp_path / "noq.npz", "no array q")
+
+
+def test_saving_over_a_device_or_through_a_link(tmp_path):
+    """`pumasim plot r.csv --out /dev/full` replaced the device with a PNG (as root); a save
+    through a symlink replaced the link. Now a device or a pipe is refused, and a link is
+    written through."""
+    from pumasim.recording import SaveError
+    rec = load_recording(_good_files(tmp_path)[0])
+    real = tmp_path / "real.npz"
+    rec.save(real)
+    (tmp_path / "link.npz").symlink_to(real)
+    before = real.stat().st_mtime_ns
+    rec.save(tmp_path / "link.npz")
+    assert (tmp_path / "link.npz").is_symlink() and real.stat().st_mtime_ns >= before
+    if hasattr(os, "mkfifo"):
+        os.mkfifo(tmp_path / "pipe.csv")
+        with pytest.raises(SaveError, match="not a regular file"):
+            rec.save(tmp_path / "pipe.csv")
+        assert not (tmp_path / "pipe.csv").is_file()

@@ -158,11 +158,13 @@ def test_a_recording_of_no_rows_reads_back_in_every_format(tmp_path, ext, robot)
 
 def test_meta_comes_back_with_its_types(tmp_path):
     """int and float meta read back as numbers from a CSV too (they came back as strings);
-    text keys stay text; a gather text has no mode column: mode -1 on every row."""
+    text that reads as a number or a bool stays text, keys with spaces or '=' stay whole;
+    a gather text has no mode column: mode -1 on every row."""
     sim = pumasim.Simulator("puma3")
     sim.set_mode("jhold")
     rec = sim.run(0.01)
-    rec.meta.update(note="a b = c, 'd'", n=7, gain=2.5e-3)
+    rec.meta.update(note="a b = c, 'd'", n=7, gain=2.5e-3, text12="12", zeros="007",
+                    flag=True, textflag="True", **{"my key": 1, "a=b": "c"})
     for ext in (".csv", ".npz", ".mat"):
         back = load_recording(rec.save(tmp_path / f"m{ext}"))
         assert back.meta == rec.meta, ext
@@ -333,3 +335,39 @@ def test_a_gather_text_reads_as_a_model_files_robot(tmp_path):
     back = load_recording(tmp_path / "log.txt", robot=str(arm))
     assert back.robot == r.name != str(arm) and len(back) == 10
     np.testing.assert_allclose(back.q, rec.q, atol=1e-8)
+
+
+def test_gather_texts_pumasim_wrote_before_read_back(tmp_path):
+    """Logs with no '%' line: a puma560's in Euler angles (43 numbers a row, written before
+    the header line existed) reads with robot="puma560", its orientation named o1..o3; an
+    empty one reads with robot=; one of a model another session built reads by its header
+    (robot and x names give the joint count)."""
+    sim = pumasim.Simulator("puma560", orientation="euler_zyz")
+    rec = sim.run(0.02)
+    rows = rec.gather_columns()
+    text = "\n".join("\t".join(f"{v:.12g}" for v in row) for row in rows) + "\n"
+    (tmp_path / "old.txt").write_text(text)
+    back = load_recording(tmp_path / "old.txt", robot="puma560")
+    assert back.x_names == ("x", "y", "z", "o1", "o2", "o3")
+    np.testing.assert_allclose(back.x, rec.x, atol=1e-10)
+    (tmp_path / "empty.txt").write_text("")
+    with pytest.raises(ValueError, match="give robot= to read it as an empty recording"):
+        load_recording(tmp_path / "empty.txt")
+    assert len(load_recording(tmp_path / "empty.txt", robot="puma3")) == 0
+    (tmp_path / "other.txt").write_text("% pumasim robot=my%20arm x_names=x,y,alpha\n" +
+                                        "0.0" + "\t0.5" * 17 + "\n0.002" + "\t0.5" * 17 + "\n")
+    other = load_recording(tmp_path / "other.txt")
+    assert other.robot == "my arm" and (other.n, other.m) == (2, 3)
+
+
+def test_an_old_npz_with_inf_in_its_meta_reads(tmp_path):
+    """Before meta was JSON it was repr(): inf and nan were written bare, and could not be
+    read (literal_eval refuses names)."""
+    rec = pumasim.Simulator("puma3").run(0.02)
+    arrays = {a: getattr(rec, a) for a in ("t", "q", "dq", "tau", "qd", "x", "dx", "xd",
+                                             "goal", "mode")}
+    meta = dict(rec._file_meta(), big=float("inf"), odd=float("nan"), lst=[1.0, float("inf")])
+    np.savez(tmp_path / "old.npz", **arrays, meta=np.array(repr(meta)))
+    back = load_recording(tmp_path / "old.npz")
+    assert back.meta["big"] == float("inf") and np.isnan(back.meta["odd"])
+    assert back.meta["lst"] == [1.0, float("inf")]

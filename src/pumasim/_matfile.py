@@ -106,55 +106,71 @@ def _matrix(el):
         el.fail(f"array class {cls} (a recording holds numeric, text and cell arrays)")
 
 
-def _name(el):
-    """The variable name of the miMATRIX body at el (el is not moved). A header that does
-    not read is refused: scipy reads some such headers otherwise, and then the data."""
+def _header(el):
+    """(name, dims) of the miMATRIX body at el (el is not moved). A header that does not
+    read is refused: scipy reads some such headers otherwise, and then the data."""
     el = _Elements(el.buf, el.pos, el.end, el.bo, el.where)
     el.tag(small_ok=False)
-    el.int32s("dimensions")
+    dims = el.int32s("dimensions")
     mdtype, s, count = el.tag()
     if mdtype not in (MI_INT8, MI_UTF8):
         el.fail(f"a variable's name has type {mdtype}")
-    return bytes(el.buf[s:s + count]).decode("latin1")
+    return bytes(el.buf[s:s + count]).decode("latin1"), dims
 
 
-def check(path, names, inflate_max=MAX_INFLATE):
-    """Check the MAT-file at path for a safe read of the variables in names (the others
-    are left to scipy's own header checks, once their headers read). A compressed variable
-    is inflated only as far as its name unless it is one of names, and then to at most
-    inflate_max bytes. Raises MatError naming what is wrong."""
-    with open(path, "rb") as fh:
-        buf = fh.read()
+def check(src, names, inflate_max=MAX_INFLATE, dims_ok=None):
+    """Check the MAT-file ``src`` (its bytes, or a path) for a safe read of the variables
+    in names (the others are left to scipy's own header checks, once their headers read).
+    First the headers of those variables (a compressed one inflated only as far as its
+    header): ``dims_ok({name: dims})`` may refuse them before anything is inflated; then
+    their data, each compressed one inflated to at most inflate_max bytes. Raises MatError
+    (or what dims_ok raises) naming what is wrong."""
+    if isinstance(src, (bytes, bytearray, memoryview)):
+        buf = bytes(src)
+    else:
+        with open(src, "rb") as fh:
+            buf = fh.read()
     if len(buf) < 128:
         raise MatError(f"{len(buf)} bytes: shorter than a MAT-file's header")
     if buf[126:128] not in (b"IM", b"MI"):
         raise MatError("not a MAT-file of level 5 (no byte-order mark in its header)")
     bo = "<" if buf[126:128] == b"IM" else ">"
+    ours = []                               # (start, count, compressed, name, dims)
     top = _Elements(buf, 128, len(buf), bo, "")
     while top.pos < top.end:
         mdtype, start, count = top.tag(small_ok=False)
-        if mdtype == MI_COMPRESSED:        # inflated as far as the name, then if ours all
+        if mdtype == MI_COMPRESSED:
             where = f" of the variable compressed at byte {start}"
-            packed = buf[start:start + count]
-            for most, whole in ((1 << 16, False), (inflate_max, True)):
-                body = _inflate(packed, most, whole, where)     # (a prefix ends before
-                inner = _Elements(body, 0, len(body) if whole else math.inf, bo, where)
-                mdtype, bstart, bcount = inner.tag(small_ok=False, into=True)
-                if mdtype != MI_MATRIX:
-                    inner.fail(f"a variable of type {mdtype} (MAT-files hold arrays)")
-                if not whole:
-                    inner.end = min(bstart + bcount, len(body))
-                    if not bcount or _name(inner) not in names:
-                        break
-                else:
-                    inner.end = bstart + bcount
-                    _matrix(inner)
-            continue
-        if mdtype != MI_MATRIX:
+            inner = _variable(_inflate(buf[start:start + count], 1 << 16, False, where), bo,
+                              where, prefix=True)
+        elif mdtype == MI_MATRIX:
+            inner = _Elements(buf, start, start + count, bo, "")
+        else:
             top.fail(f"a variable of type {mdtype} (MAT-files hold arrays)")
-        el = _Elements(buf, start, start + count, bo, "")
-        if count and _name(el) in names:
-            _matrix(el)
+        if inner.end > inner.pos:
+            name, dims = _header(inner)
+            if name in names:
+                ours.append((start, count, mdtype == MI_COMPRESSED, name, dims))
+    if dims_ok is not None:
+        dims_ok({name: dims for *_, name, dims in ours})
+    for start, count, compressed, _, _ in ours:
+        if compressed:
+            where = f" of the variable compressed at byte {start}"
+            _matrix(_variable(_inflate(buf[start:start + count], inflate_max, True, where),
+                              bo, where))
+        else:
+            _matrix(_Elements(buf, start, start + count, bo, ""))
+
+
+def _variable(body, bo, where, prefix=False):
+    """The elements of an inflated variable's miMATRIX body (``prefix``: only its first
+    bytes were inflated, enough for its header)."""
+    inner = _Elements(body, 0, math.inf if prefix else len(body), bo, where)
+    mdtype, bstart, bcount = inner.tag(small_ok=False, into=True)
+    if mdtype != MI_MATRIX:
+        inner.fail(f"a variable of type {mdtype} (MAT-files hold arrays)")
+    inner.end = min(bstart + bcount, len(body)) if prefix else bstart + bcount
+    return inner
 
 
 def _inflate(data, most, whole, where):

@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import io
 import json
 import os
 import re
 import secrets
+import stat
 import sys
 import time
 import warnings
@@ -306,6 +308,15 @@ def atomic_write(path, mode="w", encoding=None):
     'hello'
     """
     path = Path(path)
+    try:
+        if path.is_symlink():       # write where it points (replaced, the link would go)
+            path = path.resolve()
+        special = path.exists() and not path.is_file() and not path.is_dir()
+    except OSError as e:            # (a name too long for the file system, say)
+        raise SaveError(f"cannot write {str(path)!r}: {e.strerror or e}") from None
+    if special:
+        raise SaveError(f"cannot write {str(path)!r}: it is not a regular file (a device "
+                        f"or a pipe), and a save would replace it")
     _check_folder(path)
     tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
     if "b" not in mode and encoding is None:
@@ -345,7 +356,17 @@ def write_text(path, text):
 
 
 def _quote(v):
-    return quote(str(v), safe=",.:/-_+()[]'=<>")
+    return quote(str(v), safe=",.:/-_+()[]=<>")
+
+
+def _meta_pair(k, v):
+    """``key=value`` of a header line: the key quoted so that it has no '=' or space; a
+    string that would read as a number or a bool between single quotes (so that it reads
+    back as text: see :func:`_meta_from_header`)."""
+    text = _quote(v)
+    if isinstance(v, str) and (_NUMBER.fullmatch(v) or v in ("True", "False")):
+        text = f"'{text}'"
+    return f"{quote(str(k), safe=',.:/-_+()[]<>')}={text}"
 
 
 def _not_a_recording(path, why):
@@ -436,7 +457,7 @@ class Recording:
         """The CSV file's first line (meta: robot, dt, status, error, ...) and its second
         (column names)."""
         meta = self._file_meta()
-        header = "# pumasim recording " + " ".join(f"{k}={_quote(v)}" for k, v in meta.items()
+        header = "# pumasim recording " + " ".join(_meta_pair(k, v) for k, v in meta.items()
                                                    if not isinstance(v, list))
         header += f" modes={','.join(self.mode_names)} xnames={','.join(self.x_names)}"
         return header + "\n" + ",".join(self.columns()[0]) + "\n"
@@ -626,8 +647,12 @@ class RecordingStream:
             self.part.unlink()
 
 
-def _load_part(path, keep_status=False, extra=()):
-    with open(path, "rb") as fh:
+def _load_part(path, keep_status=False, extra=(), data=None):
+    """A .part file's recording (its bytes ``data``, else read from path)."""
+    if data is None:
+        with open(path, "rb") as f:
+            data = f.read()
+    with io.BytesIO(data) as fh:
         first = _line(fh, path)
         if not first.startswith((PART_MAGIC, PART_MAGIC_1)):
             raise _not_a_recording(path, "no part header")
@@ -637,7 +662,9 @@ def _load_part(path, keep_status=False, extra=()):
             n, m = int(head["n"]), int(head["m"])
             if not (0 < n <= 64 and 0 < m <= 64):
                 raise ValueError(f"sizes n={n}, m={m}")
-        except (ValueError, KeyError, TypeError) as e:
+            if not isinstance(head, dict) or not isinstance(head.get("meta", {}), dict):
+                raise ValueError("its header or meta is not a JSON object")
+        except (ValueError, KeyError, TypeError, OverflowError) as e:
             raise _not_a_recording(path, f"bad part header ({e})") from None
         raw = fh.read()
     width = row_width(n, m, goal)
@@ -656,8 +683,16 @@ def _load_part(path, keep_status=False, extra=()):
         meta["status"] = "interrupted"
         meta["error"] = ("the recording did not finish (the program ended while recording); "
                          "these are the ticks streamed to the part file")
-    return _from_columns(data, n, m, head.get("robot", "puma3"), tuple(head.get("mode_names", ())),
-                         tuple(head.get("x_names", ())), meta)
+    return _from_columns(data, n, m, head.get("robot", "puma3"),
+                         _names(path, head.get("mode_names", ()), "mode_names"),
+                         _names(path, head.get("x_names", ()), "x_names"), meta)
+
+
+def _names(path, v, what):
+    """A list of names from a file: a list or tuple (a string would become its letters)."""
+    if not isinstance(v, (list, tuple, np.ndarray)):
+        raise _not_a_recording(path, f"{what} is not a list of names: {v!r}")
+    return tuple(v)
 
 
 def _from_columns(data, n, m, robot, mode_names, x_names, meta):
@@ -684,9 +719,16 @@ def _meta_from_header(line):
     for tok in line.lstrip("#%").split():        # (the words without '=': "pumasim" ...)
         if "=" in tok:
             k, v = tok.split("=", 1)
-            v = unquote(v)
-            if k not in _TEXT_META and _NUMBER.fullmatch(v):
+            k = unquote(k)
+            if len(v) >= 2 and v[0] == v[-1] == "'":       # text that reads as a number
+                v = unquote(v[1:-1])
+            elif k not in _TEXT_META and _NUMBER.fullmatch(unquote(v)):
+                v = unquote(v)
                 v = int(v) if v.lstrip("+-").isdigit() else float(v)
+            elif k not in _TEXT_META and v in ("True", "False"):
+                v = v == "True"
+            else:
+                v = unquote(v)
             meta[k] = v
     return meta
 
@@ -696,18 +738,11 @@ def load_recording(path, robot=None) -> Recording:
     written by the original simulator (gather text: give ``robot`` if it is not the 3-DOF
     puma3). A file that is not a readable recording raises ValueError naming it."""
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"no recording at {str(path)!r}")
-    if path.is_dir():
-        raise ValueError(f"{str(path)!r} is a folder, not a recording")
-    if not path.is_file():          # a FIFO blocks the first read, a device never ends
-        raise ValueError(f"{str(path)!r} is not a regular file (a device or a pipe), not a "
-                         f"recording")
-    kind = _sniff(path) or format_of(path)
+    data = _read_once(path)
+    kind = _sniff(data) or format_of(path)
     try:
-        rec = _load(path, kind, robot)
-    except FileNotFoundError:
-        raise
+        rec = _load(path, data, kind, robot)
+        _check_consistent(path, rec)
     except MemoryError as e:
         raise MemoryError(f"{str(path)!r}: not enough memory to load it"
                           + (f" ({e})" if str(e) else "")) from None
@@ -717,18 +752,46 @@ def load_recording(path, robot=None) -> Recording:
         raise _not_a_recording(path, e) from None
     except Exception as e:              # zip, MATLAB, unicode, ... errors of a corrupt file
         raise _not_a_recording(path, f"{type(e).__name__}: {e}") from None
-    _check_consistent(path, rec)
     return rec
 
 
-def _sniff(path):
+def _read_once(path):
+    """The bytes of the recording file at path, from one open: a name checked and then
+    opened again can be swapped in between (for a pipe that blocks, a device that never
+    ends, or an unchecked .mat that crashed scipy: 116 of 300 loads while another process
+    re-saved the file)."""
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
+    try:
+        fd = os.open(path, flags)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no recording at {str(path)!r}") from None
+    except IsADirectoryError:
+        raise ValueError(f"{str(path)!r} is a folder, not a recording") from None
+    except OSError as e:
+        if path.is_dir():           # (Windows: a folder cannot be opened)
+            raise ValueError(f"{str(path)!r} is a folder, not a recording") from None
+        raise OSError(e.errno, f"cannot read {str(path)!r}: {e.strerror or e}") from None
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise ValueError(f"{str(path)!r} is a folder, not a recording")
+        if not stat.S_ISREG(st.st_mode):    # a FIFO blocks the first read, a device never ends
+            raise ValueError(f"{str(path)!r} is not a regular file (a device or a pipe), not "
+                             f"a recording")
+        if st.st_size > load_limit():
+            raise MemoryError(f"{str(path)!r}: {_mb(st.st_size)}, more than this machine's "
+                              f"memory")
+    except BaseException:
+        os.close(fd)
+        raise
+    with os.fdopen(fd, "rb") as fh:
+        return fh.read()
+
+
+def _sniff(data):
     """The format of a recording file from its first bytes (the content, not the name: the
     original saves its tab-separated gather text as ``data.mat``); None if unclear."""
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(512)
-    except OSError:
-        return None
+    head = data[:512]
     if head.startswith(b"MATLAB") or head.startswith(b"\x89HDF"):
         return "mat"
     if head.startswith(b"PK\x03\x04"):
@@ -754,13 +817,13 @@ def is_number(word):
         return False
 
 
-def _text_rows(path, how, width=None):
-    """The rows of numbers of a text recording (np.loadtxt with ``how``); a row of another
-    length (a file cut off, or edited) is refused by its line."""
+def _text_rows(path, text, how, width=None):
+    """The rows of numbers of a text recording (np.loadtxt of its ``text`` with ``how``); a
+    row of another length (a file cut off, or edited) is refused by its line."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)     # "no data": an empty recording
         try:
-            data = np.loadtxt(path, ndmin=2, **how)
+            data = np.loadtxt(io.StringIO(text), ndmin=2, **how)
         except ValueError as e:
             m = re.search(r"number of columns changed from (\d+) to (\d+) at row (\d+)",
                           str(e))
@@ -777,7 +840,8 @@ LINE_MAX = 1 << 20          # bytes of a header line (a CSV's, a part's, a gathe
 
 
 def _line(fh, path):
-    """The next line of fh, refused past LINE_MAX (a file with no line ends)."""
+    """The next line of fh (a file object of the file's bytes or text), refused past
+    LINE_MAX (a file with no line ends)."""
     line = fh.readline(LINE_MAX)
     if len(line) >= LINE_MAX:
         raise _not_a_recording(path, f"a header line longer than {LINE_MAX} bytes")
@@ -799,11 +863,25 @@ def _robot_name(path, name, in_file=False):
     return name
 
 
+def _rows_agree(path, dims):
+    """The recording's arrays (a .mat's, by their headers: before anything is inflated)
+    have one row count: a small file whose t declares 350 million rows beside 25 rows of q
+    inflated gigabytes before its shapes were compared."""
+    rows = {}
+    for a, d in dims.items():
+        if a in _ARRAYS and len(d) == 2:
+            vector = a in ("t", "mode") and d[0] == 1 and d[1] != 1   # (a row: MATLAB's)
+            rows[a] = d[1] if vector else d[0]
+    if len(set(rows.values())) > 1:
+        raise _not_a_recording(path, f"its arrays have different row counts: {rows}")
+
+
 def _npz_sizes(path, z):
     """Refuse an .npz whose members would inflate past the recording limit (a small file
     can declare gigabytes) or whose arrays declare more numbers than their data holds."""
     limit = load_limit()
     total = 0
+    dims = {}
     for info in z.zip.infolist():
         total += info.file_size
         if total > limit:
@@ -820,6 +898,9 @@ def _npz_sizes(path, z):
             if need > info.file_size:
                 raise ValueError(f"{info.filename} declares {shape} of {dtype} "
                                  f"({need} bytes) in {info.file_size} bytes")
+            if shape:
+                dims[info.filename[:-4]] = (shape[0], 1) if len(shape) == 1 else shape
+    _rows_agree(path, dims)
 
 
 def load_limit():
@@ -837,6 +918,9 @@ def _mb(n):
 
 
 def _check_consistent(path, rec):
+    for a in _ARRAYS:
+        if np.ndim(getattr(rec, a)) == 0:
+            raise _not_a_recording(path, f"{a} is a single number, not a column per tick")
     N = len(rec.t)
     if rec.t.ndim != 1:
         raise _not_a_recording(path, f"t has shape {rec.t.shape}")
@@ -874,35 +958,57 @@ def _check_consistent(path, rec):
                                    f" columns".replace("  ", " "))
 
 
-def _load(path, kind, robot):
+def _literal(text):
+    """A Python literal (an .npz's meta before it was JSON), inf and nan included: repr()
+    wrote them bare, which literal_eval does not read."""
+    try:
+        return ast.literal_eval(text)
+    except ValueError:
+        tree = ast.parse(text, mode="eval")
+        for node in ast.walk(tree):
+            for field, value in ast.iter_fields(node):
+                if isinstance(value, ast.Name) and value.id in ("inf", "nan"):
+                    setattr(node, field, ast.Constant(float(value.id)))
+                elif isinstance(value, list):
+                    value[:] = [ast.Constant(float(v.id)) if isinstance(v, ast.Name) and
+                                v.id in ("inf", "nan") else v for v in value]
+        return ast.literal_eval(tree)
+
+
+def _load(path, data, kind, robot):
     if kind == "part":
-        return _load_part(path)
+        return _load_part(path, data=data)
     if kind == "npz":
-        with np.load(path, allow_pickle=False) as z:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
             _npz_sizes(path, z)
+            missing = [a for a in RECORD_FIELDS + ("mode", "meta") if a not in z.files]
+            if missing:
+                raise _not_a_recording(path, f"no array {', '.join(missing)}")
             text = str(z["meta"])
             if len(text) > 1 << 20:
                 raise ValueError(f"meta of {len(text)} characters")
             try:        # JSON (inf and nan too); files before it: a Python literal
                 meta = json.loads(text) if text.startswith('{"') or text == "{}" else \
-                    ast.literal_eval(text)
+                    _literal(text)
             except (MemoryError, RecursionError):
                 raise ValueError("meta is nested too deep to read") from None
-            if not isinstance(meta, dict):
-                raise ValueError("meta is not a dict")
+            except SyntaxError:
+                raise ValueError("meta is not a dict") from None
+            if not isinstance(meta, dict) or "robot" not in meta:
+                raise ValueError("meta is not a dict naming the robot")
             arrays = {a: z[a] for a in _ARRAYS if a in z.files}
         return Recording(**arrays, robot=str(meta.pop("robot")),
-                         mode_names=tuple(meta.pop("mode_names")),
-                         x_names=tuple(meta.pop("x_names")), meta=meta)
+                         mode_names=_names(path, meta.pop("mode_names", ()), "mode_names"),
+                         x_names=_names(path, meta.pop("x_names", ()), "x_names"), meta=meta)
     if kind == "mat":
         from scipy.io import loadmat
         from scipy.io.matlab import matfile_version
         from ._matfile import check
         names = MAT_VARIABLES
-        if matfile_version(path)[0] == 1:     # level 5 (v4 has no C reader; v7.3 is HDF5)
-            check(path, names, inflate_max=load_limit())    # scipy's reader crashes on
-                                                            # some damage
-        d = loadmat(path, squeeze_me=False, variable_names=names)
+        if matfile_version(io.BytesIO(data))[0] == 1:     # level 5 (v4 has no C reader;
+            check(data, names, inflate_max=load_limit(),   # v7.3 is HDF5); scipy's reader
+                  dims_ok=lambda d: _rows_agree(path, d))  # crashes on some damage
+        d = loadmat(io.BytesIO(data), squeeze_me=False, variable_names=names)
         missing = [a for a in names if a not in d and a not in ("goal", "meta")]
         if missing:
             raise _not_a_recording(path, f"no variable {', '.join(missing)} (a recording "
@@ -929,7 +1035,8 @@ def _load(path, kind, robot):
                          robot=str(strings(d["robot"])[0]), mode_names=tuple(names),
                          x_names=tuple(xn), meta=meta)
     if kind == "csv":
-        with open(path, encoding="utf-8") as fh:
+        text = data.decode("utf-8")
+        with io.StringIO(text) as fh:
             first, header = _line(fh, path), _line(fh, path).strip().split(",")
         if not first.startswith("# pumasim recording"):
             raise _not_a_recording(path, "the first line is not '# pumasim recording ...' "
@@ -957,28 +1064,27 @@ def _load(path, kind, robot):
             raise _not_a_recording(path, f"column {k + 1} of the names (second line) is {got}, "
                                    f"where {n} joints and x = {', '.join(xn) or m} (first "
                                    f"line) have {want[k] if k < len(want) else 'no more'!r}")
-        data = _text_rows(path, dict(delimiter=",", skiprows=2), len(header))
+        data = _text_rows(path, text, dict(delimiter=",", skiprows=2), len(header))
         if data.shape[1] != len(header):
             raise _not_a_recording(path, f"{data.shape[1]} columns of data, {len(header)} "
                                    f"names")
         return _from_columns(data, n, m, meta.pop("robot", "puma3"), modes, xn, meta)
     # original gather text ('%' lines: comments, as MATLAB's load; pumasim's status line)
     meta = {"source": "gather"}
-    with open(path, encoding="utf-8", errors="replace") as fh:
+    text = data.decode("utf-8", errors="replace")
+    with io.StringIO(text) as fh:
         first = _line(fh, path)
     if first.startswith("% pumasim "):
         meta.update(_meta_from_header(first))
         if "robot" in meta:         # a name: a data file does not make us open a model file
             meta["robot"] = _robot_name(path, meta["robot"], in_file=True)
-    data = _text_rows(path, dict(comments=("%", "#")))
+    data = _text_rows(path, text, dict(comments=("%", "#")))
     x_names = tuple(meta.pop("x_names").split(",")) if meta.get("x_names") else None
-    robot = robot or meta.pop("robot", None)
-    if data.size == 0:
-        if robot is None:
-            raise _not_a_recording(path, "no data rows")
-        from .robot import robot as get_robot
-        r = get_robot(robot)
-        data = np.empty((0, gather_width(r.dof, len(x_names) if x_names else r.m)))
+    given, named = robot, meta.pop("robot", None)
+    robot = given or named
+    if data.size == 0 and robot is None:
+        raise _not_a_recording(path, "no data rows (an empty file names no robot: give "
+                               "robot= to read it as an empty recording)")
     if robot is None:
         robot = GATHER_ROBOTS.get(data.shape[1])
         if robot is None:
@@ -986,10 +1092,27 @@ def _load(path, kind, robot):
             raise _not_a_recording(path, f"its rows have {data.shape[1]} numbers, which no "
                                    f"built-in robot's gather text has ({known}); another "
                                    f"robot's: give robot= (pumasim plot --robot NAME)")
-    meta.pop("robot", None)
-    from .robot import robot as get_robot
-    r = get_robot(robot)
-    n, m = r.dof, (len(x_names) if x_names else r.m)
+    from .robot import known_robot, robot as get_robot
+    r = get_robot(robot) if given else known_robot(robot)
+    if r is None:           # a model of another session, named by the file with its x names
+        n, m, name = None, len(x_names or ()), robot
+        if m and (data.shape[1] - 1 - 3 * m) % 4 == 0 and data.shape[1] > 1 + 3 * m:
+            n = (data.shape[1] - 1 - 3 * m) // 4
+        if n is None:
+            raise _not_a_recording(path, f"robot {robot!r} is not one pumasim knows here: "
+                                   f"give robot= its model file")
+    else:
+        n, m, name = r.dof, (len(x_names) if x_names else r.m), r.name
+        if not len(data):
+            data = np.empty((0, gather_width(n, m)))
+        k = len(r.model.position_axes)
+        rest = data.shape[1] - 1 - 4 * n
+        if not x_names and rest % 3 == 0 and rest // 3 > k and rest // 3 != m:
+            # a log of an older pumasim in another orientation, with no header: its
+            # orientation coordinates are there, unnamed
+            m = rest // 3
+            x_names = tuple(r.x_names[:k]) + tuple(f"o{i + 1}" for i in range(m - k))
+            meta["x_names_unknown"] = f"{m - k} orientation coordinates, not named in the file"
     want = gather_width(n, m)
     if data.shape[1] != want:
         raise _not_a_recording(path, f"its rows have {data.shape[1]} numbers, but a {robot} "
@@ -997,5 +1120,5 @@ def _load(path, kind, robot):
     c = np.split(data[:, 1:], np.cumsum([n, n, n, n, m, m]), axis=1)
     # the original's qd column is the goal (the setpoint it followed is not in the file)
     return Recording(t=data[:, 0], q=c[0], dq=c[1], qd=c[2], tau=c[3], x=c[4], dx=c[5],
-                     xd=c[6], mode=np.full(len(data), -1), robot=r.name,
+                     xd=c[6], mode=np.full(len(data), -1), robot=name,
                      x_names=x_names or tuple(r.x_names), meta=meta)
