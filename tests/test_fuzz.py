@@ -732,3 +732,26 @@ def test_saving_over_a_device_or_through_a_link(tmp_path):
         with pytest.raises(SaveError, match="not a regular file"):
             rec.save(tmp_path / "pipe.csv")
         assert not (tmp_path / "pipe.csv").is_file()
+
+
+def test_a_gather_text_read_as_the_wrong_robot_is_refused_and_links_are_checked(tmp_path):
+    """The orientation guess for old puma560 logs is for a 3-D orientation only: a puma560
+    log read with robot="puma3" became puma3 with x = (x, y, o1..o9). A symlink loop is a
+    SaveError (it escaped as RuntimeError), and the checks before a run look where a link
+    points (the run recorded, then its save failed)."""
+    from pumasim.recording import SaveError, check_writable
+    rec = pumasim.Simulator("puma560").run(0.02)
+    rows = rec.gather_columns()
+    (tmp_path / "p560.txt").write_text(
+        "\n".join("\t".join(f"{v:.12g}" for v in row) for row in rows) + "\n")
+    assert load_recording(tmp_path / "p560.txt").robot == "puma560"
+    _refused_args = dict(robot="puma3")
+    with pytest.raises(ValueError, match="46 numbers, but a puma3 gather text has"):
+        load_recording(tmp_path / "p560.txt", **_refused_args)
+    (tmp_path / "a.csv").symlink_to(tmp_path / "b.csv")
+    (tmp_path / "b.csv").symlink_to(tmp_path / "a.csv")
+    with pytest.raises(SaveError, match="cannot write"):
+        rec.save(tmp_path / "a.csv")
+    (tmp_path / "away.csv").symlink_to(tmp_path / "nofolder" / "x.csv")
+    with pytest.raises(SaveError, match="does not exist"):
+        check_writable(tmp_path / "away.csv")

@@ -262,7 +262,15 @@ def _default_x_names(robot):
 
 
 def _check_folder(path):
+    """The path a save writes (where a link points), refused with SaveError when its
+    folder is missing or it is a folder."""
     path = Path(path)
+    try:
+        if path.is_symlink():           # (a save writes where it points: check there)
+            path = path.resolve()
+    except (OSError, RuntimeError) as e:
+        raise SaveError(f"cannot write {str(path)!r}: {getattr(e, 'strerror', None) or e}"
+                        ) from None
     d = path.parent
     try:
         if not d.exists():
@@ -275,6 +283,7 @@ def _check_folder(path):
         raise
     except OSError as e:            # (a name too long for the file system, say)
         raise SaveError(f"cannot write {str(path)!r}: {e.strerror or e}") from None
+    return path
 
 
 def check_writable(path):
@@ -312,8 +321,9 @@ def atomic_write(path, mode="w", encoding=None):
         if path.is_symlink():       # write where it points (replaced, the link would go)
             path = path.resolve()
         special = path.exists() and not path.is_file() and not path.is_dir()
-    except OSError as e:            # (a name too long for the file system, say)
-        raise SaveError(f"cannot write {str(path)!r}: {e.strerror or e}") from None
+    except (OSError, RuntimeError) as e:    # (a name too long; a symlink loop: RuntimeError
+        raise SaveError(f"cannot write {str(path)!r}: "       # before Python 3.13)
+                        f"{getattr(e, 'strerror', None) or e}") from None
     if special:
         raise SaveError(f"cannot write {str(path)!r}: it is not a regular file (a device "
                         f"or a pipe), and a save would replace it")
@@ -817,13 +827,20 @@ def is_number(word):
         return False
 
 
-def _text_rows(path, text, how, width=None):
-    """The rows of numbers of a text recording (np.loadtxt of its ``text`` with ``how``); a
-    row of another length (a file cut off, or edited) is refused by its line."""
+def _text(data, errors="strict"):
+    """A text file object over the bytes ``data`` (decoded as it is read, sharing the
+    buffer: a decoded copy and a StringIO of it took 6.5 times a CSV's size)."""
+    return io.TextIOWrapper(io.BytesIO(data), encoding="utf-8", errors=errors)
+
+
+def _text_rows(path, data, how, width=None, errors="strict"):
+    """The rows of numbers of a text recording (np.loadtxt of its bytes ``data`` with
+    ``how``); a row of another length (a file cut off, or edited) is refused by its line."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)     # "no data": an empty recording
         try:
-            data = np.loadtxt(io.StringIO(text), ndmin=2, **how)
+            with _text(data, errors) as fh:
+                data = np.loadtxt(fh, ndmin=2, **how)
         except ValueError as e:
             m = re.search(r"number of columns changed from (\d+) to (\d+) at row (\d+)",
                           str(e))
@@ -1035,8 +1052,7 @@ def _load(path, data, kind, robot):
                          robot=str(strings(d["robot"])[0]), mode_names=tuple(names),
                          x_names=tuple(xn), meta=meta)
     if kind == "csv":
-        text = data.decode("utf-8")
-        with io.StringIO(text) as fh:
+        with _text(data) as fh:
             first, header = _line(fh, path), _line(fh, path).strip().split(",")
         if not first.startswith("# pumasim recording"):
             raise _not_a_recording(path, "the first line is not '# pumasim recording ...' "
@@ -1064,21 +1080,20 @@ def _load(path, data, kind, robot):
             raise _not_a_recording(path, f"column {k + 1} of the names (second line) is {got}, "
                                    f"where {n} joints and x = {', '.join(xn) or m} (first "
                                    f"line) have {want[k] if k < len(want) else 'no more'!r}")
-        data = _text_rows(path, text, dict(delimiter=",", skiprows=2), len(header))
+        data = _text_rows(path, data, dict(delimiter=",", skiprows=2), len(header))
         if data.shape[1] != len(header):
             raise _not_a_recording(path, f"{data.shape[1]} columns of data, {len(header)} "
                                    f"names")
         return _from_columns(data, n, m, meta.pop("robot", "puma3"), modes, xn, meta)
     # original gather text ('%' lines: comments, as MATLAB's load; pumasim's status line)
     meta = {"source": "gather"}
-    text = data.decode("utf-8", errors="replace")
-    with io.StringIO(text) as fh:
+    with _text(data, "replace") as fh:
         first = _line(fh, path)
     if first.startswith("% pumasim "):
         meta.update(_meta_from_header(first))
         if "robot" in meta:         # a name: a data file does not make us open a model file
             meta["robot"] = _robot_name(path, meta["robot"], in_file=True)
-    data = _text_rows(path, text, dict(comments=("%", "#")))
+    data = _text_rows(path, data, dict(comments=("%", "#")), errors="replace")
     x_names = tuple(meta.pop("x_names").split(",")) if meta.get("x_names") else None
     given, named = robot, meta.pop("robot", None)
     robot = given or named
@@ -1107,7 +1122,7 @@ def _load(path, data, kind, robot):
             data = np.empty((0, gather_width(n, m)))
         k = len(r.model.position_axes)
         rest = data.shape[1] - 1 - 4 * n
-        if not x_names and rest % 3 == 0 and rest // 3 > k and rest // 3 != m:
+        if not x_names and r.model.opspace == "position_quaternion" and rest == 3 * (k + 3):
             # a log of an older pumasim in another orientation, with no header: its
             # orientation coordinates are there, unnamed
             m = rest // 3
