@@ -371,3 +371,22 @@ def test_an_old_npz_with_inf_in_its_meta_reads(tmp_path):
     back = load_recording(tmp_path / "old.npz")
     assert back.meta["big"] == float("inf") and np.isnan(back.meta["odd"])
     assert back.meta["lst"] == [1.0, float("inf")]
+
+
+def test_a_gather_names_the_modes_of_laws_loaded_while_it_ran(tmp_path):
+    """A law loaded during a gather: its ticks are saved under its name (the stream's mode
+    names were those of the gather's start, and the law's mode had only its number)."""
+    from pumasim.live import LiveSim
+    law = tmp_path / "laws.py"
+    law.write_text("def mylaw(s):\n    return s.G\n")
+    live = LiveSim("puma3", speed="max")
+    live.gather_start(tmp_path / "g.csv")
+    live.advance(50)
+    with live.lock:
+        live.sim.load_controller(law)
+    live.set_mode("mylaw")
+    live.advance(50)
+    live.gather_stop()
+    back = load_recording(tmp_path / "g.csv")
+    assert back.mode_name(0) != "mylaw" and back.mode_name(-1) == "mylaw"
+    live.stop()

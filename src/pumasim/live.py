@@ -359,7 +359,7 @@ class LiveSim:
             if status == "ok" and st != "ok":
                 status, error = st, err
             try:
-                return stream.finish(status, error)
+                return stream.finish(status, error, mode_names=self.sim.modes)
             except SaveError as e:
                 self.unsaved = stream
                 raise SaveError(f"{e}; 'gather save FILE' writes them elsewhere",

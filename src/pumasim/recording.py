@@ -552,6 +552,7 @@ class RecordingStream:
         _check_folder(self.target)
         self.part = self.target.with_name(self.target.name + ".part")
         self.n, self.m = int(n), int(m)
+        self.mode_names = tuple(mode_names)     # (finish may be told of more)
         self.width = row_width(self.n, self.m)
         self.head = {"robot": robot, "n": self.n, "m": self.m, "mode_names": list(mode_names),
                      "x_names": list(x_names), "target": self.target.name,
@@ -631,14 +632,22 @@ class RecordingStream:
                 rec.meta.pop("error", None)
         return rec
 
-    def finish(self, status="ok", error=None, target=None, meta=None):
+    def finish(self, status="ok", error=None, target=None, meta=None, mode_names=None):
         """Write the target (or ``target``) with this status; remove the part. On failure
-        :class:`SaveError` says where the rows still are (the part stays)."""
+        :class:`SaveError` says where the rows still are (the part stays). ``mode_names``:
+        the simulator's now, when laws were loaded while it recorded (their modes are
+        numbered past the names the stream began with; a mode keeps its number)."""
         target = self.target if target is None else Path(target)
         self.final = (status, error)        # a retry to another file keeps how it ended
+        if mode_names is not None:
+            self.mode_names = tuple(mode_names)
         self.close()
         try:
             rec = self.recording(status, error)
+            names = self.mode_names
+            if len(names) > len(rec.mode_names) and names[:len(rec.mode_names)] == \
+                    tuple(rec.mode_names):
+                rec.mode_names = names
             rec.meta.update(meta or {})
             if status == "ok":
                 rec.meta.pop("error", None)
