@@ -404,3 +404,14 @@ def test_traj_prints_one_line_a_joint_with_units(capsys):
     tb = 1 - math.sqrt(16 - 8) / 4
     assert capsys.readouterr().out.strip() == (
         f"tf = 2 s, tb = {tb:.6f} s, cruise v = {2 * tb:.6f} rad/s, a = 2 rad/s^2")
+
+
+def test_the_views_rule_refusals_speak_degrees(viewer):
+    """The page shows angle settings in degrees: qmin > qmax is refused in degrees too
+    (the rule's message gave radians), as at a degrees prompt (one formatter:
+    settings.rule_message)."""
+    viewer.g_settings["qmin"].value = "300 0 0"
+    viewer.apply_settings()
+    msg = viewer.refusals[-1]
+    assert "qmin must be < qmax on every joint, got qmin [300.000, 0.000, 0.000], qmax " \
+           "[43.000, 240.000, 100.000] deg" in msg, msg

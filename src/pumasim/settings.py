@@ -168,8 +168,19 @@ def _rule_error(name, rule, values, angle=False):
     angles: ``angle``) for a front end that shows them in its own units."""
     e = InputError(f"setting {name}: {rule}, got " +
                    ", ".join(f"{k} {np.round(v, 6).tolist()}" for k, v in values.items()))
-    e.rule, e.values, e.angle = rule, values, angle
+    e.name, e.rule, e.values, e.angle = name, rule, values, angle
     return e
+
+
+def rule_message(e, fmt=None):
+    """The message of a rule's InputError (:func:`_rule_error`) with its angle values in
+    degrees, formatted by ``fmt`` (a list of numbers -> text; default 3 decimals); any other
+    error's message as it is. For the front ends that show angles in degrees."""
+    if not getattr(e, "angle", False):
+        return str(e)
+    fmt = fmt or (lambda v: "[" + ", ".join(f"{x:.3f}" for x in v) + "]")
+    got = ", ".join(f"{k} {fmt(np.degrees(v))}" for k, v in e.values.items())
+    return f"setting {e.name}: {e.rule}, got {got} deg"
 
 
 def _cross_check(name, a, sim):

@@ -29,7 +29,7 @@ from .model import available_models
 from .modes import MODES
 from .recording import Interrupted, SaveError, interrupts, is_number
 from .robot import InputError
-from .settings import SETTINGS, check_gains
+from .settings import SETTINGS, check_gains, rule_message
 from .sim import goal_angles, goal_from_user, load_gains, save_gains, split_elbow
 
 __all__ = ["Shell", "main"]
@@ -464,8 +464,7 @@ class Shell:
                 self.live.settings.set(s.name, value)
         except (InputError, ValueError, TypeError, AttributeError) as e:
             if getattr(e, "angle", False) and self.deg:      # a rule between angle settings
-                got = ", ".join(f"{k} {self._fmt(np.degrees(v), 3)}" for k, v in e.values.items())
-                raise CommandError(f"setting {s.name}: {e.rule}, got {got} deg") from None
+                raise CommandError(rule_message(e, lambda v: self._fmt(v, 3))) from None
             n_ok = len(vals) == (1 if s.shape == "scalar" else self.sim.robot.dof)
             if s.angle and self.deg and not (n_ok and all(s.lo <= v <= s.hi for v in x)):
                 # (the range and the values as typed, in degrees; other rules' errors as is)

@@ -51,7 +51,7 @@ from .model import available_models
 from .modes import MODES
 from .recording import format_of
 from .robot import InputError
-from .settings import SETTINGS, check_gains
+from .settings import SETTINGS, check_gains, rule_message
 from .sim import CIRCLE, goal_angles, goal_from_user
 
 __all__ = ["Viewer", "AccessGuard", "main", "view"]
@@ -568,7 +568,7 @@ class Viewer:
                 with live.lock:
                     live.settings.set(name, value)
             except (InputError, ValueError, TypeError) as e:
-                errors.append(str(e))
+                errors.append(rule_message(e))       # (the page shows angles in degrees)
             shown = _val_text(s, live.settings.get(name))
             self._settings_shown[name] = shown
             h.value = shown
