@@ -152,7 +152,7 @@ def test_a_recording_of_no_rows_reads_back_in_every_format(tmp_path, ext, robot)
     if ext == ".txt":
         assert (tmp_path / "empty.txt").read_text().startswith(f"% pumasim robot={robot} ")
         (tmp_path / "blank.txt").write_text("")
-        with pytest.raises(ValueError, match="no data rows"):      # names no robot
+        with pytest.raises(ValueError, match="the file is empty"):      # names no robot
             load_recording(tmp_path / "blank.txt")
 
 

@@ -252,7 +252,8 @@ def test_status_has_no_torque_before_a_tick_or_after_reset(sh):
     out = said(sh)
     assert "tau = none yet" in out and "F = " not in out
     sh.execute("wait 0.1; status")
-    assert "tau = [" in said(sh)
+    out = said(sh)
+    assert "tau = [" in out and "] (N, N, N m)   kp" in out     # F's units: x, y, alpha
 
 
 def test_obstacle_echo_and_angle_rules_in_the_units_typed(sh):

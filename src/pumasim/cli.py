@@ -390,16 +390,17 @@ def build_parser():
     s.add_argument("--robot", help="robot of an original gather file (default: by columns)")
     s.set_defaults(fn=_cmd_plot)
     s = sub.add_parser("traj", aliases=["trajectory"],
-                       help="print (and plot) a trajectory profile")
+                       help="print a trajectory profile's coefficients (--plot: and draw it)")
     s.add_argument("kind", choices=["cubic", "cubic-via", "lspb"])
     s.add_argument("points", nargs="+", help="points, each 'v1,v2,...'")
     s.add_argument("--times", help="cubic-via: times, comma separated")
     s.add_argument("--velocities", default="heuristic",
                    choices=["heuristic", "zero", "continuous"])
-    s.add_argument("--tf", type=_finite)
-    s.add_argument("--vmax", type=_finite)
-    s.add_argument("--amax", type=_finite)
-    s.add_argument("--deg", action="store_true")
+    s.add_argument("--tf", type=_finite, help="duration, s (cubic: needed; lspb: with "
+                   "--amax or --vmax)")
+    s.add_argument("--vmax", type=_finite, help="lspb: cruise velocity limit, rad/s")
+    s.add_argument("--amax", type=_finite, help="lspb: acceleration, rad/s^2")
+    s.add_argument("--deg", action="store_true", help="points (and limits) in degrees")
     s.add_argument("--plot", help="write a PNG of the profile")
     s.set_defaults(fn=_cmd_traj)
     s = sub.add_parser("shell", help="the interactive PumaSim prompt (with --view: and the 3D view)")

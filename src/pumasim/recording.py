@@ -473,7 +473,9 @@ class Recording:
         return header + "\n" + ",".join(self.columns()[0]) + "\n"
 
     def save(self, path):
-        """Save by extension: .csv, .npz, .mat, or .txt/.dat (original gather format).
+        """Save by extension: .csv, .npz, .mat, or .txt/.dat (the original's gather format:
+        its columns only, numbers to 6 decimals, no meta and no mode column, which reads
+        back as -1).
         All or nothing (:func:`atomic_write`): the previous file survives any failure, which
         raises :class:`SaveError`; the recording in memory is untouched. The folder must
         exist."""
@@ -759,6 +761,10 @@ def load_recording(path, robot=None) -> Recording:
     path = Path(path)
     data = _read_once(path)
     kind = _sniff(data) or format_of(path)
+    if not data and not (kind == "gather" and robot is not None):
+        raise _not_a_recording(path, "the file is empty" + (
+            " (a gather text: give robot= to read it as an empty recording)"
+            if kind == "gather" else ""))
     try:
         rec = _load(path, data, kind, robot)
         _check_consistent(path, rec)

@@ -620,6 +620,13 @@ class Shell:
             else:
                 self.out(f"tau = {self._tau()}")
 
+    def _f_units(self):
+        """The units of the op-space force F, one per task row: N for a position, N m for
+        an orientation."""
+        r = self.sim.robot
+        k = len(r.model.position_axes)
+        return ", ".join(["N"] * k + ["N m"] * (r.m_task - k))
+
     def _tau(self):
         """The last tick's torque, or that there was none (before the first, after reset)."""
         if self.live.last is None:
@@ -637,7 +644,7 @@ class Shell:
                      f"{self._fmt(self._ang(sim.dq))} {self._au}/s")
             self.out(f"x: {self._xfmt(sim.x)}")
             F = "" if self.live.last is None else \
-                f"   F = {self._fmt(self.live.opspace_force(), 3)}"
+                f"   F = {self._fmt(self.live.opspace_force(), 3)} ({self._f_units()})"
             self.out(f"tau = {self._tau()}{F}   kp = {self._fmt(kp, 1)}  kv = {self._fmt(kv, 1)}")
             self.out(f"friction {'on' if sim.friction else 'off'}, torque limits "
                      f"{'on' if sim.torque_limits else 'off'}, joint-limit potential "
@@ -654,9 +661,6 @@ class Shell:
             np.isnan(d["xd"]).all() else f"last servo tick, mode {d['mode']}"
         if d["stale"]:
             when += f" (before the switch to {sim.mode})"
-        mt = sim.robot.m_task
-        k = len(sim.robot.model.position_axes)
-        Fu = ["N"] * k + ["N m"] * (mt - k)
         self.out(f"t    = {d['t']:.4f} s   mode {sim.mode}   robot {sim.robot.name}   ({when})")
         self.out(f"q    = {self._fmt(self._ang(d['q']))} {au}")
         self.out(f"dq   = {self._fmt(self._ang(d['dq']))} {au}/s")
@@ -664,7 +668,7 @@ class Shell:
         self.out(f"x    = {self._xfmt(d['x'])}")
         self.out(f"xd   = {self._xfmt(d['xd'])}")
         self.out(f"tau  = {self._fmt(d['tau'], 3)} N m")
-        self.out(f"F    = {self._fmt(d['F'], 3)} ({', '.join(Fu)}; J^T F = tau - G, least "
+        self.out(f"F    = {self._fmt(d['F'], 3)} ({self._f_units()}; J^T F = tau - G, least "
                  f"squares)")
         self.out(f"kp   = {self._fmt(d['kp'], 1)}   kv = {self._fmt(d['kv'], 1)}"
                  f"   ({MODES[sim.mode].gains if sim.mode in MODES else 'joint'} space)")
