@@ -76,13 +76,10 @@ def _matrix(el):
         el.fail("the array flags are missing")
     flags = struct.unpack_from(el.bo + "I", el.buf, start)[0]
     cls, complex_ = flags & 0xFF, flags >> 11 & 1
-    dims = el.int32s("dimensions")
+    dims, _ = _dims_and_name(el)
     size = 1
     for d in dims:
         size *= d
-    mdtype, _, _ = el.tag()
-    if mdtype not in (MI_INT8, MI_UTF8):
-        el.fail(f"the array name has type {mdtype}")
     if cls in NUMERIC_CLASSES:
         for _ in range(1 + complex_):
             mdtype, _, count = el.tag()
@@ -106,16 +103,22 @@ def _matrix(el):
         el.fail(f"array class {cls} (a recording holds numeric, text and cell arrays)")
 
 
+def _dims_and_name(el):
+    """The dimensions and the name that follow an array's flags at el; el moves past them."""
+    dims = el.int32s("dimensions")
+    mdtype, s, count = el.tag()
+    if mdtype not in (MI_INT8, MI_UTF8):
+        el.fail(f"a variable's name has type {mdtype}")
+    return dims, bytes(el.buf[s:s + count]).decode("latin1")
+
+
 def _header(el):
     """(name, dims) of the miMATRIX body at el (el is not moved). A header that does not
     read is refused: scipy reads some such headers otherwise, and then the data."""
     el = _Elements(el.buf, el.pos, el.end, el.bo, el.where)
     el.tag(small_ok=False)
-    dims = el.int32s("dimensions")
-    mdtype, s, count = el.tag()
-    if mdtype not in (MI_INT8, MI_UTF8):
-        el.fail(f"a variable's name has type {mdtype}")
-    return bytes(el.buf[s:s + count]).decode("latin1"), dims
+    dims, name = _dims_and_name(el)
+    return name, dims
 
 
 def check(src, names, inflate_max=MAX_INFLATE, dims_ok=None):

@@ -253,24 +253,23 @@ GATHER_ROBOTS = {22: "puma3", 8: "puma1", 29: "puma4", 46: "puma560"}
 
 
 def _default_x_names(robot):
-    """The x names of ``robot`` (a name) in its default orientation; () if unknown."""
-    try:
-        from .robot import robot as get_robot
-        return tuple(get_robot(robot).x_names)
-    except Exception:           # (a model file that moved: no header then, as before)
-        return ()
+    """The x names of ``robot`` (a name) in its default orientation; () if pumasim does not
+    know it (a model of another session: then the header says them)."""
+    from .robot import known_robot
+    r = known_robot(robot)
+    return () if r is None else tuple(r.x_names)
 
 
 def _check_folder(path):
     """The path a save writes (where a link points), refused with SaveError when its
-    folder is missing or it is a folder."""
+    folder is missing, or it is a folder, a device or a pipe."""
     path = Path(path)
     try:
         if path.is_symlink():           # (a save writes where it points: check there)
             path = path.resolve()
-    except (OSError, RuntimeError) as e:
-        raise SaveError(f"cannot write {str(path)!r}: {getattr(e, 'strerror', None) or e}"
-                        ) from None
+    except (OSError, RuntimeError) as e:    # (a name too long; a symlink loop: RuntimeError
+        raise SaveError(f"cannot write {str(path)!r}: "       # before Python 3.13)
+                        f"{getattr(e, 'strerror', None) or e}") from None
     d = path.parent
     try:
         if not d.exists():
@@ -279,6 +278,9 @@ def _check_folder(path):
             raise SaveError(f"cannot write {str(path)!r}: {str(d)!r} is not a folder")
         if path.is_dir():
             raise SaveError(f"cannot write {str(path)!r}: it is a folder")
+        if path.exists() and not path.is_file():
+            raise SaveError(f"cannot write {str(path)!r}: it is not a regular file (a "
+                            f"device or a pipe), and a save would replace it")
     except SaveError:
         raise
     except OSError as e:            # (a name too long for the file system, say)
@@ -316,18 +318,7 @@ def atomic_write(path, mode="w", encoding=None):
     >>> p.read_text()
     'hello'
     """
-    path = Path(path)
-    try:
-        if path.is_symlink():       # write where it points (replaced, the link would go)
-            path = path.resolve()
-        special = path.exists() and not path.is_file() and not path.is_dir()
-    except (OSError, RuntimeError) as e:    # (a name too long; a symlink loop: RuntimeError
-        raise SaveError(f"cannot write {str(path)!r}: "       # before Python 3.13)
-                        f"{getattr(e, 'strerror', None) or e}") from None
-    if special:
-        raise SaveError(f"cannot write {str(path)!r}: it is not a regular file (a device "
-                        f"or a pipe), and a save would replace it")
-    _check_folder(path)
+    path = _check_folder(path)      # (where a link points: replaced, the link would go)
     tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
     if "b" not in mode and encoding is None:
         encoding = "utf-8"
@@ -740,17 +731,14 @@ def _meta_from_header(line):
     for tok in line.lstrip("#%").split():        # (the words without '=': "pumasim" ...)
         if "=" in tok:
             k, v = tok.split("=", 1)
-            k = unquote(k)
+            k, u = unquote(k), unquote(v)
             if len(v) >= 2 and v[0] == v[-1] == "'":       # text that reads as a number
-                v = unquote(v[1:-1])
-            elif k not in _TEXT_META and _NUMBER.fullmatch(unquote(v)):
-                v = unquote(v)
-                v = int(v) if v.lstrip("+-").isdigit() else float(v)
+                u = unquote(v[1:-1])
+            elif k not in _TEXT_META and _NUMBER.fullmatch(u):
+                u = int(u) if u.lstrip("+-").isdigit() else float(u)
             elif k not in _TEXT_META and v in ("True", "False"):
-                v = v == "True"
-            else:
-                v = unquote(v)
-            meta[k] = v
+                u = v == "True"
+            meta[k] = u
     return meta
 
 
