@@ -755,3 +755,37 @@ def test_a_gather_text_read_as_the_wrong_robot_is_refused_and_links_are_checked(
     (tmp_path / "away.csv").symlink_to(tmp_path / "nofolder" / "x.csv")
     with pytest.raises(SaveError, match="does not exist"):
         check_writable(tmp_path / "away.csv")
+
+
+def _opaque_element(name):
+    """An uncompressed miMATRIX element holding a MATLAB object (class 17), as MATLAB
+    writes a string or datetime: flags, its name, "MCOS", a class name, then its data (no
+    dims after the flags)."""
+    import struct
+
+    def el(mdtype, data):
+        return struct.pack("<II", mdtype, len(data)) + data + b"\0" * (-len(data) % 8)
+    inner = el(6, struct.pack("<II", 6, 0)) + el(5, struct.pack("<ii", 1, 2)) + \
+        el(1, b"") + el(6, struct.pack("<II", 7, 9))        # a uint32 1x2 array
+    body = el(6, struct.pack("<II", 17, 0)) + el(1, name.encode()) + el(1, b"MCOS") + \
+        el(1, b"string") + struct.pack("<II", 14, len(inner)) + inner
+    return struct.pack("<II", 14, len(body)) + body
+
+
+def test_a_mat_file_with_a_matlab_object_beside_the_recording_loads(tmp_path):
+    """MATLAB objects (strings, datetimes: class 17) have no dims after their flags; the
+    check read them as dims and refused the whole file. Beside the recording such a
+    variable is skipped; in the place of one of the recording's variables it is refused."""
+    import scipy.io as sio
+    good = _good_files(tmp_path)[2]
+    d = {k: v for k, v in sio.loadmat(good).items() if not k.startswith("__")}
+    plain = tmp_path / "plain.mat"
+    sio.savemat(plain, d, do_compression=False)
+    withobj = tmp_path / "obj.mat"
+    withobj.write_bytes(plain.read_bytes() + _opaque_element("note"))
+    rec = load_recording(withobj)
+    np.testing.assert_array_equal(rec.q, load_recording(plain).q)
+    d.pop("mode")
+    sio.savemat(plain, d, do_compression=False)
+    (tmp_path / "objmode.mat").write_bytes(plain.read_bytes() + _opaque_element("mode"))
+    _refused(tmp_path / "objmode.mat", "'mode' is a MATLAB object, not an array")

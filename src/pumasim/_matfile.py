@@ -20,7 +20,7 @@ ITEMSIZE = {1: 1, 2: 1, 3: 2, 4: 2, 5: 4, 6: 4, 7: 4, 9: 8, 12: 8, 13: 8,   # nu
             16: 1, 17: 2, 18: 4}                                            # UTF-8/16/32
 NUMERIC = {k for k in ITEMSIZE if k < 16}
 TEXT = set(ITEMSIZE)                  # char data: a numeric code (bytes, uint16) or UTF
-CELL, CHAR = 1, 4
+CELL, CHAR, OPAQUE = 1, 4, 17      # OPAQUE: MATLAB objects (string, datetime, ...)
 NUMERIC_CLASSES = range(6, 16)        # mxDOUBLE .. mxUINT64
 MAX_DIMS = 32
 MAX_INFLATE = 1 << 31                 # bytes one compressed variable may inflate to
@@ -106,17 +106,26 @@ def _matrix(el):
 def _dims_and_name(el):
     """The dimensions and the name that follow an array's flags at el; el moves past them."""
     dims = el.int32s("dimensions")
+    return dims, _name(el)
+
+
+def _name(el):
+    """The name (an int8 element) at el; el moves past it."""
     mdtype, s, count = el.tag()
     if mdtype not in (MI_INT8, MI_UTF8):
         el.fail(f"a variable's name has type {mdtype}")
-    return dims, bytes(el.buf[s:s + count]).decode("latin1")
+    return bytes(el.buf[s:s + count]).decode("latin1")
 
 
 def _header(el):
     """(name, dims) of the miMATRIX body at el (el is not moved). A header that does not
-    read is refused: scipy reads some such headers otherwise, and then the data."""
+    read is refused: scipy reads some such headers otherwise, and then the data. A MATLAB
+    object (class OPAQUE) has its name right after the flags, and no dims (None)."""
     el = _Elements(el.buf, el.pos, el.end, el.bo, el.where)
-    el.tag(small_ok=False)
+    mdtype, start, count = el.tag(small_ok=False)
+    if mdtype == MI_UINT32 and count == 8 and \
+            struct.unpack_from(el.bo + "I", el.buf, start)[0] & 0xFF == OPAQUE:
+        return _name(el), None
     dims, name = _dims_and_name(el)
     return name, dims
 
@@ -152,6 +161,8 @@ def check(src, names, inflate_max=MAX_INFLATE, dims_ok=None):
             top.fail(f"a variable of type {mdtype} (MAT-files hold arrays)")
         if inner.end > inner.pos:
             name, dims = _header(inner)
+            if name in names and dims is None:
+                top.fail(f"the variable {name!r} is a MATLAB object, not an array")
             if name in names:
                 ours.append((start, count, mdtype == MI_COMPRESSED, name, dims))
     if dims_ok is not None:
