@@ -101,7 +101,8 @@ def test_an_op_space_goal_out_of_reach_is_said(mode):
     when the mode starts (as the user typed it: Euler angles here), and the tip stops at
     the workspace's edge. A reachable goal says nothing."""
     sim = pumasim.Simulator("puma560", orientation="euler_zyz", friction=False)
-    with pytest.warns(RuntimeWarning, match=r"goal x = \[3.0, 0.0, 0.2, 0.0, 0.0, 0.0\] is "
+    with pytest.warns(RuntimeWarning, match=r"goal x 3.0000 m, y 0.0000 m, z 0.2000 m, "
+                      r"zyz_alpha 0.0000 rad, zyz_beta 0.0000 rad, zyz_gamma 0.0000 rad is "
                       r"out of reach \(wrist-centre distance 2.99\d* m is outside the "
                       r"reachable range \[.*\] m\)"):
         sim.set_mode(mode, 3.0, 0.0, 0.2, 0.0, 0.0, 0.0)

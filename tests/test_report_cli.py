@@ -55,6 +55,12 @@ def test_cli_run_plot_traj_urdf(tmp_path, capsys):
                  str(out), "--quiet"]) == 0
     rec = pumasim.load_recording(out)
     np.testing.assert_allclose(rec.qd[-1], np.radians([10, 10, 10]))
+    # the final state in the run's units: --deg gives degrees, x's positions in m
+    line = capsys.readouterr().out.splitlines()[0]
+    qs = [f"{v:.5f}".rstrip("0") for v in np.degrees(rec.q[-1])]
+    assert line.startswith(f"njmove on puma3: {len(rec)} ticks, final q = [{qs[0]}"), line
+    assert line.endswith(f"] deg, x: x {rec.x[-1, 0]:.5f} m, y {rec.x[-1, 1]:.5f} m, "
+                         f"alpha {np.degrees(rec.x[-1, 2]):.5f} deg"), line
     assert main(["plot", str(out), "--what", "q,tau", "--out", str(tmp_path / "p.png")]) == 0
     assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
     assert main(["traj", "cubic-via", "--times", "0,2.5,5", "--deg", "--velocities", "zero",

@@ -235,7 +235,7 @@ def test_a_goal_out_of_reach_is_said_at_the_prompt(sh):
     sh.execute("xtrack 5 5 0")
     sh.execute("goto 0.6 0.4 10")
     assert len(lines) == 2, lines
-    assert "goto: goal x = [5.0, 5.0, 0.0] is out of reach" in lines[0]
+    assert "goto: goal x 5.0000 m, y 5.0000 m, alpha 0.0000 rad is out of reach" in lines[0]
     assert "xtrack: goal [5.0, 5.0, 0.0] is unreachable; staying put" in lines[1]
     assert said(sh).splitlines() == ["mode goto", "mode xtrack", "mode goto"]
 

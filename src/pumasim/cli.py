@@ -129,7 +129,7 @@ def _cmd_run(a):
     import numpy as np
     from .recording import Interrupted
     from .robot import InputError
-    from .sim import SimulationError, Simulator, goal_from_user, split_elbow
+    from .sim import SimulationError, Simulator, goal_from_user, split_elbow, x_text
     if a.out:
         from .recording import check_writable, format_of
         format_of(a.out)
@@ -184,8 +184,9 @@ def _cmd_run(a):
     if not len(rec):
         print(f"{a.mode} on {r.name}: 0 ticks (duration {duration:g} s)")
     else:
+        q, unit = (np.degrees(rec.q[-1]), "deg") if a.deg else (rec.q[-1], "rad")
         print(f"{a.mode} on {r.name}: {len(rec)} ticks, final q = "
-              f"{np.round(rec.q[-1], 5).tolist()} rad, x = {np.round(rec.x[-1], 5).tolist()}")
+              f"{np.round(q, 5).tolist()} {unit}, x: {x_text(sim.op_robot, rec.x[-1], a.deg, 5)}")
     if a.out:
         print(f"recording saved to {a.out}")
     if rec.status != "ok":

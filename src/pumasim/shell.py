@@ -30,7 +30,7 @@ from .modes import MODES
 from .recording import Interrupted, SaveError, interrupts, is_number
 from .robot import InputError
 from .settings import SETTINGS, check_gains, rule_message
-from .sim import goal_angles, goal_from_user, load_gains, save_gains, split_elbow
+from .sim import goal_angles, goal_from_user, load_gains, save_gains, split_elbow, x_text
 
 __all__ = ["Shell", "main"]
 
@@ -290,13 +290,8 @@ class Shell:
     def _fmt(self, v, digits=4):
         return "[" + ", ".join(f"{x:.{digits}f}" for x in np.ravel(v)) + "]"
 
-    def _xfmt(self, x, mode="goto"):
-        xr = self.sim.op_robot
-        mask = goal_angles(xr, mode)
-        shown = np.where(mask, self._ang(x), x) if self.deg else np.asarray(x)
-        names = xr.x_names
-        return ", ".join(f"{n} {v:.4f}{' ' + self._au if a else ' m' if n in 'xyz' else ''}"
-                         for n, v, a in zip(names, shown, mask))
+    def _xfmt(self, x):
+        return x_text(self.sim.op_robot, x, self.deg)
 
     def _mode_usage(self, name):
         """The mode table's usage on this robot, with the units of this prompt."""

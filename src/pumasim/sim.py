@@ -67,6 +67,20 @@ def goal_angles(robot, mode):
     return np.ones(r.dof, bool)
 
 
+def x_text(robot, x, deg=False, digits=4):
+    """Op-space coordinates x of ``robot`` for a message: "x 0.3000 m, y 0.2000 m, alpha
+    1.2000 rad": positions in m, angles in rad (``deg``: in degrees), a quaternion's
+    components without a unit."""
+    r = robot if isinstance(robot, Robot) else get_robot(robot)
+    mask = goal_angles(r, "goto")
+    k = len(r.model.position_axes)
+    parts = []
+    for i, (name, v, ang) in enumerate(zip(r.x_names, np.asarray(x, float), mask)):
+        unit = (" deg" if deg else " rad") if ang else " m" if i < k else ""
+        parts.append(f"{name} {math.degrees(v) if ang and deg else v:.{digits}f}{unit}")
+    return ", ".join(parts)
+
+
 GOAL_MAX = 1e3          # |goal value| accepted (rad or m): beyond is a typo, not a goal
 
 
@@ -878,8 +892,7 @@ class Simulator:
             xg = ori.x_from_quaternion(self._orientation, np.asarray(xg, float),
                                        len(r.model.position_axes))
         try:
-            r.ik(xg)
-            sols = r.ik(xg, within_limits=True)
+            sols = r.ik(xg, within_limits=True)     # (unreachable: the same error as plain)
         except NotImplementedError:
             return
         except UnreachableError as e:
@@ -888,7 +901,7 @@ class Simulator:
             why = None if np.any(np.all(np.isfinite(sols), axis=-1)) else \
                 "only joint angles outside the joint limits reach it"
         if why:
-            self._report(f"{name}: goal x = {np.round(xg, 6).tolist()} is out of reach "
+            self._report(f"{name}: goal {x_text(r, xg)} is out of reach "
                          f"({why}); the tip will stop short of it")
 
     def _plan_circle(self, name, goal, *_):
