@@ -66,6 +66,13 @@ def test_cli_run_plot_traj_urdf(tmp_path, capsys):
     assert main(["traj", "cubic-via", "--times", "0,2.5,5", "--deg", "--velocities", "zero",
                  "--plot", str(tmp_path / "t.png"), "--", "0,0,0", "-45,90,0", "-90,45,0"]) == 0
     assert "-0.376991" in capsys.readouterr().out
+    # the course's via velocity: the mean of the two slopes, 0 where a joint reverses
+    assert main(["traj", "cubic-via", "--times", "0,2.5,5", "--deg", "--",
+                 "0,0,0", "-45,90,0", "-90,45,0"]) == 0
+    out = capsys.readouterr().out
+    v1 = -math.pi / 4 / 2.5
+    assert f"  point at t = 2.5 s: [{v1:.6f}, 0.0, 0.0]\n" in out, out
+    assert "  point at t = 0 s: [0.0, 0.0, 0.0]\n" in out and "-0.0" not in out
     assert main(["export-urdf", "puma3", "--out", str(tmp_path / "p.urdf")]) == 0
     assert "<robot" in (tmp_path / "p.urdf").read_text()
     assert main(["run", "fly"]) == 2

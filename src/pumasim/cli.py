@@ -223,7 +223,7 @@ def _print_coeffs(c):
     import numpy as np
     c = np.asarray(c).reshape(4, -1)
     for j in range(c.shape[1]):
-        print(f"  joint {j + 1}: a0..a3 = {np.round(c[:, j], 6).tolist()}")
+        print(f"  joint {j + 1}: a0..a3 = {(np.round(c[:, j], 6) + 0.0).tolist()}")
 
 
 def _cmd_traj(a):
@@ -244,8 +244,9 @@ def _cmd_traj(a):
         if len(times) != len(pts):
             raise UsageError(f"--times has {len(times)} values for {len(pts)} points")
         prof = tr.CubicVia(pts, times, velocities=a.velocities)
-        print(f"via velocities (rad/s), one row per point:\n"
-              f"{np.array2string(np.asarray(prof.velocities), precision=6)}")
+        print(f"via velocities ({a.velocities}), rad/s:")
+        for t, v in zip(times, np.asarray(prof.velocities).reshape(len(times), -1)):
+            print(f"  point at t = {t:g} s: {(np.round(v, 6) + 0.0).tolist()}")
         print(_CUBIC + ", t from the segment's start")
         for i, c in enumerate(prof.coeffs):
             print(f"segment {i + 1} [{times[i]:g}, {times[i + 1]:g}] s:")
