@@ -169,6 +169,42 @@ def test_plot_recording_separates_units(tmp_path):
     plots._plt().close("all")
 
 
+@pytest.mark.parametrize("what", ["q,xy", "q,tau,x,error,xy", "xy"])
+def test_a_3d_tip_path_has_a_top_and_a_side_view(what):
+    """A puma560's tip path in x-y alone hid its z, often the coordinate that moves most:
+    the side view (x-z) is drawn beside the top view, each square so that its tick labels
+    have room (a path 10 mm wide and 100 mm tall crowded them into one another)."""
+    from pumasim import plots
+    from pumasim.recording import Recording
+    t = np.linspace(0, 1, 60)
+    x = np.zeros((60, 7))
+    x[:, 0], x[:, 1], x[:, 2], x[:, 3] = 0.41 - 0.01 * t, 0.15 + 0.05 * t, 0.6 - 0.1 * t, 1.0
+    xd = np.tile(x[-1], (60, 1))
+    rec = Recording(t=t, q=np.zeros((60, 6)), dq=np.zeros((60, 6)), tau=np.ones((60, 6)),
+                    qd=np.full((60, 6), np.nan), x=x, dx=np.zeros_like(x), xd=xd,
+                    mode=np.zeros(60, int), robot="puma560")
+    fig = plots.plot_recording(rec, what)
+    by_title = {a.get_title(): a for a in fig.axes}
+    top, side = (by_title[f"tip path, {v} view (equal scales)"] for v in ("top", "side"))
+    assert (top.get_xlabel(), top.get_ylabel()) == ("x (m)", "y (m)")
+    assert (side.get_xlabel(), side.get_ylabel()) == ("x (m)", "z (m)")
+    actual = [ln for ln in side.get_lines() if ln.get_label() == "actual"][0]
+    np.testing.assert_array_equal(actual.get_ydata(), x[:, 2])
+    lo, hi = side.get_ylim()
+    assert lo < 0.5 and hi > 0.6
+    for ax in (top, side):            # square: the same span across and up
+        assert np.ptp(ax.get_xlim()) == pytest.approx(np.ptp(ax.get_ylim()))
+    assert plots.layout_problems(fig) == []
+    plots._plt().close("all")
+    rec3 = Recording(t=t, q=np.zeros((60, 3)), dq=np.zeros((60, 3)), tau=np.ones((60, 3)),
+                     qd=np.full((60, 3), np.nan), x=x[:, :3], dx=np.zeros((60, 3)),
+                     xd=xd[:, :3], mode=np.zeros(60, int), robot="puma3")
+    fig = plots.plot_recording(rec3, what)       # a planar arm: its one plane, no views
+    assert [a.get_title() for a in fig.axes if "tip path" in a.get_title()] == \
+        ["tip path (equal scales)"]
+    plots._plt().close("all")
+
+
 @pytest.mark.parametrize("orient, label", [
     ("quaternion", "qw, qx, qy, qz"), ("euler_zyz", "zyz_alpha, zyz_beta, zyz_gamma (rad)"),
     ("axis_angle", "rotvec_x, rotvec_y, rotvec_z (rad)")])

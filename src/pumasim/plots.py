@@ -383,7 +383,13 @@ def _serve(stdin, stdout):
 
 
 def _names(rec):
-    return list(rec.x_names) if rec.x_names else [f"x{i + 1}" for i in range(rec.m)]
+    """x's names: the recording's, else its robot's (in its default orientation, when
+    pumasim knows it and the count agrees), else x1, x2, ..."""
+    if rec.x_names:
+        return list(rec.x_names)
+    from .recording import _default_x_names
+    names = list(_default_x_names(rec.robot))
+    return names if len(names) == rec.m else [f"x{i + 1}" for i in range(rec.m)]
 
 
 def _xunit(name, i=0, k=None):
@@ -437,8 +443,8 @@ def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, 
     """Figure of a recording: comma-separated panels among q, dq, tau, x, error, xy.
 
     Linear and angular coordinates get separate axes ("x" and "error" give one panel per
-    unit: metres / millimetres and radians); "xy" (the tip path, equal scales) goes in a
-    column of its own beside the time panels. ``tau_max`` draws the torque limits."""
+    unit: metres / millimetres and radians); "xy" (the tip path, equal scales: a 3-D tip's
+    top view x-y and side view x-z) goes in a column of its own beside the time panels. ``tau_max`` draws the torque limits."""
     parts = [w.strip() for w in what.split(",") if w.strip()] if isinstance(what, str) else \
         list(what)
     bad = [w for w in parts if w not in WHAT]
@@ -457,14 +463,25 @@ def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, 
         elif w != "xy":
             panels.append((w, None))
     xy = "xy" in parts and rec.m >= 2
+    paths = {}                       # panel: (coordinate across, coordinate up, its view)
+    if xy:
+        k = _positions(rec)
+        spatial = rec.m >= 3 and _xunit(xn[2], 2, k) == "m" and (k is None or k >= 3)
+        paths = {"xy": (0, 1, "top view" if spatial else "")}
+        if spatial:                  # a 3-D tip: the side view too (z often moves most)
+            paths["xz"] = (0, 2, "side view")
     rows = max(len(panels), 1)
     if panels and xy:
-        layout = [[f"p{i}", "xy"] for i in range(rows)]
-        size = (13, max(2.3 * rows, 5.5))
+        half = max(rows // len(paths), 1)
+        layout = [[f"p{i}", list(paths)[min(i // half, len(paths) - 1)]] for i in range(rows)]
+        if rows < len(paths):        # one time panel: it spans both paths
+            layout = [[f"p0", key] for key in paths]
+        size = (13, max(2.3 * rows, 5.5 * len(paths)))
         fig, axd = _mosaic(layout, title or f"{rec.robot} recording", size,
                            width_ratios=[1.6, 1])
     elif xy:
-        fig, axd = _mosaic([["xy"]], title or f"{rec.robot} recording", (6.5, 6.5))
+        fig, axd = _mosaic([[key] for key in paths], title or f"{rec.robot} recording",
+                           (6.5, 6.5 * len(paths)))
     else:
         size = (9, 2.3 * rows + 0.8)
         fig, axd = _mosaic([[f"p{i}"] for i in range(rows)], title or f"{rec.robot} recording",
@@ -511,30 +528,38 @@ def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, 
         ax.set_xlabel("time (s)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=3, loc="best")
-    if xy:
-        ax = axd["xy"]
-        ax.plot(rec.xd[:, 0], rec.xd[:, 1], "--", color="gray", lw=2, label="desired")
-        ax.plot(rec.x[:, 0], rec.x[:, 1], color="C0", lw=1.2, label="actual")
-        ax.plot(rec.x[:1, 0], rec.x[:1, 1], "o", color="C0", ms=5, label="start")
-        fin = np.flatnonzero(np.all(np.isfinite(rec.xd[:, :2]), axis=1))
-        if len(fin):                # where the setpoint ends (a fixed goal is only a point)
-            ax.plot(rec.xd[fin[-1], 0], rec.xd[fin[-1], 1], "x", color="gray", ms=8, mew=2,
-                    label="desired, last")
-        ax.set_aspect("equal", adjustable="box")
-        allx, ally = (np.concatenate([rec.x[:, i], rec.xd[:, i]]) for i in (0, 1))
-        allx, ally = allx[np.isfinite(allx)], ally[np.isfinite(ally)]   # (a NaN setpoint,
-        if len(allx) and len(ally):                                       # a diverged x)
-            pad = 0.1 * max(np.ptp(allx), np.ptp(ally), 0.01)
-            ax.set_xlim(allx.min() - pad, allx.max() + pad)
-            ax.set_ylim(ally.min() - pad, ally.max() + pad)
-        ax.set_xlabel(f"{xn[0]} (m)")
-        ax.set_ylabel(f"{xn[1]} (m)")
-        ax.set_title("tip path (equal scales)", fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
+    for key, (i, j, view) in paths.items():
+        _path_panel(axd[key], rec, i, j, xn, view)
     if out is not None:
         return save(fig, out)
     return fig
+
+
+def _path_panel(ax, rec, i, j, xn, view):
+    """The tip path in coordinates (i, j) of x (both in m), equal scales: the desired path
+    dashed, the start and the setpoint's last point marked."""
+    ax.plot(rec.xd[:, i], rec.xd[:, j], "--", color="gray", lw=2, label="desired")
+    ax.plot(rec.x[:, i], rec.x[:, j], color="C0", lw=1.2, label="actual")
+    ax.plot(rec.x[:1, i], rec.x[:1, j], "o", color="C0", ms=5, label="start")
+    fin = np.flatnonzero(np.all(np.isfinite(rec.xd[:, [i, j]]), axis=1))
+    if len(fin):                    # where the setpoint ends (a fixed goal is only a point)
+        ax.plot(rec.xd[fin[-1], i], rec.xd[fin[-1], j], "x", color="gray", ms=8, mew=2,
+                label="desired, last")
+    ax.set_aspect("equal", adjustable="box")
+    u, v = (np.concatenate([rec.x[:, c], rec.xd[:, c]]) for c in (i, j))
+    u, v = u[np.isfinite(u)], v[np.isfinite(v)]           # (a NaN setpoint, a diverged x)
+    if len(u) and len(v):           # a square box: the same span on both axes, centred
+        half = 0.6 * max(np.ptp(u), np.ptp(v), 0.01)
+        for c, setlim in ((u, ax.set_xlim), (v, ax.set_ylim)):
+            mid = 0.5 * (c.min() + c.max())
+            setlim(mid - half, mid + half)
+    from matplotlib.ticker import MaxNLocator
+    ax.xaxis.set_major_locator(MaxNLocator(5))          # (long tick labels must not touch)
+    ax.set_xlabel(f"{xn[i]} (m)")
+    ax.set_ylabel(f"{xn[j]} (m)")
+    ax.set_title("tip path" + (f", {view}" if view else "") + " (equal scales)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
 
 
 def plot_trajectory(prof, out=None, title=None, deg=False, names=None, t=None):

@@ -64,7 +64,9 @@ SETTINGS = {s.name: s for s in [
     Setting("amax", "m/s^2", "scalar", 0.0, 100.0, True, "ddx_max",
             "op-space acceleration bound of track's duration"),
     Setting("wmax", "rad/s", "scalar", 0.0, 100.0, True, "w_max",
-            "op-space angular speed bound (goto family, track)", angle=True),
+            "op-space angular speed bound (goto family, track); track's duration also takes "
+            "it as the angular acceleration bound, per s (the original has no setting of its "
+            "own for that)", angle=True),
     Setting("rho0", "m", "scalar", 0.0, 10.0, True, "rho0",
             "pfmove: distance within which an obstacle repels"),
     Setting("eta", "N m^2", "scalar", 0.0, 1e6, False, "eta", "pfmove: obstacle gain"),
