@@ -340,3 +340,24 @@ def test_the_progress_bar_restarts_its_clock_after_the_loop_compiles(monkeypatch
     assert calls[0] == ("reset", 10000) and calls[1] == ("update", 4096)
     assert [c[0] for c in calls[2:]] == ["update", "update", "close"]
     assert calls[-1] == ("close", 10000)
+
+
+@pytest.mark.parametrize("compile", ["auto", False])
+@pytest.mark.parametrize("law", ["def float(state):\n    raise ValueError('x')\n",
+                                 "def init_float(state):\n    raise ValueError('x')\n"])
+def test_a_failing_float_law_of_the_users_falls_back_to_pumasims_own(tmp_path, law, compile):
+    """A failing law switches to float; a float law of the user's own that fails (or its
+    init) switched to itself again, until RecursionError, and reset() could never succeed.
+    It is unloaded, and pumasim's own float (tau = G) holds the arm."""
+    f = tmp_path / "laws.py"
+    f.write_text(law)
+    sim = pumasim.Simulator("puma3", friction=False)
+    sim.warn = False
+    sim.load_controller(f, compile=compile)
+    sim.reset(q=[0.3, -0.2, 0.1])                   # (enters float: its init runs)
+    rec = sim.run(0.02)
+    assert sim.mode == "float" and "float" not in sim.user_laws | sim.user_inits
+    assert "switching to pumasim's own float" in sim.events[-1][1]
+    np.testing.assert_allclose(rec.tau[-1], sim.robot.gravity(rec.q[-1]), atol=1e-9)
+    sim.reset()
+    assert len(sim.run(0.01)) == 5

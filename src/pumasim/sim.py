@@ -1041,10 +1041,18 @@ class Simulator:
             return None
 
     def _fail_user(self, fn, why, tb=""):
-        """Report a user law's failure (mode, tick, why) and switch to float."""
+        """Report a user law's failure (mode, tick, why) and switch to float. A failing
+        float law of the user's own (or its init) is unloaded first: float is where a
+        failure goes, so pumasim's own float (tau = G) takes its place."""
         tick = int(round(self.t / self.dt))
+        own = self.mode == "float" and ("float" in self.user_laws or "float" in self.user_inits)
         msg = (f"user law {getattr(fn, '__name__', fn)} of mode {self.mode} failed "
-               f"at tick {tick} (t = {self.t:.3f} s): {why}; switching to float")
+               f"at tick {tick} (t = {self.t:.3f} s): {why}; switching to " +
+               ("pumasim's own float (tau = G; the file's float law and init are unloaded)" if own
+                else "float"))
+        if own:
+            for laws in (self.user_laws, self.user_inits, self.compiled_laws):
+                laws.pop("float", None)
         self._law_failures = (self._law_failures[0] + 1, msg)
         self._report(f"{msg}\n{tb}" if tb else msg)
         self.set_mode("float")
