@@ -78,7 +78,14 @@ def test_seed_checks_verdicts(report):
     assert c["verdict"] == "wrong" and f"{D / 1.0 + 1.0 / 2.0:.4f} s" in c["correct"]
     c = _checks(res, "2.3", "3 (q_f - q_0)")
     assert c["verdict"] == "wrong" and "1.5 D / dqmax" in c["correct"]
-    assert _checks(res, "2.3", "√(6")["verdict"] == "right"
+    # each bound with its own number (the velocity bound was given the duration, which is
+    # the acceleration bound's): proj1's limits are dqmax 1, 1, 1 and ddqmax 2, 2, 2 rad/s(²)
+    Ds = [abs(v) for v in res["proj1"]["qd"]]
+    tv, ta = 1.5 * max(Ds) / 1.0, math.sqrt(6 * max(Ds) / 2.0)
+    assert f"for proj1 {tv:.4f} s" in c["correct"], c["correct"]
+    c = _checks(res, "2.3", "√(6")
+    assert c["verdict"] == "right" and f"for proj1 {ta:.4f} s" in c["correct"]
+    assert f"t_f = {max(tv, ta):.4f} s, the acceleration bound" in c["correct"], c["correct"]
     c = _checks(res, "3.1", "(500, 450, 21)")
     assert c["verdict"] == "wrong" and "(500, 450, 18)" in c["correct"]
     assert _checks(res, "3.1", "error grows")["verdict"] == "right"

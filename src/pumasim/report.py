@@ -683,13 +683,19 @@ def sec_durations(ctx):
     tt = np.linspace(0, Tt, 100001)
     _, v, a = Cubic(0.0, 1.0, Tt).sample(tt)
     kv_, ka_ = float(np.abs(v).max()), float(np.abs(a).max())      # D = T = 1
+    bv, ba = kv_ * D / vm, np.sqrt(ka_ * D / am)       # each joint's velocity, acceleration bound
+    jv, ja = int(np.argmax(bv)), int(np.argmax(ba))
+    tv, ta = float(bv[jv]), float(ba[ja])
     checks.append(Check(S, "approach 2: t_f >= 3 (q_f - q_0) / dqmax (velocity bound)",
                         "right" if abs(kv_ - SEED["tf_cubic_velocity_factor"]) < 1e-6 else "wrong",
                         f"the peak speed of a rest-to-rest cubic is {kv_:.4f} D / t_f (at t_f / 2), "
-                        f"so t_f >= {kv_:.4g} D / dqmax; for proj1 {tf_c:.4f} s"))
+                        f"so t_f >= {kv_:.4g} D / dqmax; for proj1 {tv:.4f} s (joint {jv + 1})"))
     checks.append(Check(S, "approach 2: t_f >= √(6 (q_f - q_0) / ddqmax) (acceleration bound)",
                         "right" if abs(ka_ - SEED["tf_cubic_acceleration_factor"]) < 1e-6 else "wrong",
-                        f"the peak acceleration is {ka_:.4f} D / t_f² (at the ends)"))
+                        f"the peak acceleration is {ka_:.4f} D / t_f² (at the ends), so t_f >= "
+                        f"√({ka_:.4g} D / ddqmax); for proj1 {ta:.4f} s (joint {ja + 1}). Both "
+                        f"bounds hold: t_f = {tf_c:.4f} s, the {'velocity' if tv >= ta else 'acceleration'}"
+                        f" bound"))
     fig, ax = plots.figure(1, 1, f"Parabolic-blend duration for proj1's longest joint (joint "
                                  f"{j + 1}, D = {D[j]:.4f} rad, dqmax = {vm[j]:g} rad/s, "
                                  f"ddqmax = {am[j]:g} rad/s²)", size=(9, 5))
