@@ -54,7 +54,33 @@ def _write(tmp_path, text):
      r"link 1.com: must be a list of 3"),
     (lambda s: s.replace("static = 5.0", "static = 1.0", 1), r"static Coulomb friction"),
     (lambda s: s.replace('opspace = "planar"', 'opspace = "euler"'), r"opspace: must be one of"),
+    # misspelled keys outside a link were ignored: [end_efector] dropped the tool
+    (lambda s: s.replace("[end_effector]", "[end_efector]"),
+     r"unknown field\(s\) \['end_efector'\] \('end_efector': did you mean 'end_effector'\?\)"),
+    (lambda s: "convnetion = 'standard'\n" + s, r"unknown field\(s\) \['convnetion'\]"),
+    (lambda s: s.replace('opspace = "planar"', 'opspace = "planar"\nik_kind = "planar"'),
+     r"variants.rrr: unknown field\(s\) \['ik_kind'\]"),
 ])
 def test_bad_model_file_names_field_and_rule(tmp_path, edit, match):
     with pytest.raises(ModelError, match=match):
         pumasim.robot(str(_write(tmp_path, edit)))
+
+
+def test_a_model_file_without_variants_moves_every_joint_in_position_and_quaternion(tmp_path):
+    """The documented default: no [variants.*] table gives one variant that moves every
+    joint with x = (position, quaternion). It was refused ("position_quaternion needs the
+    three axes", naming a table the file does not have); Model.from_dh without opspace= too."""
+    import re
+    base = (res.files("pumasim.data") / "rrr.toml").read_text()
+    text = re.sub(r"(?ms)^\[variants\.rrr\]$.*?(?=^\[|\Z)", "", base)
+    assert "[variants" not in text
+    p = tmp_path / "novar.toml"
+    p.write_text(text)
+    r, ref = pumasim.robot(str(p)), pumasim.robot("rrr")
+    assert r.dof == 3 and list(r.x_names) == ["x", "y", "z", "qw", "qx", "qy", "qz"]
+    q = np.array([0.3, -0.2, 0.5])
+    T = ref.fk(q)
+    np.testing.assert_allclose(r.x(q)[:3], T[:3, 3], atol=1e-15)     # the same chain
+    m = pumasim.model.Model.from_dh([{"alpha": 0, "a": 0, "d": 0, "theta": 0, "mass": 1,
+                                      "com": [0.1, 0, 0], "inertia": [0.01, 0.01, 0.01]}])
+    assert pumasim.robot(m).m == 7

@@ -152,13 +152,25 @@ def _check_inertia(where, inertia, mass):
         _err(where, "a massless body must have zero inertia")
 
 
+def _known(where, table, accepted):
+    """Refuse a table's keys outside ``accepted`` (a typo would be silently ignored)."""
+    unknown = set(table) - set(accepted)
+    if unknown:
+        import difflib
+        near = {k: difflib.get_close_matches(k, sorted(accepted), n=1) for k in sorted(unknown)}
+        hint = "; ".join(f"{k!r}: did you mean {m[0]!r}?" for k, m in near.items() if m)
+        _err(where, f"unknown field(s) {sorted(unknown)}" + (f" ({hint})" if hint else "") +
+             f"; accepted: {sorted(accepted)}")
+
+
+_TOP_KEYS = ("name", "gravity", "base", "link", "end_effector", "limits", "variants", "modes")
+_VARIANT_KEYS = ("active", "opspace", "position_axes", "angle_weights", "x_names", "ik")
+
+
 def _parse_link(where, raw, *, end_effector=False):
     if not isinstance(raw, dict):
         _err(where, "must be a table")
-    known = set(Link.__dataclass_fields__) | ({"tip"} if end_effector else set())
-    unknown = set(raw) - known
-    if unknown:
-        _err(where, f"unknown field(s) {sorted(unknown)}; accepted: {sorted(known)}")
+    _known(where, raw, set(Link.__dataclass_fields__) | ({"tip"} if end_effector else set()))
     required = ("alpha", "a", "d", "theta", "mass", "com", "inertia")
     for key in required:
         if key not in raw:
@@ -189,6 +201,7 @@ def _parse_link(where, raw, *, end_effector=False):
 
 def _parse(data: dict, source: str) -> ChainSpec:
     data = _convention(data, source)
+    _known(source, data, _TOP_KEYS)
     name = data.get("name")
     if not isinstance(name, str) or not name:
         _err(source, "field 'name' must be a non-empty string")
@@ -225,9 +238,15 @@ def _parse(data: dict, source: str) -> ChainSpec:
         key = "modes"
     variants = {}
     raw_variants = data.get(key) or {name: {"active": list(range(1, len(links) + 1)),
-                                            "opspace": "position_quaternion"}}
+                                            "opspace": "position_quaternion",
+                                            "position_axes": ["x", "y", "z"]}}
+    if not isinstance(raw_variants, dict):
+        _err(f"{source}: {key}", f"must be tables [{key}.NAME], got {raw_variants!r}")
     for mname, m in raw_variants.items():
         where = f"{source}: {key}.{mname}"
+        if not isinstance(m, dict):
+            _err(where, f"must be a table, got {m!r}")
+        _known(where, m, _VARIANT_KEYS)
         act = m.get("active")
         if (not isinstance(act, list) or not act or
                 any(not isinstance(j, int) or not 1 <= j <= len(links) for j in act) or
