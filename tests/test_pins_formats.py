@@ -108,6 +108,25 @@ def test_csv_layout_header_names_and_columns(tmp_path):
         np.testing.assert_array_equal(col[nm + "_d"], rec.xd[:, j])
     np.testing.assert_array_equal(col["t"], rec.t)
     np.testing.assert_array_equal(col["mode"], rec.mode)
+    # what other readers see: the first line is one field, the second the names (the first
+    # line split into 26 fields at its commas, the data's count: csv, Excel and pandas took
+    # it for the names, and "mode" was labelled "alpha")
+    import csv
+    rows = list(csv.reader(path.open()))
+    assert len(rows[0]) == 1 and rows[1] == names and len(rows[2]) == len(names)
+    t = np.genfromtxt(path, delimiter=",", names=True, comments="#", skip_header=1)
+    assert list(t.dtype.names) == names
+    np.testing.assert_array_equal(t["mode"], rec.mode)
+    rec.meta["note"] = "a, b; c=d"
+    back = load_recording(rec.save(tmp_path / "note.csv"))
+    assert back.meta["note"] == "a, b; c=d" and back.mode_names == rec.mode_names
+    assert "," not in (tmp_path / "note.csv").read_text().splitlines()[0]
+    # a file of the earlier layout (names separated by commas) still reads
+    old = tmp_path / "old.csv"
+    first, rest = path.read_text().split("\n", 1)
+    old.write_text(first.replace(";", ",") + "\n" + rest)
+    back = load_recording(old)
+    assert back.mode_names == rec.mode_names and back.x_names == ("x", "y", "alpha")
 
 
 def test_npz_and_mat_keys_by_value(tmp_path):

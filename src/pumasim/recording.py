@@ -357,7 +357,9 @@ def write_text(path, text):
 
 
 def _quote(v):
-    return quote(str(v), safe=",.:/-_+()[]=<>")
+    """A header value as one word with no comma (a CSV's first line must not split into
+    fields: with 26 of them, the data's count, a reader took it for the column names)."""
+    return quote(str(v), safe=".:/-_+()[]=<>;")
 
 
 def _meta_pair(k, v):
@@ -367,7 +369,7 @@ def _meta_pair(k, v):
     text = _quote(v)
     if isinstance(v, str) and (_NUMBER.fullmatch(v) or v in ("True", "False")):
         text = f"'{text}'"
-    return f"{quote(str(k), safe=',.:/-_+()[]<>')}={text}"
+    return f"{quote(str(k), safe='.:/-_+()[]<>')}={text}"
 
 
 def _not_a_recording(path, why):
@@ -460,7 +462,7 @@ class Recording:
         meta = self._file_meta()
         header = "# pumasim recording " + " ".join(_meta_pair(k, v) for k, v in meta.items()
                                                    if not isinstance(v, list))
-        header += f" modes={','.join(self.mode_names)} xnames={','.join(self.x_names)}"
+        header += f" modes={_quote(';'.join(self.mode_names))} xnames={_quote(';'.join(self.x_names))}"
         return header + "\n" + ",".join(self.columns()[0]) + "\n"
 
     def save(self, path):
@@ -721,6 +723,12 @@ def _from_columns(data, n, m, robot, mode_names, x_names, meta):
 
 _TEXT_META = ("robot", "status", "error", "modes", "xnames", "x_names", "source")
 _NUMBER = re.compile(r"[-+]?((\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|inf|nan)")
+
+
+def _name_list(text):
+    """The names of a CSV header's modes= or xnames= (';'-separated; older files used ',',
+    which made the line split into CSV fields)."""
+    return tuple(s for s in text.split(";" if ";" in text else ",") if s)
 
 
 def _meta_from_header(line):
@@ -1061,8 +1069,7 @@ def _load(path, data, kind, robot):
             raise _not_a_recording(path, "the first line is not '# pumasim recording ...' "
                                    "(a CSV saved by pumasim has it)")
         meta = _meta_from_header(first)
-        modes = tuple(s for s in meta.pop("modes", "").split(",") if s)
-        xn = tuple(s for s in meta.pop("xnames", "").split(",") if s)
+        modes, xn = (_name_list(meta.pop(k, "")) for k in ("modes", "xnames"))
         n = sum(1 for h in header if h.startswith("q") and h[1:].isdigit())
         if xn:          # the first line names x: its width, and so whether goal columns are
             m = len(xn)
