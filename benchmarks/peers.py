@@ -63,7 +63,7 @@ class Pinocchio(Peer):
     def __init__(self, robot):
         import pinocchio as pin
         self.pin, self.version = pin, pin.__version__
-        m = pin.buildModelFromXML(robot.to_urdf())
+        m = pin.buildModelFromXML(robot.to_urdf(z_up=False))
         m.gravity.linear = robot.gravity_vector
         m.armature = robot.armature
         self.m, self.d = m, m.createData()
@@ -106,7 +106,7 @@ class MuJoCo(Peer):
     def __init__(self, robot):
         import mujoco
         self.mj, self.version = mujoco, mujoco.__version__
-        urdf = robot.to_urdf()
+        urdf = robot.to_urdf(z_up=False)
         head = urdf.index(">", urdf.index("<robot")) + 1
         urdf = urdf[:head] + ('<mujoco><compiler discardvisual="true" fusestatic="false" '
                               'balanceinertia="false"/></mujoco>') + urdf[head:]
@@ -225,7 +225,7 @@ class RoboticsToolbox(Peer):
             self.version = rtb.__version__
             with tempfile.TemporaryDirectory() as tmp:
                 f = Path(tmp) / f"{robot.name}.urdf"
-                f.write_text(robot.to_urdf())
+                f.write_text(robot.to_urdf(z_up=False))
                 R = rtb.Robot.URDF(str(f))
         R.gravity = robot.gravity_vector
         for link, arm in zip([lk for lk in R.links if lk.isjoint], robot.armature):

@@ -11,7 +11,7 @@ pin = pytest.importorskip("pinocchio")
 
 
 def pin_model(r):
-    model = pin.buildModelFromXML(r.to_urdf())
+    model = pin.buildModelFromXML(r.to_urdf(z_up=False))
     model.gravity.linear = r.gravity_vector
     model.armature = r.armature
     return model, model.createData()
@@ -49,6 +49,46 @@ def test_dynamics_match_pinocchio(name, rng):
         assert rel(r.fk(q), data.oMf[fid].homogeneous) < 1e-12
         Jp = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
         assert rel(r.jacobian_geometric(q), np.reshape(Jp, (6, r.dof))) < 1e-12
+
+
+@pytest.mark.parametrize("name", ["rrr", "puma3", "puma560"])
+def test_the_urdf_gives_pumasims_torques_in_tools_that_take_gravity_along_minus_z(name, rng):
+    """URDF has no gravity: its consumers take -z of the root. rrr's gravity is -y of its
+    base, so Pinocchio on the plain file computed gravity torques of 1e-15 where pumasim
+    has (-52, -11, -0.006) N m; the exported file's root (world) turns -y to -z. A joint
+    without a torque limit (tau_max inf, as in a .prm) was written effort="inf", which
+    Pinocchio refuses."""
+    r = pumasim.robot(name)
+    text = r.to_urdf()
+    assert ('<link name="world"/>' in text) == (name == "rrr")     # the Puma's is -z already
+    model = pin.buildModelFromXML(text)                  # its gravity: the default, -9.81 z
+    np.testing.assert_allclose(model.gravity.linear, [0, 0, -9.81])
+    model.armature = r.armature
+    data = model.createData()
+    for q in random_q(r, rng, 20):
+        assert rel(r.gravity(q), pin.computeGeneralizedGravity(model, data, q)) < 1e-12
+        M = pin.crba(model, data, q)
+        assert rel(r.mass_matrix(q), np.triu(M) + np.triu(M, 1).T) < 1e-12
+    from importlib import resources
+    prm = pumasim.robot(str(resources.files("pumasim.data") / "puma560.prm"))
+    assert np.all(np.isinf(prm.model.tau_max))
+    pm = pin.buildModelFromXML(prm.to_urdf())
+    np.testing.assert_allclose(pm.effortLimit, 1e9)
+
+
+def test_the_urdf_escapes_the_robots_name():
+    """A name with quotes or markup made the file invalid XML, or injected elements."""
+    import xml.etree.ElementTree as ET
+    r = pumasim.robot("rrr")
+    for name in ('a"b', "x --> <y/>", "<robot>&"):
+        root = ET.fromstring(r.to_urdf(name=name))
+        assert root.tag == "robot" and root.get("name") == name
+        assert [c.tag for c in root].count("link") == r.dof + 3     # world, base, E
+    from pumasim.model import Model
+    m = Model.from_dh([{"alpha": 0, "a": 0, "d": 0, "theta": 0, "mass": 1, "com": [0.1, 0, 0],
+                        "inertia": [0.01, 0.01, 0.01]}], name="x --> <y/>")
+    root = ET.fromstring(pumasim.robot(m).to_urdf())     # (the name is in a comment too)
+    assert [c.tag for c in root] == ["link", "link", "joint", "link", "joint"]
 
 
 def test_gravity_of_puma3_at_zero():

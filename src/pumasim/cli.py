@@ -59,7 +59,7 @@ def _cmd_report(a):
 def _cmd_export(a):
     from .robot import robot
     from .recording import write_text
-    text = robot(a.name).to_urdf()
+    text = robot(a.name).to_urdf(z_up=not a.base_root)
     if a.out:
         write_text(a.out, text)
         print(f"wrote {a.out}")
@@ -352,6 +352,10 @@ def build_parser():
     s = sub.add_parser("export-urdf", help="write a model as URDF")
     s.add_argument("name")
     s.add_argument("--out")
+    s.add_argument("--base-root", action="store_true",
+                   help="root the file at the model's base frame even when its gravity is "
+                        "not -z there (rrr: -y; then set the gravity in the tool by hand). "
+                        "Default: a root 'world' whose -z is the gravity, as URDF tools take it")
     s.set_defaults(fn=_cmd_export)
     s = sub.add_parser("run", help="run one control mode and save the recording",
                        description="Run one control mode from rest and save what it did.",

@@ -1,18 +1,51 @@
 """URDF export of a model (the same chain the kernels use, frozen joints merged).
 
-The root link ``base`` is the base frame of ``fk``; gravity is ``robot.gravity_vector`` in it
-(URDF has no gravity field: set it in the consumer, e.g. ``pin_model.gravity.linear``).
+The link ``base`` is the base frame of ``fk``. URDF has no gravity field: its consumers
+(Pinocchio, ROS, Gazebo, MuJoCo, Drake) take gravity along -z of the root. A model whose
+gravity is along -z of its base (the Puma) has ``base`` as its root; any other (``rrr``
+and planar arms with y up: gravity -y) gets a root link ``world`` and a fixed joint
+``world_to_base`` that turns its gravity to -z, so that those tools compute pumasim's
+torques as they are (``z_up=False``: ``base`` as the root whatever the gravity; then set
+``robot.gravity_vector`` in the consumer, e.g. ``pin_model.gravity.linear``).
 URDF has no motor-inertia field either: the joints' motor inertias are written as
 ``<!-- armature ... -->`` comments and as ``robot.armature``; set Pinocchio's
-``model.armature`` from it.
+``model.armature`` from it. A joint without a torque limit (tau_max = inf, as in a .prm)
+gets ``effort="1e9"`` (URDF needs a number; "inf" is refused by urdfdom and Pinocchio).
 """
 from __future__ import annotations
 
 import math
+from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-__all__ = ["to_urdf", "rpy_from_matrix"]
+__all__ = ["to_urdf", "rpy_from_matrix", "down_rotation"]
+
+NO_EFFORT_LIMIT = 1e9          # N m: the effort of a joint without a torque limit
+
+
+def down_rotation(g):
+    """The rotation R that turns the gravity vector g (base frame) to -z: R g = (0, 0, -|g|)
+    (identity for g along -z, or no gravity).
+
+    >>> down_rotation([0.0, -9.81, 0.0]) @ [0.0, -9.81, 0.0]
+    array([ 0.  ,  0.  , -9.81])
+    """
+    g = np.asarray(g, float)
+    n = np.linalg.norm(g)
+    if n == 0:
+        return np.eye(3)
+    u, v = g / n, np.array([0.0, 0.0, -1.0])
+    c = float(u @ v)
+    if c > 1 - 1e-12:
+        return np.eye(3)
+    if c < -1 + 1e-12:                     # gravity +z: half a turn about x
+        return np.diag([1.0, -1.0, -1.0])
+    w = np.cross(u, v)
+    s = np.linalg.norm(w)
+    K = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]) / s
+    R = np.eye(3) + s * K + (1 - c) * K @ K
+    return np.where(np.abs(R) < 1e-15, 0.0, R)
 
 
 def rpy_from_matrix(R):
@@ -34,20 +67,36 @@ def rpy_from_matrix(R):
     return np.array([roll, pitch, yaw])
 
 
+def _effort(tau_max):
+    return repr(float(tau_max)) if math.isfinite(tau_max) else f"{NO_EFFORT_LIMIT:g}"
+
+
 def _origin(T):
     xyz = " ".join(repr(float(v)) for v in T[:3, 3])
     rpy = " ".join(repr(float(v)) for v in rpy_from_matrix(T[:3, :3]))
     return f'<origin xyz="{xyz}" rpy="{rpy}"/>'
 
 
-def to_urdf(robot, name=None) -> str:
-    """URDF of ``robot``: links base, link1..linkn, tool frame E (fixed joint ``tool``)."""
+def to_urdf(robot, name=None, z_up=True) -> str:
+    """URDF of ``robot``: links base, link1..linkn, tool frame E (fixed joint ``tool``);
+    ``z_up``: a root ``world`` whose -z is the gravity, when the base's is not (see the
+    module's docstring)."""
     md = robot.model
-    name = name or md.name
+    name = md.name if name is None else str(name)
+    R = down_rotation(md.gravity) if z_up else np.eye(3)
+    comment = f"pumasim model {md.name}".replace("--", "- -")     # (no "--" in a comment)
     out = ['<?xml version="1.0"?>',
-           f'<!-- pumasim model {md.name}: modified-DH chain exported by pumasim; gravity in '
-           f'the base frame = {md.gravity.tolist()} m/s^2 -->',
-           f'<robot name="{name}">', '  <link name="base"/>']
+           f'<!-- {comment}: modified-DH chain exported by pumasim; gravity in the base '
+           f'frame = {md.gravity.tolist()} m/s^2 -->',
+           f'<robot name={quoteattr(name)}>']
+    if not np.array_equal(R, np.eye(3)):
+        T = np.eye(4)
+        T[:3, :3] = R
+        out += ['  <!-- world: gravity along -z (the base frame turned by world_to_base) -->',
+                '  <link name="world"/>', '  <joint name="world_to_base" type="fixed">',
+                '    <parent link="world"/>', '    <child link="base"/>', f'    {_origin(T)}',
+                '  </joint>']
+    out += ['  <link name="base"/>']
     parent = "base"
     for j in range(md.dof):
         child = f"link{j + 1}"
@@ -65,7 +114,7 @@ def to_urdf(robot, name=None) -> str:
                 f'    <parent link="{parent}"/>', f'    <child link="{child}"/>',
                 f'    {_origin(md.placement[j])}', '    <axis xyz="0 0 1"/>',
                 f'    <limit lower="{float(md.q_min[j])!r}" upper="{float(md.q_max[j])!r}" '
-                f'effort="{float(md.tau_max[j])!r}" velocity="{float(md.dq_max[j])!r}"/>',
+                f'effort="{_effort(md.tau_max[j])}" velocity="{float(md.dq_max[j])!r}"/>',
                 f'    <dynamics damping="{float(md.viscous[j])!r}" '
                 f'friction="{float(md.coulomb[j])!r}"/>',
                 '  </joint>']
