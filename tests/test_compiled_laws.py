@@ -179,6 +179,50 @@ def test_an_unchanged_file_is_compiled_once_a_process(laws, tmp_path):
     np.testing.assert_allclose(sim.run(0.02).tau, 1.0)
 
 
+def test_a_file_replaced_with_the_same_size_and_time_is_compiled_again(tmp_path):
+    """A copy that keeps size and modification time (cp -p, tar, rsync -t) kept running
+    the old compiled law, while compile=False ran the new code: the key is the content."""
+    import os
+    p = tmp_path / "laws.py"
+    p.write_text("def proj2(state):\n    return state.G * 0.0 + 1.0\n")
+    st = p.stat()
+    sim = pumasim.Simulator("puma3", friction=False)
+    sim.warn = False
+    sim.load_controller(p, compile=True)
+    sim.set_mode("proj2")
+    np.testing.assert_allclose(sim.run(0.01).tau, 1.0)
+    p.write_text("def proj2(state):\n    return state.G * 0.0 + 2.0\n")    # the same size
+    os.utime(p, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert (p.stat().st_size, p.stat().st_mtime_ns) == (st.st_size, st.st_mtime_ns)
+    sim.load_controller(p, compile=True)
+    sim.set_mode("proj2")
+    np.testing.assert_allclose(sim.run(0.01).tau, 2.0)
+
+
+def test_a_law_file_imports_a_module_beside_it(tmp_path, monkeypatch):
+    """`from mylib import pd` in a law file, mylib.py beside it: ModuleNotFoundError from
+    the command line and from Python run elsewhere (the folder was not on sys.path)."""
+    import sys
+    from pumasim.cli import main
+    sub = tmp_path / "student"
+    sub.mkdir()
+    (sub / "mylib_pd.py").write_text("def pd(state):\n    return state.G + 0.5\n")
+    (sub / "laws.py").write_text("from mylib_pd import pd\n"
+                                 "def proj2(state):\n    return pd(state)\n")
+    monkeypatch.chdir(tmp_path)
+    path0 = list(sys.path)
+    sim = pumasim.Simulator("puma3", friction=False)
+    sim.warn = False
+    assert "proj2" in sim.load_controller("student/laws.py")
+    assert sys.path == path0                    # (the folder is on it only for the import)
+    sim.set_mode("proj2")
+    rec = sim.run(0.01)
+    np.testing.assert_allclose(rec.tau, sim.robot.gravity(rec.q) + 0.5, atol=1e-12)
+    sys.modules.pop("mylib_pd", None)
+    assert main(["run", "proj2", "--controller", "student/laws.py", "--duration", "0.01",
+                 "--quiet"]) == 0
+
+
 def test_a_law_that_reads_only_a_gets_the_mass_matrix(tmp_path):
     """The compiled state computes A, B and Lambda/mu/p only when the file reads them: a file
     whose laws read A (and B, G) but no op-space quantity still gets the true A."""

@@ -415,3 +415,18 @@ def test_the_views_rule_refusals_speak_degrees(viewer):
     msg = viewer.refusals[-1]
     assert "qmin must be < qmax on every joint, got qmin [300.000, 0.000, 0.000], qmax " \
            "[43.000, 240.000, 100.000] deg" in msg, msg
+
+
+def test_run_with_a_controller_that_has_no_law_for_the_mode_is_refused(tmp_path, capsys):
+    """A student's `def proj_2(state)` with `pumasim run proj2 --controller f.py` ran the
+    built-in proj2 and exited 0, as if it were theirs."""
+    from pumasim.cli import main
+    f = tmp_path / "f.py"
+    f.write_text("def proj_2(state):\n    return state.G\n")
+    assert main(["run", "proj2", "--controller", str(f), "--duration", "0.01"]) == 2
+    err = capsys.readouterr().err
+    assert f"{f} has no law proj2 (its functions: proj_2); did you mean to name proj_2 " \
+           f"proj2?" in err
+    f.write_text("def proj2(state):\n    return state.G\n")
+    assert main(["run", "proj2", "--controller", str(f), "--duration", "0.01"]) == 0
+    assert f"loaded proj2 from {f}" in capsys.readouterr().err

@@ -59,6 +59,24 @@ def test_a_warm_cache_is_silent(monkeypatch):
             c["robot"], (c["loop"] + c["robot"]) / 2)
 
 
+def test_the_compile_line_clears_a_progress_bar_first(monkeypatch):
+    """A compile that starts under a running progress bar (a kernel first used mid-run)
+    wrote its line into the bar's: "sim proj2:   0%|...pumasim: compiling ...". The bar is
+    cleared first and drawn again after the line."""
+    from tqdm import tqdm
+    from pumasim import _simkernels as sk
+    buf = _fresh(monkeypatch, cold={sk.run_ticks})
+    bar = tqdm(total=10, file=buf, desc="sim proj2")
+    bar.update(3)
+    line = _warm.announce()
+    bar.update(2)
+    bar.close()
+    out = buf.getvalue()
+    assert line.startswith("pumasim: compiling") and f"\r{line}\n" in out
+    before = out[:out.index(line)].rsplit("\r", 2)[-2]
+    assert before.strip() == ""                     # the bar's line blanked, not written on
+
+
 def test_a_start_announces_only_what_it_compiles(monkeypatch, tmp_path):
     """One line a process, before a kernel that is not cached compiles; kernels a process
     does not compile are never asked about (a compiled law never compiles the built-in

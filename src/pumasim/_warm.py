@@ -138,8 +138,10 @@ def announce(parallel=1, stream=None, groups=None, kernels=None):
     line = (f"pumasim: compiling pumasim's kernels once, about {n:.0f} s "
             f"(numba, cached in {cache_dir()})")
     stream = sys.stderr if stream is None else stream
-    try:
-        print(line, file=stream, flush=True)
+    try:                    # (tqdm's write: a progress bar on the stream is cleared first)
+        from tqdm import tqdm
+        tqdm.write(line, file=stream)
+        stream.flush()
     except (OSError, ValueError):
         pass
     return line

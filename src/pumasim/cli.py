@@ -138,7 +138,16 @@ def _cmd_run(a):
                     torque_limits=not a.no_torque_limits, joint_stops=a.joint_stops)
     sim.warn = False                   # problems are printed below, one line each
     if a.controller:
-        sim.load_controller(a.controller)
+        loaded = sim.load_controller(a.controller)
+        if a.mode not in loaded:        # (the built-in law would run, as if it were theirs)
+            import difflib
+            near = difflib.get_close_matches(a.mode, loaded, n=1)
+            raise InputError(f"{a.controller} has no law {a.mode} (its functions: "
+                             f"{', '.join(loaded) or 'none'})" +
+                             (f"; did you mean to name {near[0]} {a.mode}?" if near else "") +
+                             f": a law is a function named after its mode, def {a.mode}(state)")
+        if not a.quiet:
+            print(f"loaded {', '.join(loaded)} from {a.controller}", file=sys.stderr)
     if a.q0:
         try:
             sim.reset(_floats(a.q0.replace(",", " ").split(), a.deg, "--q0"))

@@ -157,7 +157,7 @@ def compile_law(fn, robot, k, siblings=(), key=None):
     ``siblings``: the other functions of its file, which it may call). Raises
     :class:`LawCompileError` with numba's reason when it cannot be compiled.
 
-    ``key`` (the law file's path, size and modification time, and the law's name): a file
+    ``key`` (the law file's path and a hash of its content, and the law's name): a file
     loaded again unchanged in the same process reuses what was compiled (or refused)."""
     ck = None if key is None else (key, robot.dof, robot.m, robot.m_task, k)
     if ck is not None and ck in _COMPILED:

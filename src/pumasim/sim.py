@@ -15,10 +15,12 @@ from __future__ import annotations
 import contextlib
 import importlib.util
 import dataclasses
+import hashlib
 import json
 import math
 import os
 import signal
+import sys
 import traceback
 import warnings
 from importlib import resources
@@ -933,6 +935,10 @@ class Simulator:
             raise InputError(f"controller {str(path)!r} is not a Python file (a .py file of "
                              f"functions named after modes)")
         mod = importlib.util.module_from_spec(spec)
+        folder = str(path.resolve().parent)     # its own modules beside it import (as a
+        added = folder not in sys.path          # script's would): on the path while it runs
+        if added:
+            sys.path.insert(0, folder)
         try:
             spec.loader.exec_module(mod)
         except (Exception, SystemExit, KeyboardInterrupt) as e:
@@ -941,6 +947,10 @@ class Simulator:
                 raise
             raise InputError(f"controller file {path} failed to import: "
                              f"{type(e).__name__}: {e}") from e
+        finally:
+            if added:
+                with contextlib.suppress(ValueError):
+                    sys.path.remove(folder)
         laws, inits = {}, {}
         for nm in dir(mod):
             fn = getattr(mod, nm)
@@ -958,8 +968,8 @@ class Simulator:
                     getattr(f, "__module__", "") == mod.__name__]
         if compile is not False:
             r = self.robot
-            st = path.stat()
-            file_key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+            # the file's content (a copy kept its size and time: cp -p, tar, rsync -t)
+            file_key = (str(path.resolve()), hashlib.sha256(path.read_bytes()).hexdigest())
             for nm, fn in laws.items():
                 size = gain_size(nm, r) if nm in MODE_TABLE else r.dof
                 try:
