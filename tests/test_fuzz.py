@@ -789,3 +789,19 @@ def test_a_mat_file_with_a_matlab_object_beside_the_recording_loads(tmp_path):
     sio.savemat(plain, d, do_compression=False)
     (tmp_path / "objmode.mat").write_bytes(plain.read_bytes() + _opaque_element("mode"))
     _refused(tmp_path / "objmode.mat", "'mode' is a MATLAB object, not an array")
+
+
+@pytest.mark.parametrize("kw, why", [
+    (dict(kp=np.ones((3, 3)), dq0=[[1.0], [2.0], [3.0]]), r"dq0 must have shape \(\.\.\., 3\), got shape \(3, 1\)"),
+    (dict(dq0=[0.0, 0.0]), r"dq0 must have shape \(\.\.\., 3\), got shape \(2,\)"),
+    (dict(q0=np.array([0.1 + 0.5j, 0.2, 0.3])), "q0 must be numeric .*complex"),
+    (dict(q0=["a", "b", "c"]), "q0 must be numeric .*strings"),
+    (dict(q0=[True, False, True]), "q0 must be numeric .*booleans"),
+    (dict(kp=[[1, 2, 3], [1, 2]]), "kp's rows have different lengths"),
+    (dict(q0=np.zeros((2, 2, 3))), r"q0 must have shape \(3,\) or \(2, 3\) \(one row a run\)"),
+])
+def test_simulate_batch_refuses_per_run_arrays_as_the_simulator_does(kw, why):
+    """(N, 1) was spread over the joints, complex q0 lost its imaginary part, strings and
+    bools ran, ragged or short rows gave numpy's own errors, not naming the argument."""
+    with pytest.raises(pumasim.InputError, match=why):
+        pumasim.simulate_batch("puma3", "float", duration=0.002, record_every=1, **kw)

@@ -361,3 +361,22 @@ def test_a_failing_float_law_of_the_users_falls_back_to_pumasims_own(tmp_path, l
     np.testing.assert_allclose(rec.tau[-1], sim.robot.gravity(rec.q[-1]), atol=1e-9)
     sim.reset()
     assert len(sim.run(0.01)) == 5
+
+
+def test_a_batch_of_a_robot_in_euler_angles_returns_x_in_euler_angles():
+    """simulate_batch took the goal in the robot's orientation but returned the loop's
+    quaternion x, dx, xd (7 columns for 6 names); a Simulator returns 6. Each run now
+    equals the Simulator's recording."""
+    re = pumasim.robot("puma560", orientation="euler_zyx")
+    xe = re.x(np.full(6, 0.3))
+    Q0 = [np.zeros(6), np.full(6, 0.1)]
+    out = pumasim.simulate_batch(re, "goto", *xe, duration=0.02, record_every=1, q0=Q0)
+    assert out["x"].shape == out["dx"].shape == out["xd"].shape == (2, 10, 6)
+    for k, q0 in enumerate(Q0):
+        sim = pumasim.Simulator(re)
+        sim.reset(q0)
+        sim.set_mode("goto", *xe)
+        rec = sim.run(0.02)
+        for f in ("q", "x", "dx", "xd"):
+            np.testing.assert_array_equal(getattr(rec, f), out[f][k])
+    np.testing.assert_allclose(out["xd"][0, 0], xe, atol=1e-12)

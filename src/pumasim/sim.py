@@ -1349,17 +1349,22 @@ class Simulator:
         width = {"joint": self.robot.dof, "op": self.robot.m}
         return {f: np.empty((N, width[kind]) if kind else N) for f, kind in RECORD_LAYOUT}
 
-    def _rec(self, R, count, mode, goal=None):
-        """A Recording of the loop's record arrays ``R``; ``goal``: the command's joint goal
-        (default: the current plan's)."""
-        code = self.modes.index(mode)
-        goal = self._plan.goal if goal is None else goal
-        R = {k: v[:count] for k, v in R.items()}
+    def _user_x(self, R):
+        """The records R with the loop's quaternion x, dx, xd in the user's orientation
+        (any leading axes: ticks, runs)."""
         if self._orientation != "quaternion":      # the loop's quaternion x -> the edges'
             o, k = self._orientation, len(self.robot.model.position_axes)
             R["dx"] = ori.dx_from_quaternion(o, R["x"], R["dx"], k)
             R["x"] = ori.x_from_quaternion(o, R["x"], k)
             R["xd"] = ori.x_from_quaternion(o, R["xd"], k)
+        return R
+
+    def _rec(self, R, count, mode, goal=None):
+        """A Recording of the loop's record arrays ``R``; ``goal``: the command's joint goal
+        (default: the current plan's)."""
+        code = self.modes.index(mode)
+        goal = self._plan.goal if goal is None else goal
+        R = self._user_x({k: v[:count] for k, v in R.items()})
         return Recording(**R, mode=np.full(count, code),
                          goal=np.tile(goal, (count, 1)),
                          robot=self.robot.name, mode_names=tuple(self.modes),
@@ -1557,10 +1562,16 @@ def batch_runs(mode, q0=None, dq0=None, kp=None, kv=None, controller=None):
     if controller is None and mode not in MODES:
         raise InputError(f"simulate_batch runs built-in modes or the compiled laws of a "
                          f"controller=FILE; unknown {mode!r}")
-    sizes = [1 if q0 is None else len(np.atleast_2d(np.asarray(q0, dtype=object)))]
-    for a in (kp, kv, dq0):
-        if a is not None and np.ndim(a) == 2:
-            sizes.append(np.shape(a)[0])
+    def shape(name, a):
+        try:
+            return np.shape(a)
+        except ValueError:          # (numpy refuses ragged rows)
+            raise InputError(f"{name}'s rows have different lengths: one row a run, each "
+                             f"of the same length") from None
+    sizes = [1 if q0 is None or len(shape("q0", q0)) < 2 else shape("q0", q0)[0]]
+    for name, a in (("kp", kp), ("kv", kv), ("dq0", dq0)):
+        if a is not None and len(shape(name, a)) == 2:
+            sizes.append(shape(name, a)[0])
     N = max(sizes)
     if min(sizes) == 0:
         raise InputError(f"a batch needs at least one run: a per-run argument has 0 rows "
@@ -1629,26 +1640,35 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
                              (why[0].split(": ", 1)[1] if why else
                               f"no law {mode!r}; its laws: {', '.join(sorted(sim.user_laws))}"))
     size = gain_size(mode, r) if mode in MODE_TABLE else r.dof
-    Q0 = np.zeros((1, r.dof)) if q0 is None else np.atleast_2d(np.asarray(q0, float))
+
+    def rows(a, default, width, name):
+        """(N, width): a row for every run, or one for all (checked as a Simulator would)."""
+        A, bs = check_vec(name, default if a is None else a, width)
+        if len(bs) > 1 or len(A) not in (1, N):
+            raise InputError(f"{name} must have shape ({width},) or ({N}, {width}) (one row "
+                             f"a run), got shape {np.shape(a)}")
+        return np.array(np.broadcast_to(A, (N, width)))      # a writable copy: one signature
+
+    Q0 = rows(q0, np.zeros(r.dof), r.dof, "q0")
+    DQ0 = rows(dq0, np.zeros(r.dof), r.dof, "dq0")
     sim.reset(Q0[0])
     sim.set_mode(mode, *goal)
     dkp, dkv = sim.gains.get(mode, (np.full(size, 400.0), np.full(size, 40.0)))
 
-    def rows(a, default, width, name):
-        A = np.broadcast_to(default if a is None else np.asarray(a, float), (N, width))
-        return np.array(check_vec(name, A, width)[0])     # a writable copy: one signature
-
     def gain_rows(a, default, label):
         if a is None:
             return np.array(np.broadcast_to(default, (N, size)))
-        a = np.asarray(a, dtype=object) if not isinstance(a, np.ndarray) else a
+        if not isinstance(a, np.ndarray):
+            try:
+                a = np.asarray(a, dtype=object)
+            except ValueError:          # ragged rows
+                raise InputError(f"{label} must be ({size},) or ({N}, {size}), one row a "
+                                 f"run; its rows have different lengths") from None
         per_run = a.reshape(-1, a.shape[-1]) if np.ndim(a) == 2 else [a]
         checked = [check_gains(label, g, size, mode) for g in per_run]
         return np.array(np.broadcast_to(np.array(checked), (N, size)))
 
     KP, KV = gain_rows(kp, dkp, "kp"), gain_rows(kv, dkv, "kv")
-    Q0 = rows(Q0, None, r.dof, "q0")
-    DQ0 = rows(dq0, np.zeros(r.dof), r.dof, "dq0")
     nt = int(round(duration / dt))
     nrec = len(range(0, nt, record_every))
     n, m = r.dof, r.m
@@ -1695,5 +1715,6 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
             for f in [ex.submit(block, a, b) for a, b in zip(edges[:-1], edges[1:])]:
                 f.result()
     out["t"] = out["t"][0]
+    out = sim._user_x(out)            # x, dx, xd in the robot's orientation, as a recording
     out["status"], out["ticks"] = status, done
     return out
