@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from pumasim.robot import InputError, InputTypeError
 from pumasim.trajectory import (LSPB, Circle, ConstantRate, Cubic, CubicVia, Line, Quintic,
                                 TrajectoryError, min_duration, via_times)
 
@@ -285,7 +286,144 @@ def test_limits_and_segments_too_small_for_floats_are_refused():
     both are refused by name, with the smallest accepted value."""
     with pytest.raises(TrajectoryError, match="at least 1e-09 s"):
         CubicVia([[0], [1], [2]], [0, 1e-300, 1])
-    with pytest.raises(TrajectoryError, match="dqmax must be > 0 and at least 1e-09"):
+    with pytest.raises(TrajectoryError, match=r"dqmax must be > 0, in \[1e-09, 1e\+09\]"):
         CubicVia.from_limits([[0, 0], [1, 1]], [1e-300, 1], [1, 1])
     assert np.all(np.isfinite(CubicVia([[0], [1], [2]], [0, 1e-6, 1]).sample(
         np.linspace(0, 1, 5))[0]))
+
+
+# -- input checks: every duration, time and parameter, by name and range ----------------------
+
+@pytest.mark.parametrize("make", [
+    lambda d: Cubic(0.0, 1.0, d), lambda d: Quintic(0.0, 1.0, d),
+    lambda d: Line([0.0], [1.0], duration=d), lambda d: LSPB(0.0, 0.0, tf=d, amax=1.0),
+    lambda d: ConstantRate(1.0, duration=d)])
+def test_every_duration_is_in_1e_9_to_1e9_s(make):
+    """1e-300 s gave NaN samples (only CubicVia had the guard), 1e200 s an OverflowError."""
+    for bad in (1e-300, 1e-10, 0.0, -1.0, 1e200, 1.1e9, math.inf, math.nan):
+        with pytest.raises(TrajectoryError, match=r"must be a finite duration in "
+                                                  r"\[1e-09, 1e\+09\] s, got "):
+            make(bad)
+    for ok in (1e-9, 1e9):                     # the ends of the range sample finite numbers
+        prof = make(ok)
+        assert np.all([np.isfinite(a).all() for a in prof.sample([0.0, ok / 2, ok])])
+
+
+def test_via_times_are_bounded():
+    with pytest.raises(TrajectoryError, match=r"times must be finite, in \[-1e\+09, 1e\+09\] s, "
+                                              r"got \[0.0, 1e\+200, 2e\+200\]"):
+        CubicVia([0.0, 1.0, 2.0], [0, 1e200, 2e200])
+    with pytest.raises(TrajectoryError, match="at most 1e[+]09 s from point to point"):
+        CubicVia([0.0, 1.0, 2.0], [-9e8, 5e8, 6e8])
+    cv = CubicVia([0.0, 1.0, 2.0], [-1e9, 0.0, 1e9])
+    assert np.isfinite(cv.sample(np.linspace(-1e9, 1e9, 11))[2]).all()
+
+
+def test_lspb_limits_have_an_upper_bound():
+    """amax = 1e300 gave tb = -inf and v = NaN."""
+    for kw in (dict(tf=2.0, amax=1e300), dict(tf=2.0, vmax=1e300), dict(vmax=1.0, amax=1e20)):
+        with pytest.raises(TrajectoryError, match=r"must be > 0, in \[1e-09, 1e\+09\], got 1e\+"):
+            LSPB(0.0, 1.0, **kw)
+    p = LSPB(0.0, 1.0, tf=2.0, amax=1e9)      # the bound itself: a near-rectangle of speed 0.5
+    assert 0 < p.tb < 1e-8 and p.v == pytest.approx(0.5, rel=1e-8)
+
+
+@pytest.mark.parametrize("make", [
+    lambda t0: LSPB(0.0, 1.0, tf=2.0, amax=1.0, t0=t0), lambda t0: Cubic(0.0, 1.0, 1.0, t0=t0),
+    lambda t0: Quintic(0.0, 1.0, 1.0, t0=t0), lambda t0: ConstantRate(1.0, t0=t0),
+    lambda t0: via_times([0.0, 1.0], 1.0, 1.0, t0=t0)])
+def test_start_time_t0_is_checked(make):
+    """LSPB(..., t0=nan).sample(1.0) was NaN."""
+    for bad in (math.nan, math.inf, -1e10):
+        with pytest.raises(TrajectoryError, match=r"t0 must be a finite time in "
+                                                  r"\[-1e\+09, 1e\+09\] s"):
+            make(bad)
+    make(-1e9)
+
+
+@pytest.mark.parametrize("make,match", [
+    (lambda: ConstantRate(math.nan), r"rate must be a finite rate in \[-1e\+09, 1e\+09\] rad/s, "
+                                     r"got nan"),
+    (lambda: ConstantRate(-math.inf), "rate must be a finite rate"),
+    (lambda: Circle((0.0, 0.0), math.inf), r"radius must be > 0, in \[1e-09, 1e\+09\] m, got inf"),
+    (lambda: Circle((0.0, 0.0), math.nan), "radius must be > 0"),
+    (lambda: Circle((0.0, 0.0), 1.0, start_angle=math.nan), "start_angle must be a finite number"),
+    (lambda: Circle((0.0, 0.0), 1.0, alpha=math.nan), "alpha must be a finite number, got nan"),
+])
+def test_constant_rate_and_circle_parameters_are_checked(make, match):
+    """These were accepted and sampled NaN."""
+    with pytest.raises(TrajectoryError, match=match):
+        make()
+
+
+def test_via_velocities_given_as_numbers_are_named_velocities():
+    """A NaN via velocity was refused as "dq0 must be finite"."""
+    with pytest.raises(InputError, match=r"velocities must be finite; velocities\[0, 0\] is nan"):
+        CubicVia([0.0, 1.0, 2.0], [0, 1, 2], velocities=[math.nan, 0, 0])
+    with pytest.raises(InputError, match=r"velocities must be finite; velocities\[1, 1\] is inf"):
+        CubicVia([[0, 0], [1, 1], [2, 2]], [0, 1, 2], velocities=[[0, 0], [0, math.inf], [0, 0]])
+
+
+@pytest.mark.parametrize("make,what", [
+    (lambda: Cubic(0, "1", "2"), "qf .*strings"), (lambda: Cubic(0, 1, "2"), "tf .*strings"),
+    (lambda: Cubic(0, True, 2), "qf .*booleans"), (lambda: Cubic(0, 1, True), "tf .*booleans"),
+    (lambda: Cubic(0, np.array([1 + 2j]), 2), "qf .*complex"),
+    (lambda: Cubic(0, 1, 2, dq0=1j), "dq0 .*complex"),
+    (lambda: LSPB(0, 1, tf=2, amax="1"), "amax .*strings"),
+    (lambda: CubicVia([[0, 0], [1, 1j]], [0, 1]), "points .*complex"),
+    (lambda: CubicVia([0, 1], [0, 1 + 0j]), "times .*complex"),
+    (lambda: CubicVia([0, 1], [0, 1], velocities=[0, 1j]), "velocities .*complex"),
+    (lambda: via_times([0, 1], True, 1), "dqmax .*booleans"),
+    (lambda: Cubic(0, 1, 2).sample("1"), "t .*strings"),
+    (lambda: Cubic(0, 1, 2).sample(1j), "t .*complex"),
+    (lambda: ConstantRate("1"), "rate .*strings"),
+    (lambda: Circle((0, 0), True), "radius .*booleans"),
+])
+def test_strings_booleans_and_complex_numbers_are_refused(make, what):
+    """Strings ("1") and booleans passed as numbers, complex arrays lost their imaginary part."""
+    with pytest.raises(InputTypeError, match=what):
+        make()
+
+
+def test_min_duration_is_one_a_cubic_accepts():
+    """A move of 1e-20 had a minimum duration of 8e-12 s, shorter than a Cubic takes."""
+    T = min_duration(0.0, 1e-20, 1.0, 1000.0)
+    assert T == 1e-9 and min_duration(0.0, 0.0, 1.0, 1.0) == 0.0
+    _, dq, ddq = Cubic(0.0, 1e-20, T).sample(np.linspace(0, T, 101))
+    assert np.abs(dq).max() <= 1.0 and np.abs(ddq).max() <= 1000.0
+
+
+# -- from_limits: every returned path within its limits ---------------------------------------
+
+def _peak_ratio(cv, vm, am, n=2001):
+    """max over joints of peak |dq| / dqmax and |ddq| / ddqmax, each segment sampled densely
+    (both ends included)."""
+    r = 0.0
+    for s in cv.segments:
+        _, dq, ddq = s.sample(np.linspace(s.t0, s.tf, n))
+        r = max(r, (np.abs(dq) / vm).max(), (np.abs(ddq) / am).max())
+    _, dq, ddq = cv.sample(np.linspace(cv.t0, cv.tf, 20 * n))      # and the path as a whole
+    return max(r, (np.abs(dq) / vm).max(), (np.abs(ddq) / am).max())
+
+
+def test_from_limits_continuous_repro_within_its_limits():
+    """This path stopped at the 100-iteration cap at 1.00017 dqmax."""
+    pts = [[0.00615, -0.12333], [0.00603, -0.12233], [-1.24021, 5.43311], [0.00615, -0.12333],
+           [-1.93919, 5.43011]]
+    vm, am = np.array([0.5439, 0.01007]), np.array([55.16, 26.45])
+    cv = CubicVia.from_limits(pts, vm, am, "continuous")
+    assert _peak_ratio(cv, vm, am) <= 1 + 1e-9
+    assert _peak_ratio(cv, vm, am) > 1 - 1e-3         # and not much slower than it may be
+    np.testing.assert_allclose(cv.sample(cv.times)[0], pts, atol=1e-12)
+
+
+def test_from_limits_random_paths_within_their_limits():
+    rng = np.random.default_rng(20240611)
+    worst = []
+    for i in range(300):
+        k, n = rng.integers(2, 7), rng.integers(1, 4)
+        pts = rng.uniform(-3, 3, (k, n)) * rng.choice([1.0, 1e-3, 10.0], (1, n))
+        vm, am = 10 ** rng.uniform(-2, 1, n), 10 ** rng.uniform(-1, 2, n)
+        cv = CubicVia.from_limits(pts, vm, am, ("heuristic", "continuous")[i % 2])
+        worst.append(_peak_ratio(cv, vm, am, 401))
+    assert max(worst) <= 1 + 1e-9, (int(np.argmax(worst)), max(worst))

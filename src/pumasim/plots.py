@@ -387,8 +387,8 @@ def _names(rec):
     pumasim knows it and the count agrees), else x1, x2, ..."""
     if rec.x_names:
         return list(rec.x_names)
-    from .recording import _default_x_names
-    names = list(_default_x_names(rec.robot))
+    from .recording import robot_x_names
+    names = list(robot_x_names(rec.robot))
     return names if len(names) == rec.m else [f"x{i + 1}" for i in range(rec.m)]
 
 

@@ -252,7 +252,7 @@ def interrupts():
 GATHER_ROBOTS = {22: "puma3", 8: "puma1", 29: "puma4", 46: "puma560"}
 
 
-def _default_x_names(robot):
+def robot_x_names(robot):
     """The x names of ``robot`` (a name) in its default orientation; () if pumasim does not
     know it (a model of another session: then the header says them)."""
     from .robot import known_robot
@@ -505,7 +505,7 @@ class Recording:
             if self.status != "ok":
                 head += [f"status={_quote(self.status)}",
                          f"error={_quote(self.meta.get('error', ''))}"]
-            if (self.x_names and tuple(self.x_names) != _default_x_names(self.robot)) or \
+            if (self.x_names and tuple(self.x_names) != robot_x_names(self.robot)) or \
                     GATHER_ROBOTS.get(data.shape[1]) != self.robot or not len(data):
                 # (or a robot the column count would not name: an rrr read back as puma3;
                 # or no rows, which name nothing)

@@ -39,7 +39,7 @@ from .recording import (RECORD_FIELDS, RECORD_LAYOUT, Recording, SaveError, is_n
                         row_width)
 from .ik import UnreachableError
 from .robot import InputError, Robot, check_vec, robot as get_robot
-from .trajectory import LSPB, Circle, ConstantRate, Cubic, min_duration
+from .trajectory import LSPB, TIME_MAX, Circle, ConstantRate, Cubic, min_duration
 from ._signals import first_call_safe, signals_held
 
 __all__ = ["Simulator", "SimulationError", "MODES", "simulate_batch", "ServoState",
@@ -233,7 +233,7 @@ def _size(nbytes):
 
 
 T_MAX = 1e9             # s: |sim.t| accepted (beyond, t + dt == t: time would stand still)
-DURATION_MAX = 1e9      # s of simulated time one run, mode spline or batch may ask for
+DURATION_MAX = TIME_MAX     # s of simulated time one run, mode spline or batch may ask for
 
 
 def _in_range(name, value, lo, hi, what="a number", unit="", rng=None):

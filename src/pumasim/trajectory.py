@@ -21,6 +21,13 @@ Formulas (derived in docs/trajectories.md):
   slower) unless ``sync=False``.
 * via points: each segment's duration from the rest-to-rest cubic rule above
   (:func:`via_times`), lengthened where the via velocities push the segment past a limit.
+
+Accepted input, else an :class:`~pumasim.robot.InputError` naming the value and the range
+(mostly its :class:`TrajectoryError`; strings, booleans and complex numbers raise its
+:class:`~pumasim.robot.InputTypeError`), before anything is built: durations (tf, a via segment) in [SEGMENT_MIN, TIME_MAX] = [1e-9, 1e9] s, start and via
+times in [-1e9, 1e9] s, speed and acceleration limits and a circle's radius in
+[LIMIT_MIN, LIMIT_MAX] = [1e-9, 1e9], a constant rate in [-1e9, 1e9] rad/s, positions,
+velocities, angles and sample times finite.
 """
 from __future__ import annotations
 
@@ -28,37 +35,62 @@ import math
 
 import numpy as np
 
+from .checks import InputError, as_float, check_vec, short_repr
+
 __all__ = ["TrajectoryError", "Cubic", "Quintic", "CubicVia", "LSPB", "ConstantRate",
            "Circle", "Line", "min_duration", "via_velocities", "via_times"]
 
 
-class TrajectoryError(ValueError):
+class TrajectoryError(InputError):
     """Bad trajectory parameters (the message names the value and the accepted range)."""
 
 
-def _vec(name, v, n=None):
-    a = np.atleast_1d(np.asarray(v, dtype=float))
+LIMIT_MIN, LIMIT_MAX = 1e-9, 1e9    # a speed or acceleration limit outside is a typo
+#                                     (1e-300 overflowed, 1e300 gave a blend time of -inf)
+SEGMENT_MIN = 1e-9    # s: a shorter duration has no finite cubic in floats (1e-300: NaN)
+TIME_MAX = 1e9        # s: the longest duration, the largest |t0| and |via time|, and the
+#                       simulator's longest run (sim.DURATION_MAX; 1e200 overflowed)
+
+
+def _vec(name, v, n=None, lo=-math.inf, hi=math.inf, what="finite"):
+    """A scalar or 1-D vector of real numbers in [lo, hi] (``what`` says so in the message),
+    broadcast to n entries when n is given; checks.as_float refuses strings, booleans and
+    complex numbers."""
+    a = np.atleast_1d(as_float(name, v))
     if a.ndim != 1:
         raise TrajectoryError(f"{name} must be a scalar or a 1-D vector, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise TrajectoryError(f"{name} must be finite, got {a.tolist()}")
+    if not np.all(np.isfinite(a) & (a >= lo) & (a <= hi)):
+        got = a.tolist() if np.ndim(v) else a[0].item()
+        raise TrajectoryError(f"{name} must be {what}, got {short_repr(got)}")
     if n is not None and a.shape[0] not in (1, n):
         raise TrajectoryError(f"{name} must have {n} entries (one per joint), got {a.shape[0]}")
     return a if n is None else np.broadcast_to(a, (n,)).copy()
 
 
-LIMIT_MIN = 1e-9      # a speed or acceleration limit below this is a typo (1e-300 overflowed)
-SEGMENT_MIN = 1e-9    # s: a shorter segment has no finite cubic in floats (1e-300: NaN)
+def _num(name, v, lo=-math.inf, hi=math.inf, what="a finite number"):
+    """One real number in [lo, hi], as a float."""
+    a = _vec(name, v, None, lo, hi, what)
+    if np.ndim(v) != 0:
+        raise TrajectoryError(f"{name} must be a single number, got shape {np.shape(v)}")
+    return float(a[0])
 
 
 def _positive(name, v, n):
-    a = _vec(name, v, n)
-    if np.any(a <= 0):
-        raise TrajectoryError(f"{name} must be > 0, got {a.tolist()}")
-    if np.any(a < LIMIT_MIN):
-        raise TrajectoryError(f"{name} must be > 0 and at least {LIMIT_MIN:g}, got "
-                              f"{a.tolist()}")
-    return a
+    """A speed or acceleration limit per joint, in [LIMIT_MIN, LIMIT_MAX]."""
+    return _vec(name, v, n, LIMIT_MIN, LIMIT_MAX,
+                f"> 0, in [{LIMIT_MIN:g}, {LIMIT_MAX:g}]")
+
+
+def _duration(name, v):
+    """A duration in [SEGMENT_MIN, TIME_MAX] s."""
+    return _num(name, v, SEGMENT_MIN, TIME_MAX,
+                f"a finite duration in [{SEGMENT_MIN:g}, {TIME_MAX:g}] s")
+
+
+def _start(t0):
+    """A start time in [-TIME_MAX, TIME_MAX] s."""
+    return _num("t0", t0, -TIME_MAX, TIME_MAX,
+                f"a finite time in [-{TIME_MAX:g}, {TIME_MAX:g}] s")
 
 
 def _is_scalar(*vals):
@@ -71,10 +103,17 @@ def _pub(a, scalar):
 
 
 def _time(t):
-    t = np.asarray(t, dtype=float)
+    t = as_float("t", t)
     if not np.all(np.isfinite(t)):
-        raise TrajectoryError("sample times must be finite")
+        raise TrajectoryError(f"sample times t must be finite, got {short_repr(t)}")
     return t
+
+
+def _cubic_coeffs(q0, qf, T, v0, vf):
+    """a0..a3 of the cubic from q0 to qf in T with end velocities v0, vf (arrays broadcast)."""
+    D = qf - q0
+    return np.array([q0, v0, 3 * D / T ** 2 - (2 * v0 + vf) / T,
+                     -2 * D / T ** 3 + (v0 + vf) / T ** 2])
 
 
 class _Profile:
@@ -131,17 +170,12 @@ class Cubic(_Poly):
     """
 
     def __init__(self, q0, qf, tf, dq0=0.0, dqf=0.0, t0=0.0):
-        scalar = _is_scalar(q0, qf)
         n = max(_vec("q0", q0).shape[0], _vec("qf", qf).shape[0])
+        scalar = _is_scalar(q0, qf)
         q0, qf = _vec("q0", q0, n), _vec("qf", qf, n)
         v0, vf = _vec("dq0", dq0, n), _vec("dqf", dqf, n)
-        T = float(tf)
-        if not T > 0 or not math.isfinite(T):
-            raise TrajectoryError(f"tf must be a finite duration > 0, got {tf!r}")
-        D = qf - q0
-        coeffs = np.array([q0, v0, 3 * D / T ** 2 - (2 * v0 + vf) / T,
-                           -2 * D / T ** 3 + (v0 + vf) / T ** 2])
-        super().__init__(coeffs, t0, float(t0) + T, scalar)
+        T, t0 = _duration("tf", tf), _start(t0)
+        super().__init__(_cubic_coeffs(q0, qf, T, v0, vf), t0, t0 + T, scalar)
         self.q0, self.qf = _pub(q0, scalar), _pub(qf, scalar)
 
 
@@ -149,19 +183,17 @@ class Quintic(_Poly):
     """Quintic from q0 to qf over [t0, t0 + tf] with end velocities and accelerations."""
 
     def __init__(self, q0, qf, tf, dq0=0.0, dqf=0.0, ddq0=0.0, ddqf=0.0, t0=0.0):
-        scalar = _is_scalar(q0, qf)
         n = max(_vec("q0", q0).shape[0], _vec("qf", qf).shape[0])
+        scalar = _is_scalar(q0, qf)
         q0, qf = _vec("q0", q0, n), _vec("qf", qf, n)
         v0, vf, a0, af = (_vec(nm, v, n) for nm, v in
                           (("dq0", dq0), ("dqf", dqf), ("ddq0", ddq0), ("ddqf", ddqf)))
-        T = float(tf)
-        if not T > 0 or not math.isfinite(T):
-            raise TrajectoryError(f"tf must be a finite duration > 0, got {tf!r}")
+        T, t0 = _duration("tf", tf), _start(t0)
         D = qf - q0
         c3 = (20 * D - (8 * vf + 12 * v0) * T - (3 * a0 - af) * T ** 2) / (2 * T ** 3)
         c4 = (-30 * D + (14 * vf + 16 * v0) * T + (3 * a0 - 2 * af) * T ** 2) / (2 * T ** 4)
         c5 = (12 * D - 6 * (vf + v0) * T + (af - a0) * T ** 2) / (2 * T ** 5)
-        super().__init__(np.array([q0, v0, a0 / 2, c3, c4, c5]), t0, float(t0) + T, scalar)
+        super().__init__(np.array([q0, v0, a0 / 2, c3, c4, c5]), t0, t0 + T, scalar)
         self.q0, self.qf = _pub(q0, scalar), _pub(qf, scalar)
 
 
@@ -169,7 +201,7 @@ def via_velocities(points, times, rule="heuristic"):
     """Velocities at the points of a via path: "zero", "heuristic" (the course rule: 0 at the
     ends and where a joint reverses direction, else the average of the two segment slopes) or
     "continuous" (clamped cubic spline: continuous acceleration, zero end velocities)."""
-    P, T = np.asarray(points, float), np.asarray(times, float)
+    P, T = as_float("points", points), as_float("times", times)
     V = np.zeros_like(P)
     if rule == "zero":
         return V
@@ -200,44 +232,65 @@ def _cubic_peaks(c, h):
     return vmax, amax
 
 
+def _points(points):
+    """Via points (k >= 2, n), or (k,) for one joint: (the (k, n) array, one-joint flag)."""
+    P0 = as_float("points", points)
+    P = P0[:, None] if P0.ndim == 1 else P0
+    if P.ndim != 2 or P.shape[0] < 2 or P.shape[1] < 1:
+        raise TrajectoryError(f"points must be (k >= 2, n), got shape {P0.shape}")
+    check_vec("points", P, P.shape[1])                    # finite, else names the entry
+    return P, P0.ndim == 1
+
+
+PASSES = 20     # via_times: passes lengthening the offending segments before the last scaling
+
+
 def via_times(points, dqmax, ddqmax, velocities="heuristic", t0=0.0):
     """Limits-driven times for a via path ``points`` (k, n) (or (k,) for one joint): each
     segment takes the rest-to-rest cubic time of :func:`min_duration`,
     max_i max(1.5 |D_i| / dqmax_i, sqrt(6 |D_i| / ddqmax_i)); with non-zero via velocities
-    ("heuristic", "continuous") a segment they push past a limit is lengthened until every
-    joint respects |dq| <= dqmax and |ddq| <= ddqmax. Returns the k times, starting at t0.
+    ("heuristic", "continuous") a segment they push past a limit is lengthened by its ratio
+    max(peak |dq| / dqmax, sqrt(peak |ddq| / ddqmax)), the velocities recomputed, for up to
+    PASSES passes; if a limit is still passed, every segment is lengthened by the largest
+    ratio, which meets every limit exactly (the velocities scale as 1 / s, the accelerations
+    as 1 / s^2). Every joint then respects |dq| <= dqmax and |ddq| <= ddqmax. Returns the k
+    times, starting at t0.
 
     >>> via_times([0.0, 1.0, 3.0], 1.0, 6.0, "zero").tolist()   # segments 1.5 * 1 and 1.5 * 2
     [0.0, 1.5, 4.5]
     """
-    P = np.asarray(points, float)
-    P2 = P[:, None] if P.ndim == 1 else P
-    if P2.ndim != 2 or P2.shape[0] < 2 or not np.all(np.isfinite(P2)):
-        raise TrajectoryError(f"points must be finite, (k >= 2, n), got shape {P.shape}")
-    n = P2.shape[1]
-    vm, am = _positive("dqmax", dqmax, n), _positive("ddqmax", ddqmax, n)
-    h = np.array([min_duration(P2[i], P2[i + 1], vm, am) for i in range(len(P2) - 1)])
+    P, _ = _points(points)
+    n = P.shape[1]
+    vm, am, t0 = _positive("dqmax", dqmax, n), _positive("ddqmax", ddqmax, n), _start(t0)
+    h = np.array([min_duration(P[i], P[i + 1], vm, am) for i in range(len(P) - 1)])
     if np.any(h <= 0):
         i = int(np.argmin(h))
         raise TrajectoryError(f"points {i} and {i + 1} are equal: a segment needs a distance "
                               f"> 0 to get a duration from the limits")
-    if not (isinstance(velocities, str) and velocities == "zero"):
-        if not isinstance(velocities, str):
-            raise TrajectoryError("via_times takes a velocity rule ('zero', 'heuristic', "
-                                  "'continuous'), not an array: velocities given as numbers "
-                                  "need times given as numbers")
-        for _ in range(100):
-            T = np.concatenate([[0.0], np.cumsum(h)])
-            V = via_velocities(P2, T, velocities)
-            ratio = np.ones(len(h))
-            for i in range(len(h)):
-                c = Cubic(P2[i], P2[i + 1], h[i], V[i], V[i + 1])._c
-                pv, pa = _cubic_peaks(c, h[i])
-                ratio[i] = max(1.0, float(np.max(np.maximum(pv / vm, np.sqrt(pa / am)))))
-            if np.all(ratio <= 1 + 1e-12):
+    if not isinstance(velocities, str):
+        raise TrajectoryError("via_times takes a velocity rule ('zero', 'heuristic', "
+                              "'continuous'), not an array: velocities given as numbers "
+                              "need times given as numbers")
+
+    def ratios(h):
+        """Per segment: the factor its duration needs to meet every joint's limits."""
+        V = via_velocities(P, np.concatenate([[0.0], np.cumsum(h)]), velocities)
+        pv, pa = _cubic_peaks(_cubic_coeffs(P[:-1], P[1:], h[:, None], V[:-1], V[1:]),
+                              h[:, None])
+        return np.max(np.maximum(pv / vm, np.sqrt(pa / am)), axis=1)
+
+    if velocities != "zero":
+        for _ in range(PASSES):
+            r = ratios(h)
+            if r.max() <= 1 + 1e-12:
                 break
-            h = h * np.where(ratio > 1 + 1e-12, ratio, 1.0)
-    return float(t0) + np.concatenate([[0.0], np.cumsum(h)])
+            h = h * np.maximum(r, 1.0)
+        else:
+            h = h * max(1.0, ratios(h).max())
+            if ratios(h).max() > 1 + 1e-9:      # (the scaling is exact: never, but say so)
+                raise TrajectoryError(f"via_times found no times within the limits in "
+                                      f"{PASSES} passes and a last scaling")
+    return t0 + np.concatenate([[0.0], np.cumsum(h)])
 
 
 class CubicVia(_Profile):
@@ -255,30 +308,27 @@ class CubicVia(_Profile):
     """
 
     def __init__(self, points, times, velocities="heuristic"):
-        P0 = np.asarray(points, float)
-        scalar = P0.ndim == 1
-        P = P0[:, None] if scalar else P0
-        T = np.asarray(times, float).reshape(-1)
-        if P.ndim != 2 or P.shape[0] < 2:
-            raise TrajectoryError(f"points must be (k >= 2, n), got shape {P0.shape}")
+        P, scalar = _points(points)
+        T = _vec("times", as_float("times", times).reshape(-1), None, -TIME_MAX, TIME_MAX,
+                 f"finite, in [-{TIME_MAX:g}, {TIME_MAX:g}] s")
         if T.shape[0] != P.shape[0]:
             raise TrajectoryError(f"times has {T.shape[0]} entries for {P.shape[0]} points")
-        if not np.all(np.isfinite(P)) or not np.all(np.isfinite(T)):
-            raise TrajectoryError("points and times must be finite")
-        if np.any(np.diff(T) <= 0):
-            raise TrajectoryError(f"times must be strictly increasing, got {T.tolist()}")
-        if np.any(np.diff(T) < SEGMENT_MIN):
+        h = np.diff(T)
+        if np.any((h < SEGMENT_MIN) | (h > TIME_MAX)):
             raise TrajectoryError(f"times must be strictly increasing, by at least "
-                                  f"{SEGMENT_MIN:g} s from point to point, got {T.tolist()}")
+                                  f"{SEGMENT_MIN:g} s and at most {TIME_MAX:g} s from point "
+                                  f"to point, got {T.tolist()}")
         if velocities is None:
             velocities = "heuristic"
         if isinstance(velocities, str):
             V = via_velocities(P, T, velocities)
         else:
-            V = np.asarray(velocities, float)
+            V = as_float("velocities", velocities)
             V = V[:, None] if scalar and V.ndim == 1 else V
-        if V.shape != P.shape:
-            raise TrajectoryError(f"velocities must have shape {P0.shape}, got {V.shape}")
+            if V.shape != P.shape:
+                raise TrajectoryError(f"velocities must have shape "
+                                      f"{P.shape[:1] if scalar else P.shape}, got {V.shape}")
+            check_vec("velocities", V, P.shape[1])        # finite, else names the entry
         self._P, self._V = P, V
         self.points = P[:, 0].copy() if scalar else P
         self.velocities = V[:, 0].copy() if scalar else V
@@ -350,19 +400,14 @@ class LSPB(_Profile):
     """
 
     def __init__(self, q0, qf, tf=None, vmax=None, amax=None, t0=0.0, sync=True):
-        scalar = _is_scalar(q0, qf)
         n = max(_vec("q0", q0).shape[0], _vec("qf", qf).shape[0])
+        scalar = _is_scalar(q0, qf)
         q0, qf = _vec("q0", q0, n), _vec("qf", qf, n)
         D = qf - q0
         dist = np.abs(D)
         sgn = np.where(D >= 0, 1.0, -1.0)
         given = (tf is not None, vmax is not None, amax is not None)
-
-        def duration(val):
-            T = float(val)
-            if not T > 0 or not math.isfinite(T):
-                raise TrajectoryError(f"tf must be a finite duration > 0, got {val!r}")
-            return T
+        t0 = _start(t0)
 
         def blend(T, a):
             """tb and cruise speed of the (tf, amax) profile, per joint."""
@@ -371,12 +416,15 @@ class LSPB(_Profile):
                 i = int(np.argmax(need - T))
                 raise TrajectoryError(f"tf = {T:g} s is too short for amax = {a[i]:g}: the "
                                       f"blend needs tf >= sqrt(4 |D| / amax) = {need.max():.6g} s")
-            disc = np.maximum(a * a * T * T - 4 * a * dist, 0.0)
-            tb = np.minimum(T / 2 - np.sqrt(disc) / (2 * a), T / 2)
+            # tb = T/2 - sqrt(T^2/4 - D/a) written as (D/a) / (T/2 + sqrt(...)): no cancellation
+            # for a large amax (its error was 1e-7 at amax = 1e9), no a^2 T^2 to overflow
+            root = T / 2 + np.sqrt(np.maximum(T * T / 4 - dist / a, 0.0))
+            tb = np.minimum(np.where(dist > 0, dist / a / np.where(dist > 0, root, 1.0), 0.0),
+                            T / 2)
             return tb, a * tb, need
 
         if given[0] and given[2]:
-            T = duration(tf)
+            T = _duration("tf", tf)
             a = _positive("amax", amax, n)
             tb, v, tmin = blend(T, a)
             if vmax is not None:
@@ -389,7 +437,7 @@ class LSPB(_Profile):
                 tmin = np.where(full, dist / vm + vm / a, 2 * np.sqrt(dist / a))
             tfs = np.full(n, T)
         elif given == (True, True, False):
-            T = duration(tf)
+            T = _duration("tf", tf)
             vm = _positive("vmax", vmax, n)
             if np.any(dist > vm * T * (1 + 1e-12)):
                 raise TrajectoryError(f"tf = {T:g} s is too short for vmax: needs tf >= "
@@ -420,7 +468,7 @@ class LSPB(_Profile):
         self.tb, self.v, self.a = _pub(tb, scalar), _pub(sgn * v, scalar), _pub(sgn * acc, scalar)
         self.tf_joint, self.tf_min = _pub(tfs, scalar), _pub(tmin, scalar)
         self.sync = bool(sync)
-        self.t0 = float(t0)
+        self.t0 = t0
         self.tf = self.t0 + float(T)
 
     def sample(self, t):
@@ -448,11 +496,11 @@ class ConstantRate(_Profile):
     """theta(t) = rate (t - t0) (scalar), optionally ending at t0 + duration."""
 
     def __init__(self, rate, duration=None, t0=0.0):
-        self.rate = float(rate)
-        self.t0 = float(t0)
-        if duration is not None and not float(duration) > 0:
-            raise TrajectoryError(f"duration must be > 0, got {duration!r}")
-        self.tf = math.inf if duration is None else self.t0 + float(duration)
+        rate = _num("rate", rate, -LIMIT_MAX, LIMIT_MAX,
+                    f"a finite rate in [-{LIMIT_MAX:g}, {LIMIT_MAX:g}] rad/s")
+        t0 = _start(t0)
+        T = math.inf if duration is None else _duration("duration", duration)
+        self.rate, self.t0, self.tf = rate, t0, t0 + T
 
     def sample(self, t):
         t = _time(t)
@@ -472,15 +520,14 @@ class Circle(_Profile):
 
     def __init__(self, centre, radius, start_angle=0.0, direction="ccw", profile=None,
                  alpha=0.0):
-        self.centre = _vec("centre", centre, 2)
-        self.radius = float(radius)
-        if not self.radius > 0:
-            raise TrajectoryError(f"radius must be > 0, got {radius!r}")
+        centre = _vec("centre", centre, 2)
+        radius = _num("radius", radius, LIMIT_MIN, LIMIT_MAX,
+                      f"> 0, in [{LIMIT_MIN:g}, {LIMIT_MAX:g}] m")
+        phi0, alpha = _num("start_angle", start_angle), _num("alpha", alpha)
         if direction not in ("ccw", "cw"):
             raise TrajectoryError(f"direction must be 'ccw' or 'cw', got {direction!r}")
+        self.centre, self.radius, self.phi0, self.alpha = centre, radius, phi0, alpha
         self.sgn = 1.0 if direction == "ccw" else -1.0
-        self.phi0 = float(start_angle)
-        self.alpha = float(alpha)
         self.profile = profile if profile is not None else ConstantRate(2 * np.pi / 5)
         self.t0, self.tf = self.profile.t0, self.profile.tf
 
@@ -502,13 +549,13 @@ class Line(_Profile):
     [0, 1] (default: a cubic over ``duration``)."""
 
     def __init__(self, p0, p1, duration=None, profile=None):
-        self.p0 = _vec("p0", p0)
-        self.p1 = _vec("p1", p1, self.p0.shape[0])
+        p0 = _vec("p0", p0)
+        p1 = _vec("p1", p1, p0.shape[0])
         if profile is None:
             if duration is None:
                 raise TrajectoryError("Line needs a duration or a profile")
-            profile = Cubic(0.0, 1.0, duration)
-        self.profile = profile
+            profile = Cubic(0.0, 1.0, _duration("duration", duration))
+        self.p0, self.p1, self.profile = p0, p1, profile
         self.t0, self.tf = profile.t0, profile.tf
 
     def sample(self, t):
@@ -520,7 +567,8 @@ class Line(_Profile):
 def min_duration(q0, qf, dqmax, ddqmax, profile="cubic"):
     """Shortest duration for which every joint respects |dq| <= dqmax and |ddq| <= ddqmax with
     the given profile ("cubic" with zero end velocities, or "lspb"), all joints synchronised
-    to the slowest (see the module docstring for the formulas).
+    to the slowest (see the module docstring for the formulas); 0 when nothing moves, and at
+    least SEGMENT_MIN (1e-9 s, the shortest duration a :class:`Cubic` takes) when it does.
 
     >>> round(min_duration(0.0, 1.0, 1.0, 6.0), 12)      # max(1.5 * 1 / 1, sqrt(6 / 6))
     1.5
@@ -535,4 +583,5 @@ def min_duration(q0, qf, dqmax, ddqmax, profile="cubic"):
         T = np.where(full, D / vm + vm / am, 2 * np.sqrt(D / am))
     else:
         raise TrajectoryError(f"profile must be 'cubic' or 'lspb', got {profile!r}")
-    return float(T.max())
+    T = float(T.max())
+    return max(T, SEGMENT_MIN) if T > 0 else 0.0        # (the shortest a Cubic accepts)
