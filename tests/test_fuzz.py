@@ -805,3 +805,58 @@ def test_simulate_batch_refuses_per_run_arrays_as_the_simulator_does(kw, why):
     bools ran, ragged or short rows gave numpy's own errors, not naming the argument."""
     with pytest.raises(pumasim.InputError, match=why):
         pumasim.simulate_batch("puma3", "float", duration=0.002, record_every=1, **kw)
+
+
+def test_time_line_and_obstacles_are_checked_when_set():
+    """sim.t = 1e17 was taken (time then stood still: t + dt == t, 500 rows at one t) while
+    reset(t=1e17) was refused; sim.line = "abc" let mode line start and every run fail;
+    sim.obstacles = None gave a raw TypeError at the next run."""
+    sim = pumasim.Simulator("puma3")
+    for name, value, why in (
+            ("t", 1e17, r"t must be in \[-1e\+09, 1e\+09\], got 1e\+17"),
+            ("t", math.nan, "t must be finite"),
+            ("line", "abc", r"line must be None or \(point\(3\), direction\(3\)\), got 'abc'"),
+            ("line", ([0, 0, 0], [0, 0, 0]), "the line's direction must not be zero"),
+            ("obstacles", None, r"obstacles must be a list of \(centre\(3\), radius\)"),
+            ("obstacles", [([0, 1, 2], -1.0)], "obstacle 0 radius must be > 0")):
+        before = getattr(sim, name)
+        with pytest.raises(pumasim.InputError, match=why):
+            setattr(sim, name, value)
+        assert getattr(sim, name) is before or getattr(sim, name) == before
+    with pytest.raises(pumasim.InputError, match="needs a line"):
+        sim.set_mode("line")
+    sim.line = ([0.5, 0.0, 0.3], [1, 0, 0])
+    sim.set_mode("line")
+    assert len(sim.run(0.01)) == 5
+    sim.obstacles.append(([0, 0], 1.0))          # (appended: checked at the next run)
+    with pytest.raises(pumasim.InputError, match=r"obstacle 0 centre must have shape \(3,\)"):
+        sim.run(0.01)
+
+
+def test_ik_refuses_arguments_it_would_misread():
+    r = pumasim.robot("puma3")
+    x = r.x(np.array([0.3, -0.2, 0.1]))
+    for kw, why in ((dict(elbow=[1]), r"elbow must be one of \['up', 'down'\]"),
+                    (dict(elbow=True), "elbow must be one of"),
+                    (dict(nan_unreachable="no"), "nan_unreachable must be True or False"),
+                    (dict(within_limits=0), r"within_limits must be True, False or \(q_min")):
+        with pytest.raises(pumasim.InputError, match=why):
+            r.ik(x, **kw)
+
+
+def test_the_reach_check_uses_the_simulators_joint_limits():
+    """Its limits were the model's: with the simulator's widened, a goal inside them was
+    said to need angles outside the limits; narrowed, goals outside them were not said."""
+    sim = pumasim.Simulator("puma3", friction=False)
+    sim.warn = False
+    q = np.array([0.82, -1.38, -2.75])              # joint 3 beyond the model's -0.698
+    assert q[2] < sim.robot.model.q_min[2]
+    sim.set_mode("goto", *sim.robot.x(q))
+    assert "only joint angles outside the joint limits" in sim.events[-1][1]
+    n = len(sim.events)
+    sim.q_min, sim.q_max = np.full(3, -np.pi), np.full(3, np.pi)
+    sim.set_mode("goto", *sim.robot.x(q))
+    assert len(sim.events) == n                     # inside the simulator's limits: silent
+    sim.q_min, sim.q_max = np.full(3, -0.1), np.full(3, 0.1)
+    sim.set_mode("goto", *sim.robot.x(np.array([0.3, -0.3, 0.3])))
+    assert "only joint angles outside the joint limits" in sim.events[-1][1]

@@ -233,14 +233,28 @@ def _puma560_solutions(robot, X, nan_unreachable):
     return sols
 
 
+def _limits(robot, within_limits):
+    """(q_min, q_max) of ``within_limits``: None (False), the model's (True), or a pair."""
+    if isinstance(within_limits, (bool, np.bool_)):
+        return (robot.model.q_min, robot.model.q_max) if within_limits else None
+    try:
+        lo, hi = within_limits
+    except (TypeError, ValueError):
+        raise InputError(f"within_limits must be True, False or (q_min, q_max), got "
+                         f"{within_limits!r}") from None
+    return (check_vec("within_limits q_min", lo, robot.dof, batch=False)[0][0],
+            check_vec("within_limits q_max", hi, robot.dof, batch=False)[0][0])
+
+
 def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
     """All analytic IK solutions of x: shape (..., k, n), ordered as ``branch_names(robot)``;
     with ``elbow`` (a branch name, or +1 / -1 for "up" / "down") only that branch (..., n).
 
     Unreachable goals raise :class:`UnreachableError` naming the goal and the reachable range
     (or give NaN rows with ``nan_unreachable=True``). ``within_limits=True`` gives each
-    joint angle as its first turn (by 2 pi) inside [q_min, q_max], and NaN rows for the
-    solutions that have none.
+    joint angle as its first turn (by 2 pi) inside the model's [q_min, q_max] (or inside
+    ``within_limits=(q_min, q_max)``, a simulator's), and NaN rows for the solutions that
+    have none.
 
     >>> import pumasim
     >>> r = pumasim.robot("rrr")
@@ -250,6 +264,8 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
     >>> any(np.allclose(s, [0.3, -0.5, 0.2]) for s in S)
     True
     """
+    if not isinstance(nan_unreachable, (bool, np.bool_)):
+        raise InputError(f"nan_unreachable must be True or False, got {nan_unreachable!r}")
     X, bs = check_vec("x", x, robot.m)
     kind = robot.model.ik                 # the model file's choice (pumasim.model.IK_KINDS)
     if kind == "planar":
@@ -263,13 +279,16 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
     else:
         raise NotImplementedError(f"no analytic IK for {robot.name!r}; pumasim solves puma1, "
                                   f"puma3, puma4, rrr and puma560")
-    if within_limits:           # a joint angle is also its turns by 2 pi: the first one in
-        lo, hi = robot.model.q_min, robot.model.q_max             # range, if any
+    lims = _limits(robot, within_limits)
+    if lims is not None:        # a joint angle is also its turns by 2 pi: the first one in
+        lo, hi = lims           # range, if any
         S = np.where((S >= lo) & (S <= hi), S, lo + (S - lo) % (2 * np.pi))
         bad = np.any(~(S <= hi), axis=-1)
         S = np.where(bad[..., None], np.nan, S)
     names = branch_names(robot)
     if elbow is not None:
+        if not isinstance(elbow, (str, int, np.integer)) or isinstance(elbow, (bool, np.bool_)):
+            raise InputError(f"elbow must be one of {names} (or +1 / -1), got {elbow!r}")
         key = {1: "up", -1: "down"}.get(elbow, elbow) if not isinstance(elbow, str) else elbow
         matches = [i for i, nm in enumerate(names) if nm == key or key in nm.split("-")]
         if not matches:

@@ -289,6 +289,40 @@ def _scalar(name, lo, hi=math.inf, lo_open=True, doc=""):
     return property(get, set_, doc=doc)
 
 
+def _checked_obstacles(obstacles):
+    """A list of obstacles (spheres: (centre(3), radius > 0)), refused by name if not."""
+    if isinstance(obstacles, (str, bytes)) or not hasattr(obstacles, "__iter__"):
+        raise InputError(f"obstacles must be a list of (centre(3), radius), got "
+                         f"{obstacles!r}")
+    obstacles = list(obstacles)
+    for i, ob in enumerate(obstacles):
+        try:
+            c, rad = ob
+        except (TypeError, ValueError):
+            raise InputError(f"obstacle {i} must be (centre(3), radius), got {ob!r}") \
+                from None
+        check_vec(f"obstacle {i} centre", c, 3, batch=False)
+        if not _real(f"obstacle {i} radius", rad) > 0:
+            raise InputError(f"obstacle {i} radius must be > 0, got {rad!r}")
+    return obstacles
+
+
+def _checked_line(line):
+    """None or (point(3), direction(3) not zero), refused by name if not."""
+    if line is None:
+        return None
+    try:
+        lp, ld = line
+    except (TypeError, ValueError):
+        raise InputError(f"line must be None or (point(3), direction(3)), got {line!r}") \
+            from None
+    p = check_vec("line point", lp, 3, batch=False)[0][0]
+    d = check_vec("line direction", ld, 3, batch=False)[0][0]
+    if not np.linalg.norm(d) > 0:
+        raise InputError("the line's direction must not be zero")
+    return (p, d)
+
+
 def _switch(name):
     key = "_" + name
 
@@ -533,7 +567,13 @@ class Simulator:
     q = _joint_vec("q", doc="joint angles (n,), rad")
     dq = _joint_vec("dq", doc="joint rates (n,), rad/s")
     dq_bound = _scalar("dq_bound", 0.0, doc="joint speed (rad/s) beyond which a run diverged")
-    t = _scalar("t", -math.inf, lo_open=False, doc="simulated time (s)")
+    t = _scalar("t", -T_MAX, T_MAX, lo_open=False, doc="simulated time (s), |t| <= T_MAX")
+    obstacles = property(lambda self: self._obstacles,
+                         lambda self, v: setattr(self, "_obstacles", _checked_obstacles(v)),
+                         doc="pfmove's spheres: a list of (centre(3), radius), world, m")
+    line = property(lambda self: self._line,
+                    lambda self, v: setattr(self, "_line", _checked_line(v)),
+                    doc="line's line: None or (point(3), direction(3)), world, m")
     # the settings of the original's Settings tab (pumasim.settings: one table, one validator)
     dq_max = setting_property("dqmax")
     ddq_max = setting_property("ddqmax")
@@ -894,7 +934,7 @@ class Simulator:
             xg = ori.x_from_quaternion(self._orientation, np.asarray(xg, float),
                                        len(r.model.position_axes))
         try:
-            sols = r.ik(xg, within_limits=True)     # (unreachable: the same error as plain)
+            sols = r.ik(xg, within_limits=(self.q_min, self.q_max))   # (the simulator's)
         except NotImplementedError:
             return
         except UnreachableError as e:
@@ -1082,25 +1122,8 @@ class Simulator:
     def _arrays(self):
         r = self.robot
         md = r.model
-        for i, ob in enumerate(self.obstacles):
-            try:
-                c, rad = ob
-            except (TypeError, ValueError):
-                raise InputError(f"obstacle {i} must be (centre(3), radius), got {ob!r}") \
-                    from None
-            check_vec(f"obstacle {i} centre", c, 3, batch=False)
-            if not _real(f"obstacle {i} radius", rad) > 0:
-                raise InputError(f"obstacle {i} radius must be > 0, got {rad!r}")
-        if self.line is not None:
-            try:
-                lp, ld = self.line
-            except (TypeError, ValueError):
-                raise InputError(f"line must be None or (point(3), direction(3)), got "
-                                 f"{self.line!r}") from None
-            check_vec("line point", lp, 3, batch=False)
-            d = check_vec("line direction", ld, 3, batch=False)[0][0]
-            if not np.linalg.norm(d) > 0:
-                raise InputError("the line's direction must not be zero")
+        _checked_obstacles(self.obstacles)         # (the list may have been appended to)
+        _checked_line(self.line)
         obst = np.array([list(c) + [rad] for c, rad in self.obstacles], float).reshape(-1, 4)
         line = np.zeros(6) if self.line is None else np.r_[self.line[0], self.line[1]].astype(float)
         lim = np.array([self.dx_max, self.w_max, self.sbound, self.rho0, self.eta])
