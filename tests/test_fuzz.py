@@ -860,3 +860,26 @@ def test_the_reach_check_uses_the_simulators_joint_limits():
     sim.q_min, sim.q_max = np.full(3, -0.1), np.full(3, 0.1)
     sim.set_mode("goto", *sim.robot.x(np.array([0.3, -0.3, 0.3])))
     assert "only joint angles outside the joint limits" in sim.events[-1][1]
+
+
+def test_a_goal_quaternion_of_any_length_is_the_same_orientation():
+    """track planned another motion for 2 q (1.05 s) or 0.5 q (3.66 s) than for the unit
+    q (2.43 s), goto ended 0.65 deg off for 0.5 q; a zero quaternion was refused as "q must
+    be finite"; ik of a quaternion scaled by 1e155 gave the identity orientation."""
+    sim = pumasim.Simulator("puma560")
+    sim.warn = False
+    g = sim.robot.x(np.array([0.3, -0.3, 0.6, 0.1, 0.4, 0.3]))
+    ends = []
+    for scale in (1.0, 2.0, 0.5, 1e-6):
+        sim.set_mode("track", *g[:3], *(scale * g[3:]))
+        ends.append(sim.plan_end)
+    assert ends == [ends[0]] * 4
+    with pytest.raises(pumasim.InputError, match=r"mode goto's goal quaternion \(qw, qx, "
+                       r"qy, qz\) = \[0.0, 0.0, 0.0, 0.0\] names no orientation"):
+        sim.set_mode("goto", *g[:3], 0, 0, 0, 0)
+    r = pumasim.robot("puma560")
+    x = r.x(np.full(6, 0.3))
+    for scale in (1e155, 3.0, 1e-200):
+        S = r.ik(np.r_[x[:3], scale * x[3:]])
+        np.testing.assert_allclose(r.x(S), np.broadcast_to(x, S.shape[:-1] + (7,)),
+                                   atol=1e-9)

@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from .checks import InputError, check_vec
+from .orientation import normalized
 
 __all__ = ["UnreachableError", "solve", "branch_names"]
 
@@ -182,7 +183,7 @@ def _puma560_solutions(robot, X, nan_unreachable):
         raise NotImplementedError("the analytic IK needs the Puma's spherical wrist")
     N = len(X)
     p = X[:, :3]
-    Qn = X[:, 3:] / np.linalg.norm(X[:, 3:], axis=1, keepdims=True)
+    Qn = normalized(X[:, 3:], "x's quaternion")
     w_, x_, y_, z_ = Qn.T
     R = np.stack([np.stack([1 - 2 * (y_ * y_ + z_ * z_), 2 * (x_ * y_ - w_ * z_), 2 * (x_ * z_ + w_ * y_)], -1),
                   np.stack([2 * (x_ * y_ + w_ * z_), 1 - 2 * (x_ * x_ + z_ * z_), 2 * (y_ * z_ - w_ * x_)], -1),

@@ -59,11 +59,12 @@ from __future__ import annotations
 import numpy as np
 
 from ._signals import first_call_safe
+from .checks import InputError
 
 __all__ = ["REPRESENTATIONS", "SIZE", "NAMES", "GIMBAL_TOL", "check", "from_x_names",
            "from_quaternion", "to_quaternion", "rate_map", "angular_velocity",
            "quaternion_to_matrix", "matrix_to_quaternion", "x_from_quaternion", "x_to_quaternion",
-           "dx_from_quaternion", "jacobian_from_task"]
+           "dx_from_quaternion", "jacobian_from_task", "normalized"]
 
 REPRESENTATIONS = ("quaternion", "euler_zyz", "euler_zyx", "axis_angle")
 SIZE = {"quaternion": 4, "euler_zyz": 3, "euler_zyx": 3, "axis_angle": 3}
@@ -102,6 +103,21 @@ def _arr(v, k, what):
     if a.ndim == 0 or a.shape[-1] != k:
         raise ValueError(f"{what} must have shape (..., {k}), got {a.shape}")
     return a
+
+
+def normalized(Q, what="quaternion"):
+    """Quaternions Q (..., 4) scaled to unit length (any finite scale: 1e155 overflowed the
+    norm); a zero one names no orientation and is refused by ``what``."""
+    Q = np.asarray(Q, float)
+    s = np.max(np.abs(Q), axis=-1, keepdims=True)
+    bad = ~(s > 0) | ~np.isfinite(s)
+    if np.any(bad):
+        i = int(np.argmax(bad.reshape(-1)))
+        raise InputError(f"{what} (qw, qx, qy, qz) = {Q.reshape(-1, 4)[i].tolist()} names no "
+                         f"orientation: give a non-zero quaternion (it is scaled to unit "
+                         f"length)")
+    Q = Q / s
+    return Q / np.linalg.norm(Q, axis=-1, keepdims=True)
 
 
 def _unit(Q):

@@ -769,10 +769,15 @@ class Simulator:
 
     def _goal_in_quaternion(self, name, goal):
         """An op-space goal given in :attr:`orientation` -> the loop's quaternion form."""
-        if self._orientation == "quaternion" or name not in MODE_TABLE or \
-                MODE_TABLE[name].goal != "op":
+        if name not in MODE_TABLE or MODE_TABLE[name].goal != "op":
             return goal
         xr = self.op_robot
+        if self._orientation == "quaternion":
+            if xr.model.opspace != "position_quaternion" or len(goal) != xr.m:
+                return goal                     # (a wrong count is refused by the plan)
+            g = np.array(goal, float)          # (2 q or 0.5 q planned another motion)
+            g[3:] = ori.normalized(g[3:], f"mode {name}'s goal quaternion")
+            return g.tolist()
         if len(goal) != xr.m:
             raise InputError(f"mode {name} takes {xr.m} goal values ({' '.join(xr.x_names)}), "
                              f"got {len(goal)}: {goal}")
