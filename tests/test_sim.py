@@ -380,3 +380,31 @@ def test_a_batch_of_a_robot_in_euler_angles_returns_x_in_euler_angles():
         for f in ("q", "x", "dx", "xd"):
             np.testing.assert_array_equal(getattr(rec, f), out[f][k])
     np.testing.assert_allclose(out["xd"][0, 0], xe, atol=1e-12)
+
+
+def test_track_takes_a_duration_and_modes_refuse_what_they_would_ignore():
+    """set_mode(track, ..., duration=7) planned 1.33 s (the limits' time) and jtrack took
+    elbow="sideways" without a word: track and ntrack take a duration as the joint splines
+    do, and a mode refuses a duration or an elbow it has no use for."""
+    sim = pumasim.Simulator("puma3", friction=False)
+    sim.warn = False
+    x0 = sim.x.copy()
+    goal = (0.6, 0.3, 0.0)
+    for mode in ("track", "ntrack"):
+        sim.reset()
+        sim.set_mode(mode, *goal, duration=7.0)
+        assert sim.plan_end == 7.0 and sim.plan_info["tf"] == 7.0
+        rec = sim.run(3.5)                       # halfway through the cubic: halfway there
+        np.testing.assert_allclose(rec.xd[-1], x0 + 0.5 * (np.array(goal) - x0), atol=2e-3)
+    s6 = pumasim.Simulator("puma560")
+    s6.set_mode("ntrack", *s6.robot.x(np.full(6, 0.3)), duration=4.0)
+    assert s6.plan_end == 4.0
+    for args, kw, why in ((("jtrack", 0.1, 0.2, 0.3), dict(elbow="sideways"),
+                           "mode jtrack takes no elbow=: elbow is for nxtrack, xtrack"),
+                          (("goto", *goal), dict(duration=2.0),
+                           "mode goto takes no duration=: duration is for njtrack, jtrack"),
+                          (("proj2",), dict(duration=3.0), "mode proj2 takes no duration=")):
+        mode0, end0 = sim.mode, sim.plan_end
+        with pytest.raises(pumasim.InputError, match=why):
+            sim.set_mode(*args, **kw)
+        assert (sim.mode, sim.plan_end) == (mode0, end0)

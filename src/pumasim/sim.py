@@ -398,15 +398,21 @@ class _Plan:
         return tuple(np.ascontiguousarray(a) for a in (qd, dqd, ddqd, xd, dxd, ddxd))
 
 
-def _op_cubic(robot, x0, xf, dxmax, wmax, ddxmax):
-    """Op-space cubic from x0 to xf (quaternion: slerp driven by a cubic)."""
+_TIMED_PLANS = ("joint_spline", "ik_spline", "course_start", "op_spline")
+_ELBOW_PLANS = ("ik_spline",)
+
+
+def _op_cubic(robot, x0, xf, dxmax, wmax, ddxmax, duration=None):
+    """Op-space cubic from x0 to xf (quaternion: slerp driven by a cubic), its duration from
+    the limits (or ``duration``)."""
     k = len(robot.model.position_axes)
     if robot.model.opspace == "position_quaternion":
         Q0, Qf = x0[k:], xf[k:] * (1 if x0[k:] @ xf[k:] >= 0 else -1)
         ang = 2 * math.acos(min(1.0, abs(float(Q0 @ Qf))))
         D = np.concatenate([np.abs(xf[:k] - x0[:k]), [ang]])
         vm = np.r_[np.full(k, dxmax), wmax]
-        T = max(min_duration(np.zeros(k + 1), D, vm, np.r_[np.full(k, ddxmax), wmax]), 1e-3)
+        T = max(min_duration(np.zeros(k + 1), D, vm, np.r_[np.full(k, ddxmax), wmax]), 1e-3) \
+            if duration is None else float(duration)
         p = Cubic(x0[:k], xf[:k], T)
         s = Cubic(0.0, 1.0, T)
         # axis of the rotation Qf Q0^-1 in the world frame
@@ -433,7 +439,7 @@ def _op_cubic(robot, x0, xf, dxmax, wmax, ddxmax):
         return op, T
     lin = np.r_[np.full(k, dxmax), np.full(robot.m - k, wmax)]
     acc = np.r_[np.full(k, ddxmax), np.full(robot.m - k, wmax)]
-    T = max(min_duration(x0, xf, lin, acc), 1e-3)
+    T = max(min_duration(x0, xf, lin, acc), 1e-3) if duration is None else float(duration)
     c = Cubic(x0, xf, T)
     return c.sample, T
 
@@ -843,6 +849,13 @@ class Simulator:
             if 0 < duration < self.dt:      # (1e-300 gave infinite accelerations: NaN)
                 raise InputError(f"duration must be 0 (a step) or at least one servo tick "
                                  f"({self.dt:g} s), got {duration!r}")
+        plan_kind = MODE_TABLE[name].plan if name in MODE_TABLE else None
+        for arg, value, kinds in (("duration", duration, _TIMED_PLANS),
+                                  ("elbow", elbow, _ELBOW_PLANS)):
+            if value is not None and plan_kind not in kinds:    # (it would be ignored)
+                takes = [m.name for m in MODE_TABLE.values() if m.plan in kinds]
+                raise InputError(f"mode {name} takes no {arg}=: {arg} is for "
+                                 f"{', '.join(takes)}")
         goal = self._goal_in_quaternion(name, goal)
         plan = self._make_plan(name, goal, duration, elbow)   # checks before any change
         if new_gains is not None:
@@ -876,7 +889,8 @@ class Simulator:
         return getattr(self, "_plan_" + mode.plan)(name, np.asarray(goal, float), q0, x0,
                                                    duration, elbow)
 
-    # plan builders, one per `plan` of the mode table: (name, goal, q0, x0, duration, elbow)
+    # plan builders, one per `plan` of the mode table: (name, goal, q0, x0, duration, elbow);
+    # those of _TIMED_PLANS take a duration, of _ELBOW_PLANS an IK branch (module level)
     def _plan_hold_joint(self, name, goal, q0, x0, *_):
         return _Plan(self.robot, q=q0, x=x0)
 
@@ -924,8 +938,12 @@ class Simulator:
         self._note_reach(name, goal)
         return plan
 
-    def _plan_op_spline(self, name, xg, q0, x0, *_):
-        op, T = _op_cubic(self.robot, x0, xg, self.dx_max, self.w_max, self.ddx_max)
+    def _plan_op_spline(self, name, xg, q0, x0, duration, elbow):
+        if duration == 0:                       # a step to the goal
+            self._note_reach(name, xg)
+            return _Plan(self.robot, x=xg, info={"tf": 0.0})
+        op, T = _op_cubic(self.robot, x0, xg, self.dx_max, self.w_max, self.ddx_max,
+                          duration)
         plan = _Plan(self.robot, op=op, end=T, info={"tf": T})
         self._note_reach(name, xg)
         return plan
