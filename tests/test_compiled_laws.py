@@ -352,3 +352,22 @@ def test_a_laws_own_njit_helper_is_bounds_checked_too(tmp_path):
     rec = sim.run(0.05)
     assert rec.status == "law failed" and sim.mode == "float"
     np.testing.assert_allclose(rec.tau, sim.robot.gravity(rec.q), atol=1e-12)
+
+
+def test_why_a_law_runs_in_python_is_said_in_a_laws_terms(tmp_path):
+    """numba's reason was the first line of its message: a 1 kB CompiledState signature,
+    "Unknown attribute 'shape' of type none", a getitem listing for the shipped example.
+    The usual cases are said in a law's terms, with the file and line."""
+    p = tmp_path / "laws.py"
+    p.write_text("def proj2(state):\n"
+                 "    k = state.data['gain']\n"
+                 "    return state.G * k\n")
+    sim = pumasim.Simulator("puma3")
+    sim.warn = False
+    sim.load_controller(p)
+    why = dict(m.split(": ", 1) for _, m in sim.events)
+    assert why["law proj2 runs in Python"].startswith(
+        "numba cannot compile proj2: state.data is a dict only in Python: compiled, it is 64 "
+        "floats"), why
+    assert why["law proj2 runs in Python"].endswith("[laws.py, line 2]")
+    assert all(len(m) < 600 and "CompiledState(" not in m for _, m in sim.events)

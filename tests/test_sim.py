@@ -408,3 +408,33 @@ def test_track_takes_a_duration_and_modes_refuse_what_they_would_ignore():
         with pytest.raises(pumasim.InputError, match=why):
             sim.set_mode(*args, **kw)
         assert (sim.mode, sim.plan_end) == (mode0, end0)
+
+
+@pytest.mark.parametrize("compile", [False, "auto"])
+def test_a_failing_laws_message_says_where_and_what(tmp_path, compile):
+    """`return None` was "returned shape ()", text and bools were taken as torques, and a
+    failure had no file or line outside sim.events' traceback."""
+    p = tmp_path / "h.py"
+    p.write_text("import numpy as np\n"
+                 "def proj2(state):\n"
+                 "    A = np.zeros((3, 3))\n"
+                 "    return np.linalg.solve(A, state.G)\n"
+                 "def jhold(state):\n"
+                 "    if state.t > 1.0:\n"
+                 "        return state.G\n"
+                 "def njhold(state):\n"
+                 "    return ['1', '2', '3']\n"
+                 "def nocontrol(state):\n"
+                 "    return [True, False, True]\n")
+    for mode, why in (("proj2", "LinAlgError: Singular matrix [h.py, line 4]"),
+                      ("jhold", "returned None (a path without a return?): a law returns "
+                                "the torque, (3,) N m"),
+                      ("njhold", "must be numeric (real numbers), got strings"),
+                      ("nocontrol", "must be numeric (real numbers), got booleans")):
+        sim = pumasim.Simulator("puma3")
+        sim.warn = False
+        sim.load_controller(p, compile=compile)
+        sim.set_mode(mode)
+        sim.run(0.004)
+        assert sim.mode == "float"
+        assert why in sim.events[-1][1].splitlines()[0], sim.events[-1][1]

@@ -23,6 +23,7 @@ import collections
 import contextlib
 import warnings
 import types as pytypes
+from pathlib import Path
 
 import numpy as np
 from numba.core import types as nbtypes
@@ -59,6 +60,39 @@ FAILURES = {FAIL_RAISED: "raised an exception", FAIL_SHAPE: "returned a torque o
 
 class LawCompileError(ValueError):
     """numba could not compile the law (the message says why)."""
+
+
+# numba's words for what students' laws do most, and what they mean for a law
+_HINTS = (
+    (r"getitem.*Literal\[str\]", "state.data is a dict only in Python: compiled, it is 64 "
+                                  "floats (state.data[0] ...)"),
+    (r"Unknown attribute .* of type none", "a path through the law returns None (each must "
+                                           "return the torque)"),
+    (r"Untyped global name '([^']+)'", "it uses {0}, which numba cannot compile (a Python "
+                                       "object, or a module other than numpy and math)"),
+    (r"Use of unsupported NumPy function '([^']+)'", "numba has no {0}"),
+)
+
+
+def _reason(e):
+    """numba's reason, in a line: what it means for a law when it is a usual case, then
+    numba's first words (its type listings cut), and where in the file, if it says."""
+    import re
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(e)).strip()
+    lines = [ln.strip() for ln in text.splitlines()
+             if ln.strip() and not ln.startswith("Failed in")]
+    why = " ".join(lines[:2]) if lines and lines[0].endswith(":") else \
+        (lines[0] if lines else type(e).__name__)
+    why = re.sub(r"CompiledState\([^)]*\)", "CompiledState", why)
+    if len(why) > 300:
+        why = why[:300] + " ..."
+    for pattern, hint in _HINTS:
+        m = re.search(pattern, text)
+        if m:
+            why = f"{hint.format(*m.groups())} (numba: {why})"
+            break
+    at = re.search(r'File "([^"<]+)", line (\d+)', text)
+    return why + (f" [{Path(at.group(1)).name}, line {at.group(2)}]" if at else "")
 
 
 def layout(n, m, mt, k):
@@ -213,6 +247,8 @@ def _compile_law(fn, robot, k, siblings):
            f"        tau = user(st)\n"
            f"    except Exception:\n"
            f"        return {FAIL_RAISED}\n"
+           f"    if tau is None:\n"          # (a path without a return: numba's Optional)
+           f"        return {FAIL_SHAPE}\n"
            f"    if tau.shape[0] != {n}:\n"
            f"        return {FAIL_SHAPE}\n"
            f"    for j in range({n}):\n"
@@ -233,13 +269,8 @@ def _compile_law(fn, robot, k, siblings):
         with _all_bounds_checked():     # (the law's own @njit helpers compile now too)
             wrapper = njit(LAW_SIG)(ns["law_wrapper"])
     except (NumbaError, UnsupportedBytecodeError) as e:   # (e.g. an import in the law)
-        import re
-        first = re.sub(r"\x1b\[[0-9;]*m", "", str(e)).strip().splitlines()
-        lines = [ln.strip() for ln in first if ln.strip() and not ln.startswith("Failed in")]
-        why = " ".join(lines[:2]) if lines and lines[0].endswith(":") else \
-            (lines[0] if lines else type(e).__name__)
         raise LawCompileError(f"numba cannot compile {getattr(fn, '__name__', fn)}: "
-                              f"{why.strip()}") from None
+                              f"{_reason(e)}") from None
     return CompiledLaw(fn, wrapper, _needs([fn, *siblings]), n, m, mt, k)
 
 

@@ -39,6 +39,7 @@ from .recording import (RECORD_FIELDS, RECORD_LAYOUT, Recording, SaveError, is_n
                         row_width)
 from .ik import UnreachableError
 from .robot import InputError, Robot, check_vec, robot as get_robot
+from .checks import as_float
 from .trajectory import LSPB, TIME_MAX, Circle, ConstantRate, Cubic, min_duration
 from ._signals import first_call_safe, signals_held
 
@@ -287,6 +288,17 @@ def _scalar(name, lo, hi=math.inf, lo_open=True, doc=""):
                              f"{')' if math.isinf(hi) else ']'}, got {value!r}")
         setattr(self, key, v)
     return property(get, set_, doc=doc)
+
+
+def _where(e, fn):
+    """ " [file, line N]": the last frame of the exception's traceback in the law's own
+    files (not numpy's, not pumasim's), or nothing."""
+    ours = os.path.dirname(os.path.abspath(__file__))
+    frames = [f for f in traceback.extract_tb(e.__traceback__)
+              if not os.path.abspath(f.filename).startswith(ours) and
+              "site-packages" not in f.filename and not f.filename.startswith("<")]
+    return f" [{os.path.basename(frames[-1].filename)}, line {frames[-1].lineno}]" \
+        if frames else ""
 
 
 def _checked_obstacles(obstacles):
@@ -877,6 +889,10 @@ class Simulator:
         q0, x0 = self.q.copy(), r.x(self.q)
         if name in self.user_laws and name not in MODE_TABLE:      # a user's own mode
             g = np.array(goal)
+            if len(g) not in (0, r.dof, r.m):
+                raise InputError(f"mode {name} (a law of your own) takes no goal, {r.dof} "
+                                 f"joint values (its qd) or {r.m} op-space values (its xd: "
+                                 f"{', '.join(r.x_names)}); got {len(g)}: {goal}")
             if len(g):
                 return _Plan(r, q=g if len(g) == r.dof else q0, x=g if len(g) == r.m else x0)
             return _Plan(r, q=q0, x=x0)
@@ -1094,9 +1110,10 @@ class Simulator:
                 self.in_python_law = False
             if init:
                 return None
-            if np.iscomplexobj(out):
-                raise TypeError(f"returned complex torque {out!r}")
-            tau = np.asarray(out, dtype=float)
+            if out is None:
+                raise ValueError(f"returned None (a path without a return?): a law returns "
+                                 f"the torque, ({r.dof},) N m")
+            tau = as_float("the torque it returned", out)   # (not text, bools, complex)
             if tau.shape != (r.dof,):
                 raise ValueError(f"returned shape {tau.shape}, expected ({r.dof},)")
             if not math.isfinite(tau @ tau) and not np.isfinite(tau).all():
@@ -1110,7 +1127,8 @@ class Simulator:
                     isinstance(e, Interrupted) or
                     signal.getsignal(signal.SIGINT) is signal.default_int_handler):
                 raise
-            self._fail_user(fn, f"{type(e).__name__}: {e}", traceback.format_exc(limit=-3))
+            self._fail_user(fn, f"{type(e).__name__}: {e}{_where(e, fn)}",
+                            traceback.format_exc(limit=-3))
             return None
 
     def _fail_user(self, fn, why, tb=""):
