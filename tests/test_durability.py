@@ -477,7 +477,7 @@ def test_a_run_refused_at_its_start_leaves_the_file_and_the_recording_alone(tmp_
     sim.run(0.5).save(tmp_path / "prev.csv")
     before = (tmp_path / "prev.csv").read_bytes()
     rec0, t0 = sim.recording, sim.t
-    for spoil in (lambda: setattr(sim, "obstacles", ["bad"]),
+    for spoil in (lambda: sim.obstacles.append("bad"),        # (a set one is refused at once)
                   lambda: sim.gains.__setitem__("proj1", ("x", "y"))):
         spoil()
         with pytest.raises(ValueError):

@@ -438,3 +438,25 @@ def test_a_failing_laws_message_says_where_and_what(tmp_path, compile):
         sim.run(0.004)
         assert sim.mode == "float"
         assert why in sim.events[-1][1].splitlines()[0], sim.events[-1][1]
+
+
+def test_steps_join_into_the_recording_of_one_run():
+    """sim.recording is joined when read (each step re-joined the whole recording: 0.47 ms
+    a step at 2k rows, 1.04 ms at 12k); it is the same as one run's, and reset clears it."""
+    a, b = pumasim.Simulator("puma3"), pumasim.Simulator("puma3")
+    for s in (a, b):
+        s.set_mode("proj2")
+    for _ in range(40):
+        a.step()
+    mid = a.recording
+    assert len(mid) == 40
+    for _ in range(10):
+        a.step()
+    rec = b.run(0.1)
+    np.testing.assert_array_equal(a.recording.mode, rec.mode)
+    for f in ("t", "q", "dq", "tau", "x"):      # (a step's t is the last one's + dt: t
+        np.testing.assert_allclose(getattr(a.recording, f), getattr(rec, f),   # rounds
+                                   rtol=0, atol=1e-12)                          # apart)
+    assert len(mid) == 40                       # (a piece read before is not changed)
+    a.reset()
+    assert a.recording is None

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal as _signal
+import _signal as _csignal      # (the same calls without the enum conversions: 4x faster)
 import threading as _threading
 
 __all__ = ["raise_is_safe", "redeliver", "signals_held", "interrupts_when_safe",
@@ -114,8 +115,8 @@ class signals_held:
     first-class function argument by calling back into Python (llvmlite), and an exception
     raised by a handler in there crashed the interpreter (SIGSEGV, once in about 50 Ctrl-C's
     of a scripted gather). Only the main thread receives signals; elsewhere, and for
-    handlers that act in C (SIG_DFL, SIG_IGN), this does nothing. Costs about 12 us a
-    call on a 2-core VM (getsignal and signal are system calls)."""
+    handlers that act in C (SIG_DFL, SIG_IGN), this does nothing. Costs a few us a call
+    (getsignal and signal are system calls)."""
 
     __slots__ = ("old", "pending")
 
@@ -123,12 +124,12 @@ class signals_held:
         self.old, self.pending = [], []
         if _threading.current_thread() is _threading.main_thread():
             for sig in _HELD:
-                h = _signal.getsignal(sig)
+                h = _csignal.getsignal(sig)
                 if getattr(h, "__func__", None) is signals_held._hold:
                     continue            # inside another hold already: it waits there
                 if callable(h):
                     with contextlib.suppress(ValueError, OSError):
-                        _signal.signal(sig, self._hold)
+                        _csignal.signal(sig, self._hold)
                         self.old.append((sig, h))
         return self
 
@@ -139,9 +140,9 @@ class signals_held:
         now = {}
         for sig, h in self.old:
             with contextlib.suppress(ValueError, OSError):
-                cur = _signal.getsignal(sig)
+                cur = _csignal.getsignal(sig)
                 if cur == self._hold:         # still ours: put the old one back
-                    _signal.signal(sig, h)
+                    _csignal.signal(sig, h)
                     cur = h
                 now[sig] = cur                # (a handler set inside the block stays)
         for signum, _ in self.pending:        # as if it had come now (raises, typically)

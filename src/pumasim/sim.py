@@ -586,6 +586,18 @@ class Simulator:
     dq = _joint_vec("dq", doc="joint rates (n,), rad/s")
     dq_bound = _scalar("dq_bound", 0.0, doc="joint speed (rad/s) beyond which a run diverged")
     t = _scalar("t", -T_MAX, T_MAX, lo_open=False, doc="simulated time (s), |t| <= T_MAX")
+    @property
+    def recording(self):
+        """Everything run since the last reset (None before the first run); the runs'
+        pieces are joined when this is read."""
+        if len(self._pieces) > 1:
+            self._pieces[:] = [Recording.concatenate(self._pieces)]
+        return self._pieces[0] if self._pieces else None
+
+    @recording.setter
+    def recording(self, rec):
+        self._pieces = [] if rec is None else [rec]
+
     obstacles = property(lambda self: self._obstacles,
                          lambda self, v: setattr(self, "_obstacles", _checked_obstacles(v)),
                          doc="pfmove's spheres: a list of (centre(3), radius), world, m")
@@ -1375,8 +1387,7 @@ class Simulator:
         if msg is not None:
             rec.meta["error"] = msg
         if keep and in_memory:
-            self.recording = rec if self.recording is None else \
-                Recording.concatenate([self.recording, rec])
+            self._pieces.append(rec)        # (joined when read: a loop of step() was O(n^2))
         if stream is not None and stop is not None and done == 0:
             stream.discard()            # stopped before a tick: nothing to save, FILE alone
         elif stream is not None:
