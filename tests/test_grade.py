@@ -39,6 +39,33 @@ def proj3(state):
     return state.G[:2]
 '''
 
+# proj1 and proj3 as CORRECT's; proj2 never returns
+HANGS_IN_PROJ2 = '''
+import os
+import signal
+
+import numpy as np
+
+def proj1(state):
+    return -state.kp * (state.q - state.qd) - state.kv * (state.dq - state.dqd) + state.G
+
+def proj2(state):
+    while True:
+        pass
+    return state.G
+
+def proj3(state):
+    F = -state.kp * (state.x - state.xd) - state.kv * (state.dx - state.dxd)
+    return state.J.T @ F + state.G
+'''
+
+STILL = """
+def proj1(state):
+    return state.G          # holds the arm where it is
+
+proj2 = proj3 = proj1
+"""
+
 BADLY_TUNED = '''
 def proj2(state):     # kp / 10, kv * 0.3: lags the circle by centimetres
     F = -0.1 * state.kp * (state.x - state.xd) - 0.3 * state.kv * (state.dx - state.dxd)
@@ -64,11 +91,26 @@ def test_builtin_laws_pass_every_criterion(builtin):
     assert "proj2  max position error" in text and text.endswith("score 16 / 16: PASS")
 
 
-def test_example_laws_pass():
-    g = gr.grade_file(ROOT / "examples" / "my_laws.py")
-    assert g.passed
+def test_example_laws_pass_their_task_and_pass_means_the_pass_mark(tmp_path):
+    """my_laws.py defines proj2 alone: graded on proj2 it passes. On all three tasks it has 6
+    of the 16 points: no PASS at the default pass mark, full marks (it said PASS), unless the
+    criteria file states a lower one."""
+    laws = ROOT / "examples" / "my_laws.py"
+    assert gr.grade_file(laws, tasks=["proj2"]).passed
+    g = gr.grade_file(laws, keep_recordings=True)
     st = {t.task: t.status for t in g.tasks}
     assert st == {"proj1": "missing", "proj2": "ok", "proj3": "missing"}
+    assert not g.passed and gr.table(g).endswith("score 6 / 16: FAIL (pass mark 16)")
+    assert gr.gradescope(g)["output"].endswith("score 6 / 16: FAIL (pass mark 16)")
+    text = (ROOT / "src/pumasim/data/grading/criteria.toml").read_text()
+    lenient = tmp_path / "lenient.toml"
+    lenient.write_text("pass_fraction = 0.375\n" + text)
+    g6 = gr.grade_file(laws, lenient)
+    assert g6.passed and gr.table(g6).endswith("score 6 / 16: PASS (pass mark 6)")
+    # the HTML page says "not submitted" for the tasks the file does not define
+    page = gr.write_html(g, tmp_path / "html").read_text()
+    assert page.count("<td>not submitted</td>") == 9 and "- turns" not in page
+    assert "<td>fail</td>" not in page and "proj2.png" in page
     # asked for explicitly, a task the file does not define fails
     g = gr.grade_file(ROOT / "examples" / "my_laws.py", tasks=["proj2", "proj3"])
     assert not g.passed and g.tasks[1].reason == "no proj3 law in the file"
@@ -96,7 +138,9 @@ def test_a_folder_of_submissions_in_parallel(tmp_path, capsys):
     carol = {r["measure"]: r for r in res[2]["tasks"][1]["rows"]}
     assert carol["max_position_error"]["value"] > 0.05 and not carol["max_position_error"][
         "passed"]
-    assert carol["max_torque_ratio"]["passed"]
+    # within the torque limit, but not counted: the tip did not track the circle
+    assert not carol["max_torque_ratio"]["counted"] and carol["max_torque_ratio"]["note"] == \
+        "the tip did not track the path"
 
 
 def test_notebook_submission(tmp_path):
@@ -126,7 +170,9 @@ def test_outputs_json_html_gradescope(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "proj2  max position error" in out and "FAIL" in out
     r = json.loads(gs.read_text())
-    assert set(r) >= {"score", "tests"} and r["score"] == 1.0
+    assert set(r) >= {"score", "tests"} and r["score"] == 0
+    torque = next(t for t in r["tests"] if t["name"] == "proj2: torques within limits")
+    assert torque["output"].endswith("not counted: the tip did not track the path")
     assert {t["name"] for t in r["tests"]} == {
         "proj2: max position error", "proj2: RMS position error", "proj2: max alpha error",
         "proj2: torques within limits"}
@@ -134,7 +180,7 @@ def test_outputs_json_html_gradescope(tmp_path, capsys):
     assert sum(t["max_score"] for t in r["tests"]) == 6
     d = json.loads(js.read_text())
     assert d["passed"] is False and d["tasks"][0]["task"] == "proj2"
-    page = (hd / "index.html").read_text()
+    page = (hd / "index.html").read_text()      # (graded in a worker process)
     assert "proj2.png" in page and (hd / "proj2.png").stat().st_size > 10000
     assert main(["grade", "--builtin", "--task", "proj1"]) == 0
 
@@ -155,6 +201,144 @@ def test_criteria_file(tmp_path, builtin):
     with pytest.raises(gr.CriteriaError, match=r"a target needs a tol"):
         gr.load_criteria(bad)
     assert gr.load_criteria()["tasks"] == ["proj1", "proj2", "proj3"]
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("points = 2", "points = -2", r"proj1\.criterion 1\.points: must be a number of points > 0, "
+                                  r"got -2"),
+    ('robot = "puma3"', 'robot = "puma33"', r"robot: unknown robot 'puma33'; accepted: .*puma3"),
+    ('robot = "puma3"', 'robot = "puma560"', r"robot: the tasks need a planar arm"),
+    ('robot = "puma3"', 'robot = "rrr"', r"robot: 'rrr' cannot do the tasks: goal x = "
+                                         r"\[0\.8, 0\.35, 0\.0\] is unreachable"),
+    ("friction = true", "fricton = false", r"unknown key 'fricton' \(did you mean 'friction'\?\); "
+                                           r"accepted: robot, friction, torque_limits"),
+    ("friction = true", 'friction = "no"', r"friction: must be true or false, got 'no'"),
+    ("skip = 1.0", "skp = 1.0", r"proj2: unknown key 'skp' \(did you mean 'skip'\?\)"),
+    ("skip = 1.0", "skip = 6.0", r"proj2\.skip: must be a number of seconds in "
+                                 r"\[0, duration = 6\)"),
+    ('unit = "m"\npoints = 2', 'unit = "m"\npoint = 2', r"proj1\.criterion 1: unknown key 'point'"),
+    ("tasks = [", "pass_fraction = 1.5\ntasks = [", r"pass_fraction: must be a fraction of the "
+                                                   r"points in \(0, 1\], got 1\.5"),
+    ("dt = 0.002", "dt = 0", r"dt: dt must be a servo period"),
+    ("max = 0.025", "max = nan", r"proj2\.criterion 1\.max: must be a finite number, got nan"),
+])
+def test_the_criteria_file_is_checked_when_it_loads(tmp_path, old, new, message):
+    """Every key and value: a bad one is refused when the file loads, naming it and what is
+    accepted (not: 'points = -2' giving 'score 0 / 0: PASS', an unknown robot failing every
+    student, a misspelt key ignored)."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text((ROOT / "src/pumasim/data/grading/criteria.toml").read_text().replace(
+        old, new, 1))
+    with pytest.raises(gr.CriteriaError, match=message):
+        gr.load_criteria(bad)
+
+
+def test_a_bad_criteria_file_is_a_usage_error(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text((ROOT / "src/pumasim/data/grading/criteria.toml").read_text().replace(
+        'robot = "puma3"', 'robot = "puma33"'))
+    assert main(["grade", "--builtin", "--criteria", str(bad)]) == 2
+    assert "robot: unknown robot 'puma33'" in capsys.readouterr().err
+
+
+def test_a_motionless_arm_earns_nothing(tmp_path):
+    """Holding the arm still (or letting it fall) passes the alpha and torque criteria
+    trivially: they count only when the task's position criteria pass (it scored 4 / 16)."""
+    p = tmp_path / "still.py"
+    p.write_text(STILL)
+    g = gr.grade_file(p)
+    assert g.score == 0 and not g.passed
+    rows = {(r.task, r.measure): r for t in g.tasks for r in t.rows}
+    for key in [("proj1", "final_alpha_error"), ("proj2", "max_alpha_error"),
+                ("proj2", "max_torque_ratio"), ("proj3", "max_torque_ratio")]:
+        r = rows[key]
+        assert not r.counted and r.points == 0 and r.note == "the tip did not track the path"
+    assert rows["proj2", "max_alpha_error"].value == 0
+    assert "max alpha error                     0 rad              <= 0.1 rad          not " \
+           "counted: the tip did not track the path" in gr.table(g)
+    # proj3's profile is not fitted to an arm that did not move (it said tf 60 s, tb 30 s)
+    for m in ("fitted_tf", "fitted_tb"):
+        assert math.isnan(rows["proj3", m].value)
+        assert rows["proj3", m].note.startswith("the tip did not go round the circle (0.00 turns")
+    assert "FAIL: the tip did not go round the circle" in gr.table(g)
+    p.write_text("import numpy as np\n\ndef proj2(state):\n    return np.zeros(3)\n")
+    assert gr.grade_file(p, tasks=["proj2"]).score == 0          # the arm falls: it was 2 / 6
+    # a task without a position criterion: its torque criterion counts
+    only = tmp_path / "torque.toml"
+    only.write_text('tasks = ["proj2"]\n[proj2]\nstart = "circle"\nduration = 1.0\nskip = 0.5\n'
+                    '[[proj2.criterion]]\nmeasure = "max_torque_ratio"\nmax = 0.99\n')
+    p.write_text(STILL)
+    assert gr.grade_file(p, only).score == 1
+
+
+def test_a_task_that_hangs_loses_its_own_points_only(tmp_path, capsys):
+    """`pumasim grade sub.py --timeout T --gradescope gs.json`: a law that never returns
+    fails its own task as timed out; the tasks before and after it (in a new process) are
+    graded (it gave 0 / 16, every task 'timed out')."""
+    sub = tmp_path / "sub.py"
+    sub.write_text(HANGS_IN_PROJ2)
+    gs = tmp_path / "gs.json"
+    assert main(["grade", str(sub), "--timeout", "25", "--gradescope", str(gs)]) == 1
+    out = capsys.readouterr().out
+    assert "proj2: failed: timed out after 25 s" in out
+    assert "score 10 / 16: FAIL" in out
+    r = json.loads(gs.read_text())
+    assert r["score"] == 10
+    by_task = {}
+    for t in r["tests"]:
+        by_task.setdefault(t["name"].split(":")[0], []).append(t)
+    assert all(t["score"] == t["max_score"] for t in by_task["proj1"] + by_task["proj3"])
+    assert all(t["output"] == "failed: timed out after 25 s" for t in by_task["proj2"])
+
+
+def test_a_law_that_ends_the_process_fails_its_task(tmp_path):
+    """Graded without --timeout: a law calling os._exit(0) left no output, no Gradescope file
+    and exit status 0 (an autograder's success). Now its task fails with the reason, as does
+    one whose process is killed, and the others are graded."""
+    import subprocess
+    import sys
+    sub = tmp_path / "sub.py"
+    sub.write_text(HANGS_IN_PROJ2.replace(
+        "    return -state.kp", "    os._exit(0)\n    return -state.kp").replace(
+        "    while True:\n        pass\n", "    os.kill(os.getpid(), signal.SIGKILL)\n"))
+    gs = tmp_path / "gs.json"
+    p = subprocess.run([sys.executable, "-c", "import sys; from pumasim.cli import main; "
+                        "sys.exit(main(sys.argv[1:]))", "grade", str(sub), "--gradescope",
+                        str(gs)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert p.returncode == 1, p.stdout + p.stderr
+    assert "proj1: failed: the law ended the process (os._exit / sys.exit), status 0" in \
+        p.stdout                  # (it ended with an empty reason: "exited with status 0: ")
+    assert "proj2: failed: the grading process was killed by SIGKILL (a crash, or out of " \
+           "memory)" in p.stdout
+    r = json.loads(gs.read_text())
+    assert r["score"] == 6 and r["output"].endswith("score 6 / 16: FAIL (pass mark 16)")
+    assert all(t["score"] == t["max_score"] for t in r["tests"] if t["name"].startswith("proj3"))
+
+
+def test_usage_and_load_errors_name_the_file_and_cell(tmp_path, capsys):
+    assert main(["grade", str(tmp_path / "nofile.py")]) == 2      # (was a 13-row FAIL table)
+    cap = capsys.readouterr()
+    assert f"no submission file {str(tmp_path / 'nofile.py')!r}" in cap.err and cap.out == ""
+    assert main(["grade", str(tmp_path / "nofile.py"), "--jobs", "0"]) == 2
+    assert "--jobs must be a number of processes >= 1, got 0" in capsys.readouterr().err
+    nb = tmp_path / "broken.ipynb"
+    nb.write_text('{"cells": [')
+    g = gr.grade_file(nb)
+    assert f"{nb}: not a Jupyter notebook (not valid JSON: Expecting value" in g.error
+    cells = [{"cell_type": "markdown", "source": "# proj2"},
+             {"cell_type": "code", "source": "import numpy as np\n"},
+             {"cell_type": "code", "source": "def proj2(s):\n    return s.G\nx = undefined + 1\n"}]
+    nb = tmp_path / "student.ipynb"
+    nb.write_text(json.dumps({"cells": cells, "nbformat": 4, "nbformat_minor": 5,
+                              "metadata": {}}))
+    g = gr.grade_file(nb)
+    assert f"{nb} failed to import: NameError: name 'undefined' is not defined (cell 3, " \
+           f"line 3)" in g.error and "_nb.py" not in g.error
+    cells[2]["source"] = "def proj2(s):\n    return s.G +\n"
+    nb.write_text(json.dumps({"cells": cells, "nbformat": 4, "nbformat_minor": 5,
+                              "metadata": {}}))
+    g = gr.grade_file(nb)
+    assert f"{nb} failed to import: SyntaxError: invalid syntax (cell 3, line 2)" in g.error
 
 
 def test_broken_submissions(tmp_path):
@@ -229,3 +413,7 @@ def test_one_submission_with_a_timeout_is_graded_apart_and_a_hang_still_scores(t
     assert "--timeout must be a number of seconds > 0, got 0" in capsys.readouterr().err
     assert main(["grade", "--builtin", "--timeout", "60"]) == 2
     assert "--timeout is for submission files" in capsys.readouterr().err
+    # --html works apart too: the worker saves the recordings
+    assert main(["grade", str(good), "--task", "proj2", "--timeout", "120", "--html",
+                 str(tmp_path / "html")]) == 0
+    assert (tmp_path / "html" / "proj2.png").stat().st_size > 10000

@@ -188,3 +188,26 @@ def test_puma3_check_uses_its_dh_names():
     assert {"a2", "d4", "a3", "d2", "d3"} <= {str(s) for s in d.params}
     r = S.check("puma3", "F", d.F)
     assert r.ok
+
+
+def test_check_command_reads_an_answer_with_numbers(tmp_path, capsys, monkeypatch):
+    """`pumasim check`: an argument is a file only if it names one (or looks like a file
+    name: answer.txt); a matrix with numbers in it ('0.4115*c1', which it took for a file
+    name: 'no answer file', exit 2) is the answer, as for symbolic.check."""
+    from pumasim.cli import main
+    monkeypatch.chdir(tmp_path)
+    F = "[[0.4115*c1 + 0.4331*s12 + 0.055*s123], [-0.4115*s1 + 0.4331*c12 + 0.055*c123], " \
+        "[q1 + q2 + q3]]"
+    assert S.check("rrr", "F", F).ok
+    assert main(["check", "rrr", "F", F]) == 0
+    J = SEED["J"]
+    for short, long in [("L1", "0.4115"), ("L2", "0.4331"), ("L3", "0.055"),
+                        ("c123", "cos(q_1 + q_2 + q_3)"), ("s123", "sin(q_1 + q_2 + q_3)"),
+                        ("c12", "cos(q_1 + q_2)"), ("s12", "sin(q_1 + q_2)")]:
+        J = J.replace(short, long)
+    assert len(J) > 255 and main(["check", "rrr", "J", J]) == 0     # (no 'name too long')
+    capsys.readouterr()
+    assert main(["check", "rrr", "F", "answer.txt"]) == 2
+    assert "no answer file 'answer.txt'" in capsys.readouterr().err
+    (tmp_path / "my.answer").write_text(F)                 # a file by any name is read
+    assert main(["check", "rrr", "F", "my.answer"]) == 0

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import re
 import sys
 from pathlib import Path
 
@@ -32,14 +34,22 @@ def _cmd_derive(a):
     return 0
 
 
+# the suffixes of an answer file: a word with one of them that names no file is refused as a
+# missing file (not read as a matrix)
+ANSWER_SUFFIXES = (".txt", ".py", ".json", ".tex", ".md", ".m", ".csv")
+
+
 def _read_answer(text):
+    """The answer: stdin for '-', the file if ``text`` names one, else the text itself (a
+    matrix such as '[[0.4115*c1, ...]]'). A path-like word with an answer file's suffix that
+    names no file is an error."""
     if text == "-":
         return sys.stdin.read()
-    p = Path(text)
-    if p.suffix or p.exists():
-        if not p.is_file():
-            raise FileNotFoundError(f"no answer file {text!r}")
-        return p.read_text()
+    if os.path.isfile(text):                       # (False, not an error, for a long text)
+        return Path(text).read_text()
+    if os.path.splitext(text)[1].lower() in ANSWER_SUFFIXES and \
+            re.fullmatch(r"[\w./\\~:-]+", text):
+        raise FileNotFoundError(f"no answer file {text!r}")
     return text                                    # the matrix itself on the command line
 
 
@@ -50,20 +60,24 @@ def _cmd_check(a):
     return 0 if res.ok else 1
 
 
-def _cmd_grade(a):
-    from . import grade as gr
-    from .recording import write_text
-    tasks = [t.strip() for t in a.task.split(",") if t.strip()] if a.task else None
-    crit = gr.load_criteria(a.criteria)
+def _grade_files(a, crit, tasks):
+    """The submissions to grade (None: the built-in laws), the arguments checked."""
     for t in tasks or ():
         if t not in crit["task"]:
-            raise ValueError(f"--task {t!r}: not a task of the criteria ({', '.join(crit['task'])})")
-    files = list(a.submissions)
-    if a.builtin:
-        files = [None] + files
+            raise ValueError(f"--task {t!r}: not a task of the criteria "
+                             f"({', '.join(crit['task'])})")
+    files = ([None] if a.builtin else []) + list(a.submissions)
     if not files:
         raise ValueError("give one or more submissions (law files .py or notebooks .ipynb), "
                          "or --builtin for the built-in laws")
+    if None in files and len(files) > 1:
+        raise ValueError("--builtin grades the built-in laws alone")
+    if a.jobs is not None and a.jobs < 1:
+        raise ValueError(f"--jobs must be a number of processes >= 1, got {a.jobs}")
+    missing = [f for f in files if f is not None and not os.path.isfile(f)]
+    if missing:
+        raise FileNotFoundError(f"no submission file {missing[0]!r}" + (
+            f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
     if len(files) > 1 and (a.gradescope or a.html):
         raise ValueError("--gradescope and --html grade one submission at a time")
     if a.timeout is not None and not (0 < a.timeout < math.inf):
@@ -71,30 +85,39 @@ def _cmd_grade(a):
     if a.timeout is not None and files == [None]:
         raise ValueError("--timeout is for submission files: --builtin grades the built-in "
                          "laws in this process")
-    if len(files) == 1:
-        if a.timeout is not None and files[0] is not None:
-            # in a process of its own, as several submissions are: a law that hangs fails
-            # with the reason, and the results (Gradescope's too) are still written
-            if a.html:
-                raise ValueError("--html grades in this process (it draws the recordings): "
-                                 "leave out --timeout, or grade without --html")
-            g = gr.grade_many(files, a.criteria, tasks, jobs=1, timeout=a.timeout)[0]
-            results = [g]
-        else:
-            g = gr.grade_file(files[0], crit, tasks, keep_recordings=bool(a.html))
-            results = [g.as_dict()]
-        print(gr.table(g))
-        if a.html:
-            page = gr.write_html(g, a.html)
-            print(f"wrote {page}")
-        if a.gradescope:
-            write_text(a.gradescope, json.dumps(gr.gradescope(g), indent=2))
-            print(f"wrote {a.gradescope}")
+    return files
+
+
+def _write_one(a, g):
+    """One submission's table, and its --html and --gradescope files."""
+    from . import grade as gr
+    from .recording import write_text
+    print(gr.table(g))
+    if a.html:
+        print(f"wrote {gr.write_html(g, a.html)}")
+    if a.gradescope:
+        write_text(a.gradescope, json.dumps(gr.gradescope(g), indent=2))
+        print(f"wrote {a.gradescope}")
+
+
+def _cmd_grade(a):
+    from . import grade as gr
+    from .recording import write_text
+    tasks = [t.strip() for t in a.task.split(",") if t.strip()] if a.task else None
+    crit = gr.load_criteria(a.criteria)
+    files = _grade_files(a, crit, tasks)
+    if files == [None]:
+        grades = [gr.grade_file(None, crit, tasks, keep_recordings=bool(a.html))]
     else:
-        if None in files:
-            raise ValueError("--builtin grades the built-in laws alone")
-        results = gr.grade_many(files, a.criteria, tasks, jobs=a.jobs,
-                                timeout=300.0 if a.timeout is None else a.timeout)
+        # each submission in worker processes: a law that hangs, crashes or ends its process
+        # fails its task only, and the results (Gradescope's too) are still written
+        grades = gr.grade_apart(files, a.criteria, tasks, jobs=a.jobs,
+                                timeout=300.0 if a.timeout is None else a.timeout,
+                                keep_recordings=bool(a.html))
+    results = [g.as_dict() for g in grades]
+    if len(grades) == 1:
+        _write_one(a, grades[0])
+    else:
         print(gr.summary_table(results))
     if a.json:
         write_text(a.json, json.dumps(results[0] if len(results) == 1 else results, indent=2))
@@ -134,7 +157,6 @@ def add_subcommands(sub):
     s.add_argument("--gradescope", help="write Gradescope's results.json")
     s.add_argument("--jobs", type=int, default=None, help="parallel processes (default: CPUs)")
     s.add_argument("--timeout", type=float, default=None,
-                   help="seconds per submission, each graded in a process of its own (several "
-                   "submissions: default 300; one: given, it too runs apart, and a law that "
-                   "hangs fails with the reason)")
+                   help="seconds a task may run (and the file take to load) in its worker "
+                   "process before it fails as timed out (default 300)")
     s.set_defaults(fn=_cmd_grade)

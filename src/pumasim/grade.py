@@ -5,10 +5,11 @@ A submission is a law file (functions named after the modes, as for
 ``Simulator.load_controller``) or a Jupyter notebook defining them (its code cells run with
 plotting and display calls harmless). Each task runs in a fresh simulator of the course robot
 (puma3, friction and torque limits on); a task whose law the submission does not define is
-"not submitted" (it scores nothing; it fails the grade only when asked for by ``tasks=`` or
-``--task``). A law that raises, returns NaN or the wrong shape fails its task with the reason,
-and grading goes on. Criteria (measure, bound, points) live in a TOML file:
-``data/grading/criteria.toml`` is the course's (documented in docs/teaching.md).
+"not submitted" (it scores nothing). A law that raises, returns NaN or the wrong shape fails
+its task with the reason, and grading goes on. :func:`grade_apart` grades in worker processes,
+so that a law that hangs, crashes or ends its process fails its own task only. Criteria
+(measure, bound, points, the pass mark) live in a TOML file: ``data/grading/criteria.toml`` is
+the course's (documented in docs/teaching.md).
 
 >>> g = grade_file(None, tasks=["proj2"])        # the built-in laws
 >>> g.passed, [round(r.value, 4) for r in g.tasks[0].rows][:2]
@@ -16,11 +17,16 @@ and grading goes on. Criteria (measure, bound, points) live in a TOML file:
 """
 from __future__ import annotations
 
+import difflib
 import html
 import json
 import math
 import os
+import signal
+import subprocess
 import sys
+import tempfile
+import time
 import tomllib
 import traceback
 from dataclasses import dataclass, field
@@ -29,14 +35,19 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["load_criteria", "grade_file", "grade_many", "Grade", "TaskResult", "Row",
-           "MEASURES", "gradescope", "summary_table"]
+__all__ = ["load_criteria", "grade_file", "grade_apart", "grade_many", "Grade", "TaskResult",
+           "Row", "MEASURES", "POSITION_MEASURES", "GATED_MEASURES", "gradescope",
+           "summary_table"]
 
 TASKS = ("proj1", "proj2", "proj3")
 
 
 class CriteriaError(ValueError):
     """A criteria file breaks a rule (the message names the field)."""
+
+
+class NoValue(Exception):
+    """A measure that has no value for this run (the message says why)."""
 
 
 # -- measures: one function per name, (recording, context) -> float --------------------------
@@ -71,10 +82,15 @@ def _lspb(t, tb, tf, total):
 
 def _fit_lspb(rec, ctx):
     """(tb, tf) of the parabolic-blend profile that best fits the tip's angle on the circle
-    (least squares over the whole run; three turns)."""
+    (least squares over the whole run; three turns). NoValue when the tip went less than a
+    tenth of a turn round: a fit to an arm that did not move is meaningless."""
+    t, th = _tip_angle(rec)
+    most = float(np.max(np.abs(th))) / (2 * math.pi)
+    if most < 0.1:
+        raise NoValue(f"the tip did not go round the circle ({most:.2f} turns at most): "
+                      f"nothing to fit")
     if "lspb_fit" not in ctx:
         from scipy.optimize import least_squares
-        t, th = _tip_angle(rec)
         total = 2 * math.pi * ctx.get("revolutions", 3)
         fit = least_squares(lambda p: _lspb(t, p[0], p[1], total) - th, x0=[4.0, 19.0],
                             bounds=([0.05, 1.0], [30.0, 60.0]))
@@ -143,16 +159,92 @@ def m_fitted_tb(rec, ctx):
 
 
 MEASURES = {k[2:]: v for k, v in dict(globals()).items() if k.startswith("m_")}
+# the measures that say the tip followed its path, and those a motionless arm passes (alpha
+# stays put, no torque): these count only when every position criterion of the task passes
+POSITION_MEASURES = frozenset({"final_position_error", "settle_time", "max_position_error",
+                               "rms_position_error"})
+GATED_MEASURES = frozenset({"final_alpha_error", "max_alpha_error", "max_torque_ratio"})
+NOT_TRACKED = "the tip did not track the path"
 
 
 # -- criteria ----------------------------------------------------------------------------------
+
+TOP_KEYS = ("robot", "friction", "torque_limits", "dt", "tasks", "pass_fraction") + TASKS
+TASK_KEYS = ("start", "duration", "skip", "criterion")
+CRITERION_KEYS = ("name", "measure", "max", "min", "target", "tol", "tol_m", "unit", "points")
+# the numbers of a criterion: (what it must be, the test)
+_NUMBERS = {"max": ("a finite number", math.isfinite), "min": ("a finite number", math.isfinite),
+            "target": ("a finite number", math.isfinite),
+            "tol": ("a number > 0", lambda v: 0 < v < math.inf),
+            "tol_m": ("a distance > 0 (m)", lambda v: 0 < v < math.inf),
+            "points": ("a number of points > 0", lambda v: 0 < v < math.inf)}
+
 
 def _cerr(where, msg):
     raise CriteriaError(f"{where}: {msg}")
 
 
+def _check_keys(where, table, accepted):
+    for k in table:
+        if k not in accepted:
+            near = difflib.get_close_matches(k, accepted, 1)
+            _cerr(where, f"unknown key {k!r}" + (f" (did you mean {near[0]!r}?)" if near else "")
+                  + f"; accepted: {', '.join(accepted)}")
+
+
+def _number(where, v, rule, ok):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not ok(v):
+        _cerr(where, f"must be {rule}, got {v!r}")
+    return float(v)
+
+
+def _flag(source, data, key):
+    v = data.get(key, True)
+    if not isinstance(v, bool):
+        _cerr(f"{source}: {key}", f"must be true or false, got {v!r}")
+    return v
+
+
+def _check_robot(source, name):
+    """The course robot's name, if it loads, has the tasks' planar x = (x, y, alpha) and
+    reaches the circle's start."""
+    from .robot import robot
+    from .sim import proj1_goal
+    if not isinstance(name, str):
+        _cerr(f"{source}: robot", f"must be a robot name or model file, got {name!r}")
+    try:
+        r = robot(name)
+    except (ValueError, LookupError, OSError) as e:
+        _cerr(f"{source}: robot", str(e))
+    if r.model.opspace != "planar":
+        _cerr(f"{source}: robot", f"the tasks need a planar arm, x = (x, y, alpha); {name!r} "
+                                  f"has x = ({', '.join(r.x_names)})")
+    try:
+        proj1_goal(r)
+    except ValueError as e:
+        _cerr(f"{source}: robot", f"{name!r} cannot do the tasks: {e}")
+    return name
+
+
+def _check_dt(source, v):
+    from .sim import check_dt
+    try:
+        return float(check_dt(v))
+    except ValueError as e:
+        _cerr(f"{source}: dt", str(e))
+
+
+def _task_list(source, v):
+    if not isinstance(v, list) or not v or not all(isinstance(t, str) and t in TASKS
+                                                   for t in v) or len(set(v)) != len(v):
+        _cerr(f"{source}: tasks", f"must be a list of distinct tasks among {list(TASKS)}, got "
+                                  f"{v!r}")
+    return list(v)
+
+
 def load_criteria(path=None) -> dict:
-    """Read and validate a criteria file (default: the course's)."""
+    """Read and validate a criteria file (default: the course's): every key and value, with
+    an error naming the key and what it accepts."""
     if path is None:
         res = resources.files("pumasim.data") / "grading" / "criteria.toml"
         text, source = res.read_text(), "criteria.toml (the course's)"
@@ -165,47 +257,55 @@ def load_criteria(path=None) -> dict:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise CriteriaError(f"{source}: not valid TOML: {e}") from None
-    out = {"source": source, "robot": data.get("robot", "puma3"),
-           "friction": bool(data.get("friction", True)),
-           "torque_limits": bool(data.get("torque_limits", True)),
-           "dt": float(data.get("dt", 0.002)), "tasks": list(data.get("tasks", TASKS)),
-           "task": {}}
-    for t in out["tasks"]:
-        if t not in TASKS:
-            _cerr(f"{source}: tasks", f"{t!r} is not one of {list(TASKS)}")
-        spec = data.get(t)
-        if not isinstance(spec, dict):
-            _cerr(source, f"missing table [{t}]")
-        start = spec.get("start", "rest")
-        if start not in ("rest", "circle"):
-            _cerr(f"{source}: {t}.start", f"must be 'rest' (q = 0) or 'circle', got {start!r}")
-        dur = spec.get("duration")
-        if not isinstance(dur, (int, float)) or not 0 < dur <= 600:
-            _cerr(f"{source}: {t}.duration", f"must be a number of seconds in (0, 600], got "
-                                             f"{dur!r}")
-        crits = []
-        for i, c in enumerate(spec.get("criterion", []), start=1):
-            where = f"{source}: {t}.criterion {i}"
-            if c.get("measure") not in MEASURES:
-                _cerr(where + ".measure", f"must be one of {sorted(MEASURES)}, got "
-                                          f"{c.get('measure')!r}")
-            bounds = [k for k in ("max", "min", "target") if k in c]
-            if len(bounds) != 1:
-                _cerr(where, "needs exactly one of max, min or target (with tol)")
-            if "target" in c and "tol" not in c:
-                _cerr(where + ".tol", "a target needs a tol")
-            for k in ("max", "min", "target", "tol", "points", "tol_m"):
-                if k in c and (isinstance(c[k], bool) or not isinstance(c[k], (int, float))):
-                    _cerr(f"{where}.{k}", f"must be a number, got {c[k]!r}")
-            crits.append({"name": str(c.get("name", c["measure"])), "measure": c["measure"],
-                          "unit": str(c.get("unit", "")), "points": float(c.get("points", 1)),
-                          **{k: float(c[k]) for k in ("max", "min", "target", "tol", "tol_m")
-                             if k in c}})
-        if not crits:
-            _cerr(f"{source}: {t}", "has no [[criterion]]")
-        out["task"][t] = {"start": start, "duration": float(dur),
-                          "skip": float(spec.get("skip", 1.0)), "criteria": crits}
+    _check_keys(source, data, TOP_KEYS)
+    out = {"source": source, "robot": _check_robot(source, data.get("robot", "puma3")),
+           "friction": _flag(source, data, "friction"),
+           "torque_limits": _flag(source, data, "torque_limits"),
+           "dt": _check_dt(source, data.get("dt", 0.002)),
+           "pass_fraction": _number(f"{source}: pass_fraction", data.get("pass_fraction", 1),
+                                    "a fraction of the points in (0, 1]",
+                                    lambda v: 0 < v <= 1),
+           "tasks": _task_list(source, data.get("tasks", list(TASKS)))}
+    out["task"] = {t: _load_task(source, t, data.get(t)) for t in out["tasks"]}
     return out
+
+
+def _load_task(source, t, spec):
+    if not isinstance(spec, dict):
+        _cerr(source, f"missing table [{t}]")
+    where = f"{source}: {t}"
+    _check_keys(f"{where}", spec, TASK_KEYS)
+    start = spec.get("start", "rest")
+    if start not in ("rest", "circle"):
+        _cerr(f"{where}.start", f"must be 'rest' (q = 0) or 'circle', got {start!r}")
+    dur = _number(f"{where}.duration", spec.get("duration"),
+                  "a number of seconds in (0, 600]", lambda v: 0 < v <= 600)
+    skip = _number(f"{where}.skip", spec.get("skip", 1.0),
+                   f"a number of seconds in [0, duration = {dur:g})", lambda v: 0 <= v < dur)
+    crits = spec.get("criterion", [])
+    if not isinstance(crits, list) or not crits:
+        _cerr(where, f"has no [[criterion]] (tables [[{t}.criterion]])")
+    return {"start": start, "duration": dur, "skip": skip,
+            "criteria": [_load_criterion(f"{where}.criterion {i}", c)
+                         for i, c in enumerate(crits, start=1)]}
+
+
+def _load_criterion(where, c):
+    if not isinstance(c, dict):
+        _cerr(where, f"must be a table, got {c!r}")
+    _check_keys(where, c, CRITERION_KEYS)
+    if c.get("measure") not in MEASURES:
+        _cerr(where + ".measure", f"must be one of {sorted(MEASURES)}, got {c.get('measure')!r}")
+    if len([k for k in ("max", "min", "target") if k in c]) != 1:
+        _cerr(where, "needs exactly one of max, min or target (with tol)")
+    if "target" in c and "tol" not in c:
+        _cerr(where + ".tol", "a target needs a tol")
+    nums = {k: _number(f"{where}.{k}", c[k], *_NUMBERS[k]) for k in _NUMBERS if k in c}
+    for k in ("name", "unit"):
+        if not isinstance(c.get(k, ""), str):
+            _cerr(f"{where}.{k}", f"must be a string, got {c[k]!r}")
+    return {"name": c.get("name", c["measure"]), "measure": c["measure"],
+            "unit": c.get("unit", ""), **nums, "points": nums.get("points", 1.0)}
 
 
 def _bound_text(c):
@@ -236,14 +336,20 @@ class Row:
     measure: str
     value: float
     bound: str
-    passed: bool
+    passed: bool                    # it earned its points
     points: float
     max_points: float
     unit: str = ""
+    note: str = ""                  # why there is no value, or why it does not count
+    counted: bool = True            # False: not counted, the task's position criteria failed
 
     def as_dict(self):
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                 for k, v in self.__dict__.items()}
+
+    @classmethod
+    def from_dict(cls, d):
+        return cls(**{**d, "value": math.nan if d["value"] is None else d["value"]})
 
 
 @dataclass
@@ -262,20 +368,28 @@ class TaskResult:
         return {"task": self.task, "status": self.status, "reason": self.reason,
                 "passed": self.passed, "rows": [r.as_dict() for r in self.rows]}
 
+    @classmethod
+    def from_dict(cls, d, recording=None):
+        return cls(d["task"], d["status"], d["reason"], [Row.from_dict(r) for r in d["rows"]],
+                   recording)
+
 
 @dataclass
 class Grade:
+    """One submission's result. PASS takes ``pass_fraction`` of the points (the criteria's
+    ``pass_fraction``, default 1: full marks), no error, and every task asked for by name."""
     submission: str
     tasks: list
     required: tuple = ()
     error: str = ""
+    pass_fraction: float = 1.0
 
     @property
     def passed(self):
-        if self.error:
+        if self.error or self.max_score <= 0 or any(
+                t.status == "missing" and t.task in self.required for t in self.tasks):
             return False
-        return all(t.passed for t in self.tasks if t.status != "missing" or
-                   t.task in self.required) and any(t.status != "missing" for t in self.tasks)
+        return self.score >= self.pass_score - 1e-9
 
     @property
     def score(self):
@@ -285,10 +399,14 @@ class Grade:
     def max_score(self):
         return sum(r.max_points for t in self.tasks for r in t.rows)
 
+    @property
+    def pass_score(self):
+        return self.pass_fraction * self.max_score
+
     def as_dict(self):
         return {"submission": self.submission, "passed": self.passed, "score": self.score,
-                "max_score": self.max_score, "error": self.error,
-                "tasks": [t.as_dict() for t in self.tasks]}
+                "max_score": self.max_score, "pass_score": self.pass_score,
+                "error": self.error, "tasks": [t.as_dict() for t in self.tasks]}
 
 
 # -- running -----------------------------------------------------------------------------------
@@ -312,30 +430,90 @@ def _nb_get_ipython():
     return _NoIPython()
 
 
-def notebook_to_py(path, out_dir):
-    """The code cells of a notebook as a law file: magics (%, !) commented out, display(),
-    plt.show() and get_ipython() made harmless, the Agg backend for plots."""
-    nb = json.loads(Path(path).read_text(encoding="utf-8"))
-    cells = nb.get("cells")
-    if cells is None and "worksheets" in nb:                # nbformat 3
+def _read_notebook(path):
+    try:
+        nb = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: not a Jupyter notebook (not valid JSON: {e})") from None
+    cells = nb.get("cells") if isinstance(nb, dict) else None
+    if cells is None and isinstance(nb, dict) and "worksheets" in nb:       # nbformat 3
         cells = [c for w in nb["worksheets"] for c in w.get("cells", [])]
     if not isinstance(cells, list):
         raise ValueError(f"{path}: not a Jupyter notebook (no cells)")
+    return cells
+
+
+_CELL_MARK = "# --- cell "
+
+
+def notebook_to_py(path, out_dir):
+    """The code cells of a notebook as a law file: magics (%, !) commented out, display(),
+    plt.show() and get_ipython() made harmless, the Agg backend for plots. Each cell starts
+    with a line ``# --- cell N`` (N counted from 1 over all cells), which errors are traced
+    back to."""
+    cells = _read_notebook(path)
     parts = ["import matplotlib as _mpl\n_mpl.use('Agg')\n"
              "import matplotlib.pyplot as _plt\n"
              "from pumasim.grade import _nb_display as display, _nb_get_ipython as get_ipython\n"
              "_plt.show = display\n"]
     for i, c in enumerate(cells, start=1):
-        if c.get("cell_type") != "code":
+        if not isinstance(c, dict) or c.get("cell_type") != "code":
             continue
         src = c.get("source", "")
         src = "".join(src) if isinstance(src, list) else str(src)
         lines = ["# " + ln if ln.lstrip().startswith(("%", "!")) else ln
                  for ln in src.splitlines()]
-        parts.append(f"# --- cell {i}\n" + "\n".join(lines) + "\n")
+        parts.append(f"{_CELL_MARK}{i}\n" + "\n".join(lines) + "\n")
     out = Path(out_dir) / (Path(path).stem.replace("-", "_").replace(" ", "_") + "_nb.py")
     out.write_text("\n".join(parts), encoding="utf-8")
     return out
+
+
+def _cell_of(py, line):
+    """'cell N, line L' of line ``line`` of a notebook's law file ('' before the first cell)."""
+    lines = py.read_text(encoding="utf-8").splitlines()[:line]
+    for k in range(len(lines) - 1, -1, -1):
+        if lines[k].startswith(_CELL_MARK):
+            return f"cell {lines[k][len(_CELL_MARK):]}, line {line - k - 1}"
+    return ""
+
+
+def _error_line(exc, py):
+    """The line of ``py`` an import error happened on (None if not in it)."""
+    if isinstance(exc, SyntaxError) and exc.filename == str(py):
+        return exc.lineno
+    frames = [f for f in traceback.extract_tb(exc.__traceback__) if f.filename == str(py)]
+    return frames[-1].lineno if frames else None
+
+
+def _notebook_error(e, nb, py):
+    """An error importing a notebook's code, naming the notebook and the cell (not the
+    temporary law file)."""
+    cause = e.__cause__ or e
+    line = _error_line(cause, py)
+    where = _cell_of(py, line) if line else ""
+    msg = str(e).replace(f" ({py.name}, line {line})", "").replace(str(py), str(nb))
+    msg = f"{msg} ({where})" if where else msg
+    try:
+        return type(e)(msg)                     # (InputError: the simulator's own type)
+    except Exception:                           # pragma: no cover (another constructor)
+        return ValueError(f"{type(e).__name__}: {msg}")
+
+
+def _prepare(path, tmp, crit):
+    """(the law file, the tasks it defines) of a submission (None: the built-in laws)."""
+    if path is None:
+        return None, set(TASKS)
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"no submission file {str(p)!r}")
+    if p.suffix != ".ipynb":
+        return p, _laws_in(p, crit)
+    py = notebook_to_py(p, tmp)
+    try:
+        return py, _laws_in(py, crit)
+    except Exception as e:
+        raise _notebook_error(e, p, py) from None
 
 
 def _start_q(robot, start):
@@ -380,58 +558,64 @@ def _laws_in(path, crit):
     return {n for n in names if n in TASKS}
 
 
-def grade_file(path, criteria=None, tasks=None, keep_recordings=False) -> Grade:
-    """Grade one submission (a law file, a notebook, or None for the built-in laws)."""
-    import tempfile
-    crit = criteria if isinstance(criteria, dict) else load_criteria(criteria)
+def _task_names(crit, tasks):
+    """(the tasks to grade, those asked for by name)."""
     required = tuple(tasks) if tasks else ()
     for t in required:
         if t not in crit["task"]:
             raise CriteriaError(f"task {t!r} is not in the criteria ({crit['source']}); "
                                 f"tasks: {', '.join(crit['task'])}")
-    names = list(required or crit["tasks"])
+    return list(required or crit["tasks"]), required
+
+
+def _reason(e):
+    return f"{type(e).__name__}: {e}"
+
+
+def _failed(t, crit, reason):
+    return TaskResult(t, "failed", reason, _zero_rows(t, crit))
+
+
+def _assemble(label, results, crit, required, error=""):
+    if not error and all(r.status == "missing" for r in results):
+        error = f"the file defines none of {', '.join(r.task for r in results)}"
+    return Grade(label, results, required, error, crit["pass_fraction"])
+
+
+def grade_file(path, criteria=None, tasks=None, keep_recordings=False) -> Grade:
+    """Grade one submission in this process (a law file, a notebook, or None for the
+    built-in laws). A law that never returns hangs it, one that calls ``os._exit`` ends it:
+    :func:`grade_apart` grades in worker processes, which survive both."""
+    crit = criteria if isinstance(criteria, dict) else load_criteria(criteria)
+    names, required = _task_names(crit, tasks)
     label = "built-in laws" if path is None else str(path)
     with tempfile.TemporaryDirectory(prefix="pumasim-grade-") as tmp:
-        laws = None
-        defined = set(TASKS)
-        if path is not None:
-            p = Path(path)
-            try:
-                if not p.is_file():
-                    raise FileNotFoundError(f"no submission file {str(p)!r}")
-                laws = notebook_to_py(p, tmp) if p.suffix == ".ipynb" else p
-                defined = _laws_in(laws, crit)
-            except Exception as e:
-                reason = f"{type(e).__name__}: {e}"
-                return Grade(label, [TaskResult(t, "failed", reason, _zero_rows(t, crit,
-                                                                                reason))
-                                     for t in names], required, error=reason)
-            if not defined & set(names):
-                reason = f"the file defines none of {', '.join(names)}"
-                return Grade(label, [TaskResult(t, "missing", reason,
-                                                _zero_rows(t, crit, "not submitted"))
-                                     for t in names], required, error=reason)
-        results = []
-        for t in names:
-            spec = crit["task"][t]
-            if t not in defined:
-                results.append(TaskResult(t, "missing", f"no {t} law in the file",
-                                          _zero_rows(t, crit, "not submitted")))
-                continue
-            try:
-                rec, reason = _run_task(laws, t, spec, crit)
-            except Exception as e:                       # pragma: no cover (defensive)
-                rec, reason = None, f"{type(e).__name__}: {e}"
-            if reason:
-                results.append(TaskResult(t, "failed", reason, _zero_rows(t, crit, reason),
-                                          rec if keep_recordings else None))
-                continue
-            results.append(TaskResult(t, "ok", "", _measure(rec, t, spec, crit),
-                                      rec if keep_recordings else None))
-    return Grade(label, results, required)
+        try:
+            laws, defined = _prepare(path, tmp, crit)
+        except Exception as e:
+            reason = _reason(e)
+            return _assemble(label, [_failed(t, crit, reason) for t in names], crit, required,
+                             reason)
+        results = [_grade_task(laws, t, defined, crit, keep_recordings) for t in names]
+    return _assemble(label, results, crit, required)
 
 
-def _zero_rows(t, crit, why):
+def _grade_task(laws, t, defined, crit, keep_recordings=False):
+    """One task's result: not submitted, failed with the reason, or measured."""
+    if t not in defined:
+        return TaskResult(t, "missing", f"no {t} law in the file", _zero_rows(t, crit))
+    spec = crit["task"][t]
+    try:
+        rec, reason = _run_task(laws, t, spec, crit)
+    except Exception as e:                       # pragma: no cover (defensive)
+        rec, reason = None, _reason(e)
+    kept = rec if keep_recordings else None
+    if reason:
+        return TaskResult(t, "failed", reason, _zero_rows(t, crit), kept)
+    return TaskResult(t, "ok", "", _measure(rec, t, spec, crit), kept)
+
+
+def _zero_rows(t, crit):
     return [Row(t, c["name"], c["measure"], math.nan, _bound_text(c), False, 0.0, c["points"],
                 c["unit"]) for c in crit["task"][t]["criteria"]]
 
@@ -439,108 +623,249 @@ def _zero_rows(t, crit, why):
 def _measure(rec, t, spec, crit):
     from .robot import robot
     ctx = {"skip": spec["skip"], "robot": robot(crit["robot"])}
-    rows = []
-    for c in spec["criteria"]:
-        ctx["criterion"] = c
-        try:
-            v = float(MEASURES[c["measure"]](rec, ctx))
-        except Exception:                               # pragma: no cover (defensive)
-            v = math.nan
-        ok = _passes(c, v)
-        rows.append(Row(t, c["name"], c["measure"], v, _bound_text(c), ok,
-                        c["points"] if ok else 0.0, c["points"], c["unit"]))
+    return _gate([_row(rec, t, c, ctx) for c in spec["criteria"]])
+
+
+def _row(rec, t, c, ctx):
+    ctx["criterion"] = c
+    note = ""
+    try:
+        v = float(MEASURES[c["measure"]](rec, ctx))
+    except NoValue as e:
+        v, note = math.nan, str(e)
+    except Exception:                                   # pragma: no cover (defensive)
+        v = math.nan
+    ok = _passes(c, v)
+    return Row(t, c["name"], c["measure"], v, _bound_text(c), ok, c["points"] if ok else 0.0,
+               c["points"], c["unit"], note)
+
+
+def _gate(rows):
+    """Rows of GATED_MEASURES (alpha, torque: a motionless arm passes them) count only when
+    every position criterion of the task passes (a task without any: they count)."""
+    if all(r.passed for r in rows if r.measure in POSITION_MEASURES):
+        return rows
+    for r in rows:
+        if r.measure in GATED_MEASURES and r.passed:
+            r.passed, r.points, r.counted, r.note = False, 0.0, False, NOT_TRACKED
     return rows
 
 
-# -- many submissions, each in its own process ---------------------------------------------------
+# -- grading apart: worker processes ---------------------------------------------------------------
 
-def _worker_cmd(path, criteria, tasks, out):
-    cmd = [sys.executable, "-P", "-m", "pumasim.grade", "--worker", "--out", out]   # -P: not
-    # a pumasim folder among the submissions
+def _worker_cmd(path, criteria, tasks, progress, recordings):
+    cmd = [sys.executable, "-P", "-m", "pumasim.grade", "--worker", "--progress", progress,
+           "--task", ",".join(tasks)]      # -P: not a pumasim folder among the submissions
     if criteria:
         cmd += ["--criteria", str(criteria)]
-    if tasks:
-        cmd += ["--task", ",".join(tasks)]
+    if recordings:
+        cmd += ["--recordings", recordings]
     return cmd + [str(path)]
 
 
-def grade_many(paths, criteria=None, tasks=None, jobs=None, timeout=300.0):
-    """Grade each submission in its own process, ``jobs`` at a time (default: the CPUs);
-    returns one result dict per path, in order (a submission that hangs past ``timeout``
-    seconds or crashes its process fails with the reason)."""
-    import subprocess
-    import tempfile
-    import time
-    jobs = max(1, jobs or os.cpu_count() or 1)
-    crit = load_criteria(criteria)                       # fail early on a bad file
-    names = list(tasks or crit["tasks"])
-    results = [None] * len(paths)
-    with tempfile.TemporaryDirectory(prefix="pumasim-grade-") as tmp:
-        queue = list(enumerate(paths))
-        running = {}
-        env = dict(os.environ, MPLBACKEND="Agg", PYTHONDONTWRITEBYTECODE="1")
+def _exit_reason(rc, err):
+    """Why a worker process ended before its task's result: its status and stderr."""
+    tail = f": {err[-500:]}" if err else ""
+    if rc < 0:
+        try:
+            sig = signal.Signals(-rc).name
+        except ValueError:
+            sig = f"signal {-rc}"
+        return f"the grading process was killed by {sig} (a crash, or out of memory){tail}"
+    if "Traceback (most recent call last)" in err:
+        return f"the grading process failed with status {rc}{tail}"
+    return f"the law ended the process (os._exit / sys.exit), status {rc}" + (
+        f"; it printed{tail}" if err else "")
+
+
+class _Apart:
+    """One submission graded in worker processes, its tasks in order. The worker reports its
+    progress in a file (a JSON object a line: ``defined``, then ``start`` and ``result`` per
+    task, or ``error`` when the file fails to load). A task that makes no progress for
+    ``timeout`` s, crashes or ends the process fails alone; the tasks after it run in a new
+    process."""
+
+    def __init__(self, path, names, tmp, key, opts):
+        self.path, self.todo, self.tmp, self.key, self.opts = str(path), list(names), tmp, key, \
+            opts
+        self.results, self.error, self.runs, self.proc = {}, "", 0, None
+
+    def start(self, env):
+        self.runs += 1
+        base = os.path.join(self.tmp, f"{self.key}-{self.runs}")
+        self.progress = base + ".jsonl"
+        self.rec_dir = base + "-rec" if self.opts["keep"] else None
+        if self.rec_dir:
+            os.mkdir(self.rec_dir)
+        self.err = open(base + ".err", "w+b")        # (a pipe could fill up and stall it)
+        self.proc = subprocess.Popen(_worker_cmd(self.path, self.opts["criteria"], self.todo,
+                                                 self.progress, self.rec_dir),
+                                     env=env, stdout=subprocess.DEVNULL, stderr=self.err,
+                                     start_new_session=hasattr(os, "killpg"))
+        self.seen, self.t_last = 0, time.monotonic()
+
+    def _lines(self):
+        try:
+            text = Path(self.progress).read_text(encoding="utf-8")
+        except FileNotFoundError:
+            return []
+        return [json.loads(ln) for ln in text.splitlines(keepends=True) if ln.endswith("\n")]
+
+    def ended(self):
+        """Poll the worker: True once it has ended (stopped after ``timeout`` s without
+        progress) and its results are taken."""
+        lines = self._lines()
+        if len(lines) > self.seen:
+            self.seen, self.t_last = len(lines), time.monotonic()
+        rc = self.proc.poll()
+        if rc is None and time.monotonic() - self.t_last <= self.opts["timeout"]:
+            return False
+        if rc is None:
+            self.stop()
+            why = f"timed out after {self.opts['timeout']:g} s"
+        else:
+            why = _exit_reason(rc, self._stderr())
+        self._collect(self._lines(), why)
+        self.err.close()
+        return True
+
+    def stop(self):
+        """Kill the worker (and what its law started: its own process group)."""
+        if hasattr(os, "killpg"):
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:           # pragma: no cover (it ended meanwhile)
+                pass
+        else:                                    # pragma: no cover (Windows)
+            self.proc.kill()
+        self.proc.wait()
+
+    def _stderr(self):
+        """The end of what the worker wrote to stderr."""
+        self.err.seek(max(0, self.err.seek(0, os.SEEK_END) - 2000))
+        return self.err.read().decode(errors="replace").strip()
+
+    def _collect(self, lines, why):
+        loaded, started = False, None
+        for d in lines:
+            if "error" in d:                 # the file did not load: every task fails
+                return self._fail_all(d["error"])
+            loaded = loaded or "defined" in d
+            started = d.get("start", started)
+            if "result" in d:
+                self._take(d["result"])
+                started = None
+        if not loaded:
+            return self._fail_all(f"{why} (loading the file)")
+        if started or self.todo:
+            self._fail(started or self.todo[0], why)
+
+    def _take(self, d):
+        rec = None
+        if self.rec_dir and os.path.exists(os.path.join(self.rec_dir, d["task"] + ".npz")):
+            from .recording import load_recording
+            rec = load_recording(os.path.join(self.rec_dir, d["task"] + ".npz"))
+        self.results[d["task"]] = TaskResult.from_dict(d, rec)
+        self.todo.remove(d["task"])
+
+    def _fail(self, t, why):
+        self.results[t] = _failed(t, self.opts["crit"], why)
+        self.todo.remove(t)
+
+    def _fail_all(self, why):
+        self.error = why
+        for t in list(self.todo):
+            self._fail(t, why)
+
+    def grade(self, names, required):
+        return _assemble(self.path, [self.results[t] for t in names], self.opts["crit"],
+                         required, self.error)
+
+
+def _run_jobs(queue, jobs):
+    """Run the submissions' workers, ``jobs`` at a time, until every task has a result."""
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONDONTWRITEBYTECODE="1")
+    running = []
+    try:
         while queue or running:
             while queue and len(running) < jobs:
-                i, p = queue.pop(0)
-                out = os.path.join(tmp, f"{i}.json")
-                proc = subprocess.Popen(_worker_cmd(p, criteria, tasks, out), env=env,
-                                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-                running[i] = (proc, out, time.monotonic(), p)
+                queue[0].start(env)
+                running.append(queue.pop(0))
             time.sleep(0.05)
-            for i, (proc, out, t0, p) in list(running.items()):
-                rc = proc.poll()
-                if rc is None and time.monotonic() - t0 <= timeout:
-                    continue
-                if rc is None:
-                    proc.kill()
-                    proc.wait()
-                    why = f"timed out after {timeout:g} s"
-                else:
-                    why = f"the grading process exited with status {rc}: " + \
-                        (proc.stderr.read().decode(errors="replace").strip()[-500:] or "")
-                proc.stderr.close()
-                if rc == 0 and os.path.exists(out):
-                    with open(out) as fh:
-                        results[i] = json.load(fh)
-                else:
-                    g = Grade(str(p), [TaskResult(t, "failed", why, _zero_rows(t, crit, why))
-                                       for t in names], tuple(tasks or ()), error=why)
-                    results[i] = g.as_dict()
-                del running[i]
-    return results
+            for a in [a for a in running if a.ended()]:
+                running.remove(a)
+                if a.todo:                   # a task failed with its process: the next ones
+                    queue.insert(0, a)
+    finally:
+        for a in running:
+            a.stop()
+
+
+def grade_apart(paths, criteria=None, tasks=None, jobs=None, timeout=300.0,
+                keep_recordings=False):
+    """Grade each submission in worker processes, ``jobs`` at a time (default: the CPUs);
+    returns a Grade per path, in order. A task whose law hangs (``timeout`` s without
+    progress; loading the file has as long), crashes or ends the process fails with the
+    reason and the other tasks are graded on. ``criteria``: a criteria file or None (the
+    course's); ``keep_recordings``: the tasks' recordings (for :func:`write_html`)."""
+    crit = load_criteria(criteria)                       # fail early on a bad file
+    names, required = _task_names(crit, tasks)
+    opts = {"crit": crit, "criteria": criteria, "timeout": timeout, "keep": keep_recordings}
+    with tempfile.TemporaryDirectory(prefix="pumasim-grade-") as tmp:
+        subs = [_Apart(p, names, tmp, i, opts) for i, p in enumerate(paths)]
+        _run_jobs(list(subs), max(1, jobs or os.cpu_count() or 1))
+        return [s.grade(names, required) for s in subs]
+
+
+def grade_many(paths, criteria=None, tasks=None, jobs=None, timeout=300.0):
+    """:func:`grade_apart`, one result dict per path."""
+    return [g.as_dict() for g in grade_apart(paths, criteria, tasks, jobs, timeout)]
 
 
 # -- output ------------------------------------------------------------------------------------
 
-def _fmt_value(r):
-    if not math.isfinite(r.value):
+def _value_text(r):
+    """A row's (dict's) measured value with its unit, '-' for none."""
+    v = r["value"]
+    if v is None or not math.isfinite(v):
         return "-"
-    return f"{r.value:.4g}"
+    return f"{v:.4g}" + (f" {r['unit']}" if r["unit"] else "")
+
+
+def _result_text(r, status):
+    """pass, FAIL or not counted (with the row's note), or not submitted."""
+    if status == "missing":
+        return "not submitted"
+    word = "pass" if r["passed"] else "FAIL" if r["counted"] else "not counted"
+    return f"{word}: {r['note']}" if r["note"] else word
+
+
+def _status_text(t):
+    return "not submitted" if t["status"] == "missing" else t["status"]
+
+
+def verdict(g) -> str:
+    """'score S / M: PASS' or 'FAIL', with the pass mark unless it is full marks and met."""
+    d = g.as_dict() if isinstance(g, Grade) else g
+    mark = "" if d["passed"] and d["pass_score"] >= d["max_score"] else \
+        f" (pass mark {d['pass_score']:g})"
+    return f"score {d['score']:g} / {d['max_score']:g}: " \
+           f"{'PASS' if d['passed'] else 'FAIL'}{mark}"
 
 
 def table(g) -> str:
-    """One row per criterion: task, criterion, measured value, threshold, pass/fail."""
+    """One row per criterion: task, criterion, measured value, threshold, result."""
     d = g.as_dict() if isinstance(g, Grade) else g
     lines = [f"{d['submission']}"]
     head = ("task", "criterion", "measured", "threshold", "result")
-    rows = []
-    for t in d["tasks"]:
-        for r in t["rows"]:
-            v = "-" if r["value"] is None or (isinstance(r["value"], float) and
-                                              not math.isfinite(r["value"])) else \
-                f"{r['value']:.4g}"
-            res = "pass" if r["passed"] else ("not submitted" if t["status"] == "missing"
-                                               else "FAIL")
-            rows.append((t["task"], r["name"], v + (f" {r['unit']}" if v != "-" and r["unit"]
-                                                     else ""), r["bound"], res))
+    rows = [(t["task"], r["name"], _value_text(r), r["bound"], _result_text(r, t["status"]))
+            for t in d["tasks"] for r in t["rows"]]
     w = [max(len(str(x[i])) for x in rows + [head]) for i in range(5)]
     lines.append("  ".join(h.ljust(w[i]) for i, h in enumerate(head)).rstrip())
     lines += ["  ".join(str(c).ljust(w[i]) for i, c in enumerate(x)).rstrip() for x in rows]
-    for t in d["tasks"]:
-        if t["status"] != "ok":
-            lines.append(f"{t['task']}: {t['status']}: {t['reason']}")
-    lines.append(f"score {d['score']:g} / {d['max_score']:g}: "
-                 f"{'PASS' if d['passed'] else 'FAIL'}")
+    lines += [f"{t['task']}: {_status_text(t)}: {t['reason']}" for t in d["tasks"]
+              if t["status"] != "ok"]
+    lines.append(verdict(d))
     return "\n".join(lines)
 
 
@@ -571,105 +896,119 @@ def gradescope(g) -> dict:
     tests = []
     for t in d["tasks"]:
         for r in t["rows"]:
-            v = r["value"]
-            if t["status"] == "ok":
-                out = (f"measured {v:.4g} {r['unit']}".rstrip() if v is not None else
-                       "measured: -") + f", threshold {r['bound']}: " + \
-                    ("pass" if r["passed"] else "fail")
-            else:
-                out = f"{t['status']}: {t['reason']}"
+            out = (f"measured {_value_text(r)}, threshold {r['bound']}: "
+                   f"{_result_text(r, t['status'])}" if t["status"] == "ok" else
+                   f"{_status_text(t)}: {t['reason']}")
             tests.append({"name": f"{t['task']}: {r['name']}", "score": r["points"],
                           "max_score": r["max_points"], "output": out})
-    return {"score": d["score"], "tests": tests,
-            "output": f"{d['submission']}: {'PASS' if d['passed'] else 'FAIL'}"}
+    return {"score": d["score"], "tests": tests, "output": f"{d['submission']}: {verdict(d)}"}
+
+
+def _html_rows(g):
+    out = []
+    for t in g.tasks:
+        for r in t.rows:
+            d = r.as_dict()
+            kind = "missing" if t.status == "missing" else "pass" if r.passed else "fail"
+            out.append(f"<tr class='{kind}'><td>{r.task}</td><td>{html.escape(r.name)}</td>"
+                       f"<td>{html.escape(_value_text(d))}</td><td>{html.escape(r.bound)}</td>"
+                       f"<td>{html.escape(_result_text(d, t.status))}</td>"
+                       f"<td>{r.points:g} / {r.max_points:g}</td></tr>")
+    return "".join(out)
+
+
+def _html_figure(t, g, out):
+    """The task's plots (tip path, position error, tau / tau_max) as TASK.png in ``out``."""
+    from . import plots
+    from .robot import robot
+    rec = t.recording
+    tt = rec.t - rec.t[0]
+    fig, ax = plots.figure(1, 3, f"{t.task}: {g.submission}", size=(13, 4))
+    a = ax[0, 0]
+    a.plot(rec.xd[:, 0], rec.xd[:, 1], "k--", lw=1, label="desired")
+    a.plot(rec.x[:, 0], rec.x[:, 1], "C0", lw=1.5, label="tip")
+    a.set_aspect("equal")
+    a.set_xlabel("x (m)")
+    a.set_ylabel("y (m, up)")
+    a.set_title("tip path")
+    a.legend()
+    e = np.linalg.norm(rec.x[:, :2] - rec.xd[:, :2], axis=1)
+    ax[0, 1].plot(tt, e * 1000)
+    ax[0, 1].set_xlabel("time (s)")
+    ax[0, 1].set_ylabel("|x - xd| (mm)")
+    ax[0, 1].set_title("position error")
+    tm = robot(rec.robot).tau_max if rec.robot else 1.0
+    for j in range(rec.tau.shape[1]):
+        ax[0, 2].plot(tt, rec.tau[:, j] / tm[j], label=f"joint {j + 1}")
+    ax[0, 2].axhline(1, color="k", lw=0.8, ls=":")
+    ax[0, 2].axhline(-1, color="k", lw=0.8, ls=":")
+    ax[0, 2].set_xlabel("time (s)")
+    ax[0, 2].set_ylabel("tau / tau_max (1)")
+    ax[0, 2].set_title("torques")
+    ax[0, 2].legend()
+    for a in ax[0]:
+        a.grid(alpha=0.3)
+    name = f"{t.task}.png"
+    plots.save(fig, out / name)
+    return name
 
 
 def write_html(g, out_dir):
     """index.html with the criteria table and, per task that ran, its plots (tip path vs the
     circle, position error, torques relative to the limits)."""
-    from . import plots
     from .recording import write_text
-    from .robot import robot
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    figs = []
-    for t in g.tasks:
-        rec = t.recording
-        if rec is None or not len(rec):
-            continue
-        tt = rec.t - rec.t[0]
-        fig, ax = plots.figure(1, 3, f"{t.task}: {g.submission}", size=(13, 4))
-        a = ax[0, 0]
-        a.plot(rec.xd[:, 0], rec.xd[:, 1], "k--", lw=1, label="desired")
-        a.plot(rec.x[:, 0], rec.x[:, 1], "C0", lw=1.5, label="tip")
-        a.set_aspect("equal")
-        a.set_xlabel("x (m)")
-        a.set_ylabel("y (m, up)")
-        a.set_title("tip path")
-        a.legend()
-        e = np.linalg.norm(rec.x[:, :2] - rec.xd[:, :2], axis=1)
-        ax[0, 1].plot(tt, e * 1000)
-        ax[0, 1].set_xlabel("time (s)")
-        ax[0, 1].set_ylabel("|x - xd| (mm)")
-        ax[0, 1].set_title("position error")
-        tm = robot(rec.robot).tau_max if rec.robot else 1.0
-        for j in range(rec.tau.shape[1]):
-            ax[0, 2].plot(tt, rec.tau[:, j] / tm[j], label=f"joint {j + 1}")
-        ax[0, 2].axhline(1, color="k", lw=0.8, ls=":")
-        ax[0, 2].axhline(-1, color="k", lw=0.8, ls=":")
-        ax[0, 2].set_xlabel("time (s)")
-        ax[0, 2].set_ylabel("tau / tau_max (1)")
-        ax[0, 2].set_title("torques")
-        ax[0, 2].legend()
-        for a in ax[0]:
-            a.grid(alpha=0.3)
-        name = f"{t.task}.png"
-        plots.save(fig, out / name)
-        figs.append(name)
-    rows = "".join(
-        f"<tr class='{'pass' if r.passed else 'fail'}'><td>{r.task}</td>"
-        f"<td>{html.escape(r.name)}</td><td>{_fmt_value(r)} {html.escape(r.unit)}</td>"
-        f"<td>{html.escape(r.bound)}</td><td>{'pass' if r.passed else 'fail'}</td>"
-        f"<td>{r.points:g} / {r.max_points:g}</td></tr>" for t in g.tasks for r in t.rows)
-    notes = "".join(f"<p><b>{t.task}</b>: {t.status}: {html.escape(t.reason)}</p>"
-                    for t in g.tasks if t.status != "ok")
+    figs = [_html_figure(t, g, out) for t in g.tasks
+            if t.recording is not None and len(t.recording)]
+    notes = "".join(f"<p><b>{t.task}</b>: {_status_text(t.as_dict())}: "
+                    f"{html.escape(t.reason)}</p>" for t in g.tasks if t.status != "ok")
     imgs = "".join(f"<figure><img src='{f}' alt='{f}'></figure>" for f in figs)
     page = (f"<!doctype html><html><head><meta charset='utf-8'><title>pumasim grade: "
             f"{html.escape(g.submission)}</title><style>body{{font-family:sans-serif;margin:2em}}"
             f"td,th{{padding:2px 10px;text-align:left}}tr.fail td{{color:#b00}}"
-            f"img{{max-width:100%}}</style></head><body>"
+            f"tr.missing td{{color:#777}}img{{max-width:100%}}</style></head><body>"
             f"<h1>pumasim grade: {html.escape(g.submission)}</h1>"
-            f"<p>Score {g.score:g} / {g.max_score:g}: "
-            f"<b>{'PASS' if g.passed else 'FAIL'}</b></p>"
+            f"<p><b>{html.escape(verdict(g))}</b></p>"
             f"<table><tr><th>task</th><th>criterion</th><th>measured</th><th>threshold</th>"
-            f"<th>result</th><th>points</th></tr>{rows}</table>{notes}{imgs}</body></html>")
+            f"<th>result</th><th>points</th></tr>{_html_rows(g)}</table>{notes}{imgs}"
+            f"</body></html>")
     write_text(out / "index.html", page)
     return out / "index.html"
 
 
-# -- the worker entry point (one submission per process) -----------------------------------------
+# -- the worker entry point (one submission, its tasks in order) --------------------------------
 
 def _worker(argv):
+    """Grade the tasks of one submission, reporting progress to ``--progress`` (see _Apart);
+    ``--recordings DIR``: save each task's recording there as TASK.npz."""
     import argparse
     p = argparse.ArgumentParser(prog="python -m pumasim.grade")
     p.add_argument("--worker", action="store_true")
-    p.add_argument("--out", required=True)
+    p.add_argument("--progress", required=True)
     p.add_argument("--criteria")
-    p.add_argument("--task")
+    p.add_argument("--task", required=True)
+    p.add_argument("--recordings")
     p.add_argument("submission")
     a = p.parse_args(argv)
-    tasks = [t.strip() for t in a.task.split(",")] if a.task else None
-    try:
-        d = grade_file(a.submission, a.criteria, tasks).as_dict()
-    except Exception as e:
-        crit = load_criteria(a.criteria)
-        why = f"{type(e).__name__}: {e}\n{traceback.format_exc(limit=-2)}"
-        d = Grade(a.submission, [TaskResult(t, "failed", why, _zero_rows(t, crit, why))
-                                 for t in (tasks or crit["tasks"])], error=why).as_dict()
-    tmp = a.out + ".part"
-    with open(tmp, "w") as fh:
-        json.dump(d, fh)
-    os.replace(tmp, a.out)
+    crit = load_criteria(a.criteria)
+    with open(a.progress, "a", encoding="utf-8") as fh, \
+            tempfile.TemporaryDirectory(prefix="pumasim-grade-") as tmp:
+        def say(**d):
+            fh.write(json.dumps(d) + "\n")
+            fh.flush()
+        try:
+            laws, defined = _prepare(a.submission, tmp, crit)
+        except Exception as e:
+            say(error=_reason(e))
+            return 0
+        say(defined=sorted(defined))
+        for t in a.task.split(","):
+            say(start=t)
+            r = _grade_task(laws, t, defined, crit, keep_recordings=bool(a.recordings))
+            if a.recordings and r.recording is not None and len(r.recording):
+                r.recording.save(Path(a.recordings) / f"{t}.npz")
+            say(result=r.as_dict())
     return 0
 
 
