@@ -883,3 +883,36 @@ def test_a_goal_quaternion_of_any_length_is_the_same_orientation():
         S = r.ik(np.r_[x[:3], scale * x[3:]])
         np.testing.assert_allclose(r.x(S), np.broadcast_to(x, S.shape[:-1] + (7,)),
                                    atol=1e-9)
+
+
+def test_values_past_what_float64_multiplies_are_refused():
+    """Joint rates of 1e154 (finite) gave NaN torques and a NaN kinetic energy without an
+    error, through the fast single call and the checked batch path alike."""
+    r, r6 = pumasim.robot("puma3"), pumasim.robot("puma560")
+    q = np.full(3, 0.3)
+    for call in (lambda: r.bias(q, np.full(3, 1e154)),
+                 lambda: r.bias(np.tile(q, (5, 1)), np.full((5, 3), 1e154)),
+                 lambda: r.forward_dynamics(q, np.full(3, 1e154), np.zeros(3)),
+                 lambda: r6.energy(np.zeros(6), np.full(6, 1e155)),
+                 lambda: r.x(np.full(3, 1e200))):
+        with pytest.raises(pumasim.InputError, match=r"must be within \+-1e\+100"):
+            call()
+    B = r.bias(q, np.full(3, 1e100))             # the largest accepted: finite
+    assert np.all(np.isfinite(B))
+
+
+def test_a_run_shorter_than_half_a_tick_and_ticks_of_true_are_refused():
+    """run(0.0009) ran 0 ticks without a word (set_mode refuses 0 < duration < dt);
+    simulate_batch(duration=1e-4) too; run_ticks(True) ran one tick."""
+    sim = pumasim.Simulator("puma3")
+    for d in (0.0009, 0.001):                   # (0.001 s is 0.5 tick: rounds to 0)
+        with pytest.raises(pumasim.InputError, match=r"duration must be 0 or more than half "
+                           r"a servo tick \(0.001 s; a tick is 0.002 s\), got 0.00"):
+            sim.run(d)
+    assert len(sim.run(0.0)) == 0 and len(sim.run(0.0011)) == 1
+    with pytest.raises(pumasim.InputError, match="duration must be 0 or more than half"):
+        pumasim.simulate_batch("puma3", "float", duration=1e-4)
+    with pytest.raises(pumasim.InputError, match="ticks must be an integer >= 0, got True"):
+        sim.run_ticks(True)
+    with pytest.raises(pumasim.InputError, match="use robot puma3 \\(this is puma560\\)"):
+        pumasim.Simulator("puma560").set_mode("proj2")

@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from . import _warm
+from .checks import VALUE_MAX
 
 _OPT = dict(cache=True, fastmath=False, nogil=True, error_model="numpy")
 _INL = dict(_OPT, inline="always")      # tiny helpers: inlined into their callers
@@ -702,12 +703,12 @@ def unpack(Kf):
 
 @njit(**_INL)
 def _finite(A):
-    """Every entry of the 2-D array A finite (the Robot's fast path leaves this check to the
-    kernel: a kernel returns 1 without computing when it fails, and the Robot then validates
-    in Python for the error message)."""
+    """Every entry of the 2-D array A finite and within +-VALUE_MAX (the Robot's fast path
+    leaves this check to the kernel: a kernel returns 1 without computing when it fails,
+    and the Robot then validates in Python, checks.check_vec, for the error message)."""
     for i in range(A.shape[0]):
         for j in range(A.shape[1]):
-            if not math.isfinite(A[i, j]):
+            if not abs(A[i, j]) <= VALUE_MAX:       # (False for NaN too)
                 return False
     return True
 

@@ -10,7 +10,11 @@ import math
 
 import numpy as np
 
-__all__ = ["InputError", "InputTypeError", "check_vec", "as_float", "nonneg", "short_repr"]
+__all__ = ["InputError", "InputTypeError", "check_vec", "as_float", "nonneg", "short_repr",
+           "VALUE_MAX"]
+
+VALUE_MAX = 1e100       # |entry| of a checked array: past it, products of three overflow
+#                         float64 (joint rates of 1e154 gave NaN torques without an error)
 
 
 class InputError(ValueError):
@@ -66,4 +70,8 @@ def check_vec(name, value, n, *, batch=True, finite=True):
         bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
         raise InputError(f"{name} must be finite; {name}[{', '.join(map(str, bad))}] is "
                          f"{a[bad]}")
+    if finite and not np.all(np.abs(a) <= VALUE_MAX):
+        bad = tuple(int(i) for i in np.argwhere(~(np.abs(a) <= VALUE_MAX))[0])
+        raise InputError(f"{name} must be within +-{VALUE_MAX:g}; "
+                         f"{name}[{', '.join(map(str, bad))}] is {a[bad]}")
     return np.ascontiguousarray(a.reshape(-1, n)), a.shape[:-1]

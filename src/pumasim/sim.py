@@ -301,6 +301,16 @@ def _where(e, fn):
         if frames else ""
 
 
+def _tick_count(duration, dt):
+    """The servo ticks of a run of ``duration`` s (checked): 0 for 0, else at least one."""
+    duration = check_duration(duration)
+    ticks = int(round(duration / dt))
+    if duration > 0 and not ticks:              # (ran 0 ticks without a word)
+        raise InputError(f"duration must be 0 or more than half a servo tick ({0.5 * dt:g} "
+                         f"s; a tick is {dt:g} s), got {duration!r}")
+    return ticks
+
+
 def _checked_obstacles(obstacles):
     """A list of obstacles (spheres: (centre(3), radius > 0)), refused by name if not."""
     if isinstance(obstacles, (str, bytes)) or not hasattr(obstacles, "__iter__"):
@@ -1000,8 +1010,8 @@ class Simulator:
     def _plan_circle(self, name, goal, *_):
         r = self.robot
         if r.model.opspace != "planar":
-            raise InputError(f"{name} is the course's planar circle: use robot puma3 or "
-                             f"rrr (this is {r.name})")
+            raise InputError(f"{name} is the course's circle, in the plane of puma3: use "
+                             f"robot puma3 (this is {r.name})")
         path = course_circle(name)
         return _Plan(r, op=path.sample, end=path.tf, info={"path": path})
 
@@ -1236,7 +1246,8 @@ class Simulator:
 
     def run_ticks(self, ticks, keep=True, _sink=None):
         """Advance ``ticks`` servo ticks (as :meth:`run`)."""
-        if not (isinstance(ticks, (int, np.integer)) and ticks >= 0):
+        if not (isinstance(ticks, (int, np.integer)) and not isinstance(ticks, bool) and
+                ticks >= 0):
             raise InputError(f"ticks must be an integer >= 0, got {ticks!r}")
         return self.run(ticks * self.dt, keep=keep, _ticks=int(ticks), _sink=_sink)
 
@@ -1269,7 +1280,7 @@ class Simulator:
         of its recording lost it)."""
         from .recording import RecordingStream, format_of
         if _ticks is None:
-            _ticks = int(round(check_duration(duration) / self.dt))
+            _ticks = _tick_count(duration, self.dt)
         if out is not None:
             format_of(out)
         # a setting, gain or law array refused: before any file or state changes (the
@@ -1744,7 +1755,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
         return np.array(np.broadcast_to(np.array(checked), (N, size)))
 
     KP, KV = gain_rows(kp, dkp, "kp"), gain_rows(kv, dkv, "kv")
-    nt = int(round(duration / dt))
+    nt = _tick_count(duration, dt)
     nrec = len(range(0, nt, record_every))
     n, m = r.dof, r.m
     # the records, and the setpoints of every tick (q, dq, ddq, x, dx, ddx), in memory
