@@ -107,7 +107,7 @@ def test_zero_length_runs_give_an_empty_recording(tmp_path, ext):
     sim = pumasim.Simulator("puma3")
     rec = sim.run(0)
     assert len(rec) == 0 and rec.q.shape == (0, 3) and rec.status == "ok"
-    assert len(sim.run(0.0004)) == 0 and len(sim.run_ticks(0)) == 0
+    assert len(sim.run_ticks(0)) == 0      # (0 < duration <= half a tick is refused)
     rec.save(tmp_path / f"e.{ext}")
     back = load_recording(tmp_path / f"e.{ext}")
     assert len(back) == 0 and back.q.shape == (0, 3)

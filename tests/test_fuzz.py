@@ -142,8 +142,12 @@ def test_hand_edited_settings_are_refused_at_the_compiled_boundary(i):
     sim.set_mode("njmove" if "gains" in name else "pfmove" if "obst" in name else "line",
                  *([0.1, 0.2, 0.3] if "gains" in name else [0.6, 0.4, 0.0] if "obst" in name
                    else []))
-    fn(sim)
     t0 = sim.t
+    try:
+        fn(sim)
+    except (ValueError, TypeError):     # refused when set (sim.line, sim.obstacles, sim.t)
+        assert sim.t == t0 and len(sim.run(0.01)) == 5
+        return
     with pytest.raises((ValueError, TypeError)):
         sim.run(0.01)
     assert sim.t == t0
@@ -525,7 +529,7 @@ def test_damage_that_would_load_wrong_data_is_refused(tmp_path):
             ("flip", text.replace("qgoal1", "qgoa11", 1), "column 23 of the names .* is "
                                                           "'qgoa11'"),
             ("swap", text.replace("q1,q2,q3,dq1", "dq1,q2,q3,q1", 1), "column 2 of the names"),
-            ("xn", text.replace("xnames=x,y,alpha", "xnames=x,y", 1), "column"),
+            ("xn", text.replace("xnames=x;y;alpha", "xnames=x;y", 1), "column"),
             ("torn", text[:len(text) * 2 // 3].rsplit(",", 3)[0] + "\n",
              r"data row \d+ has \d+ numbers, the rows before it 26 \(a file cut off")):
         (tmp_path / f"{name}.csv").write_text(bad)
@@ -865,7 +869,8 @@ def test_the_reach_check_uses_the_simulators_joint_limits():
 def test_a_goal_quaternion_of_any_length_is_the_same_orientation():
     """track planned another motion for 2 q (1.05 s) or 0.5 q (3.66 s) than for the unit
     q (2.43 s), goto ended 0.65 deg off for 0.5 q; a zero quaternion was refused as "q must
-    be finite"; ik of a quaternion scaled by 1e155 gave the identity orientation."""
+    be finite"; ik of a quaternion scaled by 1e155 gave the identity orientation, by 1e-200
+    NaN (its norm underflows to 0)."""
     sim = pumasim.Simulator("puma560")
     sim.warn = False
     g = sim.robot.x(np.array([0.3, -0.3, 0.6, 0.1, 0.4, 0.3]))
@@ -879,7 +884,7 @@ def test_a_goal_quaternion_of_any_length_is_the_same_orientation():
         sim.set_mode("goto", *g[:3], 0, 0, 0, 0)
     r = pumasim.robot("puma560")
     x = r.x(np.full(6, 0.3))
-    for scale in (1e155, 3.0, 1e-200):
+    for scale in (1e90, 3.0, 1e-200):           # (past 1e100 refused: VALUE_MAX)
         S = r.ik(np.r_[x[:3], scale * x[3:]])
         np.testing.assert_allclose(r.x(S), np.broadcast_to(x, S.shape[:-1] + (7,)),
                                    atol=1e-9)

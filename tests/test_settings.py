@@ -163,12 +163,12 @@ def test_mode_durations_and_times_out_of_range_are_refused():
     sim = pumasim.Simulator("puma3")
     for bad in (1e-300, -5, "x", 1e300):
         with pytest.raises(ValueError, match="duration"):
-            sim.set_mode("njmove", 0.1, 0.1, 0.1, duration=bad)
+            sim.set_mode("njtrack", 0.1, 0.1, 0.1, duration=bad)
     assert sim.mode == "float"
     for bad in (1e20, float("inf")):
         with pytest.raises(ValueError, match="t must"):
             sim.reset(t=bad)
-    sim.set_mode("njmove", 0.1, 0.1, 0.1, duration=0)
+    sim.set_mode("njtrack", 0.1, 0.1, 0.1, duration=0)
     rec = sim.run(0.01)
     assert rec.status == "ok" and np.all(rec.qd == 0.1)
 

@@ -1010,7 +1010,7 @@ class Simulator:
     def _plan_circle(self, name, goal, *_):
         r = self.robot
         if r.model.opspace != "planar":
-            raise InputError(f"{name} is the course's circle, in the plane of puma3: use "
+            raise InputError(f"{name} is the course's planar circle, in puma3's plane: use "
                              f"robot puma3 (this is {r.name})")
         path = course_circle(name)
         return _Plan(r, op=path.sample, end=path.tf, info={"path": path})
