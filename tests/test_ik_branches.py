@@ -138,3 +138,23 @@ def test_within_limits_takes_a_joint_angle_by_its_turns():
     assert np.all(np.isnan(S) | ((S >= r.model.q_min) & (S <= r.model.q_max)))
     Sw = r.ik(r.x(q))
     assert not np.any(np.all(np.abs(Sw - q) < 1e-9, axis=1))    # wrapped: 2.78
+
+
+def test_puma560_up_is_the_higher_elbow_on_both_shoulders(rng):
+    """The right shoulder's "up" and "down" were swapped on the puma560 (its branches were
+    named by the sign in the solution, not by the elbow's height): "right-up" put the elbow
+    below the shoulder-wrist line, where puma4 (and the left shoulder) put it above."""
+    from pumasim.ik import branch_names
+    r = pumasim.robot("puma560")
+    names = branch_names(r)
+    done = 0
+    for q in rng.uniform(r.model.q_min, r.model.q_max, (300, 6)):
+        S = r.ik(r.x(q), nan_unreachable=True)
+        if not np.all(np.isfinite(S)):
+            continue
+        z = r.joint_frames(S)[:, 2, 2, 3]          # the elbow's height (frame 3's origin)
+        for s in ("right", "left"):
+            up, down = (names.index(f"{s}-{e}-noflip") for e in ("up", "down"))
+            assert z[up] >= z[down] - 1e-9, (q, s)
+        done += 1
+    assert done > 100

@@ -77,6 +77,17 @@ class _Planar:
         return self.sigma * a, self.sigma * beta, elbow, ok, reach, np.sqrt(dd)
 
 
+def _up_then_down(geo, w):
+    """The two arm branches of the planar problem geo reaching w, as ((q_a, q_b, ok) of the
+    higher elbow, of the lower) per row ("up", "down": the elbow above or below the line
+    from the shoulder to w), and the reach and distance of solve2."""
+    arms = [geo.solve2(w, br) for br in (1.0, -1.0)]
+    swap = arms[1][2][:, 1] > arms[0][2][:, 1]
+    ordered = [tuple(np.where(swap, arms[1 - i][c], arms[i][c]) for c in (0, 1, 3))
+               for i in (0, 1)]
+    return ordered, arms[0][4], arms[0][5]
+
+
 def _planar_geometry(robot):
     md = robot.model
     T0 = robot.joint_frames(np.zeros(robot.dof))
@@ -152,17 +163,10 @@ def _puma4_solutions(robot, X, nan_unreachable):
         Xs = shoulder * np.sqrt(np.maximum(rho2 - d * d, 0))
         q1 = np.arctan2(p[:, 1], p[:, 0]) - np.arctan2(d, Xs)
         w = np.stack([Xs, p[:, 2]], axis=-1) - last
-        pair, elbows, okp = [], [], []
-        for br in (1.0, -1.0):
-            a, b, e, ok, reach, dist = geo.solve2(w, br)
-            pair.append(_wrap(np.stack([q1, a, b, alpha - a - b], axis=-1)))
-            elbows.append(e[:, 1])
-            okp.append(ok & ok_s)
-        S2, O2 = np.stack(pair, axis=1), np.stack(okp, axis=1)
-        swap = elbows[1] > elbows[0]          # (up, down): the higher elbow first
-        S2[swap], O2[swap] = S2[swap][:, ::-1], O2[swap][:, ::-1]
-        sols.append(S2)
-        oks.append(O2)
+        arms, reach, dist = _up_then_down(geo, w)
+        sols.append(np.stack([_wrap(np.stack([q1, a, b, alpha - a - b], axis=-1))
+                              for a, b, _ in arms], axis=1))
+        oks.append(np.stack([ok & ok_s for _, _, ok in arms], axis=1))
     S, OK = np.concatenate(sols, axis=1), np.concatenate(oks, axis=1)
     # each shoulder is its own planar problem: a branch may be out of reach while another
     # is not; the goal is unreachable only when no branch reaches it
@@ -204,8 +208,8 @@ def _puma560_solutions(robot, X, nan_unreachable):
         Xs = shoulder * np.sqrt(np.maximum(rho2 - d * d, 0))
         q1 = np.arctan2(pw[:, 1], pw[:, 0]) - np.arctan2(d, Xs)
         wpl = np.stack([Xs, pw[:, 2]], axis=-1)
-        for br in (1.0, -1.0):
-            a, b, _, ok, reach, dist = geo.solve2(wpl, br)
+        arms, reach, dist = _up_then_down(geo, wpl)
+        for a, b, ok in arms:
             all_ok &= ok
             q123 = np.stack([q1, a, b], -1)
             T3 = robot.frames(np.concatenate([q123, np.zeros((N, 3))], axis=1))
