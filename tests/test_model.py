@@ -84,3 +84,29 @@ def test_a_model_file_without_variants_moves_every_joint_in_position_and_quatern
     m = pumasim.model.Model.from_dh([{"alpha": 0, "a": 0, "d": 0, "theta": 0, "mass": 1,
                                       "com": [0.1, 0, 0], "inertia": [0.01, 0.01, 0.01]}])
     assert pumasim.robot(m).m == 7
+
+
+@pytest.mark.parametrize("link, kw, why", [
+    (dict(q_max=20), {}, r"link 1.q_max: setting qmax must be in \[-12.5664, 12.5664\] rad"),
+    (dict(dq_max=200), {}, r"link 1.dq_max: setting dqmax must be in \(0, 100\] rad/s"),
+    (dict(viscous=1e5), {}, r"link 1.viscous: setting viscous must be in \[0, 10000\]"),
+    ({}, dict(limits={"sbound": 5}), r"limits.sbound: setting sbound must be in \(0, 1\]"),
+    ({}, dict(name="a\nb"), r"field 'name' must be a non-empty line of text, got 'a\\nb'"),
+])
+def test_a_model_holds_only_values_its_simulator_accepts(link, kw, why):
+    """q_max = 20 built a Robot whose every Simulator failed ("setting qmax must be in
+    [-12.57, 12.57]", a setting the user never set); a name with a newline gave recordings
+    that saved and never loaded. The model refuses them, with the setting's range."""
+    from pumasim.model import Model
+    base = dict(alpha=0, a=0, d=0, theta=0, mass=1, com=[0.1, 0, 0], inertia=[0.01] * 3)
+    with pytest.raises(ModelError, match=why):
+        Model.from_dh([{**base, **link}], **kw)
+    pumasim.Simulator(pumasim.robot(Model.from_dh([base])))     # (the defaults: accepted)
+
+
+def test_x_names_that_would_split_a_recordings_header_are_refused(tmp_path):
+    p = _write(tmp_path, lambda s: s.replace('x_names = ["x", "y", "alpha"]',
+                                             'x_names = ["x", "y,z", "alpha"]'))
+    assert 'x_names = ["x", "y,z", "alpha"]' in p.read_text()
+    with pytest.raises(ModelError, match="without ',' or ';'"):
+        pumasim.robot(str(p))

@@ -152,6 +152,20 @@ def _check_inertia(where, inertia, mass):
         _err(where, "a massless body must have zero inertia")
 
 
+def _as_setting(where, field, value):
+    """A model's value that the simulator's setting of the same attribute (pumasim.settings:
+    qmax is q_max, vmax dx_max, ...) accepts, else ModelError: a model file's q_max = 20
+    loaded, and every Simulator of it then failed, naming a setting the user never set."""
+    from .settings import SETTINGS, validate
+    s = next((s for s in SETTINGS.values() if s.attr == field and s.shape != "switch"), None)
+    if s is not None:
+        try:
+            validate(s.name, value, 1 if s.shape == "joint" else None)
+        except (ValueError, TypeError) as e:
+            _err(where, f"{e} (the simulator's setting of it: a model's value must be one "
+                        f"the setting accepts)")
+
+
 def _known(where, table, accepted):
     """Refuse a table's keys outside ``accepted`` (a typo would be silently ignored)."""
     unknown = set(table) - set(accepted)
@@ -189,6 +203,9 @@ def _parse_link(where, raw, *, end_effector=False):
     for k in ("q_min", "q_max"):
         if k in raw:
             kw[k] = _num(f"{where}.{k}", raw[k])
+    if not end_effector:
+        for k, v in kw.items():
+            _as_setting(f"{where}.{k}", k, v)
     link = Link(**kw)
     if not end_effector and not link.q_min < link.q_max:
         _err(where, f"q_min = {link.q_min} must be < q_max = {link.q_max}")
@@ -203,8 +220,8 @@ def _parse(data: dict, source: str) -> ChainSpec:
     data = _convention(data, source)
     _known(source, data, _TOP_KEYS)
     name = data.get("name")
-    if not isinstance(name, str) or not name:
-        _err(source, "field 'name' must be a non-empty string")
+    if not isinstance(name, str) or not name or not name.isprintable():
+        _err(source, f"field 'name' must be a non-empty line of text, got {name!r}")
     grav = _vec(f"{source}: gravity", data.get("gravity"), 3)
     base = data.get("base", np.eye(4).tolist())
     b = np.asarray(base, dtype=float)
@@ -227,6 +244,7 @@ def _parse(data: dict, source: str) -> ChainSpec:
         if k not in limits:
             _err(f"{source}: limits", f"unknown field {k!r}; accepted: {sorted(limits)}")
         limits[k] = _num(f"{source}: limits.{k}", v, positive=True)
+        _as_setting(f"{source}: limits.{k}", k, limits[k])
     key = "variants"
     if "modes" in data:                   # the old name of [variants.NAME]
         if "variants" in data:
@@ -268,10 +286,12 @@ def _parse(data: dict, source: str) -> ChainSpec:
             _err(where + ".position_axes", "position_quaternion needs the three axes")
         xn = m.get("x_names")
         if xn is not None and (not isinstance(xn, list) or len(xn) != _x_size(op, axes) or
-                               any(not isinstance(s, str) or not s for s in xn) or
+                               any(not isinstance(s, str) or not s or not s.isprintable() or
+                                   set(s) & set(",;") for s in xn) or
                                len(set(xn)) != len(xn)):
             _err(where + ".x_names", f"must be {_x_size(op, axes)} distinct names (one per "
-                                     f"coordinate of x), got {xn!r}")
+                                     f"coordinate of x; printable, without ',' or ';', which "
+                                     f"separate them in a recording), got {xn!r}")
         ik = m.get("ik", _default_ik(op, len(act)))
         if ik is not None and ik not in IK_KINDS:
             _err(where + ".ik", f"must be one of {list(IK_KINDS)}, got {ik!r}")
