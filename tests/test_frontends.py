@@ -358,7 +358,7 @@ def test_run_defaults_warnings_and_hints(tmp_path, capsys):
     assert "hint" not in capsys.readouterr().err
     assert main(["run", "njmove", "10", "20", "30", "--duration", "0.1", "--quiet"]) == 0
     err = capsys.readouterr().err
-    assert "warning: the goal" in err and "--deg" in err
+    assert "lies outside the joint limits" in err and "--deg" in err
     assert main(["run", "njmove", "10", "20", "30", "--deg", "--duration", "0.1",
                  "--quiet"]) == 0
     assert "warning" not in capsys.readouterr().err
@@ -430,3 +430,32 @@ def test_run_with_a_controller_that_has_no_law_for_the_mode_is_refused(tmp_path,
     f.write_text("def proj2(state):\n    return state.G\n")
     assert main(["run", "proj2", "--controller", str(f), "--duration", "0.01"]) == 0
     assert f"loaded proj2 from {f}" in capsys.readouterr().err
+
+
+def test_a_goal_that_looks_like_degrees_is_said_in_every_front_end(capsys):
+    """Only pumasim run njmove warned: goto 0.6 0.4 45 turned the tip 7 times round without a
+    word, and so did the prompt and Python. The Simulator says it (a warning and an event)."""
+    from pumasim.cli import main
+    sim = pumasim.Simulator("puma3")
+    sim.warn = False
+    sim.set_mode("goto", 0.6, 0.4, 45.0)
+    assert "goto: goal x 0.6000 m, y 0.4000 m, alpha 45.0000 rad turns alpha more than a " \
+           "full turn (2 pi rad): degrees meant?" in sim.events[-1][1]
+    sim.set_mode("proj1", 5, 56, -61)
+    assert "goal q = [5.0, 56.0, -61.0] rad lies outside the joint limits on joint(s) 1, " \
+           "2, 3" in sim.events[-1][1]
+    n = len(sim.events)
+    sim.set_mode("goto", 0.6, 0.4, 1.0)
+    sim.set_mode("njmove", 0.1, 0.2, 0.3)
+    assert len(sim.events) == n                     # radians: nothing said
+    assert main(["run", "goto", "0.6", "0.4", "45", "--duration", "0.01", "--quiet"]) == 0
+    assert "degrees meant?" in capsys.readouterr().err
+    assert main(["run", "goto", "0.6", "0.4", "45", "--deg", "--duration", "0.01",
+                 "--quiet"]) == 0
+    assert "degrees meant?" not in capsys.readouterr().err
+    from pumasim.shell import Shell
+    out = []
+    live = pumasim.live.LiveSim("puma3", speed="max")
+    live.listeners.append(out.append)              # (as pumasim shell does: its events)
+    Shell(live, deg=False, out=out.append).execute("njmove 1000 20 30")
+    assert any("degrees meant?" in line for line in out), out

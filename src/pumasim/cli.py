@@ -87,9 +87,9 @@ def _mode_duration(sim, mode):
     return DEFAULT_DURATION
 
 
-def _run_warnings(sim, mode, goal, deg):
-    """One line each: a joint goal in radians that lies outside the joint limits (degrees
-    typed without --deg?); a course mode that starts far from the circle's start."""
+def _run_warnings(sim, mode):
+    """One line: a course mode that starts far from the circle's start (a goal that looks
+    like degrees is the Simulator's own note, printed with its events)."""
     import numpy as np
     from .modes import MODES
     from .sim import CIRCLE
@@ -98,15 +98,6 @@ def _run_warnings(sim, mode, goal, deg):
     if m is None:
         return out
     r = sim.robot
-    if m.goal in ("joint", "optional") and len(goal) == r.dof and not deg:
-        g = np.asarray(goal)
-        bad = (g < sim.q_min) | (g > sim.q_max)
-        if np.any(bad):
-            out.append(f"warning: the goal {np.round(g, 4).tolist()} rad lies outside the joint "
-                       f"limits on joint(s) {', '.join(str(j + 1) for j in np.flatnonzero(bad))} "
-                       f"([{', '.join(f'{v:.3g}' for v in sim.q_min)}] .. "
-                       f"[{', '.join(f'{v:.3g}' for v in sim.q_max)}] rad): degrees meant? "
-                       "add --deg")
     if m.course and m.plan == "circle" and r.model.opspace == "planar":
         c = CIRCLE
         start = np.array(c["centre"]) + c["radius"] * np.array([math.cos(c["start_angle"]),
@@ -162,7 +153,7 @@ def _cmd_run(a):
     if a.kv:
         kw["kv"] = _floats(a.kv.replace(",", " ").split(), False, "--kv")
     sim.set_mode(a.mode, *goal, **kw)
-    for line in _run_warnings(sim, a.mode, goal, a.deg):
+    for line in _run_warnings(sim, a.mode):
         print(line, file=sys.stderr)
     duration = a.duration
     if duration is None:

@@ -890,6 +890,7 @@ class Simulator:
                 takes = [m.name for m in MODE_TABLE.values() if m.plan in kinds]
                 raise InputError(f"mode {name} takes no {arg}=: {arg} is for "
                                  f"{', '.join(takes)}")
+        typed = goal
         goal = self._goal_in_quaternion(name, goal)
         plan = self._make_plan(name, goal, duration, elbow)   # checks before any change
         if new_gains is not None:
@@ -897,6 +898,7 @@ class Simulator:
         self._plan = plan
         self.mode = name
         self._mode_t0 = self.t
+        self._note_units(name, typed)
         if name in self.user_inits:
             self._call_user(self.user_inits[name], init=True)
 
@@ -985,6 +987,30 @@ class Simulator:
         plan = _Plan(self.robot, op=op, end=T, info={"tf": T})
         self._note_reach(name, xg)
         return plan
+
+    def _note_units(self, name, goal):
+        """Say so when a goal looks like degrees given as radians: joint angles outside the
+        joint limits (the arm stops at a limit), or op-space angles past a full turn (the
+        law turns the tip that many times round)."""
+        mode = MODE_TABLE.get(name)
+        if mode is None or not len(goal):
+            return
+        g = np.asarray(goal, float)
+        hint = ("degrees meant? (angles are radians: np.radians(...), pumasim run --deg, "
+                "'units deg' at the prompt)")
+        if mode.goal in ("joint", "optional") and len(g) == self.robot.dof:
+            bad = np.flatnonzero((g < self.q_min) | (g > self.q_max))
+            if len(bad):
+                self._report(f"{name}: goal q = {np.round(g, 4).tolist()} rad lies outside the "
+                             f"joint limits on joint(s) {', '.join(str(j + 1) for j in bad)} "
+                             f"([{', '.join(f'{v:.3g}' for v in self.q_min)}] .. "
+                             f"[{', '.join(f'{v:.3g}' for v in self.q_max)}] rad): {hint}")
+        elif mode.goal == "op" and len(g) == self.op_robot.m:
+            ang = goal_angles(self.op_robot, name)
+            big = [n for n, v, a in zip(self.op_robot.x_names, g, ang) if a and abs(v) > 2 * math.pi]
+            if big:
+                self._report(f"{name}: goal {x_text(self.op_robot, g)} turns {', '.join(big)} "
+                             f"more than a full turn (2 pi rad): {hint}")
 
     def _note_reach(self, name, xg):
         """Report an op-space goal that no joint angles reach, or only angles outside the
