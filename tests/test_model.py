@@ -58,6 +58,10 @@ def _write(tmp_path, text):
     (lambda s: s.replace("[end_effector]", "[end_efector]"),
      r"unknown field\(s\) \['end_efector'\] \('end_efector': did you mean 'end_effector'\?\)"),
     (lambda s: "convnetion = 'standard'\n" + s, r"unknown field\(s\) \['convnetion'\]"),
+    # degrees given as radians: a twist of 90 rad loaded
+    (lambda s: s.replace("alpha = 0.0", "alpha = 90.0", 1),
+     r"link 1.alpha: must be an angle in \[-2 pi, 2 pi\] rad, got 90 \(degrees\? 90 deg is "
+     r"1.5708 rad\)"),
     (lambda s: s.replace('opspace = "planar"', 'opspace = "planar"\nik_kind = "planar"'),
      r"variants.rrr: unknown field\(s\) \['ik_kind'\]"),
 ])

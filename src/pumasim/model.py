@@ -190,6 +190,10 @@ def _parse_link(where, raw, *, end_effector=False):
         if key not in raw:
             _err(where, f"missing field {key!r}")
     kw = {k: _num(f"{where}.{k}", raw[k]) for k in ("alpha", "a", "d", "theta")}
+    for k in ("alpha", "theta"):            # (alpha = 90 loaded: degrees given as radians)
+        if abs(kw[k]) > 2 * math.pi + 1e-9:
+            _err(f"{where}.{k}", f"must be an angle in [-2 pi, 2 pi] rad, got {kw[k]:g} "
+                                 f"(degrees? {kw[k]:g} deg is {math.radians(kw[k]):.6g} rad)")
     kw["mass"] = _num(f"{where}.mass", raw["mass"], nonneg=end_effector, positive=not end_effector)
     kw["com"] = _vec(f"{where}.com", raw["com"], 3)
     kw["inertia"] = _vec(f"{where}.inertia", raw["inertia"], 3)
