@@ -356,3 +356,24 @@ def test_x_names_and_ik_are_fields_of_the_variant(tmp_path):
                      ("puma4", "puma4"), ("rrr", "planar")):
         assert pumasim.robot(name).model.ik == ik
     assert pumasim.robot("puma3").x_names == ["x", "y", "alpha"]     # the file says so
+
+
+def test_a_light_arm_that_diverges_under_the_default_gains_is_told_why():
+    """A robot of one's own starts every mode at kp 400, kv 40: a 10 g four-link arm under
+    njmove diverged at tick 9 with no hint that the gains were not its own."""
+    from pumasim.model import Model
+    from pumasim.sim import SimulationError
+    links = [dict(alpha=0, a=0.2 * (i > 0), d=0, theta=0, mass=0.01, com=[0.05, 0, 0],
+                  inertia=[1e-5] * 3) for i in range(4)]
+    sim = pumasim.Simulator(pumasim.robot(Model.from_dh(links, name="light4")),
+                            friction=False)
+    sim.warn = False
+    sim.set_mode("njmove", 0.5, 0.5, 0.5, 0.5)
+    with pytest.raises(SimulationError, match=r"light4 has no gains of its own: every mode "
+                       r"starts at kp 400, kv 40, .* set sim.gains\['njmove'\] = \(kp, kv\)"):
+        sim.run(0.5)
+    sim.reset()
+    sim.gains["njmove"] = (np.full(4, 0.05), np.full(4, 0.005))    # sized to its inertia
+    sim.set_mode("njmove", 0.5, 0.5, 0.5, 0.5)
+    rec = sim.run(5.0)                                  # no divergence, and on its way
+    assert rec.status == "ok" and np.all(np.abs(rec.q[-1] - 0.5) < 0.2)

@@ -136,10 +136,20 @@ class SimulationError(RuntimeError):
         self.tick = tick
 
 
+def _gains_data():
+    return json.loads((resources.files("pumasim.data") / "gains.json").read_text())
+
+
+def has_own_gains(robot_name):
+    """Whether ``data/gains.json`` tunes gains for this robot (else: its default, kp 400 /
+    kv 40 on every axis)."""
+    return robot_name in _gains_data()
+
+
 def default_gains(robot_name):
     """Per-mode default gains of a robot, from ``data/gains.json`` (kp 400 / kv 40 on every
     axis, the proj2/proj3 gains of the course)."""
-    data = json.loads((resources.files("pumasim.data") / "gains.json").read_text())
+    data = _gains_data()
     r = get_robot(robot_name)
     out = {}
     spec = data.get(robot_name, {})
@@ -1410,6 +1420,10 @@ class Simulator:
                    f"{self.mode}: q = {np.round(self.q, 4).tolist()}, dq = "
                    f"{np.round(self.dq, 3).tolist()} (bound {self.dq_bound} rad/s); the "
                    f"recording up to here is kept; the arm is reset to rest in float")
+            if not has_own_gains(self.robot.name):
+                msg += (f" ({self.robot.name} has no gains of its own: every mode starts at "
+                        f"kp 400, kv 40, which may be too stiff for this arm: set "
+                        f"sim.gains[{self.mode!r}] = (kp, kv))")
             rec.meta["status"] = "diverged"
             self.events.append((self.t, msg))
         elif stop is not None:
