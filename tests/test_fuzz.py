@@ -921,3 +921,14 @@ def test_a_run_shorter_than_half_a_tick_and_ticks_of_true_are_refused():
         sim.run_ticks(True)
     with pytest.raises(pumasim.InputError, match="use robot puma3 \\(this is puma560\\)"):
         pumasim.Simulator("puma560").set_mode("proj2")
+
+
+def test_singularity_with_tol_zero_agrees_with_its_condition_number():
+    """tol=0 at the puma560's q = 0 (a singular wrist: sigma_min 3e-18, rounding) said rank
+    6 and not singular beside condition = inf; a singular value below rounding's floor
+    counts as 0 whatever the tol."""
+    r = pumasim.robot("puma560")
+    d = r.singularity(np.zeros(6), tol=0)
+    assert d["condition"] == np.inf and d["rank"] == 5 and d["singular"]
+    d = r.singularity(np.full((3, 6), 0.3), tol=0)
+    assert np.all(d["rank"] == 6) and not np.any(d["singular"])

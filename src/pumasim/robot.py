@@ -446,11 +446,13 @@ class Robot:
         s = np.linalg.svd(J, compute_uv=False)
         smin, smax = s[..., -1], s[..., 0]
         det = np.linalg.det(J) if J.shape[-1] == J.shape[-2] else np.full(s.shape[:-1], np.nan)
+        floor = 1e-15 * np.maximum(smax, 1)     # rounding's: a singular value below is 0
         with np.errstate(divide="ignore"):
-            cond = np.where(smin > 1e-15 * np.maximum(smax, 1), smax / smin, np.inf)
+            cond = np.where(smin > floor, smax / smin, np.inf)
+        tol = np.maximum(tol, floor)            # (tol=0 gave rank 6 beside condition inf)
         return {"det": det, "manipulability": np.prod(s, axis=-1), "sigma_min": smin,
-                "sigma_max": smax, "condition": cond, "rank": np.sum(s > tol, axis=-1),
-                "singular": smin < tol}
+                "sigma_max": smax, "condition": cond,
+                "rank": np.sum(s > tol[..., None], axis=-1), "singular": smin < tol}
 
     def ik(self, x, elbow=None, *, within_limits=False, nan_unreachable=False):
         """Analytic inverse kinematics; see :func:`pumasim.ik.solve`."""
