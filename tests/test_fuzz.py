@@ -932,3 +932,16 @@ def test_singularity_with_tol_zero_agrees_with_its_condition_number():
     assert d["condition"] == np.inf and d["rank"] == 5 and d["singular"]
     d = r.singularity(np.full((3, 6), 0.3), tol=0)
     assert np.all(d["rank"] == 6) and not np.any(d["singular"])
+
+
+def test_a_0d_array_is_a_number_where_a_number_is_taken():
+    """np.array(0.01), what NumPy reductions hand back, was "not a real number" for run's
+    duration, the settings and dq_bound; a 1-element array or a 0-d bool still is refused."""
+    sim = pumasim.Simulator("puma3")
+    assert len(sim.run(np.array(0.01))) == 5
+    sim.dx_max = np.array(0.3)
+    sim.dq_bound = np.array(50.0)
+    assert (sim.dx_max, sim.dq_bound) == (0.3, 50.0)
+    for bad in (np.array([0.3]), np.array(True)):
+        with pytest.raises(pumasim.InputError, match="setting vmax must be a real number"):
+            sim.dx_max = bad

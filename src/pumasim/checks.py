@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 __all__ = ["InputError", "InputTypeError", "check_vec", "as_float", "nonneg", "short_repr",
-           "VALUE_MAX"]
+           "VALUE_MAX", "unwrap_scalar"]
 
 VALUE_MAX = 1e100       # |entry| of a checked array: past it, products of three overflow
 #                         float64 (joint rates of 1e154 gave NaN torques without an error)
@@ -28,6 +28,14 @@ class InputTypeError(InputError, TypeError):
 # their documented home (``pumasim.robot.InputError``, ``pumasim.InputError``): the name that
 # tracebacks and doctests show, as before this module existed
 InputError.__module__ = InputTypeError.__module__ = "pumasim.robot"
+
+
+def unwrap_scalar(value):
+    """The number in a 0-d numeric array (np.array(0.5): what NumPy reductions and indexing
+    hand back), else ``value`` itself, for the checks of scalars."""
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf":
+        return value.item()
+    return value
 
 
 def short_repr(value):

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .checks import InputError, InputTypeError
+from .checks import InputError, InputTypeError, unwrap_scalar
 
 __all__ = ["Setting", "SETTINGS", "Settings", "validate", "check_gains", "GAIN_MAX"]
 
@@ -113,6 +113,7 @@ def _err(s, value, why=None):
 
 
 def _real(s, v):
+    v = unwrap_scalar(v)
     if isinstance(v, (bool, np.bool_, str, bytes, complex, np.complexfloating)) or \
             not isinstance(v, (int, float, np.integer, np.floating)):
         raise InputTypeError(f"setting {s.name} must be a real number ({s.range}), got "

@@ -39,7 +39,7 @@ from .recording import (RECORD_FIELDS, RECORD_LAYOUT, Recording, SaveError, is_n
                         row_width)
 from .ik import UnreachableError
 from .robot import InputError, Robot, check_vec, robot as get_robot
-from .checks import as_float
+from .checks import as_float, unwrap_scalar
 from .trajectory import LSPB, TIME_MAX, Circle, ConstantRate, Cubic, min_duration
 from ._signals import first_call_safe, signals_held
 
@@ -229,6 +229,7 @@ def load_gains(path, robot_name):
 
 def _real(name, value):
     """A finite real scalar (no bool, str, complex), else InputError naming it."""
+    value = unwrap_scalar(value)
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
                                                                      np.floating)):
         raise InputError(f"{name} must be a real number, got {value!r}")
