@@ -409,3 +409,17 @@ def test_a_gather_names_the_modes_of_laws_loaded_while_it_ran(tmp_path):
     back = load_recording(tmp_path / "g.csv")
     assert back.mode_name(0) != "mylaw" and back.mode_name(-1) == "mylaw"
     live.stop()
+
+
+def test_a_robot_that_contradicts_a_self_describing_file_is_refused(tmp_path):
+    """load_recording(F, robot="puma560") of a puma3 CSV (or .npz, .mat) ignored robot=
+    without a word; the same name is fine, and a gather text still takes it."""
+    rec = distinct_recording()
+    for ext in ("csv", "npz", "mat"):
+        path = rec.save(tmp_path / f"r.{ext}")
+        assert load_recording(path, robot="puma3").robot == "puma3"
+        with pytest.raises(ValueError, match=f"is a recording of puma3, not of 'puma560': "
+                                             f"robot= is for gather texts"):
+            load_recording(path, robot="puma560")
+    txt = rec.save(tmp_path / "r.txt")
+    assert load_recording(txt, robot="puma3").robot == "puma3"
