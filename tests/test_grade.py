@@ -1,6 +1,7 @@
 """pumasim grade: the course's tasks with a student's laws, checked against the criteria."""
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -417,3 +418,57 @@ def test_one_submission_with_a_timeout_is_graded_apart_and_a_hang_still_scores(t
     assert main(["grade", str(good), "--task", "proj2", "--timeout", "120", "--html",
                  str(tmp_path / "html")]) == 0
     assert (tmp_path / "html" / "proj2.png").stat().st_size > 10000
+
+
+def test_a_law_that_forks_or_starts_processes_stays_within_its_submission(tmp_path):
+    """A file that forked at import stopped the whole run ("list.remove(x): x not in list":
+    both copies reported the task) and no table or file was written for any submission; a
+    process a law started outlived the grading; a killed worker left its temp folder."""
+    import glob
+    import tempfile
+    fork = tmp_path / "fork.py"
+    fork.write_text("import os\nos.fork()\n" + STILL)
+    bg = tmp_path / "bg.py"
+    marker = tmp_path / "still-running"
+    bg.write_text("import subprocess, sys\n"
+                  f"subprocess.Popen([sys.executable, '-c', 'import time, pathlib; "
+                  f"time.sleep(8); pathlib.Path({str(marker)!r}).write_text(\"x\")'])\n"
+                  + STILL)
+    before = set(glob.glob(os.path.join(tempfile.gettempdir(), "pumasim-grade-*")))
+    g = gr.grade_apart([fork, bg], tasks=["proj1"], timeout=120)
+    assert [[t["task"] for t in x.as_dict()["tasks"]] for x in g] == [["proj1"], ["proj1"]]
+    assert all(x.as_dict()["score"] == 0 for x in g)        # (a still arm: no points)
+    time.sleep(9)
+    assert not marker.exists()          # the law's process was ended with its worker
+    after = set(glob.glob(os.path.join(tempfile.gettempdir(), "pumasim-grade-*")))
+    assert after <= before
+
+
+def test_a_worker_ends_when_the_grader_is_killed(tmp_path):
+    """Workers run in a session of their own, which a SIGKILL of the grader (a CI or
+    Gradescope time limit) does not reach: one with a hung law spun on at 100 % CPU."""
+    import signal
+    import subprocess
+    import sys
+    sub = tmp_path / "hang_for_kill.py"
+    sub.write_text(HANGS_IN_PROJ2)
+    p = subprocess.Popen([sys.executable, "-c", "import sys; from pumasim.cli import main; "
+                          "sys.exit(main(sys.argv[1:]))", "grade", str(sub), "--task",
+                          "proj2", "--timeout", "300"], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+
+    def workers():
+        r = subprocess.run(["pgrep", "-f", "--", f"--worker .*{sub.name}"],
+                           capture_output=True, text=True)
+        return [int(x) for x in r.stdout.split()]
+    t0 = time.monotonic()
+    while not workers() and time.monotonic() - t0 < 60:
+        time.sleep(0.2)
+    assert workers(), "no worker started"
+    time.sleep(3)                                   # (in the law's loop by now)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    t0 = time.monotonic()
+    while workers() and time.monotonic() - t0 < 10:
+        time.sleep(0.2)
+    assert not workers()

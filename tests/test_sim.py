@@ -460,3 +460,25 @@ def test_steps_join_into_the_recording_of_one_run():
     assert len(mid) == 40                       # (a piece read before is not changed)
     a.reset()
     assert a.recording is None
+
+
+def test_a_failed_runs_status_survives_the_runs_after_it(tmp_path):
+    """sim.recording joins its pieces when read: the meta of the first and last only, so a
+    failed run between two good ones came back "ok" (and reading the recording between the
+    runs changed the answer). Every piece's meta counts, in order, as when each run was
+    joined at its end."""
+    p = tmp_path / "laws.py"
+    p.write_text("def proj2(state):\n    raise ValueError('x')\n")
+    for read_between in (False, True):
+        sim = pumasim.Simulator("puma3")
+        sim.warn = False
+        sim.load_controller(p, compile=False)
+        sim.set_mode("jhold")
+        sim.run(0.01)
+        sim.set_mode("proj2")
+        sim.run(0.01)
+        if read_between:
+            assert sim.recording.status == "law failed"
+        sim.set_mode("jhold")
+        sim.run(0.01)
+        assert sim.recording.status == "law failed" and "ValueError" in sim.recording.meta["error"]

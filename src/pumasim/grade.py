@@ -653,9 +653,10 @@ def _gate(rows):
 
 # -- grading apart: worker processes ---------------------------------------------------------------
 
-def _worker_cmd(path, criteria, tasks, progress, recordings):
+def _worker_cmd(path, criteria, tasks, progress, recordings, tmp):
     cmd = [sys.executable, "-P", "-m", "pumasim.grade", "--worker", "--progress", progress,
-           "--task", ",".join(tasks)]      # -P: not a pumasim folder among the submissions
+           "--task", ",".join(tasks),      # -P: not a pumasim folder among the submissions
+           "--tmp", tmp]                   # (inside the grader's: removed with it, killed or not)
     if criteria:
         cmd += ["--criteria", str(criteria)]
     if recordings:
@@ -699,7 +700,7 @@ class _Apart:
             os.mkdir(self.rec_dir)
         self.err = open(base + ".err", "w+b")        # (a pipe could fill up and stall it)
         self.proc = subprocess.Popen(_worker_cmd(self.path, self.opts["criteria"], self.todo,
-                                                 self.progress, self.rec_dir),
+                                                 self.progress, self.rec_dir, self.tmp),
                                      env=env, stdout=subprocess.DEVNULL, stderr=self.err,
                                      start_new_session=hasattr(os, "killpg"))
         self.seen, self.t_last = 0, time.monotonic()
@@ -724,6 +725,7 @@ class _Apart:
             self.stop()
             why = f"timed out after {self.opts['timeout']:g} s"
         else:
+            self.stop()             # (what its law started, that outlived it: its group)
             why = _exit_reason(rc, self._stderr())
         self._collect(self._lines(), why)
         self.err.close()
@@ -761,6 +763,8 @@ class _Apart:
             self._fail(started or self.todo[0], why)
 
     def _take(self, d):
+        if d["task"] not in self.todo:      # (a law that forked: its copy reported too)
+            return
         rec = None
         if self.rec_dir and os.path.exists(os.path.join(self.rec_dir, d["task"] + ".npz")):
             from .recording import load_recording
@@ -769,6 +773,8 @@ class _Apart:
         self.todo.remove(d["task"])
 
     def _fail(self, t, why):
+        if t not in self.todo:
+            return
         self.results[t] = _failed(t, self.opts["crit"], why)
         self.todo.remove(t)
 
@@ -979,6 +985,30 @@ def write_html(g, out_dir):
 
 # -- the worker entry point (one submission, its tasks in order) --------------------------------
 
+def _end_with_the_grader():
+    """A worker ends when the grader does, even SIGKILLed (a CI or Gradescope limit): it is
+    in a session of its own (so that a timeout kills what its law started), which the
+    grader's end no longer reaches. Linux: the kernel's parent-death signal; elsewhere a
+    thread that watches the parent (a law in compiled code releases the GIL)."""
+    parent = os.getppid()
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None)
+        if libc.prctl(1, signal.SIGKILL, 0, 0, 0) == 0:       # PR_SET_PDEATHSIG
+            if os.getppid() != parent:                        # (it ended meanwhile)
+                os._exit(1)
+            return
+    except (OSError, AttributeError, TypeError):     # (no prctl: macOS, Windows)
+        pass
+    import threading
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def _worker(argv):
     """Grade the tasks of one submission, reporting progress to ``--progress`` (see _Apart);
     ``--recordings DIR``: save each task's recording there as TASK.npz."""
@@ -989,14 +1019,18 @@ def _worker(argv):
     p.add_argument("--criteria")
     p.add_argument("--task", required=True)
     p.add_argument("--recordings")
+    p.add_argument("--tmp")
     p.add_argument("submission")
     a = p.parse_args(argv)
+    _end_with_the_grader()
     crit = load_criteria(a.criteria)
+    me = os.getpid()
     with open(a.progress, "a", encoding="utf-8") as fh, \
-            tempfile.TemporaryDirectory(prefix="pumasim-grade-") as tmp:
+            tempfile.TemporaryDirectory(prefix="pumasim-grade-", dir=a.tmp) as tmp:
         def say(**d):
-            fh.write(json.dumps(d) + "\n")
-            fh.flush()
+            if os.getpid() == me:           # (a process the law forked says nothing)
+                fh.write(json.dumps(d) + "\n")
+                fh.flush()
         try:
             laws, defined = _prepare(a.submission, tmp, crit)
         except Exception as e:

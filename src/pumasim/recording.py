@@ -429,8 +429,9 @@ class Recording:
                 return given[0]
             raise ValueError("nothing to concatenate")
         kw = {a: np.concatenate([getattr(r, a) for r in recs]) for a in _ARRAYS}
-        meta = dict(recs[0].meta)
-        meta.update(recs[-1].meta)
+        meta = {}
+        for r in recs:                  # in order: a later piece's meta over an earlier's
+            meta.update(r.meta)         # (a failed run's status survives a later ok one)
         names = max((r.mode_names for r in recs), key=len)   # (a law added meanwhile)
         return Recording(**kw, robot=recs[0].robot, mode_names=names,
                          x_names=recs[0].x_names, meta=meta)
