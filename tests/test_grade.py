@@ -141,7 +141,7 @@ def test_a_folder_of_submissions_in_parallel(tmp_path, capsys):
         "passed"]
     # within the torque limit, but not counted: the tip did not track the circle
     assert not carol["max_torque_ratio"]["counted"] and carol["max_torque_ratio"]["note"] == \
-        "the tip did not track the path"
+        "the tip did not track the path (a position criterion missed by more than twice its bound)"
 
 
 def test_notebook_submission(tmp_path):
@@ -173,7 +173,7 @@ def test_outputs_json_html_gradescope(tmp_path, capsys):
     r = json.loads(gs.read_text())
     assert set(r) >= {"score", "tests"} and r["score"] == 0
     torque = next(t for t in r["tests"] if t["name"] == "proj2: torques within limits")
-    assert torque["output"].endswith("not counted: the tip did not track the path")
+    assert torque["output"].endswith("not counted: the tip did not track the path (a position criterion missed by more than twice its bound)")
     assert {t["name"] for t in r["tests"]} == {
         "proj2: max position error", "proj2: RMS position error", "proj2: max alpha error",
         "proj2: torques within limits"}
@@ -253,10 +253,10 @@ def test_a_motionless_arm_earns_nothing(tmp_path):
     for key in [("proj1", "final_alpha_error"), ("proj2", "max_alpha_error"),
                 ("proj2", "max_torque_ratio"), ("proj3", "max_torque_ratio")]:
         r = rows[key]
-        assert not r.counted and r.points == 0 and r.note == "the tip did not track the path"
+        assert not r.counted and r.points == 0 and r.note == "the tip did not track the path (a position criterion missed by more than twice its bound)"
     assert rows["proj2", "max_alpha_error"].value == 0
     assert "max alpha error                     0 rad              <= 0.1 rad          not " \
-           "counted: the tip did not track the path" in gr.table(g)
+           "counted: the tip did not track the path (a position criterion missed by more than twice its bound)" in gr.table(g)
     # proj3's profile is not fitted to an arm that did not move (it said tf 60 s, tb 30 s)
     for m in ("fitted_tf", "fitted_tb"):
         assert math.isnan(rows["proj3", m].value)
@@ -472,3 +472,20 @@ def test_a_worker_ends_when_the_grader_is_killed(tmp_path):
     while workers() and time.monotonic() - t0 < 10:
         time.sleep(0.2)
     assert not workers()
+
+
+def test_a_law_a_little_off_the_path_keeps_its_torque_and_alpha_points(tmp_path):
+    """The gate for criteria a still arm meets took them from any law that missed a position
+    criterion: proj2 at 0.6 kp (25.5 mm against 25) scored 0 of 6, "the tip did not track
+    the path", which it did. Within twice the bound, they count."""
+    p = tmp_path / "soft.py"
+    p.write_text("def proj2(state):\n"
+                 "    F = -0.6 * state.kp * (state.x - state.xd) - state.kv * (state.dx - "
+                 "state.dxd)\n"
+                 "    return state.J.T @ F + state.G\n")
+    rows = {r["measure"]: r for r in gr.grade_file(p, tasks=["proj2"]).as_dict()["tasks"][0]
+            ["rows"]}
+    assert 0.025 < rows["max_position_error"]["value"] < 0.05
+    assert not rows["max_position_error"]["passed"]
+    for m in ("max_alpha_error", "max_torque_ratio"):
+        assert rows[m]["counted"] and rows[m]["passed"] and rows[m]["points"] > 0

@@ -164,7 +164,9 @@ MEASURES = {k[2:]: v for k, v in dict(globals()).items() if k.startswith("m_")}
 POSITION_MEASURES = frozenset({"final_position_error", "settle_time", "max_position_error",
                                "rms_position_error"})
 GATED_MEASURES = frozenset({"final_alpha_error", "max_alpha_error", "max_torque_ratio"})
-NOT_TRACKED = "the tip did not track the path"
+NOT_TRACKED = "the tip did not track the path (a position criterion missed by more than " \
+              "twice its bound)"
+NEAR = 2.0      # a position criterion within NEAR times its bound: the tip tracked the path
 
 
 # -- criteria ----------------------------------------------------------------------------------
@@ -317,14 +319,15 @@ def _bound_text(c):
     return f"{c['target']:g} +- {c['tol']:g}{u}"
 
 
-def _passes(c, v):
+def _passes(c, v, slack=1.0):
+    """Whether v meets criterion c (``slack`` times its bound's margin: NEAR for _gate)."""
     if not math.isfinite(v):
         return False
     if "max" in c:
-        return v <= c["max"]
+        return v <= c["max"] * slack if c["max"] > 0 else v <= c["max"]
     if "min" in c:
-        return v >= c["min"]
-    return abs(v - c["target"]) <= c["tol"]
+        return v >= c["min"] / slack if c["min"] > 0 else v >= c["min"]
+    return abs(v - c["target"]) <= c["tol"] * slack
 
 
 # -- results -----------------------------------------------------------------------------------
@@ -342,6 +345,7 @@ class Row:
     unit: str = ""
     note: str = ""                  # why there is no value, or why it does not count
     counted: bool = True            # False: not counted, the task's position criteria failed
+    near: bool = True               # within NEAR times its bound (a position row: _gate)
 
     def as_dict(self):
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
@@ -637,13 +641,14 @@ def _row(rec, t, c, ctx):
         v = math.nan
     ok = _passes(c, v)
     return Row(t, c["name"], c["measure"], v, _bound_text(c), ok, c["points"] if ok else 0.0,
-               c["points"], c["unit"], note)
+               c["points"], c["unit"], note, near=_passes(c, v, NEAR))
 
 
 def _gate(rows):
     """Rows of GATED_MEASURES (alpha, torque: a motionless arm passes them) count only when
-    every position criterion of the task passes (a task without any: they count)."""
-    if all(r.passed for r in rows if r.measure in POSITION_MEASURES):
+    the tip tracked the path: every position criterion of the task within NEAR times its
+    bound (a still arm misses the course's by 10x or more; a task without any: they count)."""
+    if all(r.near for r in rows if r.measure in POSITION_MEASURES):
         return rows
     for r in rows:
         if r.measure in GATED_MEASURES and r.passed:
