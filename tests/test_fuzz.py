@@ -843,9 +843,13 @@ def test_ik_refuses_arguments_it_would_misread():
     for kw, why in ((dict(elbow=[1]), r"elbow must be one of \['up', 'down'\]"),
                     (dict(elbow=True), "elbow must be one of"),
                     (dict(nan_unreachable="no"), "nan_unreachable must be True or False"),
-                    (dict(within_limits=0), r"within_limits must be True, False or \(q_min")):
+                    (dict(within_limits=2), r"within_limits must be True, False or \(q_min")):
         with pytest.raises(pumasim.InputError, match=why):
             r.ik(x, **kw)
+    # what worked before stays: np.sign's +-1.0, switches as 0 / 1 / None (helper 30)
+    np.testing.assert_array_equal(r.ik(x, elbow=np.sign(-3.0)), r.ik(x, elbow="down"))
+    np.testing.assert_array_equal(r.ik(x, within_limits=1), r.ik(x, within_limits=True))
+    np.testing.assert_array_equal(r.ik(x, within_limits=None, nan_unreachable=0), r.ik(x))
 
 
 def test_the_reach_check_uses_the_simulators_joint_limits():

@@ -57,7 +57,10 @@ def _write(tmp_path, text):
     # misspelled keys outside a link were ignored: [end_efector] dropped the tool
     (lambda s: s.replace("[end_effector]", "[end_efector]"),
      r"unknown field\(s\) \['end_efector'\] \('end_efector': did you mean 'end_effector'\?\)"),
-    (lambda s: "convnetion = 'standard'\n" + s, r"unknown field\(s\) \['convnetion'\]"),
+    (lambda s: "convnetion = 'standard'\n" + s,
+     r"unknown field\(s\) \['convnetion'\] \('convnetion': did you mean 'convention'\?\)"),
+    (lambda s: s.replace("sbound = 0.01", "sbond = 0.01"),
+     r"limits: unknown field\(s\) \['sbond'\] \('sbond': did you mean 'sbound'\?\)"),
     # degrees given as radians: a twist of 90 rad loaded
     (lambda s: s.replace("alpha = 0.0", "alpha = 90.0", 1),
      r"link 1.alpha: must be an angle in \[-2 pi, 2 pi\] rad, got 90 \(degrees\? 90 deg is "
@@ -114,3 +117,10 @@ def test_x_names_that_would_split_a_recordings_header_are_refused(tmp_path):
     assert 'x_names = ["x", "y,z", "alpha"]' in p.read_text()
     with pytest.raises(ModelError, match="without ',' or ';'"):
         pumasim.robot(str(p))
+
+
+def test_a_copy_of_the_rrr_file_shipped_before_still_loads(tmp_path):
+    """rrr.toml had a top-level note L = [L1, L2, L3]; users' copies of it must load."""
+    p = _write(tmp_path, lambda s: "L = [0.4115, 0.4331, 0.055]\n" + s)
+    np.testing.assert_allclose(pumasim.robot(str(p)).x(np.zeros(3)),
+                               pumasim.robot("rrr").x(np.zeros(3)))

@@ -425,12 +425,17 @@ def test_a_failing_laws_message_says_where_and_what(tmp_path, compile):
                  "def njhold(state):\n"
                  "    return ['1', '2', '3']\n"
                  "def nocontrol(state):\n"
-                 "    return [True, False, True]\n")
+                 "    return [True, False, True]\n"
+                 "def open(state):\n"
+                 "    import json\n"
+                 "    return json.loads('x')\n")
     for mode, why in (("proj2", "LinAlgError: Singular matrix [h.py, line 4]"),
                       ("jhold", "returned None (a path without a return?): a law returns "
                                 "the torque, (3,) N m"),
                       ("njhold", "must be numeric (real numbers), got strings"),
-                      ("nocontrol", "must be numeric (real numbers), got booleans")):
+                      ("nocontrol", "must be numeric (real numbers), got booleans"),
+                      ("open", "JSONDecodeError: Expecting value: line 1 column 1 (char 0) "
+                               "[h.py, line 14]")):     # (the law's line, not json's)
         sim = pumasim.Simulator("puma3")
         sim.warn = False
         sim.load_controller(p, compile=compile)

@@ -238,10 +238,24 @@ def _puma560_solutions(robot, X, nan_unreachable):
     return sols
 
 
+def _flag(name, v):
+    """A switch: True / False, 1 / 0 or None (False); anything else is refused."""
+    if v is None or isinstance(v, (bool, np.bool_)) or (isinstance(v, (int, np.integer))
+                                                        and v in (0, 1)):
+        return bool(v)
+    raise InputError(f"{name} must be True or False, got {v!r}")
+
+
 def _limits(robot, within_limits):
-    """(q_min, q_max) of ``within_limits``: None (False), the model's (True), or a pair."""
-    if isinstance(within_limits, (bool, np.bool_)):
-        return (robot.model.q_min, robot.model.q_max) if within_limits else None
+    """(q_min, q_max) of ``within_limits``: False / 0 / None (none), the model's (True / 1),
+    or a pair."""
+    if within_limits is None or isinstance(within_limits, (bool, np.bool_, int, np.integer)):
+        try:
+            on = _flag("within_limits", within_limits)
+        except InputError:
+            raise InputError(f"within_limits must be True, False or (q_min, q_max), got "
+                             f"{within_limits!r}") from None
+        return (robot.model.q_min, robot.model.q_max) if on else None
     try:
         lo, hi = within_limits
     except (TypeError, ValueError):
@@ -269,8 +283,7 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
     >>> any(np.allclose(s, [0.3, -0.5, 0.2]) for s in S)
     True
     """
-    if not isinstance(nan_unreachable, (bool, np.bool_)):
-        raise InputError(f"nan_unreachable must be True or False, got {nan_unreachable!r}")
+    nan_unreachable = _flag("nan_unreachable", nan_unreachable)
     X, bs = check_vec("x", x, robot.m)
     kind = robot.model.ik                 # the model file's choice (pumasim.model.IK_KINDS)
     if kind == "planar":
@@ -292,6 +305,8 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
         S = np.where(bad[..., None], np.nan, S)
     names = branch_names(robot)
     if elbow is not None:
+        if isinstance(elbow, (float, np.floating)) and elbow in (1.0, -1.0):
+            elbow = int(elbow)                      # (np.sign(...) gives +-1.0)
         if not isinstance(elbow, (str, int, np.integer)) or isinstance(elbow, (bool, np.bool_)):
             raise InputError(f"elbow must be one of {names} (or +1 / -1), got {elbow!r}")
         key = {1: "up", -1: "down"}.get(elbow, elbow) if not isinstance(elbow, str) else elbow

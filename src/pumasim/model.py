@@ -177,7 +177,10 @@ def _known(where, table, accepted):
              f"; accepted: {sorted(accepted)}")
 
 
-_TOP_KEYS = ("name", "gravity", "base", "link", "end_effector", "limits", "variants", "modes")
+_TOP_KEYS = ("name", "gravity", "base", "link", "end_effector", "limits", "variants", "modes",
+             "convention",       # (read before: here for the nearest-name hint)
+             "L")                # (the shipped rrr.toml's link lengths, and users' copies of
+#                                   it: a note of the file's, ignored)
 _VARIANT_KEYS = ("active", "opspace", "position_axes", "angle_weights", "x_names", "ik")
 
 
@@ -244,9 +247,8 @@ def _parse(data: dict, source: str) -> ChainSpec:
         "alpha": 0, "a": 0, "d": 0, "theta": 0, "mass": 0, "com": [0, 0, 0],
         "inertia": [0, 0, 0]}), end_effector=True)
     limits = {"dx_max": 0.5, "ddx_max": 1.0, "w_max": 1.0, "sbound": 0.01}
+    _known(f"{source}: limits", data.get("limits", {}), limits)
     for k, v in data.get("limits", {}).items():
-        if k not in limits:
-            _err(f"{source}: limits", f"unknown field {k!r}; accepted: {sorted(limits)}")
         limits[k] = _num(f"{source}: limits.{k}", v, positive=True)
         _as_setting(f"{source}: limits.{k}", k, limits[k])
     key = "variants"

@@ -4,7 +4,8 @@ Every method taking ``q``-like arguments accepts any leading batch dimensions: `
 ``(..., n)`` gives results of shape ``(..., <result shape>)``. Units are SI, angles radians.
 
 Frames: ``fk`` and every other pose are in the robot's base (world) frame, the frame in which
-``gravity_vector`` is given and in which the exported URDF's root link lies.
+``gravity_vector`` is given: the exported URDF's link ``base`` (its root, unless the gravity
+is not along -z there: then a root ``world`` turns it so, see :mod:`pumasim.urdf`).
 """
 from __future__ import annotations
 
@@ -117,7 +118,8 @@ class Robot:
     m_task = property(lambda self: self.model.m_task,
                       doc="rows of the task Jacobian used for control (6 for quaternion x)")
     gravity_vector = property(lambda self: self.model.gravity.copy(),
-                              doc="gravity in the base frame of fk and of the URDF (m/s^2)")
+                              doc="gravity in the base frame of fk and of the URDF's link "
+                                  "base (m/s^2)")
     frame_names = property(lambda self: self.model.frame_names)
     q_min = property(lambda self: self.model.q_min.copy())
     q_max = property(lambda self: self.model.q_max.copy())

@@ -94,7 +94,7 @@ def split_elbow(robot, mode, args):
     from .ik import branch_names
     m = MODE_TABLE.get(mode)
     r = robot if isinstance(robot, Robot) else get_robot(robot)
-    if m is None or m.plan != "ik_spline" or not args or \
+    if m is None or m.plan not in _ELBOW_PLANS or not args or \
             (is_number(args[-1]) and len(args) != r.m + 1):
         return list(args), None
     text, names = args[-1], branch_names(r)
@@ -244,7 +244,7 @@ def _size(nbytes):
     return f"{nbytes / 1e6:,.0f} MB" if nbytes >= 1e6 else f"{int(nbytes):,} bytes"
 
 
-T_MAX = 1e9             # s: |sim.t| accepted (beyond, t + dt == t: time would stand still)
+T_MAX = TIME_MAX        # s: |sim.t| accepted (beyond, t + dt == t: time would stand still)
 DURATION_MAX = TIME_MAX     # s of simulated time one run, mode spline or batch may ask for
 
 
@@ -303,11 +303,16 @@ def _scalar(name, lo, hi=math.inf, lo_open=True, doc=""):
 
 def _where(e, fn):
     """ " [file, line N]": the last frame of the exception's traceback in the law's own
-    files (not numpy's, not pumasim's), or nothing."""
-    ours = os.path.dirname(os.path.abspath(__file__))
+    folder (its file and modules beside it: not numpy's, the standard library's or
+    pumasim's), or nothing."""
+    code = getattr(fn, "__code__", None)
+    if code is None:
+        return ""
+    folder = os.path.dirname(os.path.abspath(code.co_filename)) + os.sep
+    ours = os.path.dirname(os.path.abspath(__file__)) + os.sep
     frames = [f for f in traceback.extract_tb(e.__traceback__)
-              if not os.path.abspath(f.filename).startswith(ours) and
-              "site-packages" not in f.filename and not f.filename.startswith("<")]
+              if os.path.abspath(f.filename).startswith(folder) and
+              not os.path.abspath(f.filename).startswith(ours)]
     return f" [{os.path.basename(frames[-1].filename)}, line {frames[-1].lineno}]" \
         if frames else ""
 
