@@ -126,21 +126,13 @@ def _planar_solutions(robot, X, nan_unreachable):
         raise NotImplementedError("planar IK needs alpha = sum of the joint angles")
     alpha = X[:, 2]
     w = X[:, :2] - _rot2(geo.sigma * alpha, np.broadcast_to(geo.r[2], (len(X), 2)))
-    sols, elbows = [], []
-    for br in (1.0, -1.0):
-        a, b, e, ok, reach, dist = geo.solve2(w, br)
-        q = _wrap(np.stack([a, b, alpha - a - b], axis=-1))   # sum(q) = alpha mod 2 pi
-        sols.append(q)
-        elbows.append(e[:, 1])
-    if not np.all(ok):
-        if not nan_unreachable:
-            _raise_unreachable(ok, X, "wrist", reach, dist)
-        for s in sols:
-            s[~ok] = np.nan
-    S = np.stack(sols, axis=1)
-    # order the branches as (up, down): the elbow with the larger v coordinate first
-    swap = elbows[1] > elbows[0]
-    S[swap] = S[swap][:, ::-1]
+    arms, reach, dist = _up_then_down(geo, w)
+    ok = arms[0][2]                         # (both branches reach, or neither)
+    if not np.all(ok) and not nan_unreachable:
+        _raise_unreachable(ok, X, "wrist", reach, dist)
+    S = np.stack([_wrap(np.stack([a, b, alpha - a - b], axis=-1))     # sum(q) = alpha
+                  for a, b, _ in arms], axis=1)                       # mod 2 pi
+    S[~ok] = np.nan
     return S
 
 
