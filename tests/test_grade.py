@@ -489,3 +489,20 @@ def test_a_law_a_little_off_the_path_keeps_its_torque_and_alpha_points(tmp_path)
     assert not rows["max_position_error"]["passed"]
     for m in ("max_alpha_error", "max_torque_ratio"):
         assert rows[m]["counted"] and rows[m]["passed"] and rows[m]["points"] > 0
+
+
+def test_a_law_that_prints_a_lot_does_not_fill_the_disk(tmp_path):
+    """A worker's stderr is a file: a law printing 100 kB a tick wrote 300 MB for one task.
+    It keeps the first 1 MB and says so."""
+    import io
+    buf = io.StringIO()
+    cap = gr._Capped(buf, most=1000)
+    for _ in range(50):
+        assert cap.write("x" * 100) == 100
+    out = buf.getvalue()
+    assert out.count("x") == 1000 and out.endswith("[the law's output past 1000 characters is not kept]\n")
+    p = tmp_path / "loud.py"
+    p.write_text("import sys\ndef proj1(state):\n    sys.stderr.write('y' * 100000)\n"
+                 "    return state.G\n")
+    g = gr.grade_apart([p], tasks=["proj1"], timeout=120)
+    assert g[0].as_dict()["tasks"][0]["status"] != "failed"

@@ -487,3 +487,22 @@ def test_a_failed_runs_status_survives_the_runs_after_it(tmp_path):
         sim.set_mode("jhold")
         sim.run(0.01)
         assert sim.recording.status == "law failed" and "ValueError" in sim.recording.meta["error"]
+
+
+def test_the_circle_modes_say_when_the_robot_does_not_reach_the_circle():
+    """rrr (the course's simplified arm) starts proj2 and misses the circle by 32 mm without
+    a word; puma3 reaches it and is told nothing. A list given as sim.obstacles is kept as
+    given (a copy did not see later appends)."""
+    notes = {}
+    for name in ("rrr", "puma3"):
+        sim = pumasim.Simulator(name)
+        sim.warn = False
+        sim.set_mode("proj2")
+        notes[name] = [m for _, m in sim.events if "the circle's point" in m]
+    assert notes["puma3"] == [] and len(notes["rrr"]) == 1
+    assert notes["rrr"][0].startswith("proj2: the circle's point x 0.8000 m, y 0.3500 m, "
+                                      "alpha 0.0000 rad is out of reach (wrist distance")
+    obs = []
+    sim.obstacles = obs
+    obs.append(([0.5, 0.1, 0.3], 0.05))
+    assert sim.obstacles is obs and len(sim.obstacles) == 1

@@ -990,6 +990,26 @@ def write_html(g, out_dir):
 
 # -- the worker entry point (one submission, its tasks in order) --------------------------------
 
+class _Capped:
+    """A text stream that passes on its first ``most`` characters, then says once that it
+    keeps no more (a worker's stderr is a file: a law printing 100 kB a tick wrote 300 MB)."""
+
+    def __init__(self, stream, most=1 << 20):
+        self.stream, self.left, self.most = stream, most, most
+
+    def write(self, text):
+        if self.left > 0:
+            self.stream.write(text[:self.left])
+            self.left -= len(text)
+            if self.left <= 0:
+                self.stream.write(f"\n[the law's output past {self.most} characters is not "
+                                  f"kept]\n")
+        return len(text)
+
+    def __getattr__(self, name):
+        return getattr(self.stream, name)
+
+
 def _end_with_the_grader():
     """A worker ends when the grader does, even SIGKILLed (a CI or Gradescope limit): it is
     in a session of its own (so that a timeout kills what its law started), which the
@@ -1028,6 +1048,7 @@ def _worker(argv):
     p.add_argument("submission")
     a = p.parse_args(argv)
     _end_with_the_grader()
+    sys.stderr = _Capped(sys.stderr)        # (a law printing 100 kB a tick wrote 300 MB)
     crit = load_criteria(a.criteria)
     me = os.getpid()
     with open(a.progress, "a", encoding="utf-8") as fh, \

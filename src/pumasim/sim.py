@@ -332,7 +332,8 @@ def _checked_obstacles(obstacles):
     if isinstance(obstacles, (str, bytes)) or not hasattr(obstacles, "__iter__"):
         raise InputError(f"obstacles must be a list of (centre(3), radius), got "
                          f"{obstacles!r}")
-    obstacles = list(obstacles)
+    if not isinstance(obstacles, list):     # (a list is kept as given: appends reach it)
+        obstacles = list(obstacles)
     for i, ob in enumerate(obstacles):
         try:
             c, rad = ob
@@ -1028,26 +1029,28 @@ class Simulator:
                 self._report(f"{name}: goal {x_text(self.op_robot, g)} turns {', '.join(big)} "
                              f"more than a full turn (2 pi rad): {hint}")
 
-    def _note_reach(self, name, xg):
-        """Report an op-space goal that no joint angles reach, or only angles outside the
-        joint limits: the law drives towards it all the same and the tip stops short (at the
-        workspace's edge, or at a limit). Robots without analytic IK are not checked."""
+    def _note_reach(self, name, xg, what="goal", limits=True):
+        """Report an op-space goal that no joint angles reach, or (``limits``) only angles
+        outside the joint limits: the law drives towards it all the same and the tip stops
+        short (at the workspace's edge, or at a limit). Robots without analytic IK are not
+        checked. Returns whether it reported."""
         r = self.op_robot                       # the goal as the user gave it
         if self._orientation != "quaternion":
             xg = ori.x_from_quaternion(self._orientation, np.asarray(xg, float),
                                        len(r.model.position_axes))
         try:
-            sols = r.ik(xg, within_limits=(self.q_min, self.q_max))   # (the simulator's)
+            sols = r.ik(xg, within_limits=(self.q_min, self.q_max) if limits else False)
         except NotImplementedError:
-            return
+            return False
         except UnreachableError as e:
             why, sols = e.why, None
         else:
             why = None if np.any(np.all(np.isfinite(sols), axis=-1)) else \
                 "only joint angles outside the joint limits reach it"
         if why:
-            self._report(f"{name}: goal {x_text(r, xg)} is out of reach "
+            self._report(f"{name}: {what} {x_text(r, xg)} is out of reach "
                          f"({why}); the tip will stop short of it")
+        return bool(why)
 
     def _plan_circle(self, name, goal, *_):
         r = self.robot
@@ -1055,6 +1058,10 @@ class Simulator:
             raise InputError(f"{name} is the course's planar circle, in puma3's plane: use "
                              f"robot puma3 (this is {r.name})")
         path = course_circle(name)
+        ts = np.linspace(0.0, path.tf if math.isfinite(path.tf) else 5.0, 24)
+        for x in path.sample(ts)[0]:           # (rrr does not reach all of it; the joint
+            if self._note_reach(name, x, "the circle's point", limits=False):    # limits
+                break                           # are the law's business: alpha gives way)
         return _Plan(r, op=path.sample, end=path.tf, info={"path": path})
 
     # -- user controllers -------------------------------------------------------------------
