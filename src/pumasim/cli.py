@@ -346,7 +346,9 @@ def build_parser():
     p.add_argument("--version", action="version", version=f"pumasim {__version__}")
     sub = p.add_subparsers(dest="cmd")
     s = sub.add_parser("report", help="reproduce the course assignment (HTML + results.json)")
-    s.add_argument("--out", default="pumasim-report")
+    s.add_argument("--out", default="pumasim-report",
+                   help="the folder it writes: index.html, the figures, results.json "
+                        "(default: %(default)s)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(fn=_cmd_report)
     s = sub.add_parser("export-urdf", help="write a model as URDF")

@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from .checks import InputError, check_vec
+from .model import IK_KINDS
 from .orientation import normalized
 
 __all__ = ["UnreachableError", "solve", "branch_names"]
@@ -259,7 +260,9 @@ def _limits(robot, within_limits):
 
 def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
     """All analytic IK solutions of x: shape (..., k, n), ordered as ``branch_names(robot)``;
-    with ``elbow`` (a branch name, or +1 / -1 for "up" / "down") only that branch (..., n).
+    with ``elbow`` (a branch name, or +1 / -1 for "up" / "down") only that branch (..., n);
+    for the puma560 a part of a name ("up", "left", "flip"; +1 / -1) gives the branches that
+    have it (..., k, n), in the order of the names.
 
     Unreachable goals raise :class:`UnreachableError` naming the goal and the reachable range
     (or give NaN rows with ``nan_unreachable=True``). ``within_limits=True`` gives each
@@ -287,8 +290,11 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
     elif kind == "angle":
         S = _wrap(X[:, None, :] / robot.model.angle_weights)
     else:
-        raise NotImplementedError(f"no analytic IK for {robot.name!r}; pumasim solves puma1, "
-                                  f"puma3, puma4, rrr and puma560")
+        kinds = "; ".join(f"{op} with {n} moving joint(s) (ik = {k!r})"
+                          for k, (op, n) in IK_KINDS.items())
+        raise NotImplementedError(
+            f"no analytic IK for {robot.name!r} (x = {robot.model.opspace} with {robot.dof} "
+            f"moving joints); pumasim's solve: {kinds} (puma1, puma3, rrr, puma4, puma560)")
     lims = _limits(robot, within_limits)
     if lims is not None:        # a joint angle is also its turns by 2 pi: the first one in
         lo, hi = lims           # range, if any
