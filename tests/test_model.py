@@ -95,7 +95,7 @@ def test_a_model_file_without_variants_moves_every_joint_in_position_and_quatern
 
 @pytest.mark.parametrize("link, kw, why", [
     (dict(q_max=20), {}, r"link 1.q_max: setting qmax must be in \[-12.5664, 12.5664\] rad"),
-    (dict(dq_max=200), {}, r"link 1.dq_max: setting dqmax must be in \(0, 100\] rad/s"),
+    (dict(dq_max=200), {}, r"link 1.dq_max: setting dqmax must be in \[1e-09, 100\] rad/s"),
     (dict(viscous=1e5), {}, r"link 1.viscous: setting viscous must be in \[0, 10000\]"),
     ({}, dict(limits={"sbound": 5}), r"limits.sbound: setting sbound must be in \(0, 1\]"),
     ({}, dict(name="a\nb"), r"field 'name' must be a non-empty line of text, got 'a\\nb'"),

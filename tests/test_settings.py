@@ -123,7 +123,7 @@ def test_gains_one_check_everywhere(bad, tmp_path):
 
 
 def test_validate_names_the_range():
-    with pytest.raises(ValueError, match=r"setting vmax must be in \(0, 10\] m/s, got 11"):
+    with pytest.raises(ValueError, match=r"setting vmax must be in \[1e-09, 10\] m/s, got 11"):
         validate("vmax", 11)
     with pytest.raises(ValueError, match="unknown setting 'vmx'"):
         validate("vmx", 1)
@@ -185,3 +185,16 @@ def test_constructor_gains_are_checked_and_go_over_the_defaults():
     assert "proj2" in sim.gains                        # (the other modes keep theirs)
     sim.set_mode("njmove", 0.1, 0.1, 0.1)
     assert sim.run(0.01).status == "ok"
+
+
+def test_a_speed_limit_below_the_trajectories_floor_is_refused_as_that_setting():
+    """vmax = 1e-12 was taken, and the next track failed with "dqmax must be > 0, in
+    [1e-09, 1e+09]", naming a limit the user had not touched: the settings' floor is the
+    trajectories' (LIMIT_MIN)."""
+    from pumasim.trajectory import LIMIT_MIN
+    sim = pumasim.Simulator("puma3")
+    for name in ("vmax", "amax", "wmax", "dqmax", "ddqmax"):
+        with pytest.raises(ValueError, match=rf"setting {name} must be in \[1e-09, "):
+            sim.settings.set(name, LIMIT_MIN / 1000)
+    sim.settings.set("vmax", LIMIT_MIN)
+    assert sim.dx_max == LIMIT_MIN

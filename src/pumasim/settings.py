@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .checks import InputError, InputTypeError, unwrap_scalar
+from .trajectory import LIMIT_MIN      # (the smallest limit a trajectory is built from)
 
 __all__ = ["Setting", "SETTINGS", "Settings", "validate", "check_gains", "GAIN_MAX"]
 
@@ -59,11 +60,11 @@ class Setting:
 
 
 SETTINGS = {s.name: s for s in [
-    Setting("vmax", "m/s", "scalar", 0.0, 10.0, True, "dx_max",
+    Setting("vmax", "m/s", "scalar", LIMIT_MIN, 10.0, False, "dx_max",
             "op-space linear speed bound of the goto family, and of track's duration"),
-    Setting("amax", "m/s^2", "scalar", 0.0, 100.0, True, "ddx_max",
+    Setting("amax", "m/s^2", "scalar", LIMIT_MIN, 100.0, False, "ddx_max",
             "op-space acceleration bound of track's duration"),
-    Setting("wmax", "rad/s", "scalar", 0.0, 100.0, True, "w_max",
+    Setting("wmax", "rad/s", "scalar", LIMIT_MIN, 100.0, False, "w_max",
             "op-space angular speed bound (goto family, track); track's duration also takes "
             "it as the angular acceleration bound, per s (the original has no setting of its "
             "own for that)", angle=True),
@@ -100,9 +101,9 @@ SETTINGS = {s.name: s for s in [
             "lower joint limit (stops, goto's clamp, joint-limit potential)", angle=True),
     Setting("qmax", "rad", "joint", -4 * math.pi, 4 * math.pi, False, "q_max",
             "upper joint limit", angle=True),
-    Setting("dqmax", "rad/s", "joint", 0.0, 100.0, True, "dq_max",
+    Setting("dqmax", "rad/s", "joint", LIMIT_MIN, 100.0, False, "dq_max",
             "joint speed bound of goto and of track's duration", angle=True),
-    Setting("ddqmax", "rad/s^2", "joint", 0.0, 1000.0, True, "ddq_max",
+    Setting("ddqmax", "rad/s^2", "joint", LIMIT_MIN, 1000.0, False, "ddq_max",
             "joint acceleration bound of track's duration", angle=True),
 ]}
 
