@@ -18,7 +18,7 @@ same values, and every assignment, from Python, the prompt or the view, goes thr
 >>> sim.settings.vmax = -1
 Traceback (most recent call last):
 ...
-pumasim.robot.InputError: setting vmax must be in (0, 10] m/s, got -1
+pumasim.robot.InputError: setting vmax must be in [1e-09, 10] m/s, got -1
 """
 from __future__ import annotations
 
