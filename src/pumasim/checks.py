@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 __all__ = ["InputError", "InputTypeError", "check_vec", "as_float", "nonneg", "short_repr",
-           "VALUE_MAX", "unwrap_scalar"]
+           "VALUE_MAX", "unwrap_scalar", "unknown_keys"]
 
 VALUE_MAX = 1e100       # |entry| of a checked array: past it, products of three overflow
 #                         float64 (joint rates of 1e154 gave NaN torques without an error)
@@ -36,6 +36,15 @@ def unwrap_scalar(value):
     if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf":
         return value.item()
     return value
+
+
+def unknown_keys(table, accepted):
+    """The keys of ``table`` outside ``accepted``, in table order, each with the nearest
+    accepted name (None if none is near): for the files whose typos would be ignored."""
+    import difflib
+    accepted = list(accepted)
+    return [(k, next(iter(difflib.get_close_matches(k, accepted, 1)), None))
+            for k in table if k not in accepted]
 
 
 def short_repr(value):

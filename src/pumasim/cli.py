@@ -393,7 +393,8 @@ def build_parser():
     s.add_argument("--what", default="q,tau,x,error,xy",
                    help="panels, comma separated, among: " + ", ".join(WHAT) +
                    " (q, dq, tau against time; x and error per unit, metres and radians; xy "
-                   "the tip's path, equal scales: a 3-D tip's top and side views) (default: %(default)s)")
+                   "the tip's path, equal scales: a 3-D tip's top and side views) "
+                   "(default: %(default)s)")
     s.add_argument("--out")
     s.add_argument("--robot", help="robot of an original gather file (default: by columns)")
     s.set_defaults(fn=_cmd_plot)

@@ -17,7 +17,6 @@ the course's (documented in docs/teaching.md).
 """
 from __future__ import annotations
 
-import difflib
 import html
 import json
 import math
@@ -34,6 +33,8 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+
+from .checks import unknown_keys
 
 __all__ = ["load_criteria", "grade_file", "grade_apart", "grade_many", "Grade", "TaskResult",
            "Row", "MEASURES", "POSITION_MEASURES", "GATED_MEASURES", "gradescope",
@@ -187,11 +188,9 @@ def _cerr(where, msg):
 
 
 def _check_keys(where, table, accepted):
-    for k in table:
-        if k not in accepted:
-            near = difflib.get_close_matches(k, accepted, 1)
-            _cerr(where, f"unknown key {k!r}" + (f" (did you mean {near[0]!r}?)" if near else "")
-                  + f"; accepted: {', '.join(accepted)}")
+    for k, near in unknown_keys(table, accepted)[:1]:
+        _cerr(where, f"unknown key {k!r}" + (f" (did you mean {near!r}?)" if near else "")
+              + f"; accepted: {', '.join(accepted)}")
 
 
 def _number(where, v, rule, ok):

@@ -303,12 +303,12 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
         S = np.where(bad[..., None], np.nan, S)
     names = branch_names(robot)
     if elbow is not None:
-        if isinstance(elbow, (float, np.floating)) and elbow in (1.0, -1.0):
-            elbow = int(elbow)                      # (np.sign(...) gives +-1.0)
-        if not isinstance(elbow, (str, int, np.integer)) or isinstance(elbow, (bool, np.bool_)):
-            raise InputError(f"elbow must be one of {names} (or +1 / -1), got {elbow!r}")
-        key = {1: "up", -1: "down"}.get(elbow, elbow) if not isinstance(elbow, str) else elbow
-        matches = [i for i, nm in enumerate(names) if nm == key or key in nm.split("-")]
+        number = isinstance(elbow, (int, float, np.integer, np.floating)) and \
+            not isinstance(elbow, (bool, np.bool_))     # (np.sign(...) gives +-1.0)
+        key = elbow if isinstance(elbow, str) else \
+            {1: "up", -1: "down"}.get(elbow) if number else None
+        matches = [i for i, nm in enumerate(names) if key is not None and
+                   (nm == key or key in nm.split("-"))]
         if not matches:
             raise InputError(f"elbow must be one of {names} (or +1 / -1), got {elbow!r}")
         S = S[:, matches[0]] if len(matches) == 1 or kind != "puma560" else S[:, matches]

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .checks import unknown_keys
+
 __all__ = ["ModelError", "Link", "ChainSpec", "Model", "load_chain", "compile_variant",
            "available_models", "read_prm", "dh_transform", "chain_from_prm", "load_model",
            "from_dh"]
@@ -168,13 +170,11 @@ def _as_setting(where, field, value):
 
 def _known(where, table, accepted):
     """Refuse a table's keys outside ``accepted`` (a typo would be silently ignored)."""
-    unknown = set(table) - set(accepted)
+    unknown = sorted(unknown_keys(table, sorted(accepted)))
     if unknown:
-        import difflib
-        near = {k: difflib.get_close_matches(k, sorted(accepted), n=1) for k in sorted(unknown)}
-        hint = "; ".join(f"{k!r}: did you mean {m[0]!r}?" for k, m in near.items() if m)
-        _err(where, f"unknown field(s) {sorted(unknown)}" + (f" ({hint})" if hint else "") +
-             f"; accepted: {sorted(accepted)}")
+        hint = "; ".join(f"{k!r}: did you mean {m!r}?" for k, m in unknown if m)
+        _err(where, f"unknown field(s) {[k for k, _ in unknown]}" +
+             (f" ({hint})" if hint else "") + f"; accepted: {sorted(accepted)}")
 
 
 _TOP_KEYS = ("name", "gravity", "base", "link", "end_effector", "limits", "variants", "modes",

@@ -444,7 +444,8 @@ def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, 
 
     Linear and angular coordinates get separate axes ("x" and "error" give one panel per
     unit: metres / millimetres and radians); "xy" (the tip path, equal scales: a 3-D tip's
-    top view x-y and side view x-z) goes in a column of its own beside the time panels. ``tau_max`` draws the torque limits."""
+    top view x-y and side view x-z) goes in a column of its own beside the time panels.
+    ``tau_max`` draws the torque limits."""
     parts = [w.strip() for w in what.split(",") if w.strip()] if isinstance(what, str) else \
         list(what)
     bad = [w for w in parts if w not in WHAT]
@@ -475,7 +476,7 @@ def plot_recording(rec, what="q,tau,x,error,xy", out=None, title=None, t0=None, 
         half = max(rows // len(paths), 1)
         layout = [[f"p{i}", list(paths)[min(i // half, len(paths) - 1)]] for i in range(rows)]
         if rows < len(paths):        # one time panel: it spans both paths
-            layout = [[f"p0", key] for key in paths]
+            layout = [["p0", key] for key in paths]
         size = (13, max(2.3 * rows, 5.5 * len(paths)))
         fig, axd = _mosaic(layout, title or f"{rec.robot} recording", size,
                            width_ratios=[1.6, 1])

@@ -1024,7 +1024,8 @@ class Simulator:
                              f"[{', '.join(f'{v:.3g}' for v in self.q_max)}] rad): {hint}")
         elif mode.goal == "op" and len(g) == self.op_robot.m:
             ang = goal_angles(self.op_robot, name)
-            big = [n for n, v, a in zip(self.op_robot.x_names, g, ang) if a and abs(v) > 2 * math.pi]
+            big = [n for n, v, a in zip(self.op_robot.x_names, g, ang)
+                   if a and abs(v) > 2 * math.pi]
             if big:
                 self._report(f"{name}: goal {x_text(self.op_robot, g)} turns {', '.join(big)} "
                              f"more than a full turn (2 pi rad): {hint}")
@@ -1058,10 +1059,13 @@ class Simulator:
             raise InputError(f"{name} is the course's planar circle, in puma3's plane: use "
                              f"robot puma3 (this is {r.name})")
         path = course_circle(name)
-        ts = np.linspace(0.0, path.tf if math.isfinite(path.tf) else 5.0, 24)
-        for x in path.sample(ts)[0]:           # (rrr does not reach all of it; the joint
-            if self._note_reach(name, x, "the circle's point", limits=False):    # limits
-                break                           # are the law's business: alpha gives way)
+        # rrr does not reach all of it: said for its first point out of reach (one batched
+        # IK for the 24 points; the joint limits are the law's business: alpha gives way)
+        X = path.sample(np.linspace(0.0, path.tf if math.isfinite(path.tf) else 5.0, 24))[0]
+        with contextlib.suppress(NotImplementedError):
+            out = ~np.any(np.all(np.isfinite(r.ik(X, nan_unreachable=True)), axis=-1), axis=-1)
+            if out.any():
+                self._note_reach(name, X[np.argmax(out)], "the circle's point", limits=False)
         return _Plan(r, op=path.sample, end=path.tf, info={"path": path})
 
     # -- user controllers -------------------------------------------------------------------
@@ -1207,7 +1211,8 @@ class Simulator:
         float law of the user's own (or its init) is unloaded first: float is where a
         failure goes, so pumasim's own float (tau = G) takes its place."""
         tick = int(round(self.t / self.dt))
-        own = self.mode == "float" and ("float" in self.user_laws or "float" in self.user_inits)
+        own = self.mode == "float" and ("float" in self.user_laws or
+                                        "float" in self.user_inits)
         msg = (f"user law {getattr(fn, '__name__', fn)} of mode {self.mode} failed "
                f"at tick {tick} (t = {self.t:.3f} s): {why}; switching to " +
                ("pumasim's own float (tau = G; the file's float law and init are unloaded)" if own
@@ -1707,10 +1712,12 @@ def batch_runs(mode, q0=None, dq0=None, kp=None, kv=None, controller=None):
         except ValueError:          # (numpy refuses ragged rows)
             raise InputError(f"{name}'s rows have different lengths: one row a run, each "
                              f"of the same length") from None
-    sizes = [1 if q0 is None or len(shape("q0", q0)) < 2 else shape("q0", q0)[0]]
+    s0 = () if q0 is None else shape("q0", q0)
+    sizes = [s0[0] if len(s0) >= 2 else 1]
     for name, a in (("kp", kp), ("kv", kv), ("dq0", dq0)):
-        if a is not None and len(shape(name, a)) == 2:
-            sizes.append(shape(name, a)[0])
+        sa = () if a is None else shape(name, a)
+        if len(sa) == 2:
+            sizes.append(sa[0])
     N = max(sizes)
     if min(sizes) == 0:
         raise InputError(f"a batch needs at least one run: a per-run argument has 0 rows "
@@ -1797,12 +1804,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     def gain_rows(a, default, label):
         if a is None:
             return np.array(np.broadcast_to(default, (N, size)))
-        if not isinstance(a, np.ndarray):
-            try:
-                a = np.asarray(a, dtype=object)
-            except ValueError:          # ragged rows
-                raise InputError(f"{label} must be ({size},) or ({N}, {size}), one row a "
-                                 f"run; its rows have different lengths") from None
+        a = np.asarray(a, dtype=object) if not isinstance(a, np.ndarray) else a
         per_run = a.reshape(-1, a.shape[-1]) if np.ndim(a) == 2 else [a]
         checked = [check_gains(label, g, size, mode) for g in per_run]
         return np.array(np.broadcast_to(np.array(checked), (N, size)))

@@ -19,6 +19,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from . import orientation as ori
+
 __all__ = ["to_urdf", "rpy_from_matrix", "down_rotation"]
 
 NO_EFFORT_LIMIT = 1e9          # N m: the effort of a joint without a torque limit
@@ -41,10 +43,9 @@ def down_rotation(g):
         return np.eye(3)
     if c < -1 + 1e-12:                     # gravity +z: half a turn about x
         return np.diag([1.0, -1.0, -1.0])
-    w = np.cross(u, v)
+    w = np.cross(u, v)                     # the turn: about u x v, by the angle between
     s = np.linalg.norm(w)
-    K = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]) / s
-    R = np.eye(3) + s * K + (1 - c) * K @ K
+    R = ori.quaternion_to_matrix(ori.to_quaternion("axis_angle", w / s * math.atan2(s, c)))
     return np.where(np.abs(R) < 1e-15, 0.0, R)
 
 
