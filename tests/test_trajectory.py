@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from pumasim.robot import InputError, InputTypeError
 from pumasim.trajectory import (LSPB, Circle, ConstantRate, Cubic, CubicVia, Line, Quintic,
@@ -208,6 +208,9 @@ def test_lspb_synchronised_to_the_slowest_joint():
 @given(st.lists(st.floats(-3, 3), min_size=3, max_size=3),
        st.lists(st.floats(0.2, 3), min_size=3, max_size=3),
        st.lists(st.floats(0.2, 5), min_size=3, max_size=3))
+# CI's find: a subnormal distance gave v / tb = 2 for amax = 1.5 (both rounded)
+@example(qf=[0.0, 1.0, 5e-324], vm=[1.0, 1.0, 1.0], am=[1.0, 2.0, 1.5])
+@example(qf=[5e-324, -5e-324, 1e-310], vm=[1.0, 0.3, 2.0], am=[0.2, 5.0, 0.7])
 def test_lspb_sync_respects_every_limit(qf, vm, am):
     qf, vm, am = map(np.array, (qf, vm, am))
     p = LSPB(np.zeros(3), qf, vmax=vm, amax=am)

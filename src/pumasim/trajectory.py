@@ -421,12 +421,12 @@ class LSPB(_Profile):
             root = T / 2 + np.sqrt(np.maximum(T * T / 4 - dist / a, 0.0))
             tb = np.minimum(np.where(dist > 0, dist / a / np.where(dist > 0, root, 1.0), 0.0),
                             T / 2)
-            return tb, a * tb, need
+            return tb, a * tb, need, np.where(tb > 0, a, 0.0)
 
         if given[0] and given[2]:
             T = _duration("tf", tf)
             a = _positive("amax", amax, n)
-            tb, v, tmin = blend(T, a)
+            tb, v, tmin, acc = blend(T, a)
             if vmax is not None:
                 vm = _positive("vmax", vmax, n)
                 if np.any(v > vm * (1 + 1e-12)):
@@ -444,6 +444,7 @@ class LSPB(_Profile):
                                       f"|D| / vmax = {(dist / vm).max():.6g} s")
             v = np.where(dist > 0, np.maximum(dist / T, np.minimum(vm, 2 * dist / T)), 0.0)
             tb = np.where(v > 0, T - dist / np.where(v > 0, v, 1), 0.0)
+            acc = np.where(tb > 0, v / np.where(tb > 0, tb, 1), 0.0)
             tmin = dist / vm
             tfs = np.full(n, T)
         elif given == (False, True, True):
@@ -452,16 +453,18 @@ class LSPB(_Profile):
             tmin = np.where(full, dist / vm + vm / a, 2 * np.sqrt(dist / a))
             if sync:
                 T = float(tmin.max())
-                tb, v, _ = blend(T, a)
+                tb, v, _, acc = blend(T, a)
                 tfs = np.full(n, T)
             else:
                 tb = np.where(full, vm / a, np.sqrt(dist / a))
                 v = a * tb
+                acc = np.where(tb > 0, a, 0.0)
                 tfs = tmin
                 T = float(tfs.max())
         else:
             raise TrajectoryError("LSPB needs (tf, amax), (tf, vmax) or (vmax, amax)")
-        acc = np.where(tb > 0, v / np.where(tb > 0, tb, 1), 0.0)
+        # the blends' acceleration is amax itself where it is given: v / tb rounds up to
+        # 4/3 amax for a distance near the smallest float (v and tb are subnormal)
         self._q0, self._qf = q0, qf
         self._tb, self._v, self._a, self._T = tb, sgn * v, sgn * acc, tfs
         self.q0, self.qf = _pub(q0, scalar), _pub(qf, scalar)
