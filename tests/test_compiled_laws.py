@@ -223,6 +223,31 @@ def test_a_law_file_imports_a_module_beside_it(tmp_path, monkeypatch):
                  "--quiet"]) == 0
 
 
+@pytest.mark.parametrize("compile_", [True, False])
+def test_an_edited_module_beside_the_law_file_is_seen_when_loaded_again(tmp_path,
+                                                                         compile_):
+    """A law whose arithmetic is in mylib.py beside it: the student edits mylib.py (not the
+    law file) and loads the file again; the new helper runs, compiled or in Python (it used
+    to be the module imported the first time, and the compiled law cached for it)."""
+    import sys
+    name = f"edited_helper_{int(compile_)}"
+    helper = tmp_path / f"{name}.py"
+    law = tmp_path / "laws.py"
+    law.write_text(f"from {name} import pd\n"
+                   "def proj2(state):\n    return pd(state)\n")
+    sim = pumasim.Simulator("puma3", friction=False)
+    sim.warn = False
+    for bias in (0.5, -1.25):
+        helper.write_text(("from numba import njit\n@njit\n" if compile_ else "") +
+                          f"def pd(state):\n    return state.G + {bias}\n")
+        assert "proj2" in sim.load_controller(law, compile=compile_)
+        assert ("proj2" in sim.compiled_laws) == compile_
+        sim.set_mode("proj2")
+        rec = sim.run(0.01)
+        np.testing.assert_allclose(rec.tau, sim.robot.gravity(rec.q) + bias, atol=1e-12)
+    sys.modules.pop(name, None)
+
+
 def test_a_law_that_reads_only_a_gets_the_mass_matrix(tmp_path):
     """The compiled state computes A, B and Lambda/mu/p only when the file reads them: a file
     whose laws read A (and B, G) but no op-space quantity still gets the true A."""

@@ -198,3 +198,24 @@ def test_a_speed_limit_below_the_trajectories_floor_is_refused_as_that_setting()
             sim.settings.set(name, LIMIT_MIN / 1000)
     sim.settings.set("vmax", LIMIT_MIN)
     assert sim.dx_max == LIMIT_MIN
+
+
+def test_a_move_too_slow_for_the_limits_names_the_limit_not_tf():
+    """dqmax at its floor (1e-9 rad/s) makes a 2 rad jtrack take 3e9 s: it was refused as
+    "tf must be a finite duration in [1e-09, 1e+09] s", a value the user never gave. Now the
+    message names the limit that binds and the joint, and nothing changes."""
+    sim = pumasim.Simulator("puma3")
+    sim.warn = False
+    sim.settings.set("dqmax", 1e-9)
+    with pytest.raises(ValueError, match=r"3e\+09 s \(joint 2: distance 2, dqmax = 1e-09\)"
+                                         r".*raise dqmax") as e:
+        sim.set_mode("jtrack", 0.0, 2.0, 0.0)
+    assert "tf" not in str(e.value) and sim.mode == "float"
+    sim.settings.set("dqmax", 1.0)
+    sim.settings.set("ddqmax", 1e-9)            # sqrt(6 * 2 / 1e-9) = 1.1e5 s: taken
+    sim.set_mode("jtrack", 0.0, 2.0, 0.0)
+    assert sim.mode == "jtrack"
+    sim.settings.set("vmax", 1e-9)              # 1.5 m / 1e-9: refused naming vmax's name
+    with pytest.raises(ValueError, match=r"coordinate \d: .*vmax.*raise vmax"):
+        sim.set_mode("track", 0.4115 + 1.5, 0.5931, 0.0)
+    assert sim.mode == "jtrack"

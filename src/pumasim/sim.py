@@ -441,6 +441,9 @@ _TIMED_PLANS = ("joint_spline", "ik_spline", "course_start", "op_spline")
 _ELBOW_PLANS = ("ik_spline",)
 
 
+_OP_LIMITS = ("vmax (wmax for an angle)", "amax (wmax for an angle)")   # the settings
+
+
 def _op_cubic(robot, x0, xf, dxmax, wmax, ddxmax, duration=None):
     """Op-space cubic from x0 to xf (quaternion: slerp driven by a cubic), its duration from
     the limits (or ``duration``)."""
@@ -450,7 +453,8 @@ def _op_cubic(robot, x0, xf, dxmax, wmax, ddxmax, duration=None):
         ang = 2 * math.acos(min(1.0, abs(float(Q0 @ Qf))))
         D = np.concatenate([np.abs(xf[:k] - x0[:k]), [ang]])
         vm = np.r_[np.full(k, dxmax), wmax]
-        T = max(min_duration(np.zeros(k + 1), D, vm, np.r_[np.full(k, ddxmax), wmax]), 1e-3) \
+        T = max(min_duration(np.zeros(k + 1), D, vm, np.r_[np.full(k, ddxmax), wmax],
+                             names=_OP_LIMITS, axis="coordinate"), 1e-3) \
             if duration is None else float(duration)
         p = Cubic(x0[:k], xf[:k], T)
         s = Cubic(0.0, 1.0, T)
@@ -478,9 +482,25 @@ def _op_cubic(robot, x0, xf, dxmax, wmax, ddxmax, duration=None):
         return op, T
     lin = np.r_[np.full(k, dxmax), np.full(robot.m - k, wmax)]
     acc = np.r_[np.full(k, ddxmax), np.full(robot.m - k, wmax)]
-    T = max(min_duration(x0, xf, lin, acc), 1e-3) if duration is None else float(duration)
+    T = max(min_duration(x0, xf, lin, acc, names=_OP_LIMITS, axis="coordinate"), 1e-3) \
+        if duration is None else float(duration)
     c = Cubic(x0, xf, T)
     return c.sample, T
+
+
+# module name -> folder: the modules under a law file's folder that loading it imported.
+# Loading a file of that folder again imports them afresh (an edited mylib.py is seen, as it
+# is in the law file itself); a module imported otherwise first (by the notebook) is reused.
+_HELPER_MODULES = {}
+
+
+def _module_file(name, folder):
+    """The file of loaded module ``name`` if it lies under ``folder``, else None."""
+    f = getattr(sys.modules.get(name), "__file__", None)
+    if not f:
+        return None
+    f = Path(f).resolve()
+    return f if f.is_file() and f.is_relative_to(folder) else None
 
 
 _IN_BUFFER = (None,) * 6        # the setpoints of a state whose buffer holds them
@@ -1093,6 +1113,10 @@ class Simulator:
         added = folder not in sys.path          # script's would): on the path while it runs
         if added:
             sys.path.insert(0, folder)
+        for name in [k for k, f in _HELPER_MODULES.items() if f == folder]:
+            sys.modules.pop(name, None)         # imported afresh: the student edited mylib.py
+        importlib.invalidate_caches()           # (or has just written it)
+        before = set(sys.modules)
         try:
             spec.loader.exec_module(mod)
         except (Exception, SystemExit, KeyboardInterrupt) as e:
@@ -1105,6 +1129,9 @@ class Simulator:
             if added:
                 with contextlib.suppress(ValueError):
                     sys.path.remove(folder)
+            for name in set(sys.modules) - before:
+                if _module_file(name, folder) is not None:
+                    _HELPER_MODULES[name] = folder
         laws, inits = {}, {}
         for nm in dir(mod):
             fn = getattr(mod, nm)
@@ -1122,8 +1149,14 @@ class Simulator:
                     getattr(f, "__module__", "") == mod.__name__]
         if compile is not False:
             r = self.robot
-            # the file's content (a copy kept its size and time: cp -p, tar, rsync -t)
-            file_key = (str(path.resolve()), hashlib.sha256(path.read_bytes()).hexdigest())
+            # the file's content (a copy kept its size and time: cp -p, tar, rsync -t), and
+            # that of the modules beside it that it imported (a law may be all in mylib.py)
+            digest = hashlib.sha256(path.read_bytes())
+            for name in sorted(k for k, f in _HELPER_MODULES.items() if f == folder):
+                helper = _module_file(name, folder)
+                if helper is not None:
+                    digest.update(name.encode() + b"\0" + helper.read_bytes())
+            file_key = (str(path.resolve()), digest.hexdigest())
             for nm, fn in laws.items():
                 size = gain_size(nm, r) if nm in MODE_TABLE else r.dof
                 try:

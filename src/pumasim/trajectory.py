@@ -567,11 +567,14 @@ class Line(_Profile):
         return self.p0 + s * d, ds * d, dds * d
 
 
-def min_duration(q0, qf, dqmax, ddqmax, profile="cubic"):
+def min_duration(q0, qf, dqmax, ddqmax, profile="cubic", names=("dqmax", "ddqmax"),
+                 axis="joint"):
     """Shortest duration for which every joint respects |dq| <= dqmax and |ddq| <= ddqmax with
     the given profile ("cubic" with zero end velocities, or "lspb"), all joints synchronised
     to the slowest (see the module docstring for the formulas); 0 when nothing moves, and at
     least SEGMENT_MIN (1e-9 s, the shortest duration a :class:`Cubic` takes) when it does.
+    A move longer than TIME_MAX is refused naming the limit that makes it so (``names``: the
+    limits' names, ``axis``: what they limit, for the message).
 
     >>> round(min_duration(0.0, 1.0, 1.0, 6.0), 12)      # max(1.5 * 1 / 1, sqrt(6 / 6))
     1.5
@@ -580,11 +583,18 @@ def min_duration(q0, qf, dqmax, ddqmax, profile="cubic"):
     D = np.abs(_vec("qf", qf, n) - _vec("q0", q0, n))
     vm, am = _positive("dqmax", dqmax, n), _positive("ddqmax", ddqmax, n)
     if profile == "cubic":
-        T = np.maximum(1.5 * D / vm, np.sqrt(6 * D / am))
+        by_speed = 1.5 * D / vm >= np.sqrt(6 * D / am)
+        Tj = np.maximum(1.5 * D / vm, np.sqrt(6 * D / am))
     elif profile == "lspb":
-        full = D >= vm * vm / am
-        T = np.where(full, D / vm + vm / am, 2 * np.sqrt(D / am))
+        by_speed = D >= vm * vm / am
+        Tj = np.where(by_speed, D / vm + vm / am, 2 * np.sqrt(D / am))
     else:
         raise TrajectoryError(f"profile must be 'cubic' or 'lspb', got {profile!r}")
-    T = float(T.max())
+    T = float(Tj.max())
+    if T > TIME_MAX:
+        j = int(np.argmax(Tj))
+        nm, lim = (names[0], vm[j]) if by_speed[j] else (names[1], am[j])
+        raise TrajectoryError(f"the move would take {T:.3g} s ({axis} {j + 1}: distance "
+                              f"{D[j]:.6g}, {nm} = {lim:.3g}), longer than the longest "
+                              f"duration, {TIME_MAX:.0e} s: raise {nm}")
     return max(T, SEGMENT_MIN) if T > 0 else 0.0        # (the shortest a Cubic accepts)
