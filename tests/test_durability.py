@@ -520,15 +520,56 @@ def test_a_divergence_whose_save_fails_still_puts_the_arm_at_rest(tmp_path, monk
     assert len(e.value.recording) > 0
 
 
-def test_a_compiled_law_that_never_returns_still_ends_on_sigterm(tmp_path):
-    """Python runs a signal handler only between bytecodes, so a compiled law stuck in a
-    loop made `pumasim run` deaf to SIGTERM and Ctrl-C (SIGKILL the only way out). A
-    watchdog ends it STUCK_S seconds after the signal, saying why, with the signal's exit
-    code; the run's .part stays."""
+# a law that loops for ever once t > 0.1 s (the ticks before it are recorded)
+STUCK_LAW = ("def proj2(state):\n    x = 0.0\n"
+             "    while state.t > 0.1 and x >= 0.0:\n        x += state.dt\n"
+             "    return state.G - 50.0 * state.q - 10.0 * state.dq\n")
+# in this process: as good as for ever at the tick of t = 0.1 s alone (2e9 additions of
+# 0.1, a second or more, against the simulator's patience of 0.2 s here; of 1.0, LLVM counts
+# in integers and skips the loop), so that the thread left behind ends (one that spins for
+# ever would take a core from the rest of the suite)
+SLOW_TICK_LAW = STUCK_LAW.replace("state.t > 0.1 and x >= 0.0", "abs(state.t - 0.1) < 1e-6 "
+                                  "and x < 2e8").replace("x += state.dt", "x += 0.1")
+
+
+def test_a_compiled_law_that_never_returns_ends_on_sigterm_with_its_ticks(tmp_path):
+    """A compiled law stuck in a loop made `pumasim run` deaf to SIGTERM and Ctrl-C until a
+    watchdog killed the process (30 s, the recording left in its .part). The law's chunk
+    runs on a thread of its own, watched from Python: within a second of the signal the run
+    ends, says which law did not return, saves the ticks before it (status interrupted)
+    and exits with the signal's code, long before the watchdog."""
+    import time
+    (tmp_path / "loop.py").write_text(STUCK_LAW)
+    p = subprocess.Popen([sys.executable, "-m", "pumasim.cli", "run", "proj2", "--controller",
+                          "loop.py", "--duration", "5", "--out", "lc.csv", "--quiet"],
+                         cwd=tmp_path, env=dict(ENV, PUMASIM_STUCK_S="60"),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert _wait_for(lambda: (tmp_path / "lc.csv.part").exists())
+    time.sleep(2.0)                                  # (the law compiles, then loops)
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 143, err
+    assert time.monotonic() - t0 < 20, err
+    assert "user law proj2 of mode proj2 failed" in err and "did not return" in err
+    rec = load_recording(tmp_path / "lc.csv")
+    assert rec.status == "interrupted" and not (tmp_path / "lc.csv.part").exists()
+    assert 0.09 < rec.t[-1] <= 0.1 and np.all(np.diff(rec.t) > 0)
+
+
+def test_the_watchdog_ends_a_python_law_stuck_in_compiled_code_on_sigterm(tmp_path):
+    """A Python law (numba refuses the import in it) that calls an @njit(nogil=True) helper
+    which never returns: the main thread is in compiled code and never runs the signal
+    handler. The watchdog ends the process STUCK_S seconds after the signal, saying why,
+    with the signal's exit code; the run's .part stays. (A helper that holds the GIL
+    stops the watchdog's thread too: nothing but SIGKILL ends that.)"""
     from pumasim.recording import STUCK_S
-    (tmp_path / "loop.py").write_text("def proj2(state):\n    x = 0.0\n"
-                                      "    while x >= 0:\n        x += 1.0\n"
-                                      "    return state.G\n")
+    (tmp_path / "loop.py").write_text("from numba import njit\n@njit(nogil=True)\n"
+                                      "def spin(t):\n"
+                                      "    x = 0.0\n    while t > 0.1 and x >= 0.0:\n"
+                                      "        x += 1.0\n    return x\n"
+                                      "def proj2(state):\n    import math\n"
+                                      "    spin(state.t)\n    return state.G\n")
     stuck = 3.0                                      # (PUMASIM_STUCK_S; STUCK_S is 30)
     assert STUCK_S == 30.0
     p = subprocess.Popen([sys.executable, "-m", "pumasim.cli", "run", "proj2", "--controller",
@@ -537,7 +578,7 @@ def test_a_compiled_law_that_never_returns_still_ends_on_sigterm(tmp_path):
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert _wait_for(lambda: (tmp_path / "lc.csv.part").exists())
     import time
-    time.sleep(2.0)                                  # (the law compiles, then loops)
+    time.sleep(2.0)                                  # (the helper compiles, then loops)
     t0 = time.monotonic()
     p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=60)
@@ -545,6 +586,46 @@ def test_a_compiled_law_that_never_returns_still_ends_on_sigterm(tmp_path):
     assert stuck <= time.monotonic() - t0 < stuck + 10
     assert "has not returned from compiled code" in err
     assert load_recording(tmp_path / "lc.csv.part").status == "interrupted"
+
+
+def test_ctrl_c_stops_a_compiled_law_that_never_returns_and_keeps_its_ticks(tmp_path):
+    """In Python (a notebook): Ctrl-C during a compiled law stuck in a loop had no effect,
+    the kernel to restart and its recordings lost. Now the run stops within LAW_GRACE_S
+    of it with KeyboardInterrupt, its recording (status interrupted) holds every tick up
+    to the law's loop, the state is the one recorded there (the same as a law that returns
+    reaches at that time), the arm floats and the simulator runs on."""
+    import threading
+    import time
+    sim = law_sim(tmp_path, SLOW_TICK_LAW, "proj2")
+    sim.warn = False
+    sim.LAW_GRACE_S = 0.2
+    assert "proj2" in sim.compiled_laws
+    sim.reset([0.3, 0.2, -0.1])
+    sim.set_mode("proj2")
+    sim.run(0.02)                                    # (compiled and loaded: no compile below)
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    t0 = time.monotonic()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt) as e:
+            sim.run(5.0)
+    finally:
+        timer.cancel()
+    assert time.monotonic() - t0 < 0.3 + sim.LAW_GRACE_S + 5
+    rec = e.value.recording
+    assert rec.status == "interrupted" and sim.mode == "float"
+    assert any("did not return" in m for _, m in sim.events)
+    assert 0.09 < rec.t[-1] <= 0.1 and np.isclose(sim.t, rec.t[-1] + sim.dt)
+    # the same law without the loop, compiled, run to the same time: the same state
+    ref = law_sim(tmp_path / "..", STUCK_LAW.replace("state.t > 0.1 and ", "False and "),
+                  "proj2")                                # (another file, the same law)
+    ref.reset([0.3, 0.2, -0.1])
+    ref.set_mode("proj2")
+    ref.run_ticks(int(round(sim.t / sim.dt)))
+    np.testing.assert_allclose(sim.q, ref.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sim.dq, ref.dq, rtol=0, atol=1e-12)
+    after = sim.run(0.05)                            # in float, with fresh buffers
+    assert after.status == "ok" and np.isclose(after.t[0], sim.t - 0.05 + 0.0)
 
 
 def test_a_file_name_too_long_for_the_file_system_is_a_save_error(tmp_path):

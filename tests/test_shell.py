@@ -197,32 +197,76 @@ def test_completion_words(sh):
         assert m.help in text and m.usage(sh.sim.op_robot) in text
 
 
-def test_ctrl_c_stops_a_user_law_stuck_in_a_loop(tmp_path):
+# as good as a law that never returns, compiled, to a simulator that waits 0.2 s for it:
+# a first tick of 2e9 additions (a second or more; the thread left behind ends after it)
+SLOW_FIRST_TICK = ("def stuck(state):\n    x = 0.0\n"
+                   "    while state.mode_time < 0.5 * state.dt and x < 2e8:\n"
+                   "        x += 0.1\n    return state.G\n")
+
+
+@pytest.mark.parametrize("source,compiled,why", [
+    ("def stuck(state):\n    while True:\n        pass\n", False, "LawInterrupted"),
+    (SLOW_FIRST_TICK, True, "did not return")])
+def test_ctrl_c_stops_a_user_law_stuck_in_a_loop(tmp_path, source, compiled, why):
     """A law that never returns, run by the servo thread: Ctrl-C (interrupt_law) makes it
-    fail like any other law; the arm floats and time goes on."""
+    fail like any other law; the arm floats and time goes on. Compiled, it used to hold the
+    session's lock for ever (the prompt hung at Ctrl-C): its chunk is watched from Python,
+    which gives up on it."""
     import time
     law = tmp_path / "stuck.py"
-    law.write_text("def stuck(state):\n    while True:\n        pass\n")
+    law.write_text(source)
     out = []
     live = LiveSim("puma3", speed=1.0)
     live.sim.warn = False
+    live.sim.LAW_GRACE_S = 0.2
     live.listeners.append(out.append)
     sh = Shell(live, out=out.append, interactive=True)
     sh.execute(f"controller load {law}")
+    assert ("stuck" in live.sim.compiled_laws) == compiled
     live.start()
     sh.execute("stuck")
     t0 = time.monotonic()
     while live.lock.acquire(timeout=0.05):          # until the servo thread is inside it
         live.lock.release()
-        assert time.monotonic() - t0 < 20
+        assert time.monotonic() - t0 < 30
     sh._ctrl_c()
     assert live.sim.mode == "float"
-    assert any("LawInterrupted" in o for o in out)
+    assert any(why in o for o in out), out
     t = live.sim.t
     t0 = time.monotonic()
     while live.sim.t <= t + 0.05 and time.monotonic() - t0 < 20:
         time.sleep(0.05)
     assert live.sim.t > t + 0.05
+    live.stop()
+
+
+@pytest.mark.parametrize("compile_", [False, True])
+def test_a_mode_change_gets_through_a_law_stuck_in_a_loop(tmp_path, compile_):
+    """The view's mode change (LiveSim.set_mode, from viser's thread) waited for the
+    session's lock for ever while a user law looped in the servo thread: the browser's
+    only way out hung. It now interrupts the law (it fails, the arm floats) and the new
+    mode is set; a mode change that does not wait on a law takes the lock at once."""
+    import time
+    law = tmp_path / "stuck.py"
+    law.write_text(SLOW_FIRST_TICK if compile_ else
+                   "def stuck(state):\n    while True:\n        pass\n")
+    live = LiveSim("puma3", speed=1.0)
+    live.sim.warn = False
+    live.sim.LAW_GRACE_S = 0.2
+    live.sim.load_controller(law, compile=compile_)
+    assert ("stuck" in live.sim.compiled_laws) == compile_
+    live.set_mode("njhold")                     # (not stuck: at once)
+    live.start()
+    live.set_mode("stuck")
+    t0 = time.monotonic()
+    while live.lock.acquire(timeout=0.05):      # until the servo thread is inside it
+        live.lock.release()
+        assert time.monotonic() - t0 < 30
+    t0 = time.monotonic()
+    live.set_mode("njhold")
+    assert time.monotonic() - t0 < 8
+    assert live.sim.mode == "njhold"
+    assert any("user law stuck of mode stuck failed" in m for _, m in live.sim.events)
     live.stop()
 
 

@@ -170,6 +170,7 @@ def _cmd_run(a):
         return 1
     except KeyboardInterrupt as e:
         sig = e if isinstance(e, Interrupted) else Interrupted(2)
+        _print_events(sim)          # (a compiled law that did not return says so)
         rec = sim.recording
         rows = 0 if rec is None else len(rec)
         saved = f"; {rows} ticks saved to {a.out}" if a.out and Path(a.out).exists() and \
@@ -177,10 +178,7 @@ def _cmd_run(a):
         print(f"pumasim run: interrupted ({sig.name}) at t = {sim.t:.3f} s{saved}",
               file=sys.stderr, flush=True)
         return sig.exit_code
-    import os
-    for t, msg in sim.events:      # a failing law's traceback only with PUMASIM_DEBUG=1
-        text = msg if os.environ.get("PUMASIM_DEBUG") else msg.strip().splitlines()[0]
-        print(f"[t = {t:.3f} s] {text}", file=sys.stderr)
+    _print_events(sim)
     if not len(rec):
         print(f"{a.mode} on {r.name}: 0 ticks (duration {duration:g} s)")
     else:
@@ -193,6 +191,15 @@ def _cmd_run(a):
         print(f"pumasim run: error: {rec.meta.get('error', rec.status)}", file=sys.stderr)
         return 1
     return 0
+
+
+def _print_events(sim):
+    """What the run reported (sim.events), a line each on stderr; a failing law's traceback
+    only with PUMASIM_DEBUG=1."""
+    import os
+    for t, msg in sim.events:
+        text = msg if os.environ.get("PUMASIM_DEBUG") else msg.strip().splitlines()[0]
+        print(f"[t = {t:.3f} s] {text}", file=sys.stderr)
 
 
 def _unsaved(sim):

@@ -17,6 +17,7 @@ than one block in memory and Ctrl-C stops it between blocks.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -158,10 +159,27 @@ class LiveSim:
             self.last_tau = np.zeros(self.sim.robot.dof)
             self.last = None
 
+    @contextlib.contextmanager
+    def claim(self, wait=0.5, timeout=10.0):
+        """``with live.claim():`` the lock, for a command that must have it even from a user
+        law stuck in a loop (a mode change: the way out). Not had within ``wait`` s, the law
+        in the servo thread is interrupted (:meth:`interrupt_law`: it fails, the arm
+        floats); not had ``timeout`` s later, InputError."""
+        if not self.lock.acquire(timeout=wait):
+            self.interrupt_law()
+            if not self.lock.acquire(timeout=timeout):
+                raise InputError("the servo thread does not let go of the simulator (a user "
+                                 "law that never returns?)")
+        try:
+            yield
+        finally:
+            self.lock.release()
+
     def set_mode(self, name, *goal, **kw):
-        """``sim.set_mode`` under the lock; what it reports (a goal out of reach) goes to
-        the listeners. Returns the plan's info (``tf``: a spline's duration)."""
-        with self.lock:
+        """``sim.set_mode`` under the lock (:meth:`claim`: a law stuck in a loop is
+        interrupted); what it reports (a goal out of reach) goes to the listeners. Returns
+        the plan's info (``tf``: a spline's duration)."""
+        with self.claim():
             seen = len(self.sim.events)
             try:
                 self.sim.set_mode(name, *goal, **kw)
@@ -266,8 +284,11 @@ class LiveSim:
             return False
         if not self.sim.in_python_law:
             # a built-in or compiled law: an asynchronous exception could land inside numba's
-            # unboxing of the compiled call (a crash), and the chunk ends by itself anyway
-            return False
+            # unboxing of the compiled call (a crash). A built-in law's chunk ends by itself;
+            # a compiled user law's chunk is watched from Python (Simulator._run_watched),
+            # which stops waiting for it when asked: the law fails, the arm floats
+            self.sim.law_cancel.set()
+            return self.sim.mode in self.sim.compiled_laws
         ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(t.ident),
                                                    ctypes.py_object(LawInterrupted))
         return True

@@ -21,6 +21,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import traceback
 import warnings
 from importlib import resources
@@ -776,6 +777,8 @@ class Simulator:
         self._py_layouts, self._law_siblings = {}, {}
         self.events = []              # (t, message) of reported problems
         self.in_python_law = False    # True while a Python law runs (LiveSim.interrupt_law)
+        self.law_cancel = threading.Event()   # set: stop the compiled law running (see
+                                              # _run_watched; LiveSim.interrupt_law sets it)
         self.warn = True              # also issue reported problems as RuntimeWarnings
         self._user_data = {}
         self._law_failures = (0, None)    # (count, last message) of user laws that failed
@@ -1589,12 +1592,21 @@ class Simulator:
                 _setpoints(sp, sp_end), q, dq, float(self.t), 1,
                 sk.Record(*self._scratch_rec(nt)), self.work_arrays())
         prepare_loop(*args)         # a first compile (outside the hold: Ctrl-C stays prompt)
-        with signals_held():        # a signal meanwhile waits until the chunk is kept
-            status, done, count = run_loop(*args)
-            R2 = self._gather(first, every, done)
-            self._q, self._dq = q, dq           # (may be non-finite after a divergence)
-            self.t = self.t + done * self.dt
-            commit(self._rec(R2, len(R2["t"]), mode), done)
+        stop = why = None
+        if compiled is None:
+            with signals_held():    # a signal meanwhile waits until the chunk is kept
+                status, done, _ = run_loop(*args)
+                self._keep_chunk(q, dq, first, every, done, mode, commit)
+        else:                       # on a thread of its own, watched (a law may never return)
+            status, done, q, dq, stop, why = self._run_watched(args, compiled, q, dq)
+            with signals_held():
+                self._keep_chunk(q, dq, first, every, done, mode, commit)
+        if why is not None:
+            self._fail_user(compiled.python, why)       # (the arm floats)
+        if stop is not None:
+            raise stop
+        if why is not None:
+            return sk.OK            # (LiveSim's Ctrl-C: time goes on, in float)
         if status >= sk.LAW_FAILED:
             # the compiled law failed at tick `done`: run it in Python there for the real
             # error (reported, the mode becomes float), then the rest of the chunk in float
@@ -1608,6 +1620,73 @@ class Simulator:
                 self._fail_user(compiled.python, f"the compiled law {why}")
             return self._run_chunk(nt - done, commit)
         return status
+
+    def _keep_chunk(self, q, dq, first, every, done, mode, commit):
+        """A compiled chunk's first ``done`` ticks: the state after them (q, dq), the time,
+        and their rows, handed to ``commit``."""
+        R2 = self._gather(first, every, done)
+        self._q, self._dq = q, dq           # (may be non-finite after a divergence)
+        self.t = self.t + done * self.dt
+        commit(self._rec(R2, len(R2["t"]), mode), done)
+
+    LAW_GRACE_S = 1.0   # after an interrupt, how long a compiled law's chunk may take to end
+
+    def _run_watched(self, args, compiled, q, dq):
+        """``run_loop(*args)`` of a compiled user law, on a thread of its own while this one
+        waits: a law that never returns (an endless loop) cannot be stopped in compiled code,
+        and Ctrl-C had no effect (a Jupyter kernel to restart, its recordings lost).
+
+        Returns (status, ticks done, q, dq, the interrupt or None, the law's failure or
+        None). An interrupt (Ctrl-C, the CLI's SIGTERM) or ``law_cancel`` while the chunk
+        runs gives it LAW_GRACE_S s to end; if it does not, it is left running (its thread
+        spins on, a core busy, until Python exits), and what it completed is kept: its ticks
+        up to the last two recorded, and the state it recorded there. The interrupt goes
+        on; ``law_cancel`` (LiveSim's Ctrl-C) fails the law and time goes on, in float."""
+        scratch = self._scratch
+        scratch["t"][:] = np.nan            # (each tick writes its t: how far it got)
+        box, ended = [], threading.Event()
+
+        def work():
+            try:
+                box.append(run_loop(*args))
+            except BaseException as e:      # (to be raised here, in the caller's thread)
+                box.append(e)
+            finally:
+                ended.set()
+        self.law_cancel.clear()
+        # (waited for with an Event: a Thread.join cut by Ctrl-C marks the thread ended)
+        threading.Thread(target=work, name=f"pumasim law {compiled.name}", daemon=True).start()
+        stop = None
+        try:
+            while not ended.wait(0.05) and not self.law_cancel.is_set():
+                pass
+        except BaseException as e:          # (raised by a signal handler, in Python here)
+            stop = e
+        if not ended.is_set():
+            with contextlib.suppress(BaseException):    # (a second Ctrl-C: no more waiting)
+                ended.wait(self.LAW_GRACE_S)
+        cancel = self.law_cancel.is_set()
+        self.law_cancel.clear()
+        if box and isinstance(box[0], BaseException):
+            raise box[0]
+        if box:
+            status, done, _ = box[0]
+            why = "it was stopped from outside (Ctrl-C at the prompt, or a mode change " \
+                "that could not wait)" if cancel and stop is None else None
+            return status, done, q, dq, stop, why
+        # still running: drop its buffers (it writes into them) and keep what it completed
+        self._W = None
+        self._state_key = None
+        k = int(np.count_nonzero(np.isfinite(scratch["t"])))
+        done = max(k - 2, 0)        # (rows below the newest one are complete)
+        if done:
+            q, dq = scratch["q"][done].copy(), scratch["dq"][done].copy()
+        t_stuck = self.t + max(k - 1, 0) * self.dt
+        why = (f"it did not return (an endless loop?) within {self.LAW_GRACE_S:g} s of the "
+               f"interrupt, at t = {t_stuck:.3f} s or just after; the ticks up to there are "
+               f"kept, and its thread runs on, a core busy, until Python exits (restart the "
+               f"kernel to free it; with compile=False Ctrl-C stops a Python law at once)")
+        return sk.OK, done, q, dq, stop, why
 
     def work_arrays(self):
         """The compiled loop's scratch arrays (allocated once per simulator)."""

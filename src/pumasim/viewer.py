@@ -610,7 +610,7 @@ class Viewer:
 
     def _set_mode(self, name, values):
         live = self.live
-        with live.lock:
+        with live.claim():          # (a law stuck in a loop is interrupted: the way out)
             goal = goal_from_user(live.sim.op_robot, name, values, deg=True)
             live.set_mode(name, *goal)
 
