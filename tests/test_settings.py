@@ -111,7 +111,10 @@ def test_settings_act_on_the_simulation():
     assert slow < sim2.dq[0] - 0.05                 # more viscous friction, slower
 
 
-@pytest.mark.parametrize("bad", [math.nan, -1.0, math.inf, "5", 1j, [1.0, 2.0]])
+@pytest.mark.parametrize("bad", [math.nan, -1.0, math.inf, "5", 1j, [1.0, 2.0],
+                                 np.array([1.0, math.nan, 1.0]), np.array([1.0, -1e-300, 1.0]),
+                                 np.array([1, 2, 10 ** 10]), np.array([True, True, True]),
+                                 np.array([1j, 1, 1]), np.array([1.0, 2.0])])
 def test_gains_one_check_everywhere(bad, tmp_path):
     with pytest.raises(ValueError, match="kp"):
         check_gains("kp", bad, 3, "njmove")
@@ -219,3 +222,19 @@ def test_a_move_too_slow_for_the_limits_names_the_limit_not_tf():
     with pytest.raises(ValueError, match=r"coordinate \d: .*vmax.*raise vmax"):
         sim.set_mode("track", 0.4115 + 1.5, 0.5931, 0.0)
     assert sim.mode == "jtrack"
+
+
+def test_checked_gains_are_a_copy():
+    """The gains kept are the simulator's own: editing the array passed afterwards changes
+    nothing (the checks' fast path for arrays of numbers copies, as the general one)."""
+    kp = np.array([100.0, 200.0, 300.0])
+    for given in (kp, kp.astype(np.float32), kp.astype(np.int64), kp[::-1][::-1]):
+        out = check_gains("kp", given, 3)
+        assert out.dtype == np.float64 and out.flags.c_contiguous and out.flags.writeable
+        assert not np.shares_memory(out, given)
+        np.testing.assert_array_equal(out, [100.0, 200.0, 300.0])
+    np.testing.assert_array_equal(check_gains("kv", np.array([7.0]), 3), [7.0] * 3)
+    sim = pumasim.Simulator("puma3")
+    sim.set_mode("njmove", 0, 0, 0, kp=kp)
+    kp[:] = -1.0
+    np.testing.assert_array_equal(sim.gains["njmove"][0], [100.0, 200.0, 300.0])

@@ -207,20 +207,23 @@ def check_gains(label, value, size, mode=""):
     """kp or kv of a mode: 1 or ``size`` finite values in [0, GAIN_MAX] -> float64 (size,).
     The one check of gains, for Python, files, the prompt, the view and batches."""
     where = f"{label} of {mode}" if mode else label
-    vals = np.ravel(np.asarray(value, dtype=object)) if np.ndim(value) else [value]
-    out = []
-    for v in vals:
-        if isinstance(v, (bool, np.bool_, str, bytes, complex, np.complexfloating)) or \
-                not isinstance(v, (int, float, np.integer, np.floating)):
-            raise InputTypeError(f"{where} must be real numbers in [0, {GAIN_MAX:g}], got "
-                                 f"{v!r}")
-        out.append(float(v))
-    a = np.array(out, float)
+    if isinstance(value, np.ndarray) and value.dtype.kind in "fiu":
+        a = value.astype(float).ravel()     # (real numbers already: every run's gains)
+    else:
+        vals = np.ravel(np.asarray(value, dtype=object)) if np.ndim(value) else [value]
+        out = []
+        for v in vals:
+            if isinstance(v, (bool, np.bool_, str, bytes, complex, np.complexfloating)) or \
+                    not isinstance(v, (int, float, np.integer, np.floating)):
+                raise InputTypeError(f"{where} must be real numbers in [0, {GAIN_MAX:g}], "
+                                     f"got {v!r}")
+            out.append(float(v))
+        a = np.array(out, float)
     if a.size not in (1, size):
         raise InputError(f"{where} takes 1 or {size} values, got {a.size}")
-    if not np.all(np.isfinite(a)) or np.any(a < 0) or np.any(a > GAIN_MAX):
+    if not ((a >= 0) & (a <= GAIN_MAX)).all():         # (NaN fails both; inf the second)
         raise InputError(f"{where} must be finite and in [0, {GAIN_MAX:g}], got {a.tolist()}")
-    return np.broadcast_to(a, (size,)).copy()
+    return np.full(size, a[0]) if a.size == 1 else a
 
 
 class Settings:
