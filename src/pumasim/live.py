@@ -165,11 +165,14 @@ class LiveSim:
         law stuck in a loop (a mode change: the way out). Not had within ``wait`` s, the law
         in the servo thread is interrupted (:meth:`interrupt_law`: it fails, the arm
         floats); not had ``timeout`` s later, InputError."""
-        if not self.lock.acquire(timeout=wait):
-            self.interrupt_law()
-            if not self.lock.acquire(timeout=timeout):
-                raise InputError("the servo thread does not let go of the simulator (a user "
-                                 "law that never returns?)")
+        deadline = time.monotonic() + wait + timeout
+        got = self.lock.acquire(timeout=wait)
+        while not got and time.monotonic() < deadline:
+            self.interrupt_law()        # (again and again: one sent between two chunks of a
+            got = self.lock.acquire(timeout=0.5)    # run is cleared by the next)
+        if not got:
+            raise InputError("the servo thread does not let go of the simulator (a user "
+                             "law that never returns, or catches every exception?)")
         try:
             yield
         finally:
@@ -287,8 +290,10 @@ class LiveSim:
             # unboxing of the compiled call (a crash). A built-in law's chunk ends by itself;
             # a compiled user law's chunk is watched from Python (Simulator._run_watched),
             # which stops waiting for it when asked: the law fails, the arm floats
+            if self.sim.mode not in self.sim.compiled_laws:
+                return False
             self.sim.law_cancel.set()
-            return self.sim.mode in self.sim.compiled_laws
+            return True
         ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(t.ident),
                                                    ctypes.py_object(LawInterrupted))
         return True

@@ -243,8 +243,7 @@ class Shell:
     def _ctrl_c(self, msg="interrupted: float"):
         if self.signals is not None:
             self.signals.rearm()
-        self.live.interrupt_law()
-        with self.live.lock:
+        with self.live.claim(wait=0.0, timeout=math.inf):      # (a law in the way: stopped)
             self.sim.set_mode("float")
         self.out(msg)
 
