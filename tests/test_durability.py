@@ -617,7 +617,8 @@ def test_ctrl_c_stops_a_compiled_law_that_never_returns_and_keeps_its_ticks(tmp_
     assert any("did not return" in m for _, m in sim.events)
     assert 0.09 < rec.t[-1] <= 0.1 and np.isclose(sim.t, rec.t[-1] + sim.dt)
     # the same law without the loop, compiled, run to the same time: the same state
-    ref = law_sim(tmp_path / "..", STUCK_LAW.replace("state.t > 0.1 and ", "False and "),
+    (tmp_path / "ref").mkdir()
+    ref = law_sim(tmp_path / "ref", STUCK_LAW.replace("state.t > 0.1 and ", "False and "),
                   "proj2")                                # (another file, the same law)
     ref.reset([0.3, 0.2, -0.1])
     ref.set_mode("proj2")
@@ -626,6 +627,122 @@ def test_ctrl_c_stops_a_compiled_law_that_never_returns_and_keeps_its_ticks(tmp_
     np.testing.assert_allclose(sim.dq, ref.dq, rtol=0, atol=1e-12)
     after = sim.run(0.05)                            # in float, with fresh buffers
     assert after.status == "ok" and np.isclose(after.t[0], sim.t - 0.05 + 0.0)
+
+
+PD_LAW = "def proj2(state):\n    return state.G - 50.0 * state.q - 10.0 * state.dq\n"
+
+
+# PD_LAW with 3000 additions a tick (several us: a chunk of 4096 ticks takes 20 ms or more)
+HEAVY_PD_LAW = ("def proj2(state):\n    x = 0.0\n    for i in range(3000):\n"
+                "        x += 1e-300 * i\n"
+                "    return state.G - 50.0 * state.q - 10.0 * state.dq + 0.0 * x\n")
+
+
+def _reference_q(tmp_path, ticks, q0=(0.3, 0.2, -0.1), law=PD_LAW):
+    """q, dq of ``law`` run ``ticks`` ticks from rest at q0, uninterrupted."""
+    ref = law_sim(tmp_path, law, "proj2")
+    ref.reset(list(q0))
+    ref.set_mode("proj2")
+    ref.run_ticks(ticks)
+    return ref.q, ref.dq
+
+
+def test_ctrl_c_as_the_laws_thread_starts_still_stops_the_run_whole(tmp_path, monkeypatch):
+    """A Ctrl-C that landed while the compiled law's thread was starting (Thread.start
+    waits for it: 0.1 to 5 ms) skipped the watch: the thread ran on in the simulator's own
+    buffers, and the next run of a healthy law diverged, or returned |q| = 5e293 as "ok".
+    Now it is held until the thread has started, and handled as any other."""
+    import threading
+    start = threading.Thread.start
+
+    def start_then_ctrl_c(self):
+        start(self)
+        if self.name.startswith("pumasim law"):
+            signal.raise_signal(signal.SIGINT)
+    (tmp_path / "sim").mkdir()
+    sim = law_sim(tmp_path / "sim", HEAVY_PD_LAW, "proj2")
+    sim.warn = False
+    sim.reset([0.3, 0.2, -0.1])
+    sim.set_mode("proj2")
+    sim.run_ticks(0)
+    monkeypatch.setattr(threading.Thread, "start", start_then_ctrl_c)
+    with pytest.raises(KeyboardInterrupt) as e:
+        sim.run(20.0)
+    monkeypatch.setattr(threading.Thread, "start", start)
+    assert e.value.recording.status == "interrupted" and sim.mode == "proj2"
+    assert not any("did not return" in m for _, m in sim.events)
+    ticks = int(round(sim.t / sim.dt))
+    assert ticks == len(e.value.recording)                # (the chunk ended and was kept)
+    rec = sim.run(2.0)
+    assert rec.status == "ok"
+    q, dq = _reference_q(tmp_path, ticks + 1000, law=HEAVY_PD_LAW)
+    np.testing.assert_allclose(sim.q, q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sim.dq, dq, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("index", [0, 1, 2])
+def test_a_law_stuck_at_a_chunks_first_ticks_leaves_the_state_before_it(tmp_path, index):
+    """Stuck at the chunk's first, second or third tick, nothing of it is kept, and the
+    state is the one before it: it used to be the law thread's own arrays (1 or 2 ticks
+    ahead of sim.t, and moving on when the slow tick ended: 0.285 rad while sim.t stood)."""
+    import threading
+    import time
+    law = (f"def proj2(state):\n    x = 0.0\n    while abs(state.mode_time - {index} * "
+           f"state.dt) < 1e-9 and x < 2e8:\n        x += 0.1\n"
+           f"    return state.G - 50.0 * state.q - 10.0 * state.dq\n")
+    sim = law_sim(tmp_path, law, "float")
+    sim.warn = False
+    sim.LAW_GRACE_S = 0.2
+    sim.reset([0.3, 0.2, -0.1])
+    t0, q0 = sim.t, sim.q.copy()
+    sim.set_mode("proj2")
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt) as e:
+            sim.run_ticks(50)
+    finally:
+        timer.cancel()
+    assert any("did not return" in m for _, m in sim.events) and sim.mode == "float"
+    assert len(e.value.recording) == 0 and sim.t == t0
+    np.testing.assert_array_equal(sim.q, q0)
+    np.testing.assert_array_equal(sim.dq, 0.0)
+    time.sleep(3.0)                                  # (the slow tick ends; its thread goes on)
+    np.testing.assert_array_equal(sim.q, q0)
+    assert sim.run(0.02).status == "ok"
+
+
+def test_two_quick_ctrl_cs_on_a_law_that_returns_do_not_give_it_up(tmp_path):
+    """A second Ctrl-C 2 ms after the first cut the law's grace short: a chunk that needed a
+    few ms more was given up and the law failed as "did not return (an endless loop?)".
+    Now the grace stands; the run ends interrupted with its recording, the law stays."""
+    import threading
+    import time
+    sim = law_sim(tmp_path, PD_LAW, "proj2")
+    sim.warn = False
+    sim.run(0.01)
+
+    def two():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.002)
+        os.kill(os.getpid(), signal.SIGINT)
+    for delay in (0.05, 0.11, 0.17, 0.23):
+        caught = []
+        timer = threading.Timer(delay, two)
+        try:
+            try:
+                timer.start()
+                sim.run(60.0, keep=False)
+            except KeyboardInterrupt as e:
+                caught.append(e)
+            time.sleep(0.5)                          # (the second one lands here at worst)
+        except KeyboardInterrupt as e:
+            caught.append(e)
+        timer.cancel()
+        assert caught and getattr(caught[0], "recording", None) is not None
+        assert caught[0].recording.status == "interrupted"
+        assert sim.mode == "proj2", sim.events[-1:]
+    assert not any("did not return" in m for _, m in sim.events)
 
 
 def test_a_file_name_too_long_for_the_file_system_is_a_save_error(tmp_path):

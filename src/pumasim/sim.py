@@ -22,6 +22,7 @@ import os
 import signal
 import sys
 import threading
+import time
 import traceback
 import warnings
 from importlib import resources
@@ -40,7 +41,7 @@ from .recording import (RECORD_FIELDS, RECORD_LAYOUT, Recording, SaveError, is_n
                         row_width)
 from .ik import UnreachableError
 from .robot import InputError, Robot, check_vec, robot as get_robot
-from .checks import as_float, unwrap_scalar
+from .checks import VALUE_MAX, as_float, unwrap_scalar
 from .trajectory import LSPB, TIME_MAX, Circle, ConstantRate, Cubic, min_duration
 from ._signals import first_call_safe, signals_held
 
@@ -1445,9 +1446,16 @@ class Simulator:
         finally:
             if bar is not None:
                 bar.close()
-        with signals_held():    # what was run is kept, saved and (diverged) put to rest whole
-            rec, msg = self._end_run(chunks, run_meta, in_memory, out, stream, keep, err, stop,
-                                     failures0, done)
+        rec = None
+        try:
+            with signals_held():    # what was run is kept, saved and (diverged) put to rest
+                rec, msg = self._end_run(chunks, run_meta, in_memory, out, stream, keep, err,
+                                         stop, failures0, done)                  # whole
+        except BaseException as e:  # (a signal held meanwhile goes on: with the recording)
+            if rec is not None:
+                with contextlib.suppress(AttributeError):
+                    e.recording = rec
+            raise
         if stop is not None:
             with contextlib.suppress(AttributeError):
                 stop.recording = rec            # for a caller with keep=False
@@ -1517,9 +1525,10 @@ class Simulator:
                     msg = f"{msg}; could not save {out}: {e}"
         if err is not None:
             # at rest where the arm was last finite (no jump to the limits or to zero)
-            q = self.q
-            if not np.all(np.isfinite(q)):
-                fin = np.flatnonzero(np.all(np.isfinite(rec.q), axis=1)) if len(rec) else []
+            q = self.q                  # (a state q = ... takes: |q| <= VALUE_MAX)
+            if not np.all(np.abs(q) <= VALUE_MAX):
+                fin = np.flatnonzero(np.all(np.abs(rec.q) <= VALUE_MAX, axis=1)) \
+                    if len(rec) else []
                 q = rec.q[fin[-1]] if len(fin) else np.zeros_like(q)
             self.q, self.dq = np.array(q, float), np.zeros_like(q)
             self.set_mode("float")
@@ -1599,10 +1608,10 @@ class Simulator:
                 self._keep_chunk(q, dq, first, every, done, mode, commit)
         else:                       # on a thread of its own, watched (a law may never return)
             status, done, q, dq, stop, why = self._run_watched(args, compiled, q, dq)
-            with signals_held():
+            with signals_held():    # (the chunk kept and the law failed, whole)
                 self._keep_chunk(q, dq, first, every, done, mode, commit)
-        if why is not None:
-            self._fail_user(compiled.python, why)       # (the arm floats)
+                if why is not None:
+                    self._fail_user(compiled.python, why)       # (the arm floats)
         if stop is not None:
             raise stop
         if why is not None:
@@ -1638,10 +1647,11 @@ class Simulator:
 
         Returns (status, ticks done, q, dq, the interrupt or None, the law's failure or
         None). An interrupt (Ctrl-C, the CLI's SIGTERM) or ``law_cancel`` while the chunk
-        runs gives it LAW_GRACE_S s to end; if it does not, it is left running (its thread
-        spins on, a core busy, until Python exits), and what it completed is kept: its ticks
-        up to the last two recorded, and the state it recorded there. The interrupt goes
-        on; ``law_cancel`` (LiveSim's Ctrl-C) fails the law and time goes on, in float."""
+        runs gives it LAW_GRACE_S s to end (more interrupts meanwhile do not shorten it); if
+        it does not, it is left running (into buffers of its own: the simulator takes new
+        ones), and what it completed is kept: its ticks up to the last two recorded, and the
+        state it recorded there (none: the state before the chunk). The interrupt goes on;
+        ``law_cancel`` (LiveSim's Ctrl-C) fails the law and time goes on, in float."""
         scratch = self._scratch
         scratch["t"][:] = np.nan            # (each tick writes its t: how far it got)
         box, ended = [], threading.Event()
@@ -1655,16 +1665,34 @@ class Simulator:
                 ended.set()
         self.law_cancel.clear()
         # (waited for with an Event: a Thread.join cut by Ctrl-C marks the thread ended)
-        threading.Thread(target=work, name=f"pumasim law {compiled.name}", daemon=True).start()
+        th = threading.Thread(target=work, name=f"pumasim law {compiled.name}", daemon=True)
         stop = None
         try:
+            with signals_held():            # (a signal in Thread.start: raised, caught, here)
+                th.start()
             while not ended.wait(0.05) and not self.law_cancel.is_set():
                 pass
         except BaseException as e:          # (raised by a signal handler, in Python here)
             stop = e
-        if not ended.is_set():
-            with contextlib.suppress(BaseException):    # (a second Ctrl-C: no more waiting)
-                ended.wait(self.LAW_GRACE_S)
+        deadline = time.monotonic() + self.LAW_GRACE_S
+        while not ended.is_set() and time.monotonic() < deadline:
+            try:
+                ended.wait(max(deadline - time.monotonic(), 0.0))
+            except BaseException as e:      # (another Ctrl-C: it goes on; the grace stands)
+                stop = e
+        out = None
+        try:
+            with signals_held():            # (done whole: a signal waits, then goes on)
+                out = self._watched_end(box, scratch, q, dq, stop is None)
+        except BaseException as e:
+            if out is None:
+                raise
+            stop = e
+        return out[:4] + (stop,) + out[4:]
+
+    def _watched_end(self, box, scratch, q, dq, quiet):
+        """The end of :meth:`_run_watched`: (status, done, q, dq, the law's failure or None)
+        of the chunk that ended (``box``), or of the one left running."""
         cancel = self.law_cancel.is_set()
         self.law_cancel.clear()
         if box and isinstance(box[0], BaseException):
@@ -1672,8 +1700,8 @@ class Simulator:
         if box:
             status, done, _ = box[0]
             why = "it was stopped from outside (Ctrl-C at the prompt, or a mode change " \
-                "that could not wait)" if cancel and stop is None else None
-            return status, done, q, dq, stop, why
+                "that could not wait)" if cancel and quiet else None
+            return status, done, q, dq, why
         # still running: drop its buffers (it writes into them) and keep what it completed
         self._W = None
         self._state_key = None
@@ -1681,12 +1709,15 @@ class Simulator:
         done = max(k - 2, 0)        # (rows below the newest one are complete)
         if done:
             q, dq = scratch["q"][done].copy(), scratch["dq"][done].copy()
+        else:                       # (q, dq are the thread's: the state before the chunk)
+            q, dq = self._q.copy(), self._dq.copy()
         t_stuck = self.t + max(k - 1, 0) * self.dt
-        why = (f"it did not return (an endless loop?) within {self.LAW_GRACE_S:g} s of the "
-               f"interrupt, at t = {t_stuck:.3f} s or just after; the ticks up to there are "
-               f"kept, and its thread runs on, a core busy, until Python exits (restart the "
-               f"kernel to free it; with compile=False Ctrl-C stops a Python law at once)")
-        return sk.OK, done, q, dq, stop, why
+        why = (f"it did not return within {self.LAW_GRACE_S:g} s of the interrupt (an "
+               f"endless loop, or a tick that slow?), at t = {t_stuck:.3f} s or just after; "
+               f"the ticks up to there are kept; its thread runs on, a core busy, until the "
+               f"law returns (an endless loop: until Python exits; restart the kernel to free "
+               f"it; with compile=False Ctrl-C stops a Python law at once)")
+        return sk.OK, done, q, dq, why
 
     def work_arrays(self):
         """The compiled loop's scratch arrays (allocated once per simulator)."""
