@@ -532,25 +532,34 @@ SLOW_TICK_LAW = STUCK_LAW.replace("state.t > 0.1 and x >= 0.0", "abs(state.t - 0
                                   "and x < 2e8").replace("x += state.dt", "x += 0.1")
 
 
+def _sigterm_a_stuck_run(tmp_path, law, stuck_s):
+    """`pumasim run proj2 --controller loop.py` (``law``'s text, if given) with the watchdog
+    at ``stuck_s``: SIGTERM 2 s into the run (the law compiles, then loops). Returns (exit
+    code, stderr, seconds from the signal to the exit)."""
+    import time
+    if law is not None:
+        (tmp_path / "loop.py").write_text(law)
+    p = subprocess.Popen([sys.executable, "-m", "pumasim.cli", "run", "proj2", "--controller",
+                          "loop.py", "--duration", "5", "--out", "lc.csv", "--quiet"],
+                         cwd=tmp_path, env=dict(ENV, PUMASIM_STUCK_S=str(stuck_s)),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert _wait_for(lambda: (tmp_path / "lc.csv.part").exists())
+    time.sleep(2.0)
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    return p.returncode, err, time.monotonic() - t0
+
+
 def test_a_compiled_law_that_never_returns_ends_on_sigterm_with_its_ticks(tmp_path):
     """A compiled law stuck in a loop made `pumasim run` deaf to SIGTERM and Ctrl-C until a
     watchdog killed the process (30 s, the recording left in its .part). The law's chunk
     runs on a thread of its own, watched from Python: within a second of the signal the run
     ends, says which law did not return, saves the ticks before it (status interrupted)
     and exits with the signal's code, long before the watchdog."""
-    import time
-    (tmp_path / "loop.py").write_text(STUCK_LAW)
-    p = subprocess.Popen([sys.executable, "-m", "pumasim.cli", "run", "proj2", "--controller",
-                          "loop.py", "--duration", "5", "--out", "lc.csv", "--quiet"],
-                         cwd=tmp_path, env=dict(ENV, PUMASIM_STUCK_S="60"),
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert _wait_for(lambda: (tmp_path / "lc.csv.part").exists())
-    time.sleep(2.0)                                  # (the law compiles, then loops)
-    t0 = time.monotonic()
-    p.send_signal(signal.SIGTERM)
-    out, err = p.communicate(timeout=60)
-    assert p.returncode == 143, err
-    assert time.monotonic() - t0 < 20, err
+    code, err, took = _sigterm_a_stuck_run(tmp_path, STUCK_LAW, 60.0)
+    assert code == 143, err
+    assert took < 20, err
     assert "user law proj2 of mode proj2 failed" in err and "did not return" in err
     rec = load_recording(tmp_path / "lc.csv")
     assert rec.status == "interrupted" and not (tmp_path / "lc.csv.part").exists()
@@ -572,18 +581,9 @@ def test_the_watchdog_ends_a_python_law_stuck_in_compiled_code_on_sigterm(tmp_pa
                                       "    spin(state.t)\n    return state.G\n")
     stuck = 3.0                                      # (PUMASIM_STUCK_S; STUCK_S is 30)
     assert STUCK_S == 30.0
-    p = subprocess.Popen([sys.executable, "-m", "pumasim.cli", "run", "proj2", "--controller",
-                          "loop.py", "--duration", "1", "--out", "lc.csv", "--quiet"],
-                         cwd=tmp_path, env=dict(ENV, PUMASIM_STUCK_S=str(stuck)),
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert _wait_for(lambda: (tmp_path / "lc.csv.part").exists())
-    import time
-    time.sleep(2.0)                                  # (the helper compiles, then loops)
-    t0 = time.monotonic()
-    p.send_signal(signal.SIGTERM)
-    out, err = p.communicate(timeout=60)
-    assert p.returncode == 143, err
-    assert stuck <= time.monotonic() - t0 < stuck + 10
+    code, err, took = _sigterm_a_stuck_run(tmp_path, None, stuck)
+    assert code == 143, err
+    assert stuck <= took < stuck + 10
     assert "has not returned from compiled code" in err
     assert load_recording(tmp_path / "lc.csv.part").status == "interrupted"
 

@@ -204,6 +204,15 @@ SLOW_FIRST_TICK = ("def stuck(state):\n    x = 0.0\n"
                    "        x += 0.1\n    return state.G\n")
 
 
+def _until_the_servo_thread_is_in_the_law(live):
+    """Wait until the servo thread holds the session's lock (it is inside the law)."""
+    import time
+    t0 = time.monotonic()
+    while live.lock.acquire(timeout=0.05):
+        live.lock.release()
+        assert time.monotonic() - t0 < 30
+
+
 @pytest.mark.parametrize("source,compiled,why", [
     ("def stuck(state):\n    while True:\n        pass\n", False, "LawInterrupted"),
     (SLOW_FIRST_TICK, True, "did not return")])
@@ -225,10 +234,7 @@ def test_ctrl_c_stops_a_user_law_stuck_in_a_loop(tmp_path, source, compiled, why
     assert ("stuck" in live.sim.compiled_laws) == compiled
     live.start()
     sh.execute("stuck")
-    t0 = time.monotonic()
-    while live.lock.acquire(timeout=0.05):          # until the servo thread is inside it
-        live.lock.release()
-        assert time.monotonic() - t0 < 30
+    _until_the_servo_thread_is_in_the_law(live)
     sh._ctrl_c()
     assert live.sim.mode == "float"
     assert any(why in o for o in out), out
@@ -258,10 +264,7 @@ def test_a_mode_change_gets_through_a_law_stuck_in_a_loop(tmp_path, compile_):
     live.set_mode("njhold")                     # (not stuck: at once)
     live.start()
     live.set_mode("stuck")
-    t0 = time.monotonic()
-    while live.lock.acquire(timeout=0.05):      # until the servo thread is inside it
-        live.lock.release()
-        assert time.monotonic() - t0 < 30
+    _until_the_servo_thread_is_in_the_law(live)
     t0 = time.monotonic()
     live.set_mode("njhold")
     assert time.monotonic() - t0 < 8
