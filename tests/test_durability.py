@@ -588,13 +588,26 @@ def test_the_watchdog_ends_a_python_law_stuck_in_compiled_code_on_sigterm(tmp_pa
     assert load_recording(tmp_path / "lc.csv.part").status == "interrupted"
 
 
+def _ctrl_c_in(delay, run):
+    """``run()`` with a SIGINT to this process ``delay`` s after it starts: the
+    KeyboardInterrupt it raises (pytest.raises fails the test if it raises none)."""
+    import threading
+    timer = threading.Timer(delay, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt) as e:
+            run()
+    finally:
+        timer.cancel()
+    return e.value
+
+
 def test_ctrl_c_stops_a_compiled_law_that_never_returns_and_keeps_its_ticks(tmp_path):
     """In Python (a notebook): Ctrl-C during a compiled law stuck in a loop had no effect,
     the kernel to restart and its recordings lost. Now the run stops within LAW_GRACE_S
     of it with KeyboardInterrupt, its recording (status interrupted) holds every tick up
     to the law's loop, the state is the one recorded there (the same as a law that returns
     reaches at that time), the arm floats and the simulator runs on."""
-    import threading
     import time
     sim = law_sim(tmp_path, SLOW_TICK_LAW, "proj2")
     sim.warn = False
@@ -603,16 +616,9 @@ def test_ctrl_c_stops_a_compiled_law_that_never_returns_and_keeps_its_ticks(tmp_
     sim.reset([0.3, 0.2, -0.1])
     sim.set_mode("proj2")
     sim.run(0.02)                                    # (compiled and loaded: no compile below)
-    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
     t0 = time.monotonic()
-    timer.start()
-    try:
-        with pytest.raises(KeyboardInterrupt) as e:
-            sim.run(5.0)
-    finally:
-        timer.cancel()
+    rec = _ctrl_c_in(0.3, lambda: sim.run(5.0)).recording
     assert time.monotonic() - t0 < 0.3 + sim.LAW_GRACE_S + 5
-    rec = e.value.recording
     assert rec.status == "interrupted" and sim.mode == "float"
     assert any("did not return" in m for _, m in sim.events)
     assert 0.09 < rec.t[-1] <= 0.1 and np.isclose(sim.t, rec.t[-1] + sim.dt)
@@ -685,7 +691,6 @@ def test_a_law_stuck_at_a_chunks_first_ticks_leaves_the_state_before_it(tmp_path
     """Stuck at the chunk's first, second or third tick, nothing of it is kept, and the
     state is the one before it: it used to be the law thread's own arrays (1 or 2 ticks
     ahead of sim.t, and moving on when the slow tick ended: 0.285 rad while sim.t stood)."""
-    import threading
     import time
     law = (f"def proj2(state):\n    x = 0.0\n    while abs(state.mode_time - {index} * "
            f"state.dt) < 1e-9 and x < 2e8:\n        x += 0.1\n"
@@ -696,15 +701,9 @@ def test_a_law_stuck_at_a_chunks_first_ticks_leaves_the_state_before_it(tmp_path
     sim.reset([0.3, 0.2, -0.1])
     t0, q0 = sim.t, sim.q.copy()
     sim.set_mode("proj2")
-    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
-    timer.start()
-    try:
-        with pytest.raises(KeyboardInterrupt) as e:
-            sim.run_ticks(50)
-    finally:
-        timer.cancel()
+    rec = _ctrl_c_in(0.3, lambda: sim.run_ticks(50)).recording
     assert any("did not return" in m for _, m in sim.events) and sim.mode == "float"
-    assert len(e.value.recording) == 0 and sim.t == t0
+    assert len(rec) == 0 and sim.t == t0
     np.testing.assert_array_equal(sim.q, q0)
     np.testing.assert_array_equal(sim.dq, 0.0)
     time.sleep(3.0)                                  # (the slow tick ends; its thread goes on)
