@@ -547,7 +547,12 @@ def _sigterm_a_stuck_run(tmp_path, law, stuck_s):
     time.sleep(2.0)
     t0 = time.monotonic()
     p.send_signal(signal.SIGTERM)
-    _, err = p.communicate(timeout=60)
+    try:
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:            # (a process that did not end is not left spinning)
+            p.kill()
+            p.wait()
     return p.returncode, err, time.monotonic() - t0
 
 
