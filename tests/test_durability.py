@@ -828,3 +828,23 @@ def test_the_watchdog_leaves_handled_and_other_signals_alone(tmp_path):
     p = subprocess.run([sys.executable, str(tmp_path / "w.py")], capture_output=True,
                        text=True, timeout=60, env=dict(ENV, PUMASIM_STUCK_S="0.5"))
     assert p.returncode == 0 and p.stdout.strip() == "alive", (p.returncode, p.stderr)
+
+
+def test_a_compiled_law_runs_unwatched_when_no_thread_can_be_had(tmp_path, monkeypatch):
+    """Out of threads (RuntimeError: can't start new thread, a process at its limit), the
+    compiled law's chunk runs in the caller's thread, as before the watch, and the same."""
+    import threading
+
+    def no_thread(self):
+        raise RuntimeError("can't start new thread")
+    sim = law_sim(tmp_path, PD_LAW, "proj2")
+    sim.reset([0.3, 0.2, -0.1])
+    sim.set_mode("proj2")
+    monkeypatch.setattr(threading.Thread, "start", no_thread)
+    rec = sim.run(0.5)
+    assert rec.status == "ok" and not sim.events
+    monkeypatch.undo()                              # (the reference: watched, on a thread)
+    (tmp_path / "ref").mkdir()
+    q, dq = _reference_q(tmp_path / "ref", int(round(sim.t / sim.dt)))
+    np.testing.assert_array_equal(sim.q, q)
+    np.testing.assert_array_equal(sim.dq, dq)

@@ -1668,8 +1668,13 @@ class Simulator:
         th = threading.Thread(target=work, name=f"pumasim law {compiled.name}", daemon=True)
         stop = None
         try:
-            with signals_held():            # (a signal in Thread.start: raised, caught, here)
-                th.start()
+            try:
+                with signals_held():        # (a signal in Thread.start: raised, caught, below)
+                    th.start()
+            except RuntimeError:            # (no thread to be had: the chunk runs here,
+                with signals_held():        # unwatched)
+                    status, done, _ = run_loop(*args)
+                return status, done, q, dq, None, None
             while not ended.wait(0.05) and not self.law_cancel.is_set():
                 pass
         except BaseException as e:          # (raised by a signal handler, in Python here)
