@@ -719,27 +719,31 @@ def test_a_law_stuck_at_a_chunks_first_ticks_leaves_the_state_before_it(tmp_path
 def test_two_quick_ctrl_cs_on_a_law_that_returns_do_not_give_it_up(tmp_path):
     """A second Ctrl-C 2 ms after the first cut the law's grace short: a chunk that needed a
     few ms more was given up and the law failed as "did not return (an endless loop?)".
-    Now the grace stands; the run ends interrupted with its recording, the law stays."""
+    Now the grace stands; the run ends interrupted with its recording, the law stays.
+    (The run is long, 1e6 ticks of a law of a few us, so that both signals land in it; one
+    that landed after it would end the whole pytest session.)"""
     import threading
     import time
-    sim = law_sim(tmp_path, PD_LAW, "proj2")
+    sim = law_sim(tmp_path, HEAVY_PD_LAW, "proj2")
     sim.warn = False
     sim.run(0.01)
-
-    def two():
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(0.002)
-        os.kill(os.getpid(), signal.SIGINT)
     for delay in (0.05, 0.11, 0.17, 0.23):
-        caught = []
+        caught, sent = [], threading.Event()
+
+        def two():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.002)
+            os.kill(os.getpid(), signal.SIGINT)
+            sent.set()
         timer = threading.Timer(delay, two)
         try:
             try:
                 timer.start()
-                sim.run(60.0, keep=False)
+                sim.run(2000.0, keep=False)
             except KeyboardInterrupt as e:
                 caught.append(e)
-            time.sleep(0.5)                          # (the second one lands here at worst)
+            sent.wait(10)                            # (the second one lands here at worst)
+            time.sleep(0.05)
         except KeyboardInterrupt as e:
             caught.append(e)
         timer.cancel()
