@@ -89,6 +89,9 @@ def test_min_duration_binding_joint(q0, qf, vm, am, profile):
 
 @settings(max_examples=40, deadline=None)
 @given(st.floats(-5, 5), st.floats(-5, 5), st.floats(0.1, 3), st.floats(0.1, 5))
+# a hypothesis find: a full profile at its boundary (dist = 0.12501, vmax^2 / amax = 0.125)
+# cruised at vmax (1 + 1.1e-12)
+@example(q0=0.125, qf=-1e-05, vm=0.125, am=0.125)
 def test_lspb_area_equals_distance(q0, qf, vm, am):
     p = LSPB(q0, qf, vmax=vm, amax=am)
     t = np.linspace(0, p.tf, 200001)

@@ -454,6 +454,10 @@ class LSPB(_Profile):
             if sync:
                 T = float(tmin.max())
                 tb, v, _, acc = blend(T, a)
+                # the joint whose tmin is T: its own fastest profile (blend's square root
+                # of about 0 gave v = vmax (1 + 1e-12) at the boundary of a full profile)
+                over = v > vm
+                tb, v = np.where(over, vm / a, tb), np.minimum(v, vm)
                 tfs = np.full(n, T)
             else:
                 tb = np.where(full, vm / a, np.sqrt(dist / a))
