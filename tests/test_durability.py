@@ -852,3 +852,30 @@ def test_a_compiled_law_runs_unwatched_when_no_thread_can_be_had(tmp_path, monke
     q, dq = _reference_q(tmp_path / "ref", int(round(sim.t / sim.dt)))
     np.testing.assert_array_equal(sim.q, q)
     np.testing.assert_array_equal(sim.dq, dq)
+
+
+def test_ctrl_c_in_a_chunk_run_unwatched_keeps_the_chunk(tmp_path, monkeypatch):
+    """Without a thread, a Ctrl-C held while the chunk ran in the caller's thread came out
+    where an interrupt of the watch is caught, and the chunk that had ended was taken for
+    one left running: its last ticks dropped and the law failed as "did not return"."""
+    import threading
+    import pumasim.sim as simmod
+
+    def no_thread(self):
+        raise RuntimeError("can't start new thread")
+    loop = simmod.run_loop
+
+    def loop_then_ctrl_c(*args):
+        out = loop(*args)
+        signal.raise_signal(signal.SIGINT)          # (held: it comes at the hold's end)
+        return out
+    sim = law_sim(tmp_path, PD_LAW, "proj2")
+    sim.warn = False
+    sim.run(0.01)
+    t0 = sim.t
+    monkeypatch.setattr(threading.Thread, "start", no_thread)
+    monkeypatch.setattr(simmod, "run_loop", loop_then_ctrl_c)
+    with pytest.raises(KeyboardInterrupt) as e:
+        sim.run(1.0)
+    assert not any("did not return" in m for _, m in sim.events) and sim.mode == "proj2"
+    assert len(e.value.recording) == 500 and np.isclose(sim.t, t0 + 1.0)

@@ -496,6 +496,11 @@ def _op_cubic(robot, x0, xf, dxmax, wmax, ddxmax, duration=None):
 _HELPER_MODULES = {}
 
 
+def _helpers_of(folder):
+    """The names of the modules that loading law files of ``folder`` imported, sorted."""
+    return sorted(k for k, f in _HELPER_MODULES.items() if f == folder)
+
+
 def _module_file(name, folder):
     """The file of loaded module ``name`` if it lies under ``folder``, else None."""
     f = getattr(sys.modules.get(name), "__file__", None)
@@ -1117,7 +1122,7 @@ class Simulator:
         added = folder not in sys.path          # script's would): on the path while it runs
         if added:
             sys.path.insert(0, folder)
-        for name in [k for k, f in _HELPER_MODULES.items() if f == folder]:
+        for name in _helpers_of(folder):
             sys.modules.pop(name, None)         # imported afresh: the student edited mylib.py
         importlib.invalidate_caches()           # (or has just written it)
         before = set(sys.modules)
@@ -1156,7 +1161,7 @@ class Simulator:
             # the file's content (a copy kept its size and time: cp -p, tar, rsync -t), and
             # that of the modules beside it that it imported (a law may be all in mylib.py)
             digest = hashlib.sha256(path.read_bytes())
-            for name in sorted(k for k, f in _HELPER_MODULES.items() if f == folder):
+            for name in _helpers_of(folder):
                 helper = _module_file(name, folder)
                 if helper is not None:
                     digest.update(name.encode() + b"\0" + helper.read_bytes())
@@ -1672,9 +1677,8 @@ class Simulator:
                 with signals_held():        # (a signal in Thread.start: raised, caught, below)
                     th.start()
             except RuntimeError:            # (no thread to be had: the chunk runs here,
-                with signals_held():        # unwatched)
-                    status, done, _ = run_loop(*args)
-                return status, done, q, dq, None, None
+                with signals_held():        # unwatched; a signal held meanwhile is caught
+                    work()                  # below, the chunk ended)
             while not ended.wait(0.05) and not self.law_cancel.is_set():
                 pass
         except BaseException as e:          # (raised by a signal handler, in Python here)

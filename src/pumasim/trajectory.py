@@ -449,18 +449,18 @@ class LSPB(_Profile):
             tfs = np.full(n, T)
         elif given == (False, True, True):
             vm, a = _positive("vmax", vmax, n), _positive("amax", amax, n)
-            full = dist >= vm * vm / a
-            tmin = np.where(full, dist / vm + vm / a, 2 * np.sqrt(dist / a))
+            by_speed, tmin = _lspb_fastest(dist, vm, a)
+            tb_fast = np.where(by_speed, vm / a, np.sqrt(dist / a))   # each joint's fastest
             if sync:
                 T = float(tmin.max())
                 tb, v, _, acc = blend(T, a)
                 # the joint whose tmin is T: its own fastest profile (blend's square root
                 # of about 0 gave v = vmax (1 + 1e-12) at the boundary of a full profile)
                 over = v > vm
-                tb, v = np.where(over, vm / a, tb), np.minimum(v, vm)
+                tb, v = np.where(over, tb_fast, tb), np.minimum(v, vm)
                 tfs = np.full(n, T)
             else:
-                tb = np.where(full, vm / a, np.sqrt(dist / a))
+                tb = tb_fast
                 v = a * tb
                 acc = np.where(tb > 0, a, 0.0)
                 tfs = tmin
@@ -571,6 +571,13 @@ class Line(_Profile):
         return self.p0 + s * d, ds * d, dds * d
 
 
+def _lspb_fastest(D, vm, am):
+    """Per joint, whether the fastest LSPB over distance D reaches vm (else it is a
+    triangle), and its duration."""
+    by_speed = D >= vm * vm / am
+    return by_speed, np.where(by_speed, D / vm + vm / am, 2 * np.sqrt(D / am))
+
+
 def min_duration(q0, qf, dqmax, ddqmax, profile="cubic", names=("dqmax", "ddqmax"),
                  axis="joint"):
     """Shortest duration for which every joint respects |dq| <= dqmax and |ddq| <= ddqmax with
@@ -590,8 +597,7 @@ def min_duration(q0, qf, dqmax, ddqmax, profile="cubic", names=("dqmax", "ddqmax
         by_speed = 1.5 * D / vm >= np.sqrt(6 * D / am)
         Tj = np.maximum(1.5 * D / vm, np.sqrt(6 * D / am))
     elif profile == "lspb":
-        by_speed = D >= vm * vm / am
-        Tj = np.where(by_speed, D / vm + vm / am, 2 * np.sqrt(D / am))
+        by_speed, Tj = _lspb_fastest(D, vm, am)
     else:
         raise TrajectoryError(f"profile must be 'cubic' or 'lspb', got {profile!r}")
     T = float(Tj.max())
