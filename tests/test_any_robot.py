@@ -351,7 +351,7 @@ def test_x_names_and_ik_are_fields_of_the_variant(tmp_path):
         bad.write_text(TWO_LINK.replace(*edit))
         with pytest.raises(ModelError, match=where):
             load_model(str(bad))
-    assert set(IK_KINDS) == {"planar", "angle", "puma4", "puma560"}
+    assert set(IK_KINDS) == {"planar", "angle", "puma4", "puma560", "planar2"}
     for name, ik in (("puma560", "puma560"), ("puma1", "angle"), ("puma3", "planar"),
                      ("puma4", "puma4"), ("rrr", "planar")):
         assert pumasim.robot(name).model.ik == ik
@@ -377,3 +377,163 @@ def test_a_light_arm_that_diverges_under_the_default_gains_is_told_why():
     sim.set_mode("njmove", 0.5, 0.5, 0.5, 0.5)
     rec = sim.run(5.0)                                  # no divergence, and on its way
     assert rec.status == "ok" and np.all(np.abs(rec.q[-1] - 0.5) < 0.2)
+
+
+# the same arm with x = the tip's position alone: two coordinates for its two joints
+TWO_LINK_POSITION = TWO_LINK.replace('opspace = "planar"', 'opspace = "position"').replace(
+    "angle_weights = [1.0, 1.0]\n", "")
+
+
+def _two_link_tip(q):
+    return np.array([0.5 * math.cos(q[0]) + 0.4 * math.cos(q[0] + q[1]),
+                     0.5 * math.sin(q[0]) + 0.4 * math.sin(q[0] + q[1])])
+
+
+def test_a_two_link_arm_with_x_its_tip_position_has_opspace_and_ik(tmp_path, rng):
+    """opspace = "position": x = the tip's (x, y), a square Jacobian, Lambda = J^-T A J^-1,
+    the 2R arm's closed-form IK (both elbows), and the op-space modes reach their goals.
+    (Before, a two-joint arm's x had to carry alpha: 3 coordinates for 2 joints, no IK, and
+    goto ran an ill-posed law.)"""
+    p = tmp_path / "two_link_position.toml"
+    p.write_text(TWO_LINK_POSITION.replace('"two_link"', '"rr_pos"').replace(
+        "[variants.two_link]", "[variants.rr_pos]"))
+    r = pumasim.robot(str(p))
+    assert (r.dof, r.m, r.m_task, r.x_names, r.model.ik) == (2, 2, 2, ["x", "y"], "planar2")
+    for _ in range(5):
+        q = rng.uniform(-3, 3, 2)
+        assert np.allclose(r.x(q), _two_link_tip(q), atol=1e-15)
+        h = 1e-6
+        fd = np.stack([(_two_link_tip(q + h * e) - _two_link_tip(q - h * e)) / (2 * h)
+                       for e in np.eye(2)], axis=1)
+        J = r.jacobian(q)
+        assert J.shape == (2, 2) and np.allclose(J, fd, atol=1e-9)
+        Lam, mu, pp = r.opspace(q, np.zeros(2))
+        Ji = np.linalg.inv(J)
+        assert np.allclose(Lam, Ji.T @ r.mass_matrix(q) @ Ji, rtol=1e-9)
+        assert np.allclose(pp, Ji.T @ r.gravity(q), rtol=1e-9, atol=1e-12)
+        S = r.ik(r.x(q))                    # up and down: both reach, q among them
+        assert S.shape == (2, 2) and np.allclose(r.x(S), r.x(q), atol=1e-12)
+        assert any(np.allclose(s, (q + np.pi) % (2 * np.pi) - np.pi) for s in S)
+        assert S[0, 1] * S[1, 1] <= 0                   # the two elbows bend opposite ways
+    with pytest.raises(pumasim.ik.UnreachableError, match=r"tip distance 1\.2 m is outside "
+                                                          r"the reachable range \[0\.1, 0\.9\]"):
+        r.ik([1.2, 0.0])
+    assert np.all(np.isnan(r.ik([0.05, 0.0], nan_unreachable=True)))
+    # the op-space modes (2 gains each) and the IK mode reach their goals
+    sim = pumasim.Simulator(r, friction=False)
+    for mode, goal in (("goto", [0.3, 0.5]), ("track", [-0.2, 0.6]), ("xtrack", [0.6, -0.2])):
+        sim.set_mode(mode, *goal)
+        assert sim.gains[mode][0].shape == (2,)
+        sim.run(4.0)
+        assert np.abs(sim.x - goal).max() < 2e-3, (mode, sim.x)
+    sim.set_mode("hold")
+    x0 = sim.x.copy()
+    sim.run(1.0)
+    assert np.abs(sim.x - x0).max() < 1e-3
+    # symbolic: F is the tip's position, J its Jacobian; a student's answer is checked
+    assert symbolic.check(str(p), "F", "[L1*c1 + L2*c12, L1*s1 + L2*s12]").ok
+    assert symbolic.check(str(p), "J", "[[-L1*s1 - L2*s12, -L2*s12], "
+                                       "[L1*c1 + L2*c12, L2*c12]]").ok
+    assert not symbolic.check(str(p), "J", "[[-L1*s1 - L2*s12, -L2*s12], "
+                                           "[L1*c1 + L2*c12, L1*c12]]").ok
+
+
+def test_an_arm_with_fewer_joints_than_x_refuses_the_op_space_modes(arm_files):
+    """A two-joint arm whose x is (x, y, alpha): an op-space law would have to move three
+    coordinates with two joints (Lambda singular). Refused by name before anything changes,
+    with the way out; the joint modes still run."""
+    r = pumasim.robot(arm_files[0])
+    sim = pumasim.Simulator(r)
+    sim.set_mode("njhold")
+    for mode, goal in (("goto", (0.3, 0.5, 1.0)), ("hold", ()), ("track", (0.3, 0.5, 1.0)),
+                       ("ngoto", (0.3, 0.5, 1.0)), ("pfmove", (0.3, 0.5, 1.0))):
+        with pytest.raises(pumasim.InputError, match=rf"mode {mode} controls the 3 op-space "
+                           r"coordinates x = \(x, y, alpha\) of two_link, which has 2 joints.*"
+                           r'opspace = "position" with 2 position_axes'):
+            sim.set_mode(mode, *goal)
+        assert sim.mode == "njhold"
+    with pytest.raises(pumasim.InputError, match="mode goto controls the 3 op-space"):
+        pumasim.simulate_batch(r, "goto", 0.3, 0.5, 1.0, duration=0.1, kp=[[1, 1, 1]] * 2)
+    sim.set_mode("njgoto", 0.4, -0.4)
+    sim.run(3.0)
+    assert np.abs(sim.q - [0.4, -0.4]).max() < 0.02
+
+
+def test_position_opspace_on_a_spatial_arm_and_its_validation(tmp_path):
+    """opspace = "position" with three axes: the Puma's first three joints with x = the tip's
+    (x, y, z) (no analytic IK: it says so); goto reaches the goal. The variant's fields are
+    checked: the axes' count, no angle_weights for an x without an angle."""
+    from pumasim.model import load_model
+    src = resources.files("pumasim.data").joinpath("puma560.toml").read_text()
+    p = tmp_path / "arm3.toml"
+    src = src.replace('name = "puma560"', 'name = "arm3"')
+    arm3 = """
+[variants.arm3]
+active = [1, 2, 3]
+opspace = "position"
+position_axes = ["x", "y", "z"]
+"""
+    p.write_text(src + arm3)
+    r = pumasim.robot(f"{p}:arm3")
+    assert (r.dof, r.m, r.x_names, r.model.ik) == (3, 3, ["x", "y", "z"], None)
+    full = pumasim.robot("puma560")
+    q = np.array([0.3, -0.6, 0.4])
+    assert np.allclose(r.x(q), full.fk(np.r_[q, 0, 0, 0])[:3, 3], atol=1e-15)
+    assert np.allclose(r.jacobian(q), full.jacobian_geometric(np.r_[q, 0, 0, 0])[:3, :3],
+                       atol=1e-14)
+    with pytest.raises(NotImplementedError, match="no analytic IK for 'arm3'"):
+        r.ik(r.x(q))
+    sim = pumasim.Simulator(r, friction=False)
+    sim.reset(q)
+    goal = r.x(q) + [0.05, -0.05, 0.05]
+    sim.set_mode("goto", *goal)
+    sim.run(3.0)
+    assert np.abs(sim.x - goal).max() < 2e-3
+    for edit, where in ((('position_axes = ["x", "y", "z"]\n', 'position_axes = []\n'),
+                         r"variants\.arm3\.position_axes: position needs 1, 2 or 3 "
+                         r"position axes"),
+                        (('position_axes = ["x", "y", "z"]\n',
+                          'position_axes = ["x", "y", "z"]\nangle_weights = [1.0, 1.0, 1.0]\n'),
+                         r"variants\.arm3\.angle_weights: position has no angle in x"),
+                        (('opspace = "position"', 'opspace = "planar"'),
+                         r"variants\.arm3\.position_axes: planar needs 2 position axes")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(src + arm3.replace(*edit))
+        with pytest.raises(ModelError, match=where):
+            load_model(str(bad))
+
+
+def test_planar2_ik_needs_joints_normal_to_the_plane(tmp_path):
+    """The two-joint IK solves a 2R arm in the plane of its position axes: a two-joint arm
+    whose x is a position in another plane is told so, not given wrong angles."""
+    p = tmp_path / "tilted.toml"
+    p.write_text(TWO_LINK_POSITION.replace('position_axes = ["x", "y"]',
+                                           'position_axes = ["x", "z"]'))
+    r = pumasim.robot(str(p))
+    assert r.model.ik == "planar2"
+    with pytest.raises(NotImplementedError, match=r"planar2 IK needs both joint axes normal "
+                                                  r"to the plane of position_axes \['x', 'z'\]"):
+        r.ik([0.5, 0.0])
+
+
+def test_the_model_file_of_the_docs_loads_and_names_every_opspace_kind(tmp_path):
+    """docs/teaching.md's model file is a file pumasim loads (its ik = "planar" for two joints
+    was one it refused), its Python example runs, and its table has every op-space kind."""
+    import re
+    from pathlib import Path
+    from pumasim.model import OPSPACES
+    doc = (Path(__file__).parents[1] / "docs" / "teaching.md").read_text()
+    toml = re.search(r"```toml\n(.*?)```", doc, re.S).group(1)
+    p = tmp_path / "doc_arm.toml"
+    p.write_text(toml.replace('name = "two_link"', 'name = "doc_arm"').replace(
+        "[variants.two_link]", "[variants.doc_arm]"))
+    r = pumasim.robot(str(p))
+    assert (r.dof, r.x_names, r.model.ik) == (2, ["x", "y"], "planar2")
+    q = np.array([0.4, 0.9])
+    assert any(np.allclose(s, q) for s in r.ik(r.x(q)))
+    code = re.search(r"```python\n(from pumasim.model import Model\n.*?)```", doc, re.S).group(1)
+    ns = {"pumasim": pumasim}
+    exec(code.replace('name="py_arm"', 'name="doc_py_arm"'), ns)
+    assert ns["sim"].robot.m == 2
+    table = re.findall(r"^\| `(\w+)` \|", doc, re.M)
+    assert set(table) >= set(OPSPACES), set(OPSPACES) - set(table)

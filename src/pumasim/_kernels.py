@@ -19,6 +19,7 @@ from numba import njit
 
 from . import _warm
 from .checks import VALUE_MAX
+from .model import has_angle as opspace_has_angle
 
 _OPT = dict(cache=True, fastmath=False, nogil=True, error_model="numpy")
 _INL = dict(_OPT, inline="always")      # tiny helpers: inlined into their callers
@@ -38,7 +39,7 @@ def pack(model):
     """The tuple of arrays the kernels take, built once per :class:`pumasim.model.Model`."""
     optype = OP_POSITION_QUATERNION if model.opspace == "position_quaternion" else \
         OP_POSITION_ANGLE
-    has_angle = 1 if model.opspace in ("planar", "angle", "position_angle") else 0
+    has_angle = 1 if opspace_has_angle(model.opspace) else 0
     w = model.angle_weights if has_angle else np.zeros(model.dof)
 
     def ro(a):              # every model the same kernel types: read-only contiguous float64

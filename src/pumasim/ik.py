@@ -2,6 +2,8 @@
 
 * planar arms (``puma3``, ``rrr``): x = (x, y, alpha). The wrist point is the tip minus the last
   link turned by alpha; the two links before it are a 2R arm with two elbow branches.
+* two-joint planar arms (``planar2``): x = the tip's position in the plane of the two
+  ``position_axes``: the 2R arm itself, two elbow branches.
 * ``puma560``: x = (p, quaternion). The wrist centre is the tip minus the tool offset; joint 1
   from the shoulder offset (two shoulder branches), joints 2, 3 as the planar 2R arm in the
   turned arm plane (two elbow branches), joints 4, 5, 6 as Z-Y-Z Euler angles of the wrist
@@ -11,7 +13,7 @@
 * ``puma1``: q = alpha.
 
 Which of these a robot uses is its model file's ``ik`` field (the variant's table: ``planar``,
-``puma560``, ``puma4``, ``angle``; by default the one its op-space fits, see
+``planar2``, ``puma560``, ``puma4``, ``angle``; by default the one its op-space fits, see
 :data:`pumasim.model.IK_KINDS`), not its name.
 
 Every angle is returned in (-pi, pi]; alpha (a sum of joint angles) is matched modulo 2 pi.
@@ -133,6 +135,23 @@ def _planar_solutions(robot, X, nan_unreachable):
         _raise_unreachable(ok, X, "wrist", reach, dist)
     S = np.stack([_wrap(np.stack([a, b, alpha - a - b], axis=-1))     # sum(q) = alpha
                   for a, b, _ in arms], axis=1)                       # mod 2 pi
+    S[~ok] = np.nan
+    return S
+
+
+def _planar2_solutions(robot, X, nan_unreachable):
+    """x = the tip's position (u, v) in the plane of the position axes: the 2R arm."""
+    try:
+        geo = _planar_geometry(robot)
+    except NotImplementedError:
+        raise NotImplementedError(
+            f"planar2 IK needs both joint axes normal to the plane of position_axes "
+            f"{list(robot.model.position_axes)}; {robot.name!r}'s are not") from None
+    arms, reach, dist = _up_then_down(geo, X)
+    ok = arms[0][2]                         # (both branches reach, or neither)
+    if not np.all(ok) and not nan_unreachable:
+        _raise_unreachable(ok, X, "tip", reach, dist)
+    S = np.stack([_wrap(np.stack([a, b], axis=-1)) for a, b, _ in arms], axis=1)
     S[~ok] = np.nan
     return S
 
@@ -283,6 +302,8 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
     kind = robot.model.ik                 # the model file's choice (pumasim.model.IK_KINDS)
     if kind == "planar":
         S = _planar_solutions(robot, X, nan_unreachable)
+    elif kind == "planar2":
+        S = _planar2_solutions(robot, X, nan_unreachable)
     elif kind == "puma560":
         S = _puma560_solutions(robot, X, nan_unreachable)
     elif kind == "puma4":
@@ -294,7 +315,7 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
                           for k, (op, n) in IK_KINDS.items())
         raise NotImplementedError(
             f"no analytic IK for {robot.name!r} (x = {robot.model.opspace} with {robot.dof} "
-            f"moving joints); pumasim's solve: {kinds} (puma1, puma3, rrr, puma4, puma560)")
+            f"moving joints); pumasim's solve: {kinds} (puma1, puma3, rrr, puma4, puma560, two-joint planar arms)")
     lims = _limits(robot, within_limits)
     if lims is not None:        # a joint angle is also its turns by 2 pi: the first one in
         lo, hi = lims           # range, if any

@@ -74,21 +74,36 @@ class ChainSpec:
 
 
 _AXES = {"x": 0, "y": 1, "z": 2}
-_OPSPACE = ("planar", "angle", "position_angle", "position_quaternion")
+# The op-space kinds, the one table of what x is for each (model files' ``opspace``): x is
+# the selected position axes of the tip, then ``tail``: the angle alpha = w . q (the
+# ``angle_weights``), the tip's unit quaternion, or nothing; ``axes``: how many position axes
+# the kind takes. Everything else (the kernels, the symbolic x, the robot's names) reads it.
+OPSPACES = {
+    "planar": {"tail": ("alpha",), "axes": (2,)},
+    "angle": {"tail": ("alpha",), "axes": (0, 1, 2, 3)},
+    "position_angle": {"tail": ("alpha",), "axes": (0, 1, 2, 3)},
+    "position_quaternion": {"tail": ("qw", "qx", "qy", "qz"), "axes": (3,)},
+    "position": {"tail": (), "axes": (1, 2, 3)},
+}
+_OPSPACE = tuple(OPSPACES)
 # the analytic inverse kinematics pumasim has (pumasim.ik), a variant's ``ik`` field: its
 # opspace and number of moving joints
 IK_KINDS = {"planar": ("planar", 3), "angle": ("angle", 1), "puma4": ("position_angle", 4),
-            "puma560": ("position_quaternion", 6)}
+            "puma560": ("position_quaternion", 6), "planar2": ("position", 2)}
+
+
+def has_angle(opspace):
+    """True when x ends with the angle alpha = w . q (the variant has ``angle_weights``)."""
+    return OPSPACES[opspace]["tail"] == ("alpha",)
 
 
 def _x_size(opspace, axes):
-    return len(axes) + (4 if opspace == "position_quaternion" else 1)
+    return len(axes) + len(OPSPACES[opspace]["tail"])
 
 
 def default_x_names(opspace, axes):
     """x's coordinate names of a variant without an ``x_names`` field."""
-    return tuple(axes) + (("qw", "qx", "qy", "qz") if opspace == "position_quaternion" else
-                          ("alpha",))
+    return tuple(axes) + OPSPACES[opspace]["tail"]
 
 
 def _default_ik(opspace, dof):
@@ -281,15 +296,21 @@ def _parse(data: dict, source: str) -> ChainSpec:
         if op not in _OPSPACE:
             _err(where + ".opspace", f"must be one of {list(_OPSPACE)}, got {op!r}")
         axes = m.get("position_axes", [])
-        if any(a not in _AXES for a in axes) or len(set(axes)) != len(axes):
+        if not isinstance(axes, list) or any(not isinstance(a, str) or a not in _AXES
+                                             for a in axes) or len(set(axes)) != len(axes):
             _err(where + ".position_axes", f"must be distinct names among x, y, z, got {axes!r}")
+        if len(axes) not in OPSPACES[op]["axes"]:
+            *most, last = map(str, OPSPACES[op]["axes"])
+            counts = f"{', '.join(most)} or {last}" if most else last
+            _err(where + ".position_axes", f"{op} needs {counts} position axes (among x, y, "
+                                           f"z), got {axes!r}")
         w = m.get("angle_weights")
-        if op in ("planar", "angle", "position_angle"):
+        if has_angle(op):
             w = _vec(where + ".angle_weights", w, len(act))
-        if op == "planar" and len(axes) != 2:
-            _err(where + ".position_axes", "a planar variant needs exactly two axes")
-        if op == "position_quaternion" and len(axes) != 3:
-            _err(where + ".position_axes", "position_quaternion needs the three axes")
+        elif w is not None:
+            _err(where + ".angle_weights", f"{op} has no angle in x: remove angle_weights (or "
+                                           f"use an opspace with alpha: planar, angle, "
+                                           f"position_angle)")
         xn = m.get("x_names")
         if xn is not None and (not isinstance(xn, list) or len(xn) != _x_size(op, axes) or
                                any(not isinstance(s, str) or not s or not s.isprintable() or
@@ -435,9 +456,7 @@ class Model:
     @property
     def m(self):
         """Number of operational-space coordinates (length of x)."""
-        k = len(self.position_axes)
-        return k + {"planar": 1, "angle": 1, "position_angle": 1, "position_quaternion": 4}[
-            self.opspace]
+        return _x_size(self.opspace, self.position_axes)
 
     @property
     def m_task(self):
@@ -726,7 +745,8 @@ def from_dh(links, *, convention="modified", name="custom", end_effector=None,
     motor_inertia, viscous, coulomb, static, q_min, q_max, tau_max, dq_max, ddq_max), or
     :class:`Link` objects; ``convention`` "modified" (Craig) or "standard". Without
     ``variants``, one variant named ``name`` moves every joint, with op-space coordinates ``opspace`` (default
-    position + quaternion; "planar" takes two ``position_axes`` and ``angle_weights``).
+    position + quaternion; "position" takes 1 to 3 ``position_axes``, "planar" two and
+    ``angle_weights``: see :data:`OPSPACES`).
     Validated as a model file: an invalid row raises ModelError naming the link and field.
 
     >>> arm = from_dh([{"alpha": 0, "a": 0, "d": 0, "theta": 0, "mass": 1.0,
@@ -735,10 +755,10 @@ def from_dh(links, *, convention="modified", name="custom", end_effector=None,
     ...                 "com": [0.25, 0, 0], "inertia": [0, 0.005, 0.005]}],
     ...               end_effector={"alpha": 0, "a": 0.5, "d": 0, "theta": 0, "mass": 0,
     ...                             "com": [0, 0, 0], "inertia": [0, 0, 0]},
-    ...               name="two_link", opspace="planar", position_axes=["x", "y"],
-    ...               angle_weights=[1, 1], gravity=(0, -9.81, 0))
-    >>> arm.dof, arm.m
-    (2, 3)
+    ...               name="two_link", opspace="position", position_axes=["x", "y"],
+    ...               gravity=(0, -9.81, 0))
+    >>> arm.dof, arm.m, arm.ik
+    (2, 2, 'planar2')
     """
     variant = _old_variant_kw(variant, mode, "from_dh")
     if modes is not None:                 # the old name of variants=
@@ -759,12 +779,14 @@ def from_dh(links, *, convention="modified", name="custom", end_effector=None,
         data["limits"] = dict(limits)
     if variants is None and opspace is not None:
         m = {"active": list(range(1, len(links) + 1)), "opspace": opspace}
-        if position_axes is not None:
-            m["position_axes"] = list(position_axes)
+        if position_axes is not None:       # (anything but a sequence: refused by _parse)
+            m["position_axes"] = list(position_axes) if isinstance(
+                position_axes, (list, tuple)) else position_axes
         elif opspace == "position_quaternion":
             m["position_axes"] = ["x", "y", "z"]
         if angle_weights is not None:
-            m["angle_weights"] = list(angle_weights)
+            m["angle_weights"] = list(angle_weights) if isinstance(
+                angle_weights, (list, tuple, np.ndarray)) else angle_weights
         variants = {name: m}
     if variants is not None:
         data["variants"] = variants

@@ -903,6 +903,14 @@ class Simulator:
                              (f" (did you mean {', '.join(near)}?)" if near else "") +
                              f"; modes: {', '.join(self.modes)}")
         r = self.robot
+        if name in MODE_TABLE and MODE_TABLE[name].family == "op" and r.m_task > r.dof:
+            # (J has more rows than columns: Lambda is singular, the law's F ill-posed)
+            raise InputError(
+                f"mode {name} controls the {r.m_task} op-space coordinates x = "
+                f"({', '.join(r.x_names)}) of {r.name}, which has {r.dof} joint"
+                f"{'s' * (r.dof > 1)}: too few to move them independently. Use a joint mode, "
+                f"or give the model a variant with at most {r.dof} coordinates (opspace = "
+                f"\"position\" with {r.dof} position_axes: the tip's position alone)")
         if goal:
             g = check_vec("goal", np.ravel(np.asarray(goal, dtype=object)).tolist() or [0.0],
                           max(1, len(np.ravel(np.asarray(goal, dtype=object)))),

@@ -207,10 +207,11 @@ class Derivation:
 
     @functools.cached_property
     def F(self):
+        from .model import has_angle
         md = self.model
         p = self.T_0E[:3, 3]
         rows = [(sp.Matrix([list(s)]) * p)[0] for s in md.selection.astype(int).tolist()]
-        if md.opspace != "position_quaternion":
+        if has_angle(md.opspace):
             rows.append(sum(_const(w) * qj for w, qj in zip(md.angle_weights, self.q)))
         return sp.Matrix(rows)
 
