@@ -346,7 +346,9 @@ def test_x_names_and_ik_are_fields_of_the_variant(tmp_path):
                           'ik = "polar"\n'), r"variants\.two_link\.ik: must be one of"),
                         (('angle_weights = [1.0, 1.0]\n', 'angle_weights = [1.0, 1.0]\n'
                           'ik = "planar"\n'), r"variants\.two_link\.ik: 'planar' solves a "
-                                             r"planar variant of 3 moving joints")):
+                                             r"planar variant of 3 moving joints and 2 "
+                                             r"position axes; this one is a planar "
+                                             r"variant of 2 moving joints")):
         bad = tmp_path / "bad.toml"
         bad.write_text(TWO_LINK.replace(*edit))
         with pytest.raises(ModelError, match=where):
@@ -537,3 +539,152 @@ def test_the_model_file_of_the_docs_loads_and_names_every_opspace_kind(tmp_path)
     assert ns["sim"].robot.m == 2
     table = re.findall(r"^\| `(\w+)` \|", doc, re.M)
     assert set(table) >= set(OPSPACES), set(OPSPACES) - set(table)
+
+
+def _rrr_xy():
+    """A three-joint planar arm whose x is the tip's (x, y): redundant by one joint."""
+    from pumasim.model import from_dh
+    L = dict(alpha=0, d=0, theta=0, mass=1.0, com=[0.15, 0, 0], inertia=[0, 0.002, 0.002])
+    return pumasim.robot(from_dh([dict(L, a=0.0), dict(L, a=0.3), dict(L, a=0.3)],
+                                 name="rrr_xy", opspace="position", position_axes=["x", "y"],
+                                 end_effector=dict(L, a=0.3, mass=0, com=[0, 0, 0],
+                                                   inertia=[0, 0, 0]), gravity=(0, -9.81, 0)))
+
+
+@pytest.mark.parametrize("mode", ["goto", "ngoto", "track", "ntrack"])
+def test_a_redundant_arm_comes_to_rest_in_the_op_space_modes(mode):
+    """x = (x, y) on three joints: the op-space laws leave one joint motion free. Without
+    damping of it (kvnull = 0, the laws before) the tip reached its goal but the joints kept
+    swinging (max |dq| 0.3 to 5 rad/s after 10 s; goto diverged after 35 s); with the default
+    kvnull the arm comes to rest at the goal."""
+    r = _rrr_xy()
+    out = {}
+    for kvn in (0.0, 10.0):
+        sim = pumasim.Simulator(r)
+        sim.warn = False
+        sim.settings.kvnull = kvn
+        sim.reset([0.3, 0.4, 0.5])
+        sim.set_mode(mode, 0.4, 0.3)
+        sim.run(10.0)
+        out[kvn] = np.abs(sim.x - [0.4, 0.3]).max(), np.abs(sim.dq).max()
+    assert out[10.0][0] < 1e-9 and out[10.0][1] < 1e-9, out
+    assert out[0.0][1] > 0.1, out                       # the free motion, undamped
+
+
+@pytest.mark.parametrize("mode", ["goto", "ngoto", "track", "hold"])
+def test_the_null_space_damping_torque_leaves_the_task_alone(mode, rng):
+    """The kvnull term is -kvnull (A - J^T Lambda J) dq: it gives the tip no acceleration
+    (J A^-1 of it is 0), only dissipates (dq . it <= 0), and is absent on a square arm (the
+    course's laws: the same torque bit for bit)."""
+    r = _rrr_xy()
+    for _ in range(3):
+        q, dq = rng.uniform(-1, 1, 3) + [0, 0.8, 0.8], rng.uniform(-1, 1, 3)
+        tau = {}
+        for kvn in (0.0, 7.0):
+            sim = pumasim.Simulator(r, friction=False, torque_limits=False)
+            sim.settings.kvnull = kvn
+            sim.reset(q, dq)
+            sim.set_mode(mode, *([] if mode == "hold" else [0.4, 0.3]))
+            tau[kvn] = sim.step().tau[0]
+        d = tau[7.0] - tau[0.0]
+        A, J = r.mass_matrix(q), r.jacobian(q)
+        Lam = r.opspace(q, dq)[0]
+        assert np.allclose(d, -7.0 * (A - J.T @ Lam @ J) @ dq, rtol=1e-9, atol=1e-12)
+        assert np.abs(J @ np.linalg.solve(A, d)).max() < 1e-10 * max(1, np.abs(d).max())
+        assert dq @ d <= 1e-12
+    p3 = pumasim.Simulator("puma3", friction=False, torque_limits=False)
+    taus = []
+    for kvn in (0.0, 50.0):
+        p3.settings.kvnull = kvn
+        p3.reset([0.1, 0.9, -1.0], [0.3, -0.2, 0.4])
+        p3.set_mode("goto", 0.7, 0.3, 0.0)
+        taus.append(p3.step().tau[0])
+    assert np.array_equal(*taus)
+
+
+def test_the_two_joint_ik_fits_two_axes_only_and_ik_none_turns_it_off(tmp_path):
+    """planar2 was the default of every two-joint "position" variant, whatever its axes: with
+    one axis goto crashed (IndexError in the reach check), with three the IK raised a raw
+    ValueError. It fits two axes only; ``ik = "none"`` says there is none; a value that is not
+    a name is refused by the field."""
+    from pumasim.model import load_model
+    for axes in ('["x"]', '["x", "y", "z"]'):
+        p = tmp_path / "axes.toml"
+        p.write_text(TWO_LINK_POSITION.replace('position_axes = ["x", "y"]',
+                                               f"position_axes = {axes}"))
+        r = pumasim.robot(str(p))
+        assert r.model.ik is None
+        with pytest.raises(NotImplementedError, match="no analytic IK for 'two_link'"):
+            r.ik(r.x([0.3, 0.2]))
+    p.write_text(TWO_LINK_POSITION.replace('position_axes = ["x", "y"]', 'position_axes = ["x"]'))
+    sim = pumasim.Simulator(pumasim.robot(str(p)))
+    sim.set_mode("goto", 0.5)                        # a redundant arm: runs, and settles
+    sim.run(5.0)
+    assert abs(sim.x[0] - 0.5) < 1e-6 and np.abs(sim.dq).max() < 1e-4
+    for edit, where in (('ik = "planar2"', r"ik: 'planar2' solves a position variant of 2 "
+                                           r"moving joints and 2 position axes; this one is a "
+                                           r"position variant of 2 moving joints and 1 "
+                                           r"position axis"),
+                        ('ik = ["planar2"]',
+                         r"ik: must be one of \[.*'none'\], got \['planar2'\]")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(p.read_text() + edit + "\n")
+        with pytest.raises(ModelError, match=where):
+            load_model(str(bad))
+    off = tmp_path / "off.toml"
+    off.write_text(TWO_LINK_POSITION + 'ik = "none"\n')
+    assert pumasim.robot(str(off)).model.ik is None
+
+
+@pytest.mark.parametrize("flip", ["second", "both", "standard"])
+def test_the_two_joint_ik_solves_axes_that_point_either_way(flip, rng):
+    """A link with alpha = pi turns the next joint's axis over: the 2R arm is the same in the
+    plane, each joint turning it by its sign times q (the IK refused it, saying the axes were
+    not normal to the plane)."""
+    from pumasim.model import from_dh
+    L = dict(alpha=0, d=0, theta=0, mass=1.0, com=[0.15, 0, 0], inertia=[0, 0.002, 0.002])
+    if flip == "standard":
+        links = [dict(L, a=0.5, alpha=math.pi), dict(L, a=0.4)]
+        kw = dict(convention="standard")
+    else:
+        links = [dict(L, a=0.0, alpha=math.pi if flip == "both" else 0.0),
+                 dict(L, a=0.5, alpha=math.pi if flip == "second" else 0.0)]
+        kw = dict(end_effector=dict(L, a=0.4, mass=0, com=[0, 0, 0], inertia=[0, 0, 0]))
+    r = pumasim.robot(from_dh(links, name=f"rr_flip_{flip}", opspace="position",
+                              position_axes=["x", "y"], gravity=(0, -9.81, 0), **kw))
+    assert r.model.ik == "planar2"
+    for _ in range(20):
+        q = rng.uniform(-3, 3, 2)
+        S = r.ik(r.x(q))
+        assert np.allclose(r.x(S), r.x(q), atol=1e-12)
+        assert any(np.allclose(s, (q + np.pi) % (2 * np.pi) - np.pi, atol=1e-9) for s in S)
+
+
+def test_proj1_on_an_arm_without_the_course_pose_says_so_and_a_recording_knows_its_robot(
+        tmp_path):
+    """proj1's default goal is the course's circle start (x, y, alpha): on an arm whose x is
+    its tip's position it said "x must have shape (..., 2), got shape (3,)". And a recording
+    loaded with robot= the Robot object that made it was refused as another robot's."""
+    p = tmp_path / "rr.toml"
+    p.write_text(TWO_LINK_POSITION)
+    r = pumasim.robot(str(p))
+    sim = pumasim.Simulator(r)
+    with pytest.raises(pumasim.InputError, match=r"proj1's default goal is the start of the "
+                       r"course's circle.*two_link's x is \(x, y\): give proj1 a joint goal "
+                       r"\(proj1 q1 \.\. q2\)"):
+        sim.set_mode("proj1")
+    sim.set_mode("proj1", 0.2, 0.3)
+    rec = sim.run(0.2)
+    out = tmp_path / "rr.npz"
+    rec.save(out)
+    assert pumasim.load_recording(out, robot=r).robot == "two_link"
+    with pytest.raises(ValueError, match="is a recording of two_link, not of 'puma3'"):
+        pumasim.load_recording(out, robot="puma3")
+
+
+def test_the_two_joint_ik_refuses_a_link_of_no_length_in_the_plane(tmp_path):
+    p = tmp_path / "short.toml"
+    p.write_text(TWO_LINK_POSITION.replace("a = 0.5", "a = 0.0"))
+    with pytest.raises(NotImplementedError, match="planar2 IK needs two links of nonzero "
+                                                  "length"):
+        pumasim.robot(str(p)).ik([0.4, 0.0])

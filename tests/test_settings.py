@@ -10,8 +10,8 @@ import pumasim
 from pumasim.live import LiveSim
 from pumasim.settings import SETTINGS, check_gains, validate
 
-NAMES = ["vmax", "amax", "wmax", "rho0", "eta", "sbound", "springk", "speed", "jlimit", "q0",
-         "kj", "friction", "viscous", "coulomb", "static", "motor_inertia", "torque_limits",
+NAMES = ["vmax", "amax", "wmax", "rho0", "eta", "sbound", "kvnull", "springk", "speed", "jlimit",
+         "q0", "kj", "friction", "viscous", "coulomb", "static", "motor_inertia", "torque_limits",
          "stops", "qmin", "qmax", "dqmax", "ddqmax"]
 
 
@@ -67,6 +67,14 @@ def test_set_every_setting_and_refuse_bad_values(name):
         with pytest.raises(ValueError, match=f"setting {name}"):
             st.set(name, bad)
         np.testing.assert_array_equal(np.asarray(st.get(name)), np.asarray(before))
+
+
+def test_every_setting_of_a_simulator_is_validated_on_assignment():
+    """Each setting's Simulator attribute is a property that validates (a setting added to
+    the table without one took NaN as a plain attribute)."""
+    for s in SETTINGS.values():
+        if not s.live:
+            assert isinstance(getattr(pumasim.Simulator, s.attr, None), property), s.name
 
 
 def test_live_only_settings_need_a_live_session():

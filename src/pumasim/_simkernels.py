@@ -305,7 +305,7 @@ def control(Kp, Lp, SPp, k, q, dq, tau, xout, dxout, smin_out, Wp):
     family, decoupled, gravity, saturate, feedforward, obstacles, line, float_after_end) at
     state (q, dq), towards the setpoint of tick k of SP (Setpoints). Writes tau, and x, dx
     (J_x dq) of the tip. Kp, Lp, SPp, Wp point (:func:`_ref`) to the model, L, SP and
-    W = work(n, m). L.lim = (dxmax, wmax, sbound, rho0, eta); L.obst (k, 4) spheres
+    W = work(n, m). L.lim = (dxmax, wmax, sbound, rho0, eta, kvnull); L.obst (k, 4) spheres
     (centre, radius); L.line (6,) = point, direction."""
     K, L, SP, W = _deref(Kp), _deref(Lp), _deref(SPp), _deref(Wp)
     law, kp, kv, lim, dqmax, obst, line = L.flags, L.kp, L.kv, L.lim, L.dq_max, L.obst, L.line
@@ -444,6 +444,29 @@ def control(Kp, Lp, SPp, k, q, dq, tau, xout, dxout, smin_out, Wp):
             for i in range(mt):
                 s += J[i, j] * F[i]
             tau[j] = s
+    if mt < n and lim[5] > 0.0:
+        # a redundant arm: damp the motion that leaves x unchanged (its null space), with
+        # the dynamically consistent projector N^T = 1 - J^T Lambda J A^-1 acting on
+        # A (-kvnull dq): tau += -kvnull (A dq - J^T Lambda J dq), which gives the task no
+        # acceleration (J A^-1 of it is 0) and only dissipates
+        Lam = W[19][:mt, :mt]
+        if not decoupled:                   # (A and Lambda: the decoupled law has them)
+            crba(K, S6, Iw, A, Ic)
+            for i in range(mt):
+                Jd[i] = 0.0
+            opspace(J, A, zero, G, Jd, lim[2], Lam, mu, pp, W[20], W[21])
+        for i in range(mt):
+            s = 0.0
+            for k in range(mt):
+                s += Lam[i, k] * dxt[k]
+            Fs[i] = s
+        for j in range(n):
+            s = 0.0
+            for i in range(n):
+                s += A[j, i] * dq[i]
+            for i in range(mt):
+                s -= J[i, j] * Fs[i]
+            tau[j] -= lim[5] * s
 
 
 @njit(**_RAW)
@@ -522,7 +545,7 @@ class Law(NamedTuple):
     flags: np.ndarray           # (8,) int64, pumasim.modes.LAW_FLAGS
     kp: np.ndarray
     kv: np.ndarray
-    lim: np.ndarray             # (5,) dxmax, wmax, sbound, rho0, eta
+    lim: np.ndarray             # (6,) dxmax, wmax, sbound, rho0, eta, kvnull
     dq_max: np.ndarray          # (n,)
     obst: np.ndarray            # (k, 4) spheres
     line: np.ndarray            # (6,) point, direction

@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 from .checks import InputError, check_vec
-from .model import IK_KINDS
+from .model import IK_KINDS, _ik_text
 from .orientation import normalized
 
 __all__ = ["UnreachableError", "solve", "branch_names"]
@@ -53,11 +53,17 @@ def _rot2(phi, v):
 class _Planar:
     """Geometry of a chain of parallel joints, in plane coordinates (u, v)."""
 
-    def __init__(self, T0, joints, end_point, u, v):
+    def __init__(self, T0, joints, end_point, u, v, mixed=False):
+        """``mixed``: the joint axes may point either way along the normal (each joint's
+        turn in the plane is its sign times q); else they must all point the same way
+        (``sigma``, the sign)."""
         sig = np.array([T0[j, :3, 2] @ np.cross(u, v) for j in joints])
-        if not np.allclose(np.abs(sig), 1, atol=1e-9) or not np.allclose(sig, sig[0]):
+        if not np.allclose(np.abs(sig), 1, atol=1e-9):
             raise NotImplementedError("joints are not parallel to the plane normal")
-        self.sigma = float(sig[0])
+        if not mixed and not np.allclose(sig, sig[0]):
+            raise NotImplementedError("joint axes point opposite ways along the plane normal")
+        self.signs = np.sign(sig)
+        self.sigma = float(self.signs[0])
         pts = [T0[j, :3, 3] for j in joints] + [end_point]
         P = np.array([[p @ u, p @ v] for p in pts])
         self.p0 = P[0]
@@ -77,7 +83,7 @@ class _Planar:
         a = np.arctan2(d[..., 1], d[..., 0]) - np.arctan2(vv[..., 1], vv[..., 0])
         elbow = self.p0 + _rot2(a, np.broadcast_to(r0, a.shape + (2,)))
         ok = np.abs(D) <= 1 + 1e-12
-        return self.sigma * a, self.sigma * beta, elbow, ok, reach, np.sqrt(dd)
+        return self.signs[0] * a, self.signs[1] * beta, elbow, ok, reach, np.sqrt(dd)
 
 
 def _up_then_down(geo, w):
@@ -91,11 +97,11 @@ def _up_then_down(geo, w):
     return ordered, arms[0][4], arms[0][5]
 
 
-def _planar_geometry(robot):
+def _planar_geometry(robot, mixed=False):
     md = robot.model
     T0 = robot.joint_frames(np.zeros(robot.dof))
     u, v = md.selection[0], md.selection[1]
-    return _Planar(T0, list(range(robot.dof)), T0[-1, :3, 3], u, v)
+    return _Planar(T0, list(range(robot.dof)), T0[-1, :3, 3], u, v, mixed)
 
 
 def branch_names(robot):
@@ -142,11 +148,14 @@ def _planar_solutions(robot, X, nan_unreachable):
 def _planar2_solutions(robot, X, nan_unreachable):
     """x = the tip's position (u, v) in the plane of the position axes: the 2R arm."""
     try:
-        geo = _planar_geometry(robot)
+        geo = _planar_geometry(robot, mixed=True)
     except NotImplementedError:
         raise NotImplementedError(
             f"planar2 IK needs both joint axes normal to the plane of position_axes "
             f"{list(robot.model.position_axes)}; {robot.name!r}'s are not") from None
+    if min(np.hypot(*geo.r[0]), np.hypot(*geo.r[1])) < 1e-12:
+        raise NotImplementedError(f"planar2 IK needs two links of nonzero length in the plane "
+                                  f"of position_axes; a link of {robot.name!r} has none")
     arms, reach, dist = _up_then_down(geo, X)
     ok = arms[0][2]                         # (both branches reach, or neither)
     if not np.all(ok) and not nan_unreachable:
@@ -311,11 +320,12 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
     elif kind == "angle":
         S = _wrap(X[:, None, :] / robot.model.angle_weights)
     else:
-        kinds = "; ".join(f"{op} with {n} moving joint(s) (ik = {k!r})"
-                          for k, (op, n) in IK_KINDS.items())
+        md = robot.model
+        kinds = "; ".join(f"{_ik_text(*fits)} (ik = {k!r})" for k, fits in IK_KINDS.items())
         raise NotImplementedError(
-            f"no analytic IK for {robot.name!r} (x = {robot.model.opspace} with {robot.dof} "
-            f"moving joints); pumasim's solve: {kinds} (puma1, puma3, rrr, puma4, puma560, two-joint planar arms)")
+            f"no analytic IK for {robot.name!r}, "
+            f"{_ik_text(md.opspace, robot.dof, len(md.position_axes))}; pumasim solves {kinds} "
+            f"(puma1, puma3, rrr, puma4, puma560, two-joint planar arms)")
     lims = _limits(robot, within_limits)
     if lims is not None:        # a joint angle is also its turns by 2 pi: the first one in
         lo, hi = lims           # range, if any

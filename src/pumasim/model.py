@@ -86,10 +86,11 @@ OPSPACES = {
     "position": {"tail": (), "axes": (1, 2, 3)},
 }
 _OPSPACE = tuple(OPSPACES)
-# the analytic inverse kinematics pumasim has (pumasim.ik), a variant's ``ik`` field: its
-# opspace and number of moving joints
-IK_KINDS = {"planar": ("planar", 3), "angle": ("angle", 1), "puma4": ("position_angle", 4),
-            "puma560": ("position_quaternion", 6), "planar2": ("position", 2)}
+# the analytic inverse kinematics pumasim has (pumasim.ik), a variant's ``ik`` field: the
+# opspace, number of moving joints and number of position axes it solves
+IK_KINDS = {"planar": ("planar", 3, 2), "angle": ("angle", 1, 0),
+            "puma4": ("position_angle", 4, 3), "puma560": ("position_quaternion", 6, 3),
+            "planar2": ("position", 2, 2)}
 
 
 def has_angle(opspace):
@@ -106,9 +107,14 @@ def default_x_names(opspace, axes):
     return tuple(axes) + OPSPACES[opspace]["tail"]
 
 
-def _default_ik(opspace, dof):
+def _default_ik(opspace, dof, axes):
     """The analytic IK that fits a variant without an ``ik`` field (None: none does)."""
-    return next((k for k, fits in IK_KINDS.items() if fits == (opspace, dof)), None)
+    return next((k for k, fits in IK_KINDS.items() if fits == (opspace, dof, axes)), None)
+
+
+def _ik_text(op, dof, axes):
+    return (f"{'an' if op[0] in 'aeiou' else 'a'} {op} variant of {dof} moving "
+            f"joint{'s' * (dof != 1)} and {axes} position ax{'es' if axes != 1 else 'is'}")
 
 
 def dh_transform(alpha, a, d, theta, symbolic=False):
@@ -319,13 +325,14 @@ def _parse(data: dict, source: str) -> ChainSpec:
             _err(where + ".x_names", f"must be {_x_size(op, axes)} distinct names (one per "
                                      f"coordinate of x; printable, without ',' or ';', which "
                                      f"separate them in a recording), got {xn!r}")
-        ik = m.get("ik", _default_ik(op, len(act)))
-        if ik is not None and ik not in IK_KINDS:
-            _err(where + ".ik", f"must be one of {list(IK_KINDS)}, got {ik!r}")
-        if ik is not None and IK_KINDS[ik] != (op, len(act)):
-            _err(where + ".ik", f"{ik!r} solves a {IK_KINDS[ik][0]} variant of "
-                                f"{IK_KINDS[ik][1]} moving joints; this one is {op} with "
-                                f"{len(act)}")
+        ik = m.get("ik", _default_ik(op, len(act), len(axes)))
+        if ik == "none":                    # (the way to say: no analytic IK)
+            ik = None
+        elif ik is not None and (not isinstance(ik, str) or ik not in IK_KINDS):
+            _err(where + ".ik", f"must be one of {list(IK_KINDS) + ['none']}, got {ik!r}")
+        if ik is not None and IK_KINDS[ik] != (op, len(act), len(axes)):
+            _err(where + ".ik", f"{ik!r} solves {_ik_text(*IK_KINDS[ik])}; this one is "
+                                f"{_ik_text(op, len(act), len(axes))}")
         variants[mname] = {"active": tuple(act), "opspace": op, "position_axes": tuple(axes),
                            "angle_weights": None if w is None else tuple(w),
                            "x_names": default_x_names(op, axes) if xn is None else tuple(xn),

@@ -774,8 +774,9 @@ def load_recording(path, robot=None) -> Recording:
         raise _not_a_recording(path, e) from None
     except Exception as e:              # zip, MATLAB, unicode, ... errors of a corrupt file
         raise _not_a_recording(path, f"{type(e).__name__}: {e}") from None
-    if robot is not None and kind != "gather" and str(robot) != rec.robot:
-        raise ValueError(f"{str(path)!r} is a recording of {rec.robot}, not of {robot!r}: "
+    if robot is not None and kind != "gather" and getattr(robot, "name", robot) != rec.robot:
+        raise ValueError(f"{str(path)!r} is a recording of {rec.robot}, not of "
+                         f"{getattr(robot, 'name', robot)!r}: "
                          f"robot= is for gather texts, which do not always say; a {kind} "
                          f"file says its robot (load it without robot=)")
     return rec

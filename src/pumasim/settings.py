@@ -73,6 +73,10 @@ SETTINGS = {s.name: s for s in [
     Setting("eta", "N m^2", "scalar", 0.0, 1e6, False, "eta", "pfmove: obstacle gain"),
     Setting("sbound", "", "scalar", 0.0, 1.0, True, "sbound",
             "singularity bound: Lambda is damped below this singular value"),
+    Setting("kvnull", "1/s", "scalar", 0.0, 1e4, False, "kv_null",
+            "op-space modes on a redundant arm (x has fewer coordinates than the arm has "
+            "joints): damping of the joint motion that leaves x where it is, tau += -kvnull "
+            "(A - J^T Lambda J) dq (not in the original, whose arms are not redundant)"),
     Setting("springk", "N/m", "scalar", 0.0, 1e6, False, "springk",
             "stiffness of the mouse drag spring", live=True),
     Setting("speed", "", "scalar", 0.1, math.inf, False, "speed",

@@ -667,6 +667,7 @@ class Simulator:
     rho0 = setting_property("rho0")
     eta = setting_property("eta")
     sbound = setting_property("sbound")
+    kv_null = setting_property("kvnull")
     jl_q0 = setting_property("q0")
     jl_kj = setting_property("kj")
     joint_limit_potential = setting_property("jlimit")
@@ -755,6 +756,7 @@ class Simulator:
         self.dx_max, self.ddx_max, self.w_max = lim["dx_max"], lim["ddx_max"], lim["w_max"]
         self.sbound = lim["sbound"]
         self.rho0, self.eta = 0.1, 0.01
+        self.kv_null = 10.0
         self.joint_limit_potential = False
         self.jl_q0, self.jl_kj = 0.1, 0.01
         self.viscous, self.coulomb, self.static = md.viscous, md.coulomb, md.static
@@ -909,8 +911,9 @@ class Simulator:
                 f"mode {name} controls the {r.m_task} op-space coordinates x = "
                 f"({', '.join(r.x_names)}) of {r.name}, which has {r.dof} joint"
                 f"{'s' * (r.dof > 1)}: too few to move them independently. Use a joint mode, "
-                f"or give the model a variant with at most {r.dof} coordinates (opspace = "
-                f"\"position\" with {r.dof} position_axes: the tip's position alone)")
+                f"or give the model a variant with at most {r.dof} coordinate"
+                f"{'s' * (r.dof > 1)} (opspace = \"position\" with {r.dof} position_ax"
+                f"{'es' if r.dof > 1 else 'is'}: the tip's position alone)")
         if goal:
             g = check_vec("goal", np.ravel(np.asarray(goal, dtype=object)).tolist() or [0.0],
                           max(1, len(np.ravel(np.asarray(goal, dtype=object)))),
@@ -1293,7 +1296,8 @@ class Simulator:
         _checked_line(self.line)
         obst = np.array([list(c) + [rad] for c, rad in self.obstacles], float).reshape(-1, 4)
         line = np.zeros(6) if self.line is None else np.r_[self.line[0], self.line[1]].astype(float)
-        lim = np.array([self.dx_max, self.w_max, self.sbound, self.rho0, self.eta])
+        lim = np.array([self.dx_max, self.w_max, self.sbound, self.rho0, self.eta,
+                        self.kv_null])
         return obst, line, lim
 
     def physics_record(self):
@@ -1853,6 +1857,11 @@ def proj1_goal(robot):
     """proj1's goal: the joint angles that put the tip exactly at the circle's start
     (0.8, 0.35, alpha 0), elbow down (the course's qd = (0.096, 0.967, -1.061) rad is this
     branch rounded; it puts the tip 3.4 mm away)."""
+    if robot.model.opspace != "planar":
+        raise InputError(f"proj1's default goal is the start of the course's circle, a pose "
+                         f"(x, y, alpha) of a planar arm such as puma3; {robot.name}'s x is "
+                         f"({', '.join(robot.x_names)}): give proj1 a joint goal "
+                         f"(proj1 q1 .. q{robot.dof}), or use robot puma3")
     c = CIRCLE
     start = np.array([c["centre"][0] + c["radius"] * math.cos(c["start_angle"]),
                       c["centre"][1] + c["radius"] * math.sin(c["start_angle"]), c["alpha"]])
