@@ -269,8 +269,8 @@ def _kernel_scratch(name):
 @pytest.mark.parametrize("name", ["rrr", "puma1", "puma3", "puma560"])
 def test_the_servo_loop_s_gravity_kernel_is_the_rnea_at_rest(name):
     """The servo loop's G (kernels.gravity_torque, the RNEA without the terms that vanish at
-    dq = ddq = 0) equals the full RNEA's, bit for bit, for the model's gravity and a tilted
-    one."""
+    dq = ddq = 0) equals the full RNEA's, to rounding (the kernels' fused multiply-adds fall
+    differently in the two: an ulp or so), for the model's gravity and a tilted one."""
     from pumasim import _kernels as kn
     r, K, n, (T, S6, Iw, vel, acc, f, zero) = _kernel_scratch(name)
     rng = np.random.default_rng(7)
@@ -282,15 +282,15 @@ def test_the_servo_loop_s_gravity_kernel_is_the_rnea_at_rest(name):
             kn._spatial(K[2], K[3], K[4], T, n, S6, Iw)
             kn._gravity(g, S6, Iw, G)
             kn._rnea(K[5], g, S6, Iw, zero, zero, 1.0, tau, vel, acc, f)
-            np.testing.assert_array_equal(G, tau)
+            np.testing.assert_allclose(G, tau, rtol=0, atol=1e-14 * np.abs(tau).max())
             assert np.abs(G).max() > 0.1
 
 
 @pytest.mark.parametrize("name", ["rrr", "puma3", "puma560"])
 def test_the_servo_physics_bias_variant_is_the_full_rnea(name):
     """The servo loop's physics calls the RNEA with ddq, vel and acc None (the bias B + G
-    only, a variant compiled with those terms pruned): the same torques bit for bit as the
-    full RNEA at ddq = 0, and the full RNEA's vel and acc are the bodies' velocities (v of
+    only, a variant compiled with those terms pruned): the same torques to rounding (an ulp
+    or so: fused multiply-adds) as the full RNEA at ddq = 0, and the full RNEA's vel and acc are the bodies' velocities (v of
     the last body = J_geo dq in spatial form) and accelerations at ddq = 0."""
     from pumasim import _kernels as kn
     r, K, n, (T, S6, Iw, vel, acc, f, zero) = _kernel_scratch(name)
@@ -303,7 +303,7 @@ def test_the_servo_physics_bias_variant_is_the_full_rnea(name):
             kn._spatial(K[2], K[3], K[4], T, n, S6, Iw)
             kn._rnea(K[5], K[6], S6, Iw, dq, zero, gscale, full, vel, acc, f)
             kn._rnea(K[5], K[6], S6, Iw, dq, None, gscale, bias, None, None, f)
-            np.testing.assert_array_equal(bias, full)
+            np.testing.assert_allclose(bias, full, rtol=0, atol=1e-14 * np.abs(full).max())
             np.testing.assert_allclose(full, r.bias(q, dq) + gscale * r.gravity(q),
                                        rtol=1e-12, atol=1e-12)
             # the last body's spatial velocity (w, v_O) gives the tip's velocity

@@ -21,7 +21,10 @@ from . import _warm
 from .checks import VALUE_MAX
 from .model import has_angle as opspace_has_angle
 
-_OPT = dict(cache=True, fastmath=False, nogil=True, error_model="numpy")
+# fastmath "contract" only: a * b + c may become one fused multiply-add (one rounding
+# instead of two; no other reassociation, NaN and inf as IEEE): the servo tick took 17 %
+# less (proj3 27.6 -> 23.0 ms for 20 s), results move by an ulp or so
+_OPT = dict(cache=True, fastmath={"contract"}, nogil=True, error_model="numpy")
 _INL = dict(_OPT, inline="always")      # tiny helpers: inlined into their callers
 # A larger helper shared by several kernels (the chain, the Jacobians, x, the tip bias) is a
 # _RAW function of arrays, compiled once, behind an _INL wrapper that unpacks the model:

@@ -29,9 +29,8 @@ from ._kernels import (OP_POSITION_QUATERNION, chain, chol_solve, crba, dyn_work
                        gravity_torque, opspace, opspace_jac, opspace_x, rnea, spatial, task_jac,
                        tip_bias)
 
-_OPT = dict(cache=True, nogil=True, error_model="numpy")
-_INL = dict(_OPT, inline="always")
-_RAW = dict(_OPT, _nrt=False)
+from ._kernels import _INL, _RAW      # (the same compile options: see there)
+
 # a part of the loop that run_ticks calls through its address (pumasim.servostate): never
 # called from Python, so without the wrapper that would unbox its arguments there
 _PART = dict(_RAW, no_cpython_wrapper=True)
