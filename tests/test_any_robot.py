@@ -449,12 +449,12 @@ def test_an_arm_with_fewer_joints_than_x_refuses_the_op_space_modes(arm_files):
     sim.set_mode("njhold")
     for mode, goal in (("goto", (0.3, 0.5, 1.0)), ("hold", ()), ("track", (0.3, 0.5, 1.0)),
                        ("ngoto", (0.3, 0.5, 1.0)), ("pfmove", (0.3, 0.5, 1.0))):
-        with pytest.raises(pumasim.InputError, match=rf"mode {mode} controls the 3 op-space "
-                           r"coordinates x = \(x, y, alpha\) of two_link, which has 2 joints.*"
-                           r'opspace = "position" with 2 position_axes'):
+        with pytest.raises(pumasim.InputError, match=rf"mode {mode} controls 3 task "
+                           r"coordinates \(x = \(x, y, alpha\)\) of two_link, which has 2 "
+                           r'joints.*opspace = "position" with 2 position_axes'):
             sim.set_mode(mode, *goal)
         assert sim.mode == "njhold"
-    with pytest.raises(pumasim.InputError, match="mode goto controls the 3 op-space"):
+    with pytest.raises(pumasim.InputError, match="mode goto controls 3 task coordinates"):
         pumasim.simulate_batch(r, "goto", 0.3, 0.5, 1.0, duration=0.1, kp=[[1, 1, 1]] * 2)
     sim.set_mode("njgoto", 0.4, -0.4)
     sim.run(3.0)
@@ -618,6 +618,7 @@ def test_the_two_joint_ik_fits_two_axes_only_and_ik_none_turns_it_off(tmp_path):
             r.ik(r.x([0.3, 0.2]))
     p.write_text(TWO_LINK_POSITION.replace('position_axes = ["x", "y"]', 'position_axes = ["x"]'))
     sim = pumasim.Simulator(pumasim.robot(str(p)))
+    sim.reset([0.3, 0.5])                   # (at q = 0 the arm is stretched along x: dx/dq = 0)
     sim.set_mode("goto", 0.5)                        # a redundant arm: runs, and settles
     sim.run(5.0)
     assert abs(sim.x[0] - 0.5) < 1e-6 and np.abs(sim.dq).max() < 1e-4
@@ -688,3 +689,69 @@ def test_the_two_joint_ik_refuses_a_link_of_no_length_in_the_plane(tmp_path):
     with pytest.raises(NotImplementedError, match="planar2 IK needs two links of nonzero "
                                                   "length"):
         pumasim.robot(str(p)).ik([0.4, 0.0])
+
+
+@pytest.mark.parametrize("mode", ["hold", "goto", "nhold"])
+def test_a_redundant_arm_at_rest_on_its_goal_stays_there(mode):
+    """Held where it is, a redundant arm must not sag along its free motion: the decoupled
+    laws compensated only the task's share of gravity (J^T p), so hold let the three-joint
+    arm fall 0.23 rad along its null space, swinging at up to 3.3 rad/s (helper-34)."""
+    r = _rrr_xy()
+    q0 = np.array([0.3, 0.4, 0.5])
+    sim = pumasim.Simulator(r, friction=False, torque_limits=False)
+    sim.reset(q0)
+    sim.set_mode(mode, *([] if "hold" in mode else r.x(q0)))
+    rec = sim.run(5.0)
+    assert np.allclose(rec.tau[0], r.gravity(q0), rtol=0, atol=1e-12)     # at rest: G
+    assert np.abs(rec.q - q0).max() < 1e-9 and np.abs(rec.dq).max() < 1e-9
+
+
+def test_kvnull_is_bounded_by_the_servo_period():
+    """The null-space damping is a torque held for a tick: kvnull dt > 2 diverged (1100 1/s
+    at 2 ms did). kvnull is refused above 1 / dt, naming it; the default is within it for
+    every dt a Simulator takes (at most 0.1 s)."""
+    sim = pumasim.Simulator(_rrr_xy())
+    sim.settings.kvnull = 500.0
+    with pytest.raises(pumasim.InputError, match=r"kvnull must be <= 1 / dt = 500 1/s for "
+                                                 r"this simulator's servo period dt = 0\.002"):
+        sim.settings.kvnull = 501.0
+    assert sim.kv_null == 500.0
+    slow = pumasim.Simulator(_rrr_xy(), dt=0.1)
+    assert slow.kv_null == 10.0
+    with pytest.raises(pumasim.InputError, match="<= 1 / dt = 10 1/s"):
+        slow.kv_null = 10.5
+
+
+def test_the_refusal_counts_task_coordinates_and_the_model_it_suggests_exists(tmp_path):
+    """Five Puma joints with x = position + quaternion: six task rows (x's seven names) for
+    five joints. The message counts task coordinates and suggests a position variant of at
+    most three axes (it said "position with 5 position_axes", which no model file takes)."""
+    src = resources.files("pumasim.data").joinpath("puma560.toml").read_text()
+    p = tmp_path / "p5.toml"
+    p.write_text(src.replace('name = "puma560"', 'name = "p5"') + """
+[variants.p5]
+active = [1, 2, 3, 4, 5]
+opspace = "position_quaternion"
+position_axes = ["x", "y", "z"]
+""")
+    sim = pumasim.Simulator(pumasim.robot(f"{p}:p5"))
+    with pytest.raises(pumasim.InputError, match=r"mode goto controls 6 task coordinates "
+                       r"\(x = \(x, y, z, qw, qx, qy, qz\)\) of p5, which has 5 joints.*"
+                       r'opspace = "position" with 3 position_axes'):
+        sim.set_mode("goto", 0.3, 0.2, 0.4, 1, 0, 0, 0)
+
+
+def test_from_dh_takes_axes_as_an_array_and_the_planar_ik_names_opposite_axes():
+    from pumasim.model import from_dh
+    L = dict(alpha=0, d=0, theta=0, mass=1.0, com=[0.15, 0, 0], inertia=[0, 0.002, 0.002])
+    E = dict(L, a=0.3, mass=0, com=[0, 0, 0], inertia=[0, 0, 0])
+    r = pumasim.robot(from_dh([dict(L, a=0.0), dict(L, a=0.5)], name="rr_np", end_effector=E,
+                              opspace="position", position_axes=np.array(["x", "y"])))
+    assert r.x_names == ["x", "y"] and r.model.ik == "planar2"
+    flip = pumasim.robot(from_dh([dict(L, a=0.0), dict(L, a=0.3, alpha=math.pi),
+                                  dict(L, a=0.3)], name="rrr_flip", end_effector=E,
+                                 opspace="planar", position_axes=["x", "y"],
+                                 angle_weights=[1, 1, 1]))
+    with pytest.raises(NotImplementedError, match=r"planar IK of 'rrr_flip': joint axes "
+                                                  r"point opposite ways.*ik = \"none\""):
+        flip.ik([0.5, 0.3, 0.2])

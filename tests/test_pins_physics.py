@@ -281,7 +281,9 @@ def test_the_law_s_kinematics_reused_by_the_physics_change_no_bit(friction, subs
     """A built-in law leaves the kinematics at q in the loop's scratch, and the tick's first
     dynamics evaluation at q (the stick test's, or RK4's first stage) reuses them; a Python
     law does not, so the physics computes them itself. float (tau = G) against a Python law
-    returning G: the same ticks bit for bit, a joint below the stick speed included."""
+    replaying float's torques tick by tick (the same torques bit for bit: a Python law's own
+    G is another compile of the kernels, whose fused multiply-adds can fall otherwise): the
+    same ticks bit for bit, a joint below the stick speed included."""
     q0, dq0 = [0.4, 0.9, -0.7], [0.0, 0.5 * V_STICK, 0.3]
     runs = []
     for python in (False, True):
@@ -289,10 +291,12 @@ def test_the_law_s_kinematics_reused_by_the_physics_change_no_bit(friction, subs
         sim.warn = False
         sim.reset(q=q0, dq=dq0)
         if python:
-            sim.user_laws["g"] = lambda st: sim.robot.gravity(st.q)
+            taus = runs[0][2]
+            sim.user_laws["g"] = lambda st: taus[int(round(st.t / st.dt))].copy()
         sim.set_mode("g" if python else "float")
         rec = sim.run_ticks(40)
         runs.append((rec.q.copy(), rec.dq.copy(), rec.tau.copy(), sim.q.copy(), sim.dq.copy()))
+    assert len(runs[0][2]) == 40
     for a, b in zip(*runs):
         np.testing.assert_array_equal(a, b)
     assert np.abs(runs[0][3] - q0).max() > 1e-3         # the arm moved

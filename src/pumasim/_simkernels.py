@@ -423,49 +423,47 @@ def control(Kp, Lp, SPp, k, q, dq, tau, xout, dxout, smin_out, Wp):
                 for i in range(kpos):
                     F[i] += mag * (S[i, 0] * dvec[0] + S[i, 1] * dvec[1] + S[i, 2] * dvec[2]) \
                         / max(dist, 1e-12)
+    # A redundant arm (fewer task coordinates than joints) has joint motion that leaves x
+    # unchanged (the null space of J). The laws damp it with the dynamically consistent
+    # projector N^T = 1 - J^T Jbar^T (Jbar^T = Lambda J A^-1) acting on A (-kvnull dq):
+    # tau += -kvnull (A dq - J^T Lambda J dq), which gives the task no acceleration (J A^-1
+    # of it is 0) and only dissipates; the decoupled laws also compensate the null space's
+    # share of B + G, N^T (B + G), which with J^T (mu + p) makes all of B + G:
+    # tau = J^T Lambda (F - dJ dq + kvnull dx) + B + G - kvnull A dq. A square arm: neither.
+    redundant = mt < n
+    kvn = lim[5] if redundant else 0.0
+    Lam = W[19][:mt, :mt]
     if decoupled:                           # dynamically decoupled: Lambda F + mu + p
-        Lam = W[19][:mt, :mt]
         tip_bias(K, T, n, vel, acc, Jd)
         smin_out[0] = opspace(J, A, B, G, Jd, lim[2], Lam, mu, pp, W[20], W[21])
+    elif kvn > 0.0:                         # (A and Lambda, for the null-space term only)
+        crba(K, S6, Iw, A, Ic)
         for i in range(mt):
+            Jd[i] = 0.0
+        opspace(J, A, zero, G, Jd, lim[2], Lam, mu, pp, W[20], W[21])
+    for i in range(mt):                     # the task force, then tau = J^T of it
+        if decoupled and redundant:
+            s = 0.0
+            for k in range(mt):
+                s += Lam[i, k] * (F[k] - Jd[k])
+        elif decoupled:
             s = mu[i] + pp[i]
             for k in range(mt):
                 s += Lam[i, k] * F[k]
-            Fs[i] = s
-        for j in range(n):
-            s = 0.0
-            for i in range(mt):
-                s += J[i, j] * Fs[i]
-            tau[j] = s
-    else:                                   # J^T F + G
-        for j in range(n):
-            s = G[j]
-            for i in range(mt):
-                s += J[i, j] * F[i]
-            tau[j] = s
-    if mt < n and lim[5] > 0.0:
-        # a redundant arm: damp the motion that leaves x unchanged (its null space), with
-        # the dynamically consistent projector N^T = 1 - J^T Lambda J A^-1 acting on
-        # A (-kvnull dq): tau += -kvnull (A dq - J^T Lambda J dq), which gives the task no
-        # acceleration (J A^-1 of it is 0) and only dissipates
-        Lam = W[19][:mt, :mt]
-        if not decoupled:                   # (A and Lambda: the decoupled law has them)
-            crba(K, S6, Iw, A, Ic)
-            for i in range(mt):
-                Jd[i] = 0.0
-            opspace(J, A, zero, G, Jd, lim[2], Lam, mu, pp, W[20], W[21])
-        for i in range(mt):
-            s = 0.0
+        else:
+            s = F[i]
+        if kvn > 0.0:
             for k in range(mt):
-                s += Lam[i, k] * dxt[k]
-            Fs[i] = s
-        for j in range(n):
-            s = 0.0
+                s += kvn * Lam[i, k] * dxt[k]
+        Fs[i] = s
+    for j in range(n):
+        s = (B[j] + G[j] if redundant else 0.0) if decoupled else G[j]
+        for i in range(mt):
+            s += J[i, j] * Fs[i]
+        if kvn > 0.0:
             for i in range(n):
-                s += A[j, i] * dq[i]
-            for i in range(mt):
-                s -= J[i, j] * Fs[i]
-            tau[j] -= lim[5] * s
+                s -= kvn * A[j, i] * dq[i]
+        tau[j] = s
 
 
 @njit(**_RAW)

@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 from .checks import InputError, check_vec
-from .model import IK_KINDS, _ik_text
+from .model import IK_KINDS, ik_fit_text
 from .orientation import normalized
 
 __all__ = ["UnreachableError", "solve", "branch_names"]
@@ -129,7 +129,12 @@ def _raise_unreachable(ok, x, what, reach, dist):
 
 
 def _planar_solutions(robot, X, nan_unreachable):
-    geo = _planar_geometry(robot)
+    try:
+        geo = _planar_geometry(robot)
+    except NotImplementedError as e:
+        raise NotImplementedError(f"planar IK of {robot.name!r}: {e} (it solves three parallel "
+                                  f"joints turning the same way; ik = \"none\" in the model "
+                                  f"file says there is no IK)") from None
     md = robot.model
     if not np.allclose(md.angle_weights, 1):
         raise NotImplementedError("planar IK needs alpha = sum of the joint angles")
@@ -321,10 +326,10 @@ def solve(robot, x, elbow=None, *, within_limits=False, nan_unreachable=False):
         S = _wrap(X[:, None, :] / robot.model.angle_weights)
     else:
         md = robot.model
-        kinds = "; ".join(f"{_ik_text(*fits)} (ik = {k!r})" for k, fits in IK_KINDS.items())
+        kinds = "; ".join(f"{ik_fit_text(*fits)} (ik = {k!r})" for k, fits in IK_KINDS.items())
         raise NotImplementedError(
             f"no analytic IK for {robot.name!r}, "
-            f"{_ik_text(md.opspace, robot.dof, len(md.position_axes))}; pumasim solves {kinds} "
+            f"{ik_fit_text(md.opspace, robot.dof, len(md.position_axes))}; pumasim solves {kinds} "
             f"(puma1, puma3, rrr, puma4, puma560, two-joint planar arms)")
     lims = _limits(robot, within_limits)
     if lims is not None:        # a joint angle is also its turns by 2 pi: the first one in

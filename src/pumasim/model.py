@@ -112,7 +112,7 @@ def _default_ik(opspace, dof, axes):
     return next((k for k, fits in IK_KINDS.items() if fits == (opspace, dof, axes)), None)
 
 
-def _ik_text(op, dof, axes):
+def ik_fit_text(op, dof, axes):
     return (f"{'an' if op[0] in 'aeiou' else 'a'} {op} variant of {dof} moving "
             f"joint{'s' * (dof != 1)} and {axes} position ax{'es' if axes != 1 else 'is'}")
 
@@ -331,8 +331,8 @@ def _parse(data: dict, source: str) -> ChainSpec:
         elif ik is not None and (not isinstance(ik, str) or ik not in IK_KINDS):
             _err(where + ".ik", f"must be one of {list(IK_KINDS) + ['none']}, got {ik!r}")
         if ik is not None and IK_KINDS[ik] != (op, len(act), len(axes)):
-            _err(where + ".ik", f"{ik!r} solves {_ik_text(*IK_KINDS[ik])}; this one is "
-                                f"{_ik_text(op, len(act), len(axes))}")
+            _err(where + ".ik", f"{ik!r} solves {ik_fit_text(*IK_KINDS[ik])}; this one is "
+                                f"{ik_fit_text(op, len(act), len(axes))}")
         variants[mname] = {"active": tuple(act), "opspace": op, "position_axes": tuple(axes),
                            "angle_weights": None if w is None else tuple(w),
                            "x_names": default_x_names(op, axes) if xn is None else tuple(xn),
@@ -787,8 +787,9 @@ def from_dh(links, *, convention="modified", name="custom", end_effector=None,
     if variants is None and opspace is not None:
         m = {"active": list(range(1, len(links) + 1)), "opspace": opspace}
         if position_axes is not None:       # (anything but a sequence: refused by _parse)
-            m["position_axes"] = list(position_axes) if isinstance(
-                position_axes, (list, tuple)) else position_axes
+            m["position_axes"] = [str(a) if isinstance(a, np.str_) else a for a in
+                                  position_axes] if isinstance(
+                position_axes, (list, tuple, np.ndarray)) else position_axes
         elif opspace == "position_quaternion":
             m["position_axes"] = ["x", "y", "z"]
         if angle_weights is not None:

@@ -74,9 +74,9 @@ SETTINGS = {s.name: s for s in [
     Setting("sbound", "", "scalar", 0.0, 1.0, True, "sbound",
             "singularity bound: Lambda is damped below this singular value"),
     Setting("kvnull", "1/s", "scalar", 0.0, 1e4, False, "kv_null",
-            "op-space modes on a redundant arm (x has fewer coordinates than the arm has "
-            "joints): damping of the joint motion that leaves x where it is, tau += -kvnull "
-            "(A - J^T Lambda J) dq (not in the original, whose arms are not redundant)"),
+            "op-space modes on a redundant arm (fewer task coordinates than joints): damping "
+            "of the joint motion that leaves x where it is, tau += -kvnull (A - J^T Lambda J) "
+            "dq; at most 1 / dt (not in the original, whose arms are not redundant)"),
     Setting("springk", "N/m", "scalar", 0.0, 1e6, False, "springk",
             "stiffness of the mouse drag spring", live=True),
     Setting("speed", "", "scalar", 0.1, math.inf, False, "speed",
@@ -152,6 +152,8 @@ def validate(name, value, n=None, owner=None):
             raise _err(s, value, "finite, " + s.range)
         if not ((v > s.lo) if s.lo_open else (v >= s.lo)) or v > s.hi:
             raise _err(s, value)
+        if owner is not None:
+            _cross_check(name, v, owner)
         return v
     if np.ndim(value) > 1:
         raise _err(s, value, f"{n or 'n'} values (one per joint), each in {s.range}")
@@ -192,7 +194,12 @@ def rule_message(e, fmt=None):
 
 
 def _cross_check(name, a, sim):
-    """Rules between settings: qmin < qmax; static >= coulomb."""
+    """Rules between settings: qmin < qmax; static >= coulomb; kvnull dt <= 1."""
+    if name == "kvnull" and a * sim.dt > 1.0:
+        # (the damping acts through a torque held for a tick: kvnull dt > 2 diverged)
+        raise _rule_error(name, f"kvnull must be <= 1 / dt = {1 / sim.dt:g} 1/s for this "
+                                f"simulator's servo period dt = {sim.dt:g} s (the damping "
+                                f"acts through a torque held for a tick)", {"kvnull": a})
     if name in ("qmin", "qmax"):
         lo = a if name == "qmin" else sim.q_min
         hi = a if name == "qmax" else sim.q_max
@@ -299,6 +306,5 @@ def setting_property(name, doc=None):
 
     def set_(self, value):
         n = self.robot.dof if s.shape == "joint" else None
-        setattr(self, key, validate(name, value, n, owner=self if s.shape == "joint" and
-                                    hasattr(self, key) else None))
+        setattr(self, key, validate(name, value, n, owner=self if hasattr(self, key) else None))
     return property(get, set_, doc=doc or f"setting {name}: {s.help} ({s.range})")

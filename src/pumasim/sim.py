@@ -907,13 +907,14 @@ class Simulator:
         r = self.robot
         if name in MODE_TABLE and MODE_TABLE[name].family == "op" and r.m_task > r.dof:
             # (J has more rows than columns: Lambda is singular, the law's F ill-posed)
+            k = min(r.dof, 3)
             raise InputError(
-                f"mode {name} controls the {r.m_task} op-space coordinates x = "
-                f"({', '.join(r.x_names)}) of {r.name}, which has {r.dof} joint"
+                f"mode {name} controls {r.m_task} task coordinates (x = "
+                f"({', '.join(r.x_names)})) of {r.name}, which has {r.dof} joint"
                 f"{'s' * (r.dof > 1)}: too few to move them independently. Use a joint mode, "
-                f"or give the model a variant with at most {r.dof} coordinate"
-                f"{'s' * (r.dof > 1)} (opspace = \"position\" with {r.dof} position_ax"
-                f"{'es' if r.dof > 1 else 'is'}: the tip's position alone)")
+                f"or give the model a variant with at most {r.dof} task coordinate"
+                f"{'s' * (r.dof > 1)} (such as opspace = \"position\" with {k} position_ax"
+                f"{'es' if k > 1 else 'is'}: the tip's position alone)")
         if goal:
             g = check_vec("goal", np.ravel(np.asarray(goal, dtype=object)).tolist() or [0.0],
                           max(1, len(np.ravel(np.asarray(goal, dtype=object)))),
