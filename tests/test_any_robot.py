@@ -755,3 +755,24 @@ def test_from_dh_takes_axes_as_an_array_and_the_planar_ik_names_opposite_axes():
     with pytest.raises(NotImplementedError, match=r"planar IK of 'rrr_flip': joint axes "
                                                   r"point opposite ways.*ik = \"none\""):
         flip.ik([0.5, 0.3, 0.2])
+
+
+def test_simulate_batch_takes_the_settings_of_the_table():
+    """A sweep of a redundant arm needs its kvnull (and any sweep its sbound, rho0, ...):
+    simulate_batch(settings={name: value}) sets them as sim.settings would, refusing an
+    unknown or live-only name and a bad value by name."""
+    r = _rrr_xy()
+    kw = dict(duration=6.0, q0=[0.3, 0.4, 0.5], kp=[[400, 400], [300, 300]], friction=False)
+    out = {kvn: pumasim.simulate_batch(r, "goto", 0.4, 0.3, settings={"kvnull": kvn}, **kw)
+           for kvn in (0.0, 10.0)}
+    assert np.abs(out[10.0]["dq"][:, -1]).max() < 1e-6
+    assert np.abs(out[0.0]["dq"][:, -1]).max() > 0.1
+    same = pumasim.simulate_batch(r, "goto", 0.4, 0.3, **kw)            # the default: 10
+    assert np.array_equal(same["q"], out[10.0]["q"])
+    for bad, msg in (({"kvnull": -1}, r"setting kvnull must be in \[0, 10000\]"),
+                     ({"kvnull": 600}, r"kvnull must be <= 1 / dt = 500"),
+                     ({"nope": 1}, r"unknown setting 'nope'"),
+                     ({"speed": 2}, "exists only in a live session"),
+                     ("kvnull=1", "settings must be a dict")):
+        with pytest.raises(pumasim.InputError, match=msg):
+            pumasim.simulate_batch(r, "goto", 0.4, 0.3, settings=bad, **kw)

@@ -152,3 +152,21 @@ def test_errors_are_the_local_ones(client, law):
     with pytest.raises(ValueError, match="kp"):                 # a gain check on a worker
         pumasim.simulate_batch("puma3", "proj2", duration=0.1, kp=[-1.0, 1, 1],
                                client=client)
+
+
+def test_settings_reach_the_workers_and_bad_ones_are_refused_locally(client):
+    """simulate_batch(settings=...) on the cluster equals the local call with them (sbound
+    reaches the decoupled laws near a singularity), and a bad one is refused before any
+    worker is asked."""
+    kp, kv = gains(5, seed=3)
+    kw = dict(duration=0.3, kp=kp, kv=kv, q0=[0.0, 0.02, 0.0], record_every=3,
+              settings={"sbound": 0.3, "vmax": 0.2})
+    ref = pumasim.simulate_batch("puma3", "goto", 0.6, 0.3, 0.0, **kw)
+    plain = pumasim.simulate_batch("puma3", "goto", 0.6, 0.3, 0.0,
+                                   **{k: v for k, v in kw.items() if k != "settings"})
+    assert not np.array_equal(ref["tau"], plain["tau"])          # the settings acted
+    same(pumasim.simulate_batch("puma3", "goto", 0.6, 0.3, 0.0, client=client, **kw), ref,
+         every=3)
+    with pytest.raises(ValueError, match="setting sbound must be in"):
+        pumasim.simulate_batch("puma3", "goto", 0.6, 0.3, 0.0, client=client,
+                               settings={"sbound": 2.0})

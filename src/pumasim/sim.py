@@ -1869,6 +1869,20 @@ def proj1_goal(robot):
     return robot.ik(start, elbow="down")
 
 
+def _apply_settings(sim, settings):
+    """simulate_batch's ``settings``: each through sim.settings (the table's validation)."""
+    if settings is None:
+        return
+    if not isinstance(settings, dict) or not all(isinstance(k, str) for k in settings):
+        raise InputError(f"settings must be a dict of setting names to values (such as "
+                         f"{{'kvnull': 5.0}}), got {settings!r}")
+    for name, value in settings.items():
+        try:
+            sim.settings.set(name, value)
+        except AttributeError as e:         # (unknown, or a live session's own)
+            raise InputError(str(e).strip('"')) from None
+
+
 def batch_runs(mode, q0=None, dq0=None, kp=None, kv=None, controller=None):
     """N, the number of runs of a :func:`simulate_batch` call (the largest leading size of its
     per-run arguments); InputError when they disagree, when ``mode`` is not a built-in one
@@ -1903,7 +1917,7 @@ def batch_runs(mode, q0=None, dq0=None, kp=None, kv=None, controller=None):
 def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, dq0=None,
                    dt=0.002, substeps=1, friction=True, torque_limits=True, joint_stops=False,
                    record_every=5, dq_bound=100.0, controller=None, client=None,
-                   threads=None):
+                   threads=None, settings=None):
     """Run N simulations of one mode at once (different gains and/or initial states), with
     the same physics and laws as :class:`Simulator` (the same compiled loop).
 
@@ -1923,6 +1937,11 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     (the workers' threads are the parallelism).
 
     ``threads``: how many threads run the runs locally (default: one per core).
+
+    ``settings``: ``{name: value}`` of :data:`pumasim.settings.SETTINGS` for every run, as
+    ``sim.settings.NAME = value`` would set them (validated the same way; after
+    ``friction=``, ``torque_limits=`` and ``joint_stops=``), e.g. ``{"kvnull": 5.0,
+    "sbound": 0.02}``.
     """
     N = batch_runs(mode, q0, dq0, kp, kv, controller)
     if mode in MODE_TABLE and MODE_TABLE[mode].line:
@@ -1934,16 +1953,17 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
                                 not isinstance(threads, (int, np.integer)) or threads < 1):
         raise InputError(f"threads must be an integer >= 1 (or None: one per core), "
                          f"got {threads!r}")
+    sim = Simulator(robot, dt=dt, friction=friction, torque_limits=torque_limits,
+                    joint_stops=joint_stops, substeps=substeps, dq_bound=dq_bound)
+    _apply_settings(sim, settings)          # (refused here, before any worker is asked)
     if client is not None:
         if not callable(getattr(client, "submit", None)):
             raise InputError(f"client must be a dask.distributed.Client, got {client!r}")
         kw = {k: v for k, v in locals().items()
-              if k not in ("robot", "mode", "goal", "client", "N")}
+              if k not in ("robot", "mode", "goal", "client", "N", "sim")}
         kw["threads"] = 1                   # a chunk a worker thread
         from ._dask import simulate_batch_dask
         return simulate_batch_dask(client, robot, mode, goal, kw, N, run=simulate_batch)
-    sim = Simulator(robot, dt=dt, friction=friction, torque_limits=torque_limits,
-                    joint_stops=joint_stops, substeps=substeps, dq_bound=dq_bound)
     r = sim.robot
     compiled = None
     if controller is not None:
