@@ -776,3 +776,47 @@ def test_simulate_batch_takes_the_settings_of_the_table():
                      ("kvnull=1", "settings must be a dict")):
         with pytest.raises(pumasim.InputError, match=msg):
             pumasim.simulate_batch(r, "goto", 0.4, 0.3, settings=bad, **kw)
+
+
+@pytest.mark.parametrize("mode", ["hold", "goto"])
+def test_the_decoupled_laws_give_a_redundant_arm_s_tip_the_commanded_acceleration(mode, rng):
+    """Decoupled means ddx = F' (unit mass) on a redundant arm as on a square one, whatever
+    dq: the null space's B + G and the task's -dJ dq are in the torque. (The other tests
+    pin the kvnull difference, or dq = 0, where neither term shows: dropping B or dJ dq
+    from the law moved the tip's acceleration by 0.1 to 1 m/s^2, found by mutation.)"""
+    r = _rrr_xy()
+    for _ in range(3):
+        q, dq = rng.uniform(-1, 1, 3) + [0, 0.8, 0.8], rng.uniform(-1, 1, 3)
+        sim = pumasim.Simulator(r, friction=False, torque_limits=False)
+        sim.settings.kvnull = 0.0
+        sim.reset(q, dq)
+        goal = r.x(q) + ([0.0, 0.0] if mode == "hold" else [1e-3, -1e-3])
+        sim.set_mode(mode, *([] if mode == "hold" else goal))
+        tau = sim.step().tau[0]
+        kp, kv = sim.gains[mode]
+        ddq = np.linalg.solve(r.mass_matrix(q), tau - r.bias(q, dq) - r.gravity(q))
+        h = 1e-6
+        Jd_dq = (r.jacobian(q + h * dq) - r.jacobian(q - h * dq)) @ dq / (2 * h)
+        J = r.jacobian(q)
+        ddx = J @ ddq + Jd_dq
+        F = -kv * (J @ dq) if mode == "hold" else -kv * (J @ dq + kp / kv * (r.x(q) - goal))
+        assert np.abs(ddx - F).max() < 1e-5 * max(1.0, np.abs(F).max()), (ddx, F)
+
+
+def test_the_ik_fit_text_and_string_axes_and_proj1_on_the_other_pumas():
+    """Three small pins from mutation: the IK-kind text's plural; position_axes given as a
+    string ("xy" iterates as names) is refused; proj1's default goal needs a planar arm on
+    every built-in robot that is not one (puma560, puma1, puma4 gave a raw shape error)."""
+    from pumasim.model import from_dh, ik_fit_text
+    assert ik_fit_text("angle", 1, 0) == "an angle variant of 1 moving joint and 0 position axes"
+    assert ik_fit_text("position", 2, 1) == \
+        "a position variant of 2 moving joints and 1 position axis"
+    L = dict(alpha=0, d=0, theta=0, mass=1.0, com=[0.15, 0, 0], inertia=[0, 0.002, 0.002])
+    with pytest.raises(ModelError, match=r"position_axes: must be distinct names among x, y, "
+                                         r"z, got 'xy'"):
+        from_dh([dict(L, a=0.0), dict(L, a=0.5)], name="rr_s", opspace="position",
+                position_axes="xy")
+    for name in ("puma560", "puma1", "puma4"):
+        with pytest.raises(pumasim.InputError, match="proj1's default goal is the start of "
+                                                     "the course's circle"):
+            pumasim.Simulator(name).set_mode("proj1")
