@@ -22,8 +22,9 @@ from .checks import VALUE_MAX
 from .model import has_angle as opspace_has_angle
 
 # fastmath "contract" only: a * b + c may become one fused multiply-add (one rounding
-# instead of two; no other reassociation, NaN and inf as IEEE): the servo tick took 17 %
-# less (proj3 27.6 -> 23.0 ms for 20 s), results move by an ulp or so
+# instead of two; no other reassociation, NaN and inf as IEEE): a servo tick takes about 11 %
+# less (interleaved, best of 8: proj3 26.3 -> 23.3 ms for 20 s); results move by an ulp or so,
+# and two compilations of the same sum (a kernel inlined in two places) may differ by that
 _OPT = dict(cache=True, fastmath={"contract"}, nogil=True, error_model="numpy")
 _INL = dict(_OPT, inline="always")      # tiny helpers: inlined into their callers
 # A larger helper shared by several kernels (the chain, the Jacobians, x, the tip bias) is a

@@ -113,6 +113,8 @@ def _default_ik(opspace, dof, axes):
 
 
 def ik_fit_text(op, dof, axes):
+    """What a variant is, for the IK messages ("a position variant of 2 moving joints and 2
+    position axes")."""
     return (f"{'an' if op[0] in 'aeiou' else 'a'} {op} variant of {dof} moving "
             f"joint{'s' * (dof != 1)} and {axes} position ax{'es' if axes != 1 else 'is'}")
 
