@@ -820,3 +820,20 @@ def test_the_ik_fit_text_and_string_axes_and_proj1_on_the_other_pumas():
         with pytest.raises(pumasim.InputError, match="proj1's default goal is the start of "
                                                      "the course's circle"):
             pumasim.Simulator(name).set_mode("proj1")
+
+
+@pytest.mark.parametrize("mode, op, joint", [("xtrack", "track", "jtrack"),
+                                              ("nxtrack", "ntrack", "njtrack")])
+def test_the_ik_modes_on_a_robot_without_an_ik_are_refused_with_the_way_out(mode, op, joint):
+    """xtrack / nxtrack on a robot with no analytic IK raised a bare NotImplementedError from
+    inside the planner; now an InputError naming the mode and the modes that do the same
+    move, and nothing changes."""
+    sim = pumasim.Simulator(_rrr_xy())
+    sim.set_mode("njhold")
+    with pytest.raises(pumasim.InputError, match=rf"mode {mode} plans its spline through the "
+                       rf"analytic IK, which rrr_xy has not \(no analytic IK for 'rrr_xy'.*"
+                       rf"\); {op} goes to the same goal by an op-space spline, or give "
+                       rf"{joint} a joint goal"):
+        sim.set_mode(mode, 0.4, 0.3)
+    assert sim.mode == "njhold"
+    sim.set_mode(op, 0.4, 0.3)                       # the way out works

@@ -1012,8 +1012,14 @@ class Simulator:
 
     def _plan_ik_spline(self, name, xg, q0, x0, duration, elbow):
         r = self.robot
-        sols = r.ik(xg, nan_unreachable=True) if elbow is None else \
-            r.ik(xg, elbow=elbow, nan_unreachable=True)[None]
+        try:
+            sols = r.ik(xg, nan_unreachable=True) if elbow is None else \
+                r.ik(xg, elbow=elbow, nan_unreachable=True)[None]
+        except NotImplementedError as e:    # (a mode the robot cannot plan: the user's input)
+            op, joint = ("ntrack", "njtrack") if name == "nxtrack" else ("track", "jtrack")
+            raise InputError(f"mode {name} plans its spline through the analytic IK, which "
+                             f"{r.name} has not ({e}); {op} goes to the same goal by an "
+                             f"op-space spline, or give {joint} a joint goal") from None
         ok = np.all(np.isfinite(sols), axis=-1)
         if not np.any(ok):
             self.events.append((self.t, f"{name}: goal {xg.tolist()} is unreachable; "
