@@ -222,10 +222,18 @@ def test_standard_dh_spatial_arm_against_its_definition(rng):
         assert abs(pe - pot) < 1e-12 and abs(ke - kin) < 1e-7 * max(1, kin)
 
 
+# the links of the Python DH tables below (1 kg, COM at 0.15 m along x), and a massless tip
+LINK = dict(alpha=0, d=0, theta=0, mass=1.0, com=[0.15, 0, 0], inertia=[0, 0.002, 0.002])
+
+
+def _tip(a):
+    """A massless end effector a metres along the last link's x."""
+    return dict(LINK, a=a, mass=0, com=[0, 0, 0], inertia=[0, 0, 0])
+
+
 def test_from_dh_in_python_runs_and_registers():
-    L = dict(alpha=0, d=0, theta=0, mass=1.0, com=[0.15, 0, 0], inertia=[0, 0.002, 0.002])
-    model = Model.from_dh([dict(L, a=0.0), dict(L, a=0.3)], name="py_arm",
-                          end_effector=dict(L, a=0.3, mass=0, com=[0, 0, 0], inertia=[0, 0, 0]),
+    model = Model.from_dh([dict(LINK, a=0.0), dict(LINK, a=0.3)], name="py_arm",
+                          end_effector=_tip(0.3),
                           opspace="planar", position_axes=["x", "y"], angle_weights=[1, 1],
                           gravity=(0, -9.81, 0))
     r = pumasim.robot(model)
@@ -544,11 +552,9 @@ def test_the_model_file_of_the_docs_loads_and_names_every_opspace_kind(tmp_path)
 def _rrr_xy():
     """A three-joint planar arm whose x is the tip's (x, y): redundant by one joint."""
     from pumasim.model import from_dh
-    L = dict(alpha=0, d=0, theta=0, mass=1.0, com=[0.15, 0, 0], inertia=[0, 0.002, 0.002])
-    return pumasim.robot(from_dh([dict(L, a=0.0), dict(L, a=0.3), dict(L, a=0.3)],
+    return pumasim.robot(from_dh([dict(LINK, a=0.0), dict(LINK, a=0.3), dict(LINK, a=0.3)],
                                  name="rrr_xy", opspace="position", position_axes=["x", "y"],
-                                 end_effector=dict(L, a=0.3, mass=0, com=[0, 0, 0],
-                                                   inertia=[0, 0, 0]), gravity=(0, -9.81, 0)))
+                                 end_effector=_tip(0.3), gravity=(0, -9.81, 0)))
 
 
 @pytest.mark.parametrize("mode", ["goto", "ngoto", "track", "ntrack"])
@@ -643,14 +649,13 @@ def test_the_two_joint_ik_solves_axes_that_point_either_way(flip, rng):
     plane, each joint turning it by its sign times q (the IK refused it, saying the axes were
     not normal to the plane)."""
     from pumasim.model import from_dh
-    L = dict(alpha=0, d=0, theta=0, mass=1.0, com=[0.15, 0, 0], inertia=[0, 0.002, 0.002])
     if flip == "standard":
-        links = [dict(L, a=0.5, alpha=math.pi), dict(L, a=0.4)]
+        links = [dict(LINK, a=0.5, alpha=math.pi), dict(LINK, a=0.4)]
         kw = dict(convention="standard")
     else:
-        links = [dict(L, a=0.0, alpha=math.pi if flip == "both" else 0.0),
-                 dict(L, a=0.5, alpha=math.pi if flip == "second" else 0.0)]
-        kw = dict(end_effector=dict(L, a=0.4, mass=0, com=[0, 0, 0], inertia=[0, 0, 0]))
+        links = [dict(LINK, a=0.0, alpha=math.pi if flip == "both" else 0.0),
+                 dict(LINK, a=0.5, alpha=math.pi if flip == "second" else 0.0)]
+        kw = dict(end_effector=_tip(0.4))
     r = pumasim.robot(from_dh(links, name=f"rr_flip_{flip}", opspace="position",
                               position_axes=["x", "y"], gravity=(0, -9.81, 0), **kw))
     assert r.model.ik == "planar2"
@@ -743,13 +748,13 @@ position_axes = ["x", "y", "z"]
 
 def test_from_dh_takes_axes_as_an_array_and_the_planar_ik_names_opposite_axes():
     from pumasim.model import from_dh
-    L = dict(alpha=0, d=0, theta=0, mass=1.0, com=[0.15, 0, 0], inertia=[0, 0.002, 0.002])
-    E = dict(L, a=0.3, mass=0, com=[0, 0, 0], inertia=[0, 0, 0])
-    r = pumasim.robot(from_dh([dict(L, a=0.0), dict(L, a=0.5)], name="rr_np", end_effector=E,
-                              opspace="position", position_axes=np.array(["x", "y"])))
+    E = _tip(0.3)
+    r = pumasim.robot(from_dh([dict(LINK, a=0.0), dict(LINK, a=0.5)], name="rr_np",
+                              end_effector=E, opspace="position",
+                              position_axes=np.array(["x", "y"])))
     assert r.x_names == ["x", "y"] and r.model.ik == "planar2"
-    flip = pumasim.robot(from_dh([dict(L, a=0.0), dict(L, a=0.3, alpha=math.pi),
-                                  dict(L, a=0.3)], name="rrr_flip", end_effector=E,
+    flip = pumasim.robot(from_dh([dict(LINK, a=0.0), dict(LINK, a=0.3, alpha=math.pi),
+                                  dict(LINK, a=0.3)], name="rrr_flip", end_effector=E,
                                  opspace="planar", position_axes=["x", "y"],
                                  angle_weights=[1, 1, 1]))
     with pytest.raises(NotImplementedError, match=r"planar IK of 'rrr_flip': joint axes "
@@ -811,10 +816,9 @@ def test_the_ik_fit_text_and_string_axes_and_proj1_on_the_other_pumas():
     assert ik_fit_text("angle", 1, 0) == "an angle variant of 1 moving joint and 0 position axes"
     assert ik_fit_text("position", 2, 1) == \
         "a position variant of 2 moving joints and 1 position axis"
-    L = dict(alpha=0, d=0, theta=0, mass=1.0, com=[0.15, 0, 0], inertia=[0, 0.002, 0.002])
     with pytest.raises(ModelError, match=r"position_axes: must be distinct names among x, y, "
                                          r"z, got 'xy'"):
-        from_dh([dict(L, a=0.0), dict(L, a=0.5)], name="rr_s", opspace="position",
+        from_dh([dict(LINK, a=0.0), dict(LINK, a=0.5)], name="rr_s", opspace="position",
                 position_axes="xy")
     for name in ("puma560", "puma1", "puma4"):
         with pytest.raises(pumasim.InputError, match="proj1's default goal is the start of "

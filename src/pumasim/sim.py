@@ -1886,7 +1886,7 @@ def _apply_settings(sim, settings):
         try:
             sim.settings.set(name, value)
         except AttributeError as e:         # (unknown, or a live session's own)
-            raise InputError(str(e).strip('"')) from None
+            raise InputError(str(e)) from None
 
 
 def batch_runs(mode, q0=None, dq0=None, kp=None, kv=None, controller=None):
