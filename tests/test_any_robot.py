@@ -163,7 +163,7 @@ def test_toml_arm_everywhere(arm_files, rng, tmp_path, capsys):
     assert {str(s) for s in d.params} >= {"L1", "L2", "m1", "m2", "I1", "I2", "Im1", "g"}
     q = np.array([0.7, -1.1])
     assert np.allclose(d.numeric("M")(q), r.mass_matrix(q), atol=1e-12)
-    assert np.allclose(d.numeric("G")(q)[:, 0], r.gravity(q), atol=1e-12)
+    assert np.allclose(d.numeric("G")(q), r.gravity(q), atol=1e-12)
     # export-urdf from the command line
     out = tmp_path / "arm.urdf"
     assert main(["export-urdf", path, "--out", str(out)]) == 0
@@ -709,6 +709,104 @@ def test_a_redundant_arm_at_rest_on_its_goal_stays_there(mode):
     rec = sim.run(5.0)
     assert np.allclose(rec.tau[0], r.gravity(q0), rtol=0, atol=1e-12)     # at rest: G
     assert np.abs(rec.q - q0).max() < 1e-9 and np.abs(rec.dq).max() < 1e-9
+
+
+@pytest.mark.parametrize("mode", ["goto", "track", "hold", "nhold"])
+def test_kpnull_pulls_a_redundant_arm_to_its_posture_without_moving_the_tip(mode):
+    """kpnull > 0 adds (A - J^T Lambda J) (-kpnull (q - qnull)) to the null-space term: the
+    tip still reaches (or holds) its goal, and the arm settles where the pull has no
+    component left in the null space, N^T A (q - qnull) = 0, the configuration on the
+    goal's self-motion closest to qnull in A's metric. kpnull = 0 (the default) leaves the
+    arm wherever its free motion stopped."""
+    r = _rrr_xy()
+    q0, goal = np.array([0.3, 0.4, 0.5]), [0.4, 0.3]
+    qn = np.array([0.9, -0.6, 1.2])
+    out = {}
+    for kpn in (0.0, 40.0):
+        sim = pumasim.Simulator(r, friction=False)
+        sim.warn = False
+        sim.settings.kpnull, sim.settings.qnull = kpn, qn
+        sim.reset(q0)
+        sim.set_mode(mode, *([] if "hold" in mode else goal))
+        sim.run(15.0)
+        q = sim.q
+        A, J = r.mass_matrix(q), r.jacobian(q)
+        Lam = np.linalg.inv(J @ np.linalg.solve(A, J.T))
+        pull = A @ (q - qn) - J.T @ Lam @ J @ (q - qn)          # N^T A (q - qnull)
+        out[kpn] = (np.abs(sim.x - (r.x(q0) if "hold" in mode else goal)).max(),
+                    np.abs(pull).max(), np.abs(sim.dq).max(), np.abs(q - q0).max())
+    tip, pull, dq, moved = out[40.0]
+    assert tip < 1e-7 and pull < 1e-7 and dq < 1e-6, out
+    assert moved > 0.1, out                             # it went along its self-motion
+    assert out[0.0][1] > 1e-3, out                      # without the pull it does not
+
+
+def test_the_posture_pull_leaves_the_task_alone_and_a_square_arm_unchanged(rng):
+    """The kpnull term gives the tip no acceleration (J A^-1 of it is 0) at any state, and
+    a square arm's torque is the same bit for bit whatever kpnull and qnull."""
+    r = _rrr_xy()
+    for _ in range(3):
+        q, dq = rng.uniform(-1, 1, 3) + [0, 0.8, 0.8], rng.uniform(-1, 1, 3)
+        qn = rng.uniform(-1, 1, 3)
+        tau = {}
+        for kpn in (0.0, 30.0):
+            sim = pumasim.Simulator(r, friction=False, torque_limits=False)
+            sim.settings.kpnull, sim.settings.qnull = kpn, qn
+            sim.reset(q, dq)
+            sim.set_mode("goto", 0.4, 0.3)
+            tau[kpn] = sim.step().tau[0]
+        d = tau[30.0] - tau[0.0]
+        A, J = r.mass_matrix(q), r.jacobian(q)
+        Lam = r.opspace(q, dq)[0]
+        assert np.allclose(d, -30.0 * (A - J.T @ Lam @ J) @ (q - qn), rtol=1e-9, atol=1e-12)
+        assert np.abs(J @ np.linalg.solve(A, d)).max() < 1e-10 * max(1, np.abs(d).max())
+    p3 = pumasim.Simulator("puma3", friction=False, torque_limits=False)
+    taus = []
+    for kpn in (0.0, 500.0):
+        p3.settings.kpnull = kpn
+        p3.settings.qnull = [kpn / 1000, 0.2, -0.3]
+        p3.reset([0.1, 0.9, -1.0], [0.3, -0.2, 0.4])
+        p3.set_mode("goto", 0.7, 0.3, 0.0)
+        taus.append(p3.step().tau[0])
+    assert np.array_equal(*taus)
+
+
+def test_kpnull_needs_damping_of_its_servo_period_and_qnull_defaults_to_mid_range():
+    """The posture pull is a stiffness acting through a torque held for a tick: per tick
+    the null-space PD is stable iff kpnull dt < 2 kvnull (and kvnull dt < 2). Past that it
+    grew from a 1e-4 rad offset (kvnull 10: at kpnull 1e4; 100: at 1e5; 500: at 1e6),
+    inside it settles. kpnull is refused above kvnull / dt and kvnull below kpnull dt,
+    naming both (at the bound the arm settles, slowly for kvnull 10). qnull is one angle a
+    joint, by default the middle of each joint's range."""
+    r = _rrr_xy()
+    q0 = np.array([0.3, 0.4, 0.5])
+    for kvn in (10.0, 100.0, 500.0):
+        sim = pumasim.Simulator(r, friction=False, torque_limits=False)
+        sim.settings.kvnull = kvn
+        sim.settings.kpnull = kvn / sim.dt                      # the bound: accepted
+        sim.settings.qnull = q0 + 1e-4
+        sim.reset(q0)
+        sim.set_mode("hold")
+        dq = np.abs(sim.run(3.0).dq).max(axis=1)
+        assert dq[-500:].max() < 1e-2 * dq[:250].max(), kvn       # it settles
+    sim = pumasim.Simulator(r)
+    md = sim.robot.model
+    assert (sim.kp_null, sim.kv_null) == (0.0, 10.0)
+    np.testing.assert_allclose(sim.q_null, (np.asarray(md.q_min) + md.q_max) / 2)
+    with pytest.raises(pumasim.InputError, match=r"kpnull must be <= kvnull / dt .* dt = "
+                                                 r"0\.002 s .*raise kvnull first\), got "
+                                                 r"kpnull 5001\.0, kvnull 10\.0"):
+        sim.settings.kpnull = 5001.0
+    sim.settings.kpnull = 5000.0
+    with pytest.raises(pumasim.InputError, match=r"lower kpnull first\), got kpnull 5000\.0, "
+                                                 r"kvnull 9\.0"):
+        sim.settings.kvnull = 9.0
+    assert (sim.kp_null, sim.kv_null) == (5000.0, 10.0)
+    with pytest.raises(pumasim.InputError, match=r"setting qnull must be one value or 3 "
+                                                 r"\(one per joint\)"):
+        sim.settings.qnull = [0.1, 0.2]
+    with pytest.raises(pumasim.InputError, match=r"setting kpnull must be in \[0, 1e\+06\]"):
+        sim.kp_null = -1.0
 
 
 def test_kvnull_is_bounded_by_the_servo_period():

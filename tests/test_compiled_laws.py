@@ -396,3 +396,215 @@ def test_why_a_law_runs_in_python_is_said_in_a_laws_terms(tmp_path):
         "floats"), why
     assert why["law proj2 runs in Python"].endswith("[laws.py, line 2]")
     assert all(len(m) < 600 and "CompiledState(" not in m for _, m in sim.events)
+
+
+INIT_LAWS = '''
+import numpy as np
+
+def init_hold0(state):
+    for i in range(3):
+        state.data[i] = state.q[i] + 0.1 * state.kp[0] / 400.0
+    state.data["label"] = 1.0
+
+def hold0(state):
+    qd = np.zeros(3)
+    for i in range(3):
+        qd[i] = state.data[i]
+    return state.G - 200.0 * (state.q - qd) - 20.0 * state.dq
+'''
+
+
+def test_what_init_writes_in_data_reaches_the_compiled_law(tmp_path):
+    """init_<mode> runs in Python on the data dict; a compiled law started from 64 zeros,
+    so init_hold0's hold point was lost and the arm went to q = 0, where the same file run
+    in Python holds it (helper-37). Now the numbers init writes at data[0] .. data[63] are
+    the compiled law's first data; a key it cannot read is reported by name."""
+    f = tmp_path / "init_laws.py"
+    f.write_text(INIT_LAWS)
+    q = {}
+    for how in (True, False):
+        sim = pumasim.Simulator("puma3", friction=False)
+        sim.warn = False
+        sim.q = [0.2, 0.7, -0.9]
+        sim.load_controller(f, compile=how)
+        assert ("hold0" in sim.compiled_laws) == how
+        sim.set_mode("hold0")
+        sim.run(3.0)
+        q[how] = sim.q
+        said = [m for _, m in sim.events if "init_hold0 wrote" in m]
+        assert len(said) == how and (not how or "data['label'] = 1.0, which the compiled "
+                                     "law hold0 does not see" in said[0])
+    np.testing.assert_allclose(q[True], [0.3, 0.8, -0.8], atol=1e-3)
+    np.testing.assert_allclose(q[True], q[False], atol=1e-12)
+    # a batch runs each run's init (here: per-run gains): its own first data
+    kp = np.array([[400.0] * 3, [800.0] * 3])
+    out = pumasim.simulate_batch("puma3", "hold0", q0=[0.2, 0.7, -0.9], kp=kp, duration=3.0,
+                                 friction=False, controller=f)
+    np.testing.assert_allclose(out["q"][0, -1], [0.3, 0.8, -0.8], atol=5e-3)
+    np.testing.assert_allclose(out["q"][1, -1], [0.4, 0.9, -0.7], atol=5e-3)
+
+
+def test_a_failed_compiled_law_is_run_again_in_python_with_its_own_data(tmp_path):
+    """The Python re-run that names a compiled law's failure got an empty dict as data, so
+    a law counting in data[0] was reported as "KeyError: 0", not the real cause (its
+    data[64], past the compiled 64 floats). It now gets the compiled data, as a dict."""
+    from helpers import law_sim
+    sim = law_sim(tmp_path, "def mypd(state):\n    state.data[0] += 1.0\n"
+                            "    if state.data[0] > 100:\n        state.data[64] = 1.0\n"
+                            "    return state.G - 50.0 * state.q - 10.0 * state.dq\n", "mypd")
+    sim.warn = False
+    assert "mypd" in sim.compiled_laws
+    assert sim.run(1.0).status == "law failed"
+    msg = [m for _, m in sim.events if "failed at tick" in m][0]
+    assert "at tick 100" in msg and "KeyError" not in msg
+    assert "that the same law in Python does not (compiled, state.data is 64 floats" in msg
+
+
+def test_a_batch_takes_one_gain_for_every_axis_and_says_why_a_user_mode_takes_one_q0(laws):
+    """kp=100 (or np.float64(100)) was refused by simulate_batch with "must be real numbers,
+    got array(100, dtype=object)", where set_mode, --kp and the prompt take one value for
+    every axis; a kp of three dimensions said "takes 1 or 3 values, got 12"; per-run q0 of a
+    user mode was refused as a mode that "plans from the initial state" (helper-37)."""
+    one = pumasim.simulate_batch("puma3", "njmove", 0.5, 0.5, 0.5, kp=100, kv=np.float64(20),
+                                 duration=0.2)
+    three = pumasim.simulate_batch("puma3", "njmove", 0.5, 0.5, 0.5, kp=[100] * 3,
+                                   kv=[20] * 3, duration=0.2)
+    np.testing.assert_array_equal(one["q"], three["q"])
+    with pytest.raises(pumasim.InputError, match=r"kp must have shape \(3,\) or \(2, 3\) "
+                                                 r"\(one row a run\), got shape \(2, 2, 3\)"):
+        pumasim.simulate_batch("puma3", "njmove", 0.5, 0.5, 0.5, kp=np.ones((2, 2, 3)),
+                               kv=np.ones((2, 3)))
+    with pytest.raises(pumasim.InputError, match=r"mode counter \(a law of your own\) has its "
+                                                 r"setpoints qd, xd from the state it starts"):
+        pumasim.simulate_batch("puma3", "counter", q0=np.zeros((2, 3)), controller=laws)
+
+
+def test_a_second_law_file_replaces_a_law_with_its_init_and_lists_its_own(tmp_path):
+    """Loading B after A kept A's init_hold0 for B's hold0 (it ran before B's law) and
+    listed it as loaded from B (helper-37). A law replaced takes its init with it, unless
+    the new file has its own; the names returned are the file's."""
+    a, b = tmp_path / "a.py", tmp_path / "b.py"
+    a.write_text(INIT_LAWS + "\ndef other(state):\n    return state.G\n"
+                 "def init_other(state):\n    pass\n")
+    b.write_text("def hold0(state):\n    return state.G\n")
+    sim = pumasim.Simulator("puma3")
+    sim.warn = False
+    assert sim.load_controller(a) == ["hold0", "other", "init_hold0", "init_other"]
+    assert sim.load_controller(b) == ["hold0"]
+    assert "hold0" not in sim.user_inits and "other" in sim.user_laws
+    assert "other" in sim.user_inits
+    sim.set_mode("hold0")
+    assert not any("init_hold0" in m for _, m in sim.events)
+
+
+def test_a_plain_python_helper_is_named_with_what_to_do(tmp_path):
+    """A law calling a plain (undecorated) helper ran in Python "because _pd ... is a
+    Python object, or a module other than numpy and math" (helper-37): the message says it
+    is a plain function and that @njit makes it compile; with it, it compiles."""
+    f = tmp_path / "laws_h.py"
+    body = ("def _pd(q, dq, G):\n    return G - 50.0 * q - 10.0 * dq\n"
+            "def mypd(state):\n    return _pd(state.q, state.dq, state.G)\n")
+    f.write_text(body)
+    sim = pumasim.Simulator("puma3")
+    sim.warn = False
+    sim.load_controller(f)
+    assert "mypd" not in sim.compiled_laws
+    assert any("it calls _pd, a plain Python function: a compiled law calls only numba "
+               "functions, so decorate _pd with @numba.njit" in m for _, m in sim.events)
+    g = tmp_path / "laws_j.py"
+    g.write_text("from numba import njit\n" + body.replace("def _pd", "@njit\ndef _pd"))
+    sim.load_controller(g)
+    assert "mypd" in sim.compiled_laws
+
+
+STORE_Q_LAWS = '''
+def init_proj2(state):
+    for i in range(3):
+        state.data[i] = state.q[i] + 0.1 * state.kp[0] / 400.0 + 0.1 * state.dq[0]
+    state.data[5] = state.data.get(5, 0.0) + 1.0
+
+def proj2(state):
+    qd = state.q.copy()
+    for i in range(3):
+        qd[i] = state.data[i]
+    return state.G - 200.0 * (state.q - qd) - 20.0 * state.dq - (state.data[5] - 1.0)
+'''
+
+
+def test_each_entry_and_each_batch_run_gets_its_own_init(tmp_path):
+    """helper-38: (1) a compiled law entered again at the same time (after reset to t = 0)
+    kept the first entry's state, its init ignored; in a batch (2) each run's init saw run
+    0's q, (3) with one run the init ignored the batch's kp and dq0, (4) the runs' inits
+    shared one data dict, so identical runs ended apart. Each entry and each run now gets
+    its own init, with its own start, gains and data."""
+    f = tmp_path / "store_q.py"
+    f.write_text(STORE_Q_LAWS)
+    sim = pumasim.Simulator("puma3", friction=False, torque_limits=False)
+    sim.warn = False
+    sim.load_controller(f)
+    sim.gains["proj2"] = (400.0, 40.0)
+    assert "proj2" in sim.compiled_laws
+    for q0 in ([0.2, 0.7, -0.9], [-0.5, 0.2, 0.3]):
+        sim.reset(q0)
+        sim.set_mode("proj2")
+        sim.run(3.0)
+        np.testing.assert_allclose(sim.q, np.array(q0) + 0.1, atol=5e-3)
+    kw = dict(duration=3.0, friction=False, torque_limits=False, controller=f)
+    Q0 = np.array([[0.2, 0.7, -0.9], [-0.5, 0.2, 0.3], [-0.5, 0.2, 0.3]])
+    out = pumasim.simulate_batch("puma3", "proj2", q0=Q0, kp=[400.0] * 3, **kw)
+    np.testing.assert_allclose(out["q"][:, -1], Q0 + 0.1, atol=5e-3)
+    np.testing.assert_array_equal(out["q"][1], out["q"][2])       # (independent runs)
+    one = pumasim.simulate_batch("puma3", "proj2", q0=Q0[0], kp=[800.0] * 3,
+                                 dq0=[0.5, 0, 0], **kw)
+    two = pumasim.simulate_batch("puma3", "proj2", q0=Q0[0], kp=[[800.0] * 3] * 2,
+                                 dq0=[0.5, 0, 0], **kw)
+    np.testing.assert_allclose(one["q"][0, -1], Q0[0] + 0.2 + 0.05, atol=5e-3)
+    np.testing.assert_array_equal(one["q"][0], two["q"][1])
+
+
+def test_law_files_of_two_folders_each_get_their_own_helper_module(tmp_path):
+    """A helper module imported by a law file stayed in sys.modules for a file of another
+    folder with a module of that name (and on a Dask worker, whose folder changes with the
+    content: an edited mylib.py was not seen, helper-38). Each load imports them afresh."""
+    out = {}
+    for name, k in (("a", 10.0), ("b", 30.0)):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "mylib.py").write_text(f"from numba import njit\nK = {k}\n"
+                                    f"@njit\ndef pd(q, dq, G):\n    return G - K * q\n")
+        (d / "laws.py").write_text("from mylib import pd\ndef mypd(state):\n"
+                                   "    return pd(state.q, state.dq, state.G)\n")
+        sim = pumasim.Simulator("puma3")
+        sim.load_controller(d / "laws.py")
+        sim.reset([0.3, 0.2, 0.1])
+        sim.set_mode("mypd")
+        out[name] = sim.step().tau[0] - pumasim.robot("puma3").gravity([0.3, 0.2, 0.1])
+    np.testing.assert_allclose(out["a"], -10.0 * np.array([0.3, 0.2, 0.1]), atol=1e-9)
+    np.testing.assert_allclose(out["b"], -30.0 * np.array([0.3, 0.2, 0.1]), atol=1e-9)
+
+
+
+def test_what_init_writes_by_update_reaches_the_compiled_law_and_bad_values_are_said(tmp_path):
+    """data.update({...}) in init counts as written; data[64] (past the 64 floats) and a NaN
+    are reported, not taken; the data dict pickles as itself (mutation survivors)."""
+    import pickle
+    from pumasim.sim import LawData
+    f = tmp_path / "upd.py"
+    f.write_text("def init_hold0(state):\n"
+                 "    state.data.update({0: 0.3, 1: 0.8, 2: -0.8})\n"
+                 "    state.data[64] = 1.0\n    state.data[3] = float('nan')\n"
+                 "def hold0(state):\n    qd = state.q.copy()\n    for i in range(3):\n"
+                 "        qd[i] = state.data[i]\n"
+                 "    return state.G - 200.0 * (state.q - qd) - 20.0 * state.dq\n")
+    sim = pumasim.Simulator("puma3", friction=False)
+    sim.warn = False
+    sim.load_controller(f)
+    assert "hold0" in sim.compiled_laws
+    sim.set_mode("hold0")
+    sim.run(3.0)
+    np.testing.assert_allclose(sim.q, [0.3, 0.8, -0.8], atol=5e-3)
+    said = [m for _, m in sim.events if "init_hold0 wrote" in m][0]
+    assert "data[3] = nan" in said and "data[64] = 1.0" in said
+    d = LawData({1: 2.0})
+    back = pickle.loads(pickle.dumps(d))
+    assert type(back) is LawData and back == d and back.written == {1}

@@ -96,7 +96,7 @@ def test_a_chunk_runs_on_one_thread_of_its_worker(client, monkeypatch):
     kw = dict(duration=0.05, kp=kp, kv=kv, q0=proj1_goal(pumasim.robot("puma3")))
     captured = {}
 
-    def fake_dask(client_, robot, mode, goal, kwargs, N, run):
+    def fake_dask(client_, robot, mode, goal, kwargs, N, run, law=None):
         captured.update(kwargs)
         return run(robot, mode, *goal, **kwargs)
     monkeypatch.setattr(_dask, "simulate_batch_dask", fake_dask)
@@ -147,11 +147,57 @@ def test_errors_are_the_local_ones(client, law):
                                client=client)
     with pytest.raises(ValueError, match="unknown 'nomode'"):
         pumasim.simulate_batch("puma3", "nomode", client=client)
-    with pytest.raises(ValueError, match="no law 'nolaw'"):     # raised on a worker
+    with pytest.raises(ValueError, match="no law 'nolaw'"):
         pumasim.simulate_batch("puma3", "nolaw", duration=0.1, controller=law, client=client)
-    with pytest.raises(ValueError, match="kp"):                 # a gain check on a worker
+    with pytest.raises(ValueError, match="kp"):
         pumasim.simulate_batch("puma3", "proj2", duration=0.1, kp=[-1.0, 1, 1],
                                client=client)
+
+
+class _NoWorkers:
+    """A client that fails the test if it is asked to run anything."""
+
+    def submit(self, *a, **k):
+        raise AssertionError("a worker was asked")
+
+    def nthreads(self):
+        return {"w": 1}
+
+
+def test_a_bad_sweep_is_refused_before_any_worker_is_asked(tmp_path, law):
+    """A law that does not compile took 25 to 52 s to fail on a 2-worker cluster, once a
+    chunk, naming a temporary file; a bad q0, gain or goal also failed on the workers
+    (helper-37). They are refused on the client, as a local call refuses them."""
+    py = tmp_path / "py_laws.py"
+    py.write_text("import json\ndef mypd(state):\n    json.dumps([1])\n    return state.G\n")
+    for kw, msg in ((dict(mode="mypd", controller=py), r"a batch runs compiled laws only"),
+                    (dict(mode="proj2", q0=np.zeros(5)), r"q0"),
+                    (dict(mode="proj2", kv=[1, -1, 1]), r"kv of proj2"),
+                    (dict(mode="njmove", goal=(1, 2)), r"njmove"),
+                    (dict(mode="nolaw", controller=law), r"no law 'nolaw'")):
+        mode, goal = kw.pop("mode"), kw.pop("goal", ())
+        with pytest.raises(ValueError, match=msg):
+            pumasim.simulate_batch("puma3", mode, *goal, duration=0.1, client=_NoWorkers(),
+                                   **kw)
+
+
+def test_a_module_beside_the_law_file_reaches_the_workers(client, tmp_path):
+    """A law file importing a module beside it (``from mylib2 import pd``) ran locally and
+    failed on the cluster, "No module named 'mylib2'", naming a temporary path: only the
+    file's text was sent (helper-37). The modules it imports from its folder go with it."""
+    d = tmp_path / "lib2"
+    (d / "gainpkg").mkdir(parents=True)
+    (d / "mylib2.py").write_text("from numba import njit\nfrom gainpkg.k import KV\n"
+                                 "@njit\ndef pd(q, dq, G):\n    return G - 50.0 * q - KV * dq\n")
+    (d / "gainpkg" / "__init__.py").write_text("")
+    (d / "gainpkg" / "k.py").write_text("KV = 10.0\n")
+    f = d / "laws_lib2.py"
+    f.write_text("from mylib2 import pd\ndef mypd(state):\n"
+                 "    return pd(state.q, state.dq, state.G)\n")
+    kw = dict(duration=0.3, dq0=np.linspace(0, 1, 6)[:, None] * [1, -1, 1], controller=f)
+    local = pumasim.simulate_batch("puma3", "mypd", **kw)
+    remote = pumasim.simulate_batch("puma3", "mypd", client=client, **kw)
+    same(remote, local)
 
 
 def test_settings_reach_the_workers_and_bad_ones_are_refused_locally(client):
@@ -170,3 +216,41 @@ def test_settings_reach_the_workers_and_bad_ones_are_refused_locally(client):
     with pytest.raises(ValueError, match="setting sbound must be in"):
         pumasim.simulate_batch("puma3", "goto", 0.6, 0.3, 0.0, client=client,
                                settings={"sbound": 2.0})
+
+
+def test_ctrl_c_keeps_the_chunks_that_came_back(client, monkeypatch):
+    """Ctrl-C during a sweep on the cluster cancels what is left, as before, and now
+    raises carrying ``.result``: the chunks that came back in their places (bit for bit
+    the local call's), the others NaN, status NOT_RUN, 0 ticks (before: every run lost).
+    The Ctrl-C lands just after the first chunk is taken."""
+    import signal
+    from pumasim.sim import NOT_RUN
+    kp, kv = gains(400, seed=3)
+    real = distributed.as_completed
+
+    def first_then_ctrl_c(futures):
+        it = iter(real(futures))
+        yield next(it)
+        signal.raise_signal(signal.SIGINT)
+        yield from it
+    monkeypatch.setattr(distributed, "as_completed", first_then_ctrl_c)
+    with pytest.raises(KeyboardInterrupt) as e:
+        pumasim.simulate_batch("puma3", "proj2", client=client, duration=0.5, kp=kp, kv=kv)
+    r = e.value.result
+    ran = r["status"] != NOT_RUN
+    assert 0 < ran.sum() < 400
+    assert np.all(r["ticks"][~ran] == 0) and np.isnan(r["q"][~ran]).all()
+    idx = np.flatnonzero(ran)
+    ref = pumasim.simulate_batch("puma3", "proj2", duration=0.5, kp=kp[idx], kv=kv[idx])
+    same({k: (v if k == "t" else v[idx]) for k, v in r.items()}, ref)
+
+
+
+def test_a_worker_s_law_folder_changes_with_its_modules():
+    """The worker's copy of a law file is kept per content: the modules beside it are part
+    of that content (an edited mylib.py gets a folder of its own)."""
+    from pathlib import Path
+    from pumasim._dask import _law_file
+    a = _law_file("l.py", "T = 1\n", (("mylib.py", "K = 1\n"),))
+    b = _law_file("l.py", "T = 1\n", (("mylib.py", "K = 2\n"),))
+    assert a != b and (Path(b).parent / "mylib.py").read_text() == "K = 2\n"

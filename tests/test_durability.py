@@ -470,15 +470,16 @@ def test_a_signal_during_a_gather_keeps_the_interrupted_block(tmp_path, monkeypa
 
 def test_a_run_refused_at_its_start_leaves_the_file_and_the_recording_alone(tmp_path):
     """A setting or gain refused when the run builds its records (here: a bad obstacle, a
-    gain of the wrong type) raises before the run opens its file: the previous file stays,
-    and so do the simulator's recording and state."""
+    gain edited in place to NaN; sim.gains refuses a bad pair as it is set) raises before
+    the run opens its file: the previous file stays, and so do the simulator's recording
+    and state."""
     sim = pumasim.Simulator("puma3")
     sim.set_mode("proj1")
     sim.run(0.5).save(tmp_path / "prev.csv")
     before = (tmp_path / "prev.csv").read_bytes()
     rec0, t0 = sim.recording, sim.t
     for spoil in (lambda: sim.obstacles.append("bad"),        # (a set one is refused at once)
-                  lambda: sim.gains.__setitem__("proj1", ("x", "y"))):
+                  lambda: sim.gains["proj1"][0].__setitem__(0, np.nan)):
         spoil()
         with pytest.raises(ValueError):
             sim.run(0.2, out=tmp_path / "prev.csv")
@@ -486,7 +487,7 @@ def test_a_run_refused_at_its_start_leaves_the_file_and_the_recording_alone(tmp_
         assert not (tmp_path / "prev.csv.part").exists()
         assert sim.recording is rec0 and sim.t == t0 and rec0.status == "ok"
         sim.obstacles = []
-        sim.gains.pop("proj1", None)
+        sim.gains = {}                              # (the defaults)
 
 
 def test_a_part_file_left_by_a_killed_run_is_not_overwritten(tmp_path):
@@ -879,3 +880,87 @@ def test_ctrl_c_in_a_chunk_run_unwatched_keeps_the_chunk(tmp_path, monkeypatch):
         sim.run(1.0)
     assert not any("did not return" in m for _, m in sim.events) and sim.mode == "proj2"
     assert len(e.value.recording) == 500 and np.isclose(sim.t, t0 + 1.0)
+
+
+def test_ctrl_c_stops_a_batch_at_once_and_keeps_the_runs_it_finished():
+    """Ctrl-C during simulate_batch waited for the whole batch (7 s for 600 runs of 5 s,
+    the interrupt at 0.5 s), then raised with every run lost. Now no run starts after it,
+    the KeyboardInterrupt comes within a run's time and carries ``.result``: the runs it
+    finished, bit for bit those of a batch of them alone, the others NaN, status NOT_RUN
+    and 0 ticks; t is the recording's time axis either way."""
+    import time
+    from pumasim.sim import NOT_RUN
+    N = 3000
+    kp = np.c_[np.linspace(200, 600, N), np.full(N, 400.0), np.full(N, 300.0)]
+    kw = dict(duration=2.0, friction=True, torque_limits=True)
+    import threading
+
+    def batch_threads():
+        return {t for t in threading.enumerate() if t.name.startswith("pumasim batch")}
+    pumasim.simulate_batch("puma3", "proj2", kp=kp[:2], **kw)     # (compiled before the clock)
+    before = batch_threads()                        # (another test's, left behind)
+    t0 = time.monotonic()
+    e = _ctrl_c_in(0.3, lambda: pumasim.simulate_batch("puma3", "proj2", kp=kp, **kw))
+    assert time.monotonic() - t0 < 3.0
+    assert not getattr(e, "__notes__", None)        # (every run under way ended)
+    while batch_threads() - before and time.monotonic() - t0 < 5.0:
+        time.sleep(0.01)                            # (an ended thread exits just after)
+    assert not batch_threads() - before             # (none takes a run after the interrupt)
+    r = e.result
+    ran = r["status"] != NOT_RUN
+    assert 0 < ran.sum() < N and set(r["status"][ran]) == {0}
+    assert np.all(r["ticks"][~ran] == 0) and np.all(r["ticks"][ran] == 1000)
+    assert np.isnan(r["q"][~ran]).all() and np.isnan(r["x"][~ran]).all()
+    np.testing.assert_array_equal(r["t"], 0.002 * 5 * np.arange(200))
+    idx = np.flatnonzero(ran)[::max(1, ran.sum() // 7)]
+    ref = pumasim.simulate_batch("puma3", "proj2", kp=kp[idx], **kw)
+    for k in ("q", "dq", "tau", "x", "dx"):
+        np.testing.assert_array_equal(r[k][idx], ref[k])
+
+
+def test_ctrl_c_leaves_a_batch_s_stuck_law_behind_and_returns(tmp_path, monkeypatch):
+    """A compiled law that never returns in one run of a batch made the batch deaf to
+    Ctrl-C: the notebook's kernel had to be restarted. Now the other runs go on to the
+    end, the interrupt comes LAW_GRACE_S after Ctrl-C saying how many runs did not end,
+    and the stuck run is NOT_RUN in ``.result`` while its thread (a daemon) runs on."""
+    import time
+    from pumasim.sim import NOT_RUN
+    monkeypatch.setattr(pumasim.Simulator, "LAW_GRACE_S", 0.2)
+    f = tmp_path / "laws.py"
+    f.write_text("def proj2(state):\n    x = 0.0\n"
+                 "    while abs(state.t - 0.1) < 1e-6 and state.kp[0] > 450 and x < 1e9:\n"
+                 "        x += 0.1\n"
+                 "    return state.G - 50.0 * state.q - 10.0 * state.dq\n")
+    kp = np.full((40, 3), 400.0)
+    kp[3, 0] = 500.0
+    kw = dict(duration=0.5, controller=f)
+    pumasim.simulate_batch("puma3", "proj2", kp=kp[:1], **kw)       # (compiled)
+    t0 = time.monotonic()
+    e = _ctrl_c_in(0.5, lambda: pumasim.simulate_batch("puma3", "proj2", kp=kp, **kw))
+    assert time.monotonic() - t0 < 0.5 + 0.2 + 2.0
+    assert any("1 run(s) did not end within 0.2 s" in n for n in e.__notes__)
+    st = e.result["status"]
+    assert st[3] == NOT_RUN and np.isnan(e.result["q"][3]).all()
+    assert np.all(np.delete(st, 3) == 0)
+
+
+def test_an_interrupted_streamed_run_counts_the_rows_of_its_file(tmp_path, monkeypatch,
+                                                                  capsys):
+    """A run too long for memory streams to its file; interrupted, `pumasim run` said
+    "0 ticks saved" (it counted the last chunk in memory) while the file held 1.4 million
+    rows (helper-37). It counts the file's rows."""
+    import threading
+    from pumasim.cli import main
+    monkeypatch.setattr(pumasim.Simulator, "max_recording_bytes", 200_000)
+    out = tmp_path / "long.npz"
+    timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        code = main(["run", "njmove", "0.1", "0.2", "0.3", "--duration", "100000", "--out",
+                     str(out), "--quiet"])
+    finally:
+        timer.cancel()
+    assert code == 130
+    rows = len(load_recording(out))
+    assert rows > 4096
+    assert f"; {rows} ticks saved to {out}" in capsys.readouterr().err

@@ -1,4 +1,5 @@
 """Dynamics against Pinocchio on the exported URDF, and physical invariants."""
+import math
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -312,3 +313,26 @@ def test_the_servo_physics_bias_variant_is_the_full_rnea(name):
             Jg = r.jacobian_geometric(q)
             np.testing.assert_allclose(vO + np.cross(w, p), Jg[:3] @ dq, atol=1e-12)
             np.testing.assert_allclose(w, Jg[3:] @ dq, atol=1e-12)
+
+
+def test_a_urdf_of_another_gravity_says_the_magnitude_its_consumers_must_set(rng):
+    """URDF has no gravity field: its consumers take 9.81 m/s^2, so a model with g = -5 z gave
+    Pinocchio gravity torques off by 1.6 N m with nothing in the file to say why
+    (helper-37). The file's first comment gives the magnitude to set; with it set,
+    Pinocchio's G is pumasim's."""
+    from pumasim.model import Model
+    m = Model.from_dh([{"alpha": 0, "a": 0, "d": 0, "theta": 0, "mass": 1, "com": [0.3, 0, 0],
+                        "inertia": [0.01, 0.01, 0.01]},
+                       {"alpha": math.pi / 2, "a": 0.3, "d": 0, "theta": 0, "mass": 2,
+                        "com": [0.2, 0, 0], "inertia": [0.02, 0.02, 0.02]}],
+                      name="light_g", gravity=(0, 0, -5.0))
+    r = pumasim.robot(m)
+    text = r.to_urdf()
+    assert "consumers take 9.81 m/s^2: set theirs to 5.0 m/s^2" in text
+    assert "set theirs" not in pumasim.robot("puma560").to_urdf()
+    assert "set theirs" not in pumasim.robot("rrr").to_urdf()        # (9.81 along -y)
+    model = pin.buildModelFromXML(text)
+    model.gravity.linear = np.array([0, 0, -5.0])
+    data = model.createData()
+    for q in rng.uniform(-2, 2, (5, 2)):
+        assert rel(r.gravity(q), pin.computeGeneralizedGravity(model, data, q)) < 1e-12

@@ -72,7 +72,7 @@ def test_every_setting_through_the_prompt_and_a_bad_value_refused(sh):
     sh.execute("set vmax nan")
     assert "finite" in said(sh)
     sh.execute("set qmin 1 2")                          # 3 joints: one value or three
-    assert "3 values" in said(sh)
+    assert "one value or 3 (one per joint)" in said(sh)
     sh.execute("set bogus 1")
     assert "unknown setting 'bogus'" in said(sh)
     # settings: all of them, with units in the prompt's units
@@ -362,6 +362,10 @@ def test_run_defaults_warnings_and_hints(tmp_path, capsys):
     assert main(["run", "njmove", "10", "20", "30", "--deg", "--duration", "0.1",
                  "--quiet"]) == 0
     assert "warning" not in capsys.readouterr().err
+    assert main(["run", "njmove", "200", "0", "0", "--deg", "--duration", "0.1",
+                 "--quiet"]) == 0             # (typed in degrees: said in degrees)
+    err = capsys.readouterr().err
+    assert "goal q = [200.0, 0.0, 0.0] deg" in err and "degrees meant" not in err
     assert main(["run", "njtrack", "0.3", "0.2", "0.1", "--out", str(tmp_path / "t.csv"),
                  "--quiet"]) == 0
     rec = pumasim.load_recording(tmp_path / "t.csv")

@@ -819,7 +819,10 @@ def test_time_line_and_obstacles_are_checked_when_set():
     for name, value, why in (
             ("t", 1e17, r"t must be in \[-1e\+09, 1e\+09\], got 1e\+17"),
             ("t", math.nan, "t must be finite"),
-            ("line", "abc", r"line must be None or \(point\(3\), direction\(3\)\), got 'abc'"),
+            ("line", "abc", r"line must be None or \(point\(3\), direction\(3\)\), in world "
+                            r"coordinates, m; puma3's x coordinates x, y are the world's X, Z "
+                            r"\(the prompt's 'line' takes x's coordinates\), got 'abc'"),
+            ("line", ([0.5, 0.3], [1, 0]), r"the line's point takes 3 values, in world"),
             ("line", ([0, 0, 0], [0, 0, 0]), "the line's direction must not be zero"),
             ("obstacles", None, r"obstacles must be a list of \(centre\(3\), radius\)"),
             ("obstacles", [([0, 1, 2], -1.0)], "obstacle 0 radius must be > 0")):
@@ -827,13 +830,15 @@ def test_time_line_and_obstacles_are_checked_when_set():
         with pytest.raises(pumasim.InputError, match=why):
             setattr(sim, name, value)
         assert getattr(sim, name) is before or getattr(sim, name) == before
-    with pytest.raises(pumasim.InputError, match="needs a line"):
-        sim.set_mode("line")
+    with pytest.raises(pumasim.InputError, match=r"needs a line: .*world's X, Z; at the "
+                                                 r"prompt: line x y dx dy, in x's"):
+        sim.set_mode("line")        # (it said "line X Y Z DX DY DZ", which the prompt refuses)
     sim.line = ([0.5, 0.0, 0.3], [1, 0, 0])
     sim.set_mode("line")
     assert len(sim.run(0.01)) == 5
     sim.obstacles.append(([0, 0], 1.0))          # (appended: checked at the next run)
-    with pytest.raises(pumasim.InputError, match=r"obstacle 0 centre must have shape \(3,\)"):
+    with pytest.raises(pumasim.InputError, match=r"obstacle 0: its centre takes 3 values, "
+                                                 r"in world coordinates"):
         sim.run(0.01)
 
 

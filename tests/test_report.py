@@ -95,6 +95,9 @@ def test_seed_checks_verdicts(report):
         assert _checks(res, "3.2", f"equation {eq}")["verdict"] == verdict
     # equation (5) at t = tf: theta(tf - tb) = 6 pi - a tb^2 / 2 instead of 6 pi; off by pi
     assert f"{0.5 * 2 * math.pi / 25 * 25:.4g}" in _checks(res, "3.2", "equation (5)")["correct"]
+    # equation (6): -a (tf - t) against a (tf - t), 2 a tb = 4 pi / 5 at the blend's start
+    # (2.508 when the grid left that instant out, helper-36)
+    assert f"off by up to {4 * math.pi / 5:.4g}" in _checks(res, "3.2", "equation (6)")["correct"]
 
 
 def test_every_check_on_the_page_and_no_raw_tex(report):

@@ -10,9 +10,9 @@ import pumasim
 from pumasim.live import LiveSim
 from pumasim.settings import SETTINGS, check_gains, validate
 
-NAMES = ["vmax", "amax", "wmax", "rho0", "eta", "sbound", "kvnull", "springk", "speed", "jlimit",
-         "q0", "kj", "friction", "viscous", "coulomb", "static", "motor_inertia", "torque_limits",
-         "stops", "qmin", "qmax", "dqmax", "ddqmax"]
+NAMES = ["vmax", "amax", "wmax", "rho0", "eta", "sbound", "kvnull", "kpnull", "qnull",
+         "springk", "speed", "jlimit", "q0", "kj", "friction", "viscous", "coulomb", "static",
+         "motor_inertia", "torque_limits", "stops", "qmin", "qmax", "dqmax", "ddqmax"]
 
 
 def good_value(s, st):

@@ -137,6 +137,17 @@ def test_failing_user_law_and_divergence_are_reported_then_float(sh, tmp_path):
     assert np.all(np.isfinite(sh.sim.q))
 
 
+def test_controller_load_says_which_laws_run_in_python_and_why(sh, tmp_path):
+    """The prompt's `controller load` printed only "loaded mypd from ..." when numba refused
+    the law: the reason went to sim.events alone (helper-37). It is said at the prompt."""
+    f = tmp_path / "py_laws.py"
+    f.write_text("import json\ndef mypd(state):\n    json.dumps([1])\n    return state.G\n")
+    msgs = []
+    sh.live.listeners.append(msgs.append)
+    sh.execute(f"controller load {f}")
+    assert any("law mypd runs in Python: numba cannot compile mypd" in m for m in msgs), msgs
+
+
 def _run(args, stdin=None, cwd=None):
     return subprocess.run([sys.executable, "-m", "pumasim.cli", "shell", *args], input=stdin,
                           capture_output=True, text=True, timeout=300, cwd=cwd)
@@ -282,7 +293,7 @@ def test_a_goal_out_of_reach_is_said_at_the_prompt(sh):
     sh.execute("xtrack 5 5 0")
     sh.execute("goto 0.6 0.4 10")
     assert len(lines) == 2, lines
-    assert "goto: goal x 5.0000 m, y 5.0000 m, alpha 0.0000 rad is out of reach" in lines[0]
+    assert "goto: goal x 5.0000 m, y 5.0000 m, alpha 0.0000 deg is out of reach" in lines[0]
     assert "xtrack: goal [5.0, 5.0, 0.0] is unreachable; staying put" in lines[1]
     assert said(sh).splitlines() == ["mode goto", "mode xtrack", "mode goto"]
 
@@ -311,3 +322,48 @@ def test_obstacle_echo_and_angle_rules_in_the_units_typed(sh):
                        "0.300] m, radius 0.100 m"
     sh.execute("set qmin 300 0 0")
     assert "got qmin [300.000, 0.000, 0.000], qmax [43.000, 240.000, 100.000] deg" in said(sh)
+
+
+def test_reports_at_the_degree_prompt_are_in_degrees(sh):
+    """At the default degree prompt, `njtrack 400 0 0` was reported as "goal q = [6.9813,
+    0.0, 0.0] rad ... degrees meant?" and an unreachable goto's alpha in rad; `set dqmax 0`
+    said it "must be 3 values" (one is accepted: the range is what is wrong); `obstacle
+    del 7` with none said "0..-1"; a wrong goal count printed np.float64(...) (helper-36)."""
+    msgs = []
+    sh.live.listeners.append(msgs.append)
+    assert sh.deg
+    sh.execute("njtrack 400 0 0")
+    lim = [m for m in msgs if "outside the joint limits" in m]
+    assert lim and "goal q = [400.0, 0.0, 0.0] deg" in lim[0], msgs
+    assert "-223" in lim[0] and "degrees meant" not in lim[0]
+    sh.execute("goto 5 5 0")
+    assert any("alpha 0.0000 deg is out of reach" in m for m in msgs), msgs
+    said(sh)
+    for line, want in (("set dqmax 0", "must be in [5.72958e-08, 5729.58] deg/s on every "
+                                       "joint, got 0"),
+                       ("set dqmax 1 2", "must be one value or 3 (one per joint), each in"),
+                       ("set qmin -900", "must be in [-720, 720] deg on every joint, got -900"),
+                       ("obstacle del 7", "no obstacle '7' (there are none)"),
+                       ("proj1 1 2", "takes no goal or 3 goal values, got 2: [1.0, 2.0]")):
+        sh.execute(line)
+        text = said(sh)
+        assert want in text, (line, text)
+    sh.execute("units rad; njtrack 7 0 0")
+    assert any("7.0, 0.0, 0.0] rad" in m and "degrees meant?" in m for m in msgs), msgs
+
+
+def test_the_gains_of_a_law_of_your_own_at_the_prompt(sh, tmp_path):
+    """`kp hold0` for a law of the user's own said "KeyError: 'hold0'" while `status`
+    showed kp 400 (helper-38): it runs with the default until set, and the prompt says so
+    and sets it."""
+    f = tmp_path / "own.py"
+    f.write_text("def hold0(state):\n    return state.G - state.kp * state.q\n")
+    sh.execute(f"controller load {f}")
+    said(sh)
+    sh.execute("kp hold0")
+    assert "hold0: kp = [400.00, 400.00, 400.00]" in said(sh)
+    sh.execute("kp hold0 50")
+    assert "hold0: kp = [50.00, 50.00, 50.00]" in said(sh)
+    assert list(sh.sim.gains["hold0"][0]) == [50.0] * 3
+    sh.execute("kp nomode 5")
+    assert "no gains for mode 'nomode': no such mode" in said(sh)

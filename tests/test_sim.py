@@ -145,6 +145,52 @@ def test_batch_gain_sweep_shapes():
     assert e[-1] < e[0]
 
 
+def test_sim_gains_refuses_a_bad_pair_as_it_is_set():
+    """sim.gains was a plain dict: (-1, 2) or NaN went in, set_mode switched to the mode,
+    and only run refused it, the mode already changed (helper-36). Now a pair is checked as
+    it is set, naming the mode and the rule, and nothing changes; set_mode checks the pair
+    it will use (an array edited in place) before it switches; ``sim.gains = {...}`` sets
+    those modes over the defaults."""
+    sim = pumasim.Simulator("puma3")
+    before = {m: (kp.copy(), kv.copy()) for m, (kp, kv) in sim.gains.items()}
+    for bad, msg in (((-1, 2), r"kp of njmove must be finite and in \[0, 1e\+09\], got "
+                                r"\[-1\.0\]"),
+                     ((1, float("nan")), r"kv of njmove must be finite"),
+                     ((1,), r"sim.gains\['njmove'\] must be a pair \(kp, kv\), got \(1,\)"),
+                     (([1, 2], 3), r"kp of njmove takes 1 or 3 values, got 2")):
+        with pytest.raises(pumasim.InputError, match=msg):
+            sim.gains["njmove"] = bad
+    with pytest.raises(pumasim.InputError, match="kp of float"):
+        sim.gains.update({"njmove": (1, 2), "float": (-1, 0)})      # (whole or nothing)
+    with pytest.raises(pumasim.InputError, match="mode names as keys"):
+        sim.gains[3] = (1, 2)
+    assert sim.gains.keys() == before.keys()
+    for m, (kp, kv) in before.items():
+        np.testing.assert_array_equal(sim.gains[m][0], kp)
+        np.testing.assert_array_equal(sim.gains[m][1], kv)
+    sim.gains["njmove"] = (100, [20, 30, 40])
+    np.testing.assert_array_equal(sim.gains["njmove"][0], [100.0] * 3)
+    sim.gains["njmove"][0][1] = np.nan                  # (an array edited in place)
+    with pytest.raises(pumasim.InputError, match=r"kp of njmove must be finite"):
+        sim.set_mode("njmove", 0.1, 0.2, 0.3)
+    assert sim.mode == "float"
+    sim.gains = {"njmove": (50, 5)}
+    assert sim.gains.keys() == before.keys()
+    np.testing.assert_array_equal(sim.gains["proj2"][0], before["proj2"][0])
+    sim.set_mode("njmove", 0.1, 0.2, 0.3)
+    assert sim.run(0.1).status == "ok"
+
+
+def test_a_batch_s_time_axis_does_not_depend_on_its_first_run():
+    """t is the recording's time axis: it was the first run's own t, NaN after that run
+    stopped, so a sweep whose first gains diverged had no time axis for the others."""
+    B = pumasim.simulate_batch("puma3", "proj2", duration=1.0, kp=[[4e8] * 3, [400] * 3],
+                               kv=[[0] * 3, [40] * 3], torque_limits=False)
+    assert list(B["status"]) == [1, 0] and B["ticks"][0] < 10
+    np.testing.assert_array_equal(B["t"], 0.002 * np.arange(0, 500, 5))
+    assert np.isnan(B["q"][0, -1]).all() and np.isfinite(B["q"][1]).all()
+
+
 def test_divergence_stops_cleanly_and_keeps_recording(tmp_path):
     sim = pumasim.Simulator("puma3", friction=False, torque_limits=False, dq_bound=50)
     sim.set_mode("njmove", 0.5, 0.5, 0.5, kp=[1e7] * 3, kv=[0, 0, 0])
@@ -506,3 +552,41 @@ def test_the_circle_modes_say_when_the_robot_does_not_reach_the_circle():
     sim.obstacles = obs
     obs.append(([0.5, 0.1, 0.3], 0.05))
     assert sim.obstacles is obs and len(sim.obstacles) == 1
+
+
+def test_gains_edited_in_place_keep_working_and_gains_or_is_checked():
+    """set_mode replaced the mode's arrays with checked copies, so a script that edited
+    kp in place between runs changed nothing after the first (helper-38); ``sim.gains |=``
+    went around the check."""
+    sim = pumasim.Simulator("puma3", friction=False)
+    kp, kv = sim.gains["njmove"]
+    ends = []
+    for v in (50.0, 2000.0):
+        kp[:] = v
+        sim.reset([0.0, 0.0, 0.0])
+        sim.set_mode("njmove", 0.2, 0.3, 0.4)
+        assert sim.gains["njmove"][0] is kp
+        ends.append(sim.run(0.05).q[-1])
+    assert np.abs(ends[1] - ends[0]).max() > 1e-3
+    with pytest.raises(pumasim.InputError, match="kp of jhold"):
+        sim.gains |= {"jhold": (-1, 5)}
+    assert sim.gains["jhold"][0][0] == 400.0
+    sim.gains |= {"jhold": (100, 10)}               # (kept checked: float arrays a joint)
+    assert sim.gains["jhold"][0].shape == (3,) and sim.gains["jhold"][0].dtype == float
+    with pytest.raises(pumasim.InputError, match=r"kp must have shape \(3,\) or \(2, 3\)"):
+        pumasim.simulate_batch("puma3", "njmove", 0.5, 0.5, 0.5, kp=np.zeros((2, 0)),
+                               kv=np.ones((2, 3)))
+
+
+def test_simulate_batch_settings_in_any_order():
+    """{"kpnull": 6000, "kvnull": 20} was refused ("raise kvnull first") and the same in
+    the other order accepted (helper-38): a rule between settings is tried after the rest."""
+    kw = dict(duration=0.1, friction=False)
+    a = pumasim.simulate_batch("puma3", "njmove", 0.5, 0.2, 0.1,
+                               settings={"kpnull": 6000, "kvnull": 20}, **kw)
+    b = pumasim.simulate_batch("puma3", "njmove", 0.5, 0.2, 0.1,
+                               settings={"kvnull": 20, "kpnull": 6000}, **kw)
+    np.testing.assert_array_equal(a["q"], b["q"])
+    with pytest.raises(pumasim.InputError, match="raise kvnull first"):
+        pumasim.simulate_batch("puma3", "njmove", 0.5, 0.2, 0.1,
+                               settings={"kpnull": 60000, "kvnull": 20}, **kw)

@@ -35,11 +35,10 @@ def _compare(name, simplify, keys, rng, k=4):
         q = rng.uniform(-np.pi, np.pi, r.dof)
         dq = rng.uniform(-2, 2, r.dof)
         ref = {"T_0E": r.fk(q), "J_geometric": r.jacobian_geometric(q),
-               "F": (r.x(q)[:3] if quat else r.x(q))[:, None],
+               "F": r.x(q)[:3] if quat else r.x(q),
                "J": r.task_jacobian(q) if quat else r.jacobian(q)}
         if d.planar:
-            ref.update(M=r.mass_matrix(q), G=r.gravity(q)[:, None],
-                       B=r.bias(q, dq)[:, None])
+            ref.update(M=r.mass_matrix(q), G=r.gravity(q), B=r.bias(q, dq))
         T = np.eye(4)
         for j, name_j in enumerate(d.T_names):
             T = T @ d.numeric(name_j)(q)
@@ -211,3 +210,31 @@ def test_check_command_reads_an_answer_with_numbers(tmp_path, capsys, monkeypatc
     assert "no answer file 'answer.txt'" in capsys.readouterr().err
     (tmp_path / "my.answer").write_text(F)                 # a file by any name is read
     assert main(["check", "rrr", "F", "my.answer"]) == 0
+
+
+
+def test_numeric_gives_the_robot_s_shapes_and_takes_a_batch():
+    """numeric("G")(q) was (3, 1) where robot.gravity(q) is (3,), so their difference
+    broadcast to a 3x3 array (a bogus 40.6 "error"); a batch of q was a raw "takes 3
+    positional arguments but 5 were given" (helper-36). Columns come as vectors, a batch
+    (..., n) gives (..., shape), and a wrong q says what it must be."""
+    d = S.derive("rrr")
+    r = pumasim.robot("rrr")
+    rng = np.random.default_rng(5)
+    Q, DQ = rng.uniform(-2, 2, (5, 3)), rng.uniform(-2, 2, (5, 3))
+    G, F, M, B = (d.numeric(k) for k in ("G", "F", "M", "B"))
+    assert G(Q[0]).shape == (3,) and F(Q[0]).shape == (3,) and M(Q[0]).shape == (3, 3)
+    np.testing.assert_allclose(G(Q[0]) - r.gravity(Q[0]), 0, atol=1e-12)
+    np.testing.assert_allclose(G(Q), r.gravity(Q), atol=1e-12)
+    np.testing.assert_allclose(M(Q.reshape(5, 1, 3)), r.mass_matrix(Q)[:, None], atol=1e-12)
+    np.testing.assert_allclose(B(Q, DQ), r.bias(Q, DQ), atol=1e-10)
+    with pytest.raises(ValueError, match=r"numeric\('G'\): q must have shape \(\.\.\., 3\) "
+                                         r"\(one value a joint\), got shape \(5,\)"):
+        G(np.zeros(5))
+    with pytest.raises(ValueError, match="a function of q and dq: give both"):
+        B(Q[0])
+    assert G(np.zeros((0, 3))).shape == (0, 3) and M(np.zeros((0, 3))).shape == (0, 3, 3)
+    with pytest.raises(ValueError, match=r"q must have shape \(\.\.\., 3\)"):
+        G(0.5)
+    with pytest.raises(ValueError, match="q and dq must have the same shape"):
+        B(Q[0], DQ[:2])

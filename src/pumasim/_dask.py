@@ -5,11 +5,15 @@ others, so a chunk computes its runs bit for bit as the whole batch would, on th
 numba build).
 
 What goes to the workers: the Robot itself (a user robot needs no file there), the arguments,
-and a controller file's text (written to a temporary file of the same name on the worker), so
-the workers need pumasim and numba installed but none of the client's files.
+and a controller file's text with the modules beside it that it imports (``from mylib import
+pd``; written to a temporary folder on the worker, under the same names), so the workers need
+pumasim and numba installed but none of the client's files. The file is loaded (and its law
+compiled) on the client first: a law that does not load or compile is refused there, naming
+the user's file, before any worker is asked.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import tempfile
@@ -36,16 +40,19 @@ def chunk_edges(N, workers, chunk_size=None):
 _LAW_FILES = {}
 
 
-def _law_file(name, text):
-    """The controller's text as a file on this worker (one per content, kept while the
-    worker lives)."""
-    key = hashlib.sha256(text.encode()).hexdigest()[:16]
+def _law_file(name, text, helpers=()):
+    """The controller's text as a file on this worker, with the modules beside it
+    (``helpers``: (relative path, text) pairs), one folder per content, kept while the
+    worker lives."""
+    key = hashlib.sha256(repr((name, text, helpers)).encode()).hexdigest()[:16]
     path = _LAW_FILES.get(key)
     if path is None or not os.path.exists(path):
         d = tempfile.mkdtemp(prefix=f"pumasim-law-{key}-")
+        for rel, body in ((name, text),) + tuple(helpers):
+            f = Path(d, rel)
+            f.parent.mkdir(parents=True, exist_ok=True)
+            f.write_text(body, encoding="utf-8")
         path = os.path.join(d, name)
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(text)
         _LAW_FILES[key] = path
     return path
 
@@ -63,20 +70,14 @@ def _run_chunk(run, robot, mode, goal, kwargs, law):
 
 
 def simulate_batch_dask(client, robot, mode, goal, kwargs, N, chunk_size=None, progress=True,
-                        *, run):
+                        *, law=None, run):
     """simulate_batch's runs on ``client``'s workers (see the module's docstring); ``kwargs``
-    are simulate_batch's keyword arguments and ``run`` is simulate_batch itself (each worker
-    calls it on its chunk; passed in so that this module does not import pumasim.sim, which
-    imports it). ``N``: the number of runs, as simulate_batch counted and checked them."""
-    from .robot import InputError, Robot, robot as get_robot
+    are simulate_batch's keyword arguments but the controller, ``law`` the controller's
+    files (pumasim.sim.law_files) and ``run`` is simulate_batch itself (each worker calls it
+    on its chunk; passed in so that this module does not import pumasim.sim, which imports
+    it). ``N``: the number of runs, as simulate_batch counted and checked them."""
+    from .robot import Robot, robot as get_robot
     r = robot if isinstance(robot, Robot) else get_robot(robot)
-    controller = kwargs.pop("controller", None)
-    law = None
-    if controller is not None:
-        p = Path(controller)
-        if not p.is_file():
-            raise InputError(f"no controller file {str(p)!r}")
-        law = (p.name, p.read_text(encoding="utf-8"))
     split = {k for k in PER_RUN if kwargs.get(k) is not None and np.ndim(kwargs[k]) == 2
              and np.shape(kwargs[k])[0] == N and N > 1}
     try:
@@ -103,12 +104,32 @@ def simulate_batch_dask(client, robot, mode, goal, kwargs, N, chunk_size=None, p
             parts[i] = fut.result()       # a worker's error is raised here, as it was raised
             if bar is not None:
                 bar.update(edges[i + 1] - edges[i])
-    except BaseException:
+    except BaseException as e:          # Ctrl-C: the chunks back so far go with it
         client.cancel(futures)
+        if any(p is not None for p in parts):
+            with contextlib.suppress(AttributeError):
+                e.result = _joined(parts, edges)
         raise
     finally:
         if bar is not None:
             bar.close()
-    out = {k: (v if k == "t" else np.concatenate([p[k] for p in parts]))
-           for k, v in parts[0].items()}
-    return out
+    return _joined(parts, edges)
+
+
+def _joined(parts, edges):
+    """The chunks' results as one simulate_batch result, in the order of the runs; a chunk
+    that did not come back (an interrupt) is NaN, status NOT_RUN, 0 ticks."""
+    from ._simkernels import NOT_RUN
+    some = next(p for p in parts if p is not None)
+
+    def missing(k, lo, hi):
+        a = some[k]
+        if k == "status":
+            return np.full(hi - lo, NOT_RUN, a.dtype)
+        if k == "ticks":
+            return np.zeros(hi - lo, a.dtype)
+        return np.full((hi - lo,) + a.shape[1:], np.nan, a.dtype)
+    return {k: (v if k == "t" else np.concatenate(
+                [p[k] if p is not None else missing(k, lo, hi)
+                 for p, lo, hi in zip(parts, edges[:-1], edges[1:])]))
+            for k, v in some.items()}

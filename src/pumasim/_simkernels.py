@@ -74,6 +74,7 @@ STATE_FIELDS = ("t", "dt", "mode_time", "q", "dq", "qd", "dqd", "ddqd", "x", "dx
  F_A, F_B, F_G, F_LAM, F_MU, F_P) = range(21)
 F_DATA = len(STATE_FIELDS) - 1           # the last field: the law's own data
 OK, DIVERGED, LAW_FAILED = 0, 1, 16      # LAW_FAILED + the law's own code
+NOT_RUN = 2                              # simulate_batch: a run it did not start
 TAU_NONFINITE = 3                        # python_tick: the torque was not finite
 
 def work(n, m):
@@ -304,8 +305,9 @@ def control(Kp, Lp, SPp, k, q, dq, tau, xout, dxout, smin_out, Wp):
     family, decoupled, gravity, saturate, feedforward, obstacles, line, float_after_end) at
     state (q, dq), towards the setpoint of tick k of SP (Setpoints). Writes tau, and x, dx
     (J_x dq) of the tip. Kp, Lp, SPp, Wp point (:func:`_ref`) to the model, L, SP and
-    W = work(n, m). L.lim = (dxmax, wmax, sbound, rho0, eta, kvnull); L.obst (k, 4) spheres
-    (centre, radius); L.line (6,) = point, direction."""
+    W = work(n, m). L.lim = (dxmax, wmax, sbound, rho0, eta, kvnull, kpnull); L.q_null
+    (n,) the null-space posture; L.obst (k, 4) spheres (centre, radius); L.line (6,) = point,
+    direction."""
     K, L, SP, W = _deref(Kp), _deref(Lp), _deref(SPp), _deref(Wp)
     law, kp, kv, lim, dqmax, obst, line = L.flags, L.kp, L.kv, L.lim, L.dq_max, L.obst, L.line
     qd, dqd, ddqd, xd, dxd, ddxd = SP.q[k], SP.dq[k], SP.ddq[k], SP.x[k], SP.dx[k], SP.ddx[k]
@@ -424,23 +426,36 @@ def control(Kp, Lp, SPp, k, q, dq, tau, xout, dxout, smin_out, Wp):
                     F[i] += mag * (S[i, 0] * dvec[0] + S[i, 1] * dvec[1] + S[i, 2] * dvec[2]) \
                         / max(dist, 1e-12)
     # A redundant arm (fewer task coordinates than joints) has joint motion that leaves x
-    # unchanged (the null space of J). The laws damp it with the dynamically consistent
-    # projector N^T = 1 - J^T Jbar^T (Jbar^T = Lambda J A^-1) acting on A (-kvnull dq):
-    # tau += -kvnull (A dq - J^T Lambda J dq), which gives the task no acceleration (J A^-1
-    # of it is 0) and only dissipates; the decoupled laws also compensate the null space's
+    # unchanged (the null space of J). The laws drive it with the dynamically consistent
+    # projector N^T = 1 - J^T Jbar^T (Jbar^T = Lambda J A^-1) acting on A u0, a joint-space
+    # PD towards the posture q_null: u0 = -kpnull (q - q_null) - kvnull dq.
+    # tau += A u0 - J^T Lambda J u0 gives the task no acceleration (J A^-1 of it is 0); with
+    # kpnull = 0 it only dissipates. The decoupled laws also compensate the null space's
     # share of B + G, N^T (B + G), which with J^T (mu + p) makes all of B + G:
-    # tau = J^T Lambda (F - dJ dq + kvnull dx) + B + G - kvnull A dq. A square arm: neither.
+    # tau = J^T Lambda (F - dJ dq - J u0) + B + G + A u0. A square arm: neither.
     redundant = mt < n
     kvn = lim[5] if redundant else 0.0
+    kpn = lim[6] if redundant else 0.0
+    null = kvn > 0.0 or kpn > 0.0
+    qn = L.q_null
     Lam = W[19][:mt, :mt]
     if decoupled:                           # dynamically decoupled: Lambda F + mu + p
         tip_bias(K, T, n, vel, acc, Jd)
         smin_out[0] = opspace(J, A, B, G, Jd, lim[2], Lam, mu, pp, W[20], W[21])
-    elif kvn > 0.0:                         # (A and Lambda, for the null-space term only)
+    elif null:                              # (A and Lambda, for the null-space term only)
         crba(K, S6, Iw, A, Ic)
         for i in range(mt):
             Jd[i] = 0.0
         opspace(J, A, zero, G, Jd, lim[2], Lam, mu, pp, W[20], W[21])
+    Ju = vs                                 # (free here: J u0)
+    if null:
+        for j in range(n):
+            u[j] = -kpn * (q[j] - qn[j]) - kvn * dq[j]
+        for i in range(mt):
+            s = 0.0
+            for j in range(n):
+                s += J[i, j] * u[j]
+            Ju[i] = s
     for i in range(mt):                     # the task force, then tau = J^T of it
         if decoupled and redundant:
             s = 0.0
@@ -452,17 +467,17 @@ def control(Kp, Lp, SPp, k, q, dq, tau, xout, dxout, smin_out, Wp):
                 s += Lam[i, k] * F[k]
         else:
             s = F[i]
-        if kvn > 0.0:
+        if null:
             for k in range(mt):
-                s += kvn * Lam[i, k] * dxt[k]
+                s -= Lam[i, k] * Ju[k]
         Fs[i] = s
     for j in range(n):
         s = (B[j] + G[j] if redundant else 0.0) if decoupled else G[j]
         for i in range(mt):
             s += J[i, j] * Fs[i]
-        if kvn > 0.0:
+        if null:
             for i in range(n):
-                s -= kvn * A[j, i] * dq[i]
+                s += A[j, i] * u[i]
         tau[j] = s
 
 
@@ -542,8 +557,9 @@ class Law(NamedTuple):
     flags: np.ndarray           # (8,) int64, pumasim.modes.LAW_FLAGS
     kp: np.ndarray
     kv: np.ndarray
-    lim: np.ndarray             # (6,) dxmax, wmax, sbound, rho0, eta, kvnull
+    lim: np.ndarray             # (7,) dxmax, wmax, sbound, rho0, eta, kvnull, kpnull
     dq_max: np.ndarray          # (n,)
+    q_null: np.ndarray          # (n,) the null-space posture (redundant arms)
     obst: np.ndarray            # (k, 4) spheres
     line: np.ndarray            # (6,) point, direction
     user: int

@@ -147,6 +147,7 @@ def _cmd_run(a):
     r = sim.robot
     words, elbow = split_elbow(sim.op_robot, a.mode, a.args)    # (an IK mode's branch)
     goal = goal_from_user(sim.op_robot, a.mode, _floats(words, False, "goal value"), a.deg)
+    sim.report_deg = a.deg
     kw = {} if elbow is None else {"elbow": elbow}
     if a.kp:
         kw["kp"] = _floats(a.kp.replace(",", " ").split(), False, "--kp")
@@ -171,8 +172,9 @@ def _cmd_run(a):
     except KeyboardInterrupt as e:
         sig = e if isinstance(e, Interrupted) else Interrupted(2)
         _print_events(sim)          # (a compiled law that did not return says so)
-        rec = sim.recording
-        rows = 0 if rec is None else len(rec)
+        rec = getattr(e, "recording", None) or sim.recording
+        # (a run streamed to its file keeps only its last chunk in memory: the file's rows)
+        rows = 0 if rec is None else int(rec.meta.get("rows", len(rec)))
         saved = f"; {rows} ticks saved to {a.out}" if a.out and Path(a.out).exists() and \
             not _unsaved(sim) else ""
         print(f"pumasim run: interrupted ({sig.name}) at t = {sim.t:.3f} s{saved}",

@@ -190,6 +190,16 @@ class LiveSim:
                 self._flush_events(seen)
             return dict(self.sim.plan_info)
 
+    def load_controller(self, path, compile="auto"):
+        """``sim.load_controller`` under the lock; what it reports (a law that runs in
+        Python, and why) goes to the listeners. Returns the names it loaded."""
+        with self.claim():
+            seen = len(self.sim.events)
+            try:
+                return self.sim.load_controller(path, compile=compile)
+            finally:
+                self._flush_events(seen)
+
     # -- time -------------------------------------------------------------------------------
     def advance(self, ticks):
         """Run ``ticks`` servo ticks now (under the lock). A divergence is reported and the
@@ -461,7 +471,7 @@ class LiveSim:
                      "xd": np.full(xr.m, np.nan)}
             d["stale"] = d["mode"] != sim.mode        # the mode changed since that tick
             d["F"] = self.opspace_force(d["q"], d["tau"])
-            kp, kv = sim.gains.get(sim.mode, (np.array([]), np.array([])))
+            kp, kv = sim.gains.of(sim.mode)
             d["kp"], d["kv"] = kp.copy(), kv.copy()
             return d
 

@@ -565,9 +565,9 @@ class RecordingStream:
         except FileExistsError:
             raise SaveError(f"{str(self.part)!r} holds the ticks of a recording to "
                             f"{str(self.target)!r} that was not finished (its process was "
-                            f"killed, or its save failed): read it with "
-                            f"pumasim.load_recording, or move or delete it, before "
-                            f"recording to {str(self.target)!r} again") from None
+                            f"killed, or its save failed): pumasim.load_recording reads "
+                            f"it; move or delete it before recording to "
+                            f"{str(self.target)!r} again") from None
         except OSError as e:
             raise SaveError(f"cannot write {str(self.target)!r}: {e.strerror or e}") from None
         try:

@@ -908,11 +908,12 @@ def sec_proj3(ctx):
                         f"t_b = t_f / 2 - √(θ̈² t_f² - 4 θ̈ (θ_f - θ_0)) / (2 θ̈) = {tb3:.6g} s: "
                         f"the value is right, the parenthesis misplaced"))
     # the seed's equations (1)-(6), evaluated against the profile
-    t = np.linspace(0, tf3, 2001)
+    # (each phase closed: the blends' ends are on the grid, where the largest deviations are)
+    t = np.union1d(np.linspace(0, tf3, 2001), [tb3, tf3 - tb3])
     th, dth, _ = (v[:, 0] for v in prof.sample(t))
     th_tb, dth_tb = 0.5 * amax * tb3 ** 2, amax * tb3
     th_ftb = float(prof.sample(tf3 - tb3)[0][0])
-    ph = [t < tb3, (t >= tb3) & (t <= tf3 - tb3), t > tf3 - tb3]
+    ph = [t <= tb3, (t >= tb3) & (t <= tf3 - tb3), t >= tf3 - tb3]
     seed_eq = {
         "(1) θ(t) = θ0 + 0.5 θ̈ t²": (0, 0.5 * amax * t ** 2, th),
         "(2) θ̇(t) = θ̈ t": (0, amax * t, dth),

@@ -137,7 +137,8 @@ class Robot:
         return names
 
     def __repr__(self):
-        return f"<pumasim.Robot {self.name!r}: {self.dof} joints, x = ({', '.join(self.x_names)})>"
+        return (f"<pumasim.Robot {self.name!r}: {self.dof} joint{'s' * (self.dof != 1)}, "
+                f"x = ({', '.join(self.x_names)})>")
 
     # -- helpers -----------------------------------------------------------------------------
     def _fast(self, q):
@@ -419,7 +420,7 @@ class Robot:
         """Operational-space dynamics (Lambda (..., m_task, m_task), mu (..., m_task),
         p (..., m_task)) for the task Jacobian, so that the tip obeys
         Lambda (d/dt)(J dq) + mu + p = F with tau = J^T F. Near a singularity Lambda is damped
-        (see docs/simulator.md, "Singularities"); ``damping`` defaults to the model's sbound."""
+        (docs/simulator.md, "Laws"); ``damping`` defaults to the model's sbound."""
         d = self.model.limits["sbound"] if damping is None else _nonneg("damping", damping)
         Q, DQ = self._fast(q), self._fast(dq)
         if Q is not None and DQ is not None:
@@ -441,8 +442,10 @@ class Robot:
     def singularity(self, q, tol=None):
         """Singularity measures of the task Jacobian at q: a dict of arrays with
         ``det`` (square J only, else NaN), ``manipulability`` sqrt(det(J J^T)),
-        ``sigma_min``, ``condition`` (sigma_max / sigma_min, inf when singular), ``rank`` and
-        ``singular`` (sigma_min < tol; tol defaults to the model's sbound)."""
+        ``sigma_min``, ``condition`` (sigma_max / sigma_min, inf when singular), ``rank`` (the
+        number of singular values above tol: the rank the laws see at the singularity bound,
+        not the exact rank; a J with det 0.009 has rank 2 at tol 0.01) and ``singular``
+        (sigma_min < tol; tol defaults to the model's sbound)."""
         tol = self.model.limits["sbound"] if tol is None else _nonneg("tol", tol)
         J = self.task_jacobian(q)
         s = np.linalg.svd(J, compute_uv=False)

@@ -63,21 +63,24 @@ class LawCompileError(ValueError):
 
 
 # numba's words for what students' laws do most, and what they mean for a law
+_UNTYPED = r"Untyped global name '([^']+)'"     # (a plain Python helper: see _reason)
 _HINTS = (
     (r"getitem.*Literal\[str\]", "state.data is a dict only in Python: compiled, it is 64 "
                                   "floats (state.data[0] ...)"),
     (r"Unknown attribute .* of type none", "a path through the law returns None (each must "
                                            "return the torque)"),
-    (r"Untyped global name '([^']+)'", "it uses {0}, which numba cannot compile (a Python "
+    (_UNTYPED, "it uses {0}, which numba cannot compile (a Python "
                                        "object, or a module other than numpy and math)"),
     (r"Use of unsupported NumPy function '([^']+)'", "numba has no {0}"),
 )
 
 
-def _reason(e):
+def _reason(e, fn=None):
     """numba's reason, in a line: what it means for a law when it is a usual case, then
-    numba's first words (its type listings cut), and where in the file, if it says."""
+    numba's first words (its type listings cut), and where in the file, if it says. ``fn``:
+    the law (its globals tell a plain Python helper from another Python object)."""
     import re
+    import types
     text = re.sub(r"\x1b\[[0-9;]*m", "", str(e)).strip()
     lines = [ln.strip() for ln in text.splitlines()
              if ln.strip() and not ln.startswith("Failed in")]
@@ -86,11 +89,18 @@ def _reason(e):
     why = re.sub(r"CompiledState\([^)]*\)", "CompiledState", why)
     if len(why) > 300:
         why = why[:300] + " ..."
-    for pattern, hint in _HINTS:
-        m = re.search(pattern, text)
-        if m:
-            why = f"{hint.format(*m.groups())} (numba: {why})"
-            break
+    m = re.search(_UNTYPED, text)
+    g = getattr(fn, "__globals__", {}).get(m.group(1)) if m else None
+    if isinstance(g, types.FunctionType):
+        why = (f"it calls {m.group(1)}, a plain Python function: a compiled law calls only "
+               f"numba functions, so decorate {m.group(1)} with @numba.njit (from numba "
+               f"import njit), or the law runs in Python (numba: {why})")
+    else:
+        for pattern, hint in _HINTS:
+            m = re.search(pattern, text)
+            if m:
+                why = f"{hint.format(*m.groups())} (numba: {why})"
+                break
     at = re.search(r'File "([^"<]+)", line (\d+)', text)
     return why + (f" [{Path(at.group(1)).name}, line {at.group(2)}]" if at else "")
 
@@ -270,7 +280,7 @@ def _compile_law(fn, robot, k, siblings):
             wrapper = njit(LAW_SIG)(ns["law_wrapper"])
     except (NumbaError, UnsupportedBytecodeError) as e:   # (e.g. an import in the law)
         raise LawCompileError(f"numba cannot compile {getattr(fn, '__name__', fn)}: "
-                              f"{_reason(e)}") from None
+                              f"{_reason(e, fn)}") from None
     return CompiledLaw(fn, wrapper, _needs([fn, *siblings]), n, m, mt, k)
 
 

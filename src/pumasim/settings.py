@@ -77,6 +77,13 @@ SETTINGS = {s.name: s for s in [
             "op-space modes on a redundant arm (fewer task coordinates than joints): damping "
             "of the joint motion that leaves x where it is, tau += -kvnull (A - J^T Lambda J) "
             "dq; at most 1 / dt (not in the original, whose arms are not redundant)"),
+    Setting("kpnull", "1/s^2", "scalar", 0.0, 1e6, False, "kp_null",
+            "op-space modes on a redundant arm: stiffness of a pull towards the posture "
+            "qnull in the motion that leaves x where it is, tau += (A - J^T Lambda J) "
+            "(-kpnull (q - qnull) - kvnull dq); 0 (the default): none; at most kvnull / dt"),
+    Setting("qnull", "rad", "joint", -4 * math.pi, 4 * math.pi, False, "q_null",
+            "the posture kpnull pulls a redundant arm towards (default: the middle of its "
+            "joint range)", angle=True),
     Setting("springk", "N/m", "scalar", 0.0, 1e6, False, "springk",
             "stiffness of the mouse drag spring", live=True),
     Setting("speed", "", "scalar", 0.1, math.inf, False, "speed",
@@ -156,13 +163,13 @@ def validate(name, value, n=None, owner=None):
             _cross_check(name, v, owner)
         return v
     if np.ndim(value) > 1:
-        raise _err(s, value, f"{n or 'n'} values (one per joint), each in {s.range}")
+        raise _err(s, value, f"one value or {n or 'n'} (one per joint), each in {s.range}")
     vals = np.ravel(np.asarray(value, dtype=object)) if np.ndim(value) else [value]
     a = np.array([_real(s, v) for v in vals], float)
     if a.size == 1 and n:
         a = np.full(n, a[0])
     if n is not None and a.size != n:
-        raise _err(s, value, f"{n} values (one per joint), each in {s.range}")
+        raise _err(s, value, f"one value or {n} (one per joint), each in {s.range}")
     if not np.all(np.isfinite(a)):
         raise _err(s, value, "finite, " + s.range)
     ok = ((a > s.lo) if s.lo_open else (a >= s.lo)) & (a <= s.hi)
@@ -194,12 +201,24 @@ def rule_message(e, fmt=None):
 
 
 def _cross_check(name, a, sim):
-    """Rules between settings: qmin < qmax; static >= coulomb; kvnull dt <= 1."""
+    """Rules between settings: qmin < qmax; static >= coulomb; kvnull dt <= 1; kpnull dt <=
+    kvnull."""
+    # The null-space PD acts through a torque held for a tick: per tick, on a unit mass,
+    # x' = x + dt v + dt^2/2 u, v' = v + dt u, u = -kp x - kv v, whose roots are inside the
+    # unit circle iff kp dt < 2 kv and kv dt < 2 (kvnull dt > 2 diverged; kpnull with
+    # kvnull = 0 grew at any stiffness). The rules keep half of that.
+    kvn = a if name == "kvnull" else getattr(sim, "kv_null", 0.0)
+    kpn = a if name == "kpnull" else getattr(sim, "kp_null", 0.0)
     if name == "kvnull" and a * sim.dt > 1.0:
-        # (the damping acts through a torque held for a tick: kvnull dt > 2 diverged)
         raise _rule_error(name, f"kvnull must be <= 1 / dt = {1 / sim.dt:g} 1/s for this "
                                 f"simulator's servo period dt = {sim.dt:g} s (the damping "
                                 f"acts through a torque held for a tick)", {"kvnull": a})
+    if name in ("kpnull", "kvnull") and kpn * sim.dt > kvn:
+        first = "raise kvnull first" if name == "kpnull" else "lower kpnull first"
+        raise _rule_error(name, f"kpnull must be <= kvnull / dt for this simulator's servo "
+                                f"period dt = {sim.dt:g} s (the pull acts through a torque "
+                                f"held for a tick and needs that much damping: {first})",
+                          {"kpnull": kpn, "kvnull": kvn})
     if name in ("qmin", "qmax"):
         lo = a if name == "qmin" else sim.q_min
         hi = a if name == "qmax" else sim.q_max
@@ -218,6 +237,8 @@ def check_gains(label, value, size, mode=""):
     """kp or kv of a mode: 1 or ``size`` finite values in [0, GAIN_MAX] -> float64 (size,).
     The one check of gains, for Python, files, the prompt, the view and batches."""
     where = f"{label} of {mode}" if mode else label
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype == object:
+        value = value.item()                # (one value for every axis, as np.asarray made it)
     if isinstance(value, np.ndarray) and value.dtype.kind in "fiu":
         a = value.astype(float).ravel()     # (real numbers already: every run's gains)
     else:

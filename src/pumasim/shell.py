@@ -329,6 +329,7 @@ class Shell:
     def c_mode(self, name, args):
         args, elbow = split_elbow(self.sim.op_robot, name, args)
         goal = goal_from_user(self.sim.op_robot, name, _nums(args, name), self.deg)
+        self.sim.report_deg = self.deg              # (its reports in the units typed)
         info = self.live.set_mode(name, *goal, elbow=elbow)
         extra = f" (spline {info['tf']:.3f} s)" if "tf" in info else ""
         self.out(f"mode {name}{extra}")
@@ -338,14 +339,14 @@ class Shell:
         mode = sim.mode
         if args and not is_number(args[0]):
             mode, args = args[0], args[1:]
-            if mode not in sim.gains:
-                raise CommandError(f"no gains for mode {mode!r}")
+            if mode not in sim.modes:
+                raise CommandError(f"no gains for mode {mode!r}: no such mode")
         with self.live.lock:
-            kp, kv = sim.gains[mode]
+            kp, kv = sim.gains.of(mode)     # (a law of your own: the default, until set)
             if args:
                 new = check_gains(which, _nums(args, which), kp.size, mode)
                 sim.gains[mode] = (new, kv) if which == "kp" else (kp, new)
-            kp, kv = sim.gains[mode]
+            kp, kv = sim.gains.of(mode)
         self.out(f"{mode}: {which} = {self._fmt(kp if which == 'kp' else kv, 2)}")
 
     def _gains_file(self, args):
@@ -459,13 +460,15 @@ class Shell:
         except (InputError, ValueError, TypeError, AttributeError) as e:
             if getattr(e, "angle", False) and self.deg:      # a rule between angle settings
                 raise CommandError(rule_message(e, lambda v: self._fmt(v, 3))) from None
-            n_ok = len(vals) == (1 if s.shape == "scalar" else self.sim.robot.dof)
+            n = self.sim.robot.dof
+            n_ok = len(vals) in ((1,) if s.shape == "scalar" else (1, n))
             if s.angle and self.deg and not (n_ok and all(s.lo <= v <= s.hi for v in x)):
                 # (the range and the values as typed, in degrees; other rules' errors as is)
-                shape = "a value" if s.shape == "scalar" else \
-                    f"{self.sim.robot.dof} values (one per joint), each"
-                raise CommandError(f"setting {s.name} must be {shape} in {self._srange(s)}, "
-                                   f"got {' '.join(vals)}") from None
+                shape = "in" if n_ok else "a value in" if s.shape == "scalar" else \
+                    f"one value or {n} (one per joint), each in"
+                every = " on every joint" if n_ok and s.shape != "scalar" else ""
+                raise CommandError(f"setting {s.name} must be {shape} {self._srange(s)}"
+                                   f"{every}, got {' '.join(vals)}") from None
             raise CommandError(str(e)) from None
         self.c_get("get", [s.name])
 
@@ -544,7 +547,8 @@ class Shell:
                     i = int(args[1])
                     sim.obstacles.pop(i)
                 except (ValueError, IndexError):
-                    raise CommandError(f"no obstacle {args[1]!r} (0..{len(sim.obstacles) - 1})")
+                    raise CommandError(f"no obstacle {args[1]!r} " + (
+                        f"(0..{len(sim.obstacles) - 1})" if sim.obstacles else "(there are none)"))
             self.out(f"obstacle {i} deleted")
         else:
             raise CommandError(f"obstacle takes add, del or list, got {args[0]!r}")
@@ -630,7 +634,7 @@ class Shell:
     def c_status(self, _, args):
         with self.live.lock:
             sim = self.sim
-            kp, kv = sim.gains.get(sim.mode, (np.array([]), np.array([])))
+            kp, kv = sim.gains.of(sim.mode)
             sp = "max" if math.isinf(self.live.speed) else f"{self.live.speed:g}x"
             self.out(f"t = {sim.t:.3f} s  robot {sim.robot.name}  mode {sim.mode}  speed {sp}"
                      f"{'  paused' if self.live.paused else ''}")
@@ -690,8 +694,7 @@ class Shell:
     def c_controller(self, _, args):
         if len(args) != 2 or args[0] != "load":
             raise CommandError("controller takes 'load FILE'")
-        with self.live.lock:
-            names = self.sim.load_controller(args[1])
+        names = self.live.load_controller(args[1])     # (a law that runs in Python says so)
         self.out(f"loaded {', '.join(names) if names else 'no laws'} from {args[1]}")
 
     def c_wait(self, _, args):

@@ -33,9 +33,9 @@ import numpy as np
 from . import _simkernels as sk
 from . import orientation as ori
 from .modes import MODES as MODE_TABLE, NAMES, gain_size, law_flags
-from .servostate import (FAIL_RAISED, FAILURES, LawCompileError, PythonLawLayout,
-                         announce_loop, compile_law, fill_state, loop_functions, prepare_loop,
-                         python_tick, run_loop)
+from .servostate import (DATA_SIZE, FAIL_RAISED, FAILURES, LawCompileError,
+                         PythonLawLayout, announce_loop, compile_law, fill_state,
+                         loop_functions, prepare_loop, python_tick, run_loop)
 from .settings import Settings, check_gains, setting_property, validate
 from .recording import (RECORD_FIELDS, RECORD_LAYOUT, Recording, SaveError, is_number,
                         row_width)
@@ -162,6 +162,87 @@ def default_gains(robot_name):
         kv = np.broadcast_to(np.asarray(g["kv"], float), (size,)).copy()
         out[mode] = (kp, kv)
     return out
+
+
+class _RoutedDict(dict):
+    """A dict whose setdefault and |= go through its own __setitem__ and update (dict's
+    own go around them)."""
+
+    def setdefault(self, k, v=None):
+        if k not in self:
+            self[k] = v
+        return self[k]
+
+    def __ior__(self, other):
+        self.update(other)
+        return self
+
+
+class LawData(_RoutedDict):
+    """A Python law's ``state.data``: a dict that also keeps which keys were written since
+    ``written`` was cleared (so that what ``init_<mode>`` wrote reaches a compiled law)."""
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self.written = set(self)
+
+    def __setitem__(self, k, v):
+        super().__setitem__(k, v)
+        self.written.add(k)
+
+    def update(self, *args, **kw):
+        new = dict(*args, **kw)
+        super().update(new)
+        self.written.update(new)
+
+    def __reduce__(self):                   # (pickles as a dict would)
+        return LawData, (dict(self),)
+
+
+class GainTable(_RoutedDict):
+    """``sim.gains``: {mode: (kp, kv)}, each pair checked as it is set (:func:`check_gains`:
+    one value or one per axis, finite, in [0, GAIN_MAX]; a built-in mode's size, else one a
+    joint) and kept as two float arrays (size,); a refusal names the mode and changes
+    nothing. Arrays edited in place are checked again by set_mode and run."""
+
+    def __init__(self, robot, items=()):
+        super().__init__()
+        self.robot = robot
+        self.update(items)
+
+    def _checked(self, mode, pair):
+        if not isinstance(mode, str):
+            raise InputError(f"sim.gains takes mode names as keys, got {mode!r}")
+        try:
+            kp, kv = pair
+        except (TypeError, ValueError):
+            raise InputError(f"sim.gains[{mode!r}] must be a pair (kp, kv), got "
+                             f"{pair!r}") from None
+        r = self.robot
+        size = gain_size(mode, r) if mode in MODE_TABLE else r.dof
+        return check_gains("kp", kp, size, mode), check_gains("kv", kv, size, mode)
+
+    def __setitem__(self, mode, pair):
+        super().__setitem__(mode, self._checked(mode, pair))
+
+    def update(self, *args, **kw):
+        new = dict(*args, **kw)
+        checked = {m: self._checked(m, p) for m, p in new.items()}     # (all, then any)
+        super().update(checked)
+
+    def copy(self):
+        return GainTable(self.robot, self)
+
+    def of(self, mode):
+        """The pair mode ``mode`` runs with: its own, else data/gains.json's default (kp
+        400 / kv 40 on every axis: a law of the user's own that was given none)."""
+        if mode in self:
+            return self[mode]
+        d = _gains_data()["default"]
+        return self._checked(mode, (d["kp"], d["kv"]))
+
+    def __reduce__(self):
+        return GainTable, (self.robot, dict(self))
 
 
 def save_gains(gains, path):
@@ -329,34 +410,60 @@ def _tick_count(duration, dt):
     return ticks
 
 
-def _checked_obstacles(obstacles):
+def world_hint(robot):
+    """How ``robot``'s x position coordinates sit in the world, for messages about points
+    given in world coordinates (obstacles, the line): "" when they are the world's x, y, z."""
+    axes = tuple(robot.model.position_axes)
+    names = robot.x_names[:len(axes)]
+    if axes == ("x", "y", "z") and tuple(names) == axes:
+        return ""
+    if not axes:
+        return f"; {robot.name}'s x has no position coordinates"
+    return (f"; {robot.name}'s x coordinates {', '.join(names)} are the world's "
+            f"{', '.join(a.upper() for a in axes)}")
+
+
+def _checked_obstacles(obstacles, robot):
     """A list of obstacles (spheres: (centre(3), radius > 0)), refused by name if not."""
+    def where():                # (said when refused: the check runs before every run)
+        return (f"in world coordinates, m{world_hint(robot)} (the prompt's 'obstacle add' "
+                f"takes x's coordinates)")
+
+    def what():
+        return f"(centre(3), radius), {where()}"
     if isinstance(obstacles, (str, bytes)) or not hasattr(obstacles, "__iter__"):
-        raise InputError(f"obstacles must be a list of (centre(3), radius), got "
-                         f"{obstacles!r}")
+        raise InputError(f"obstacles must be a list of {what()}, got {obstacles!r}")
     if not isinstance(obstacles, list):     # (a list is kept as given: appends reach it)
         obstacles = list(obstacles)
     for i, ob in enumerate(obstacles):
         try:
             c, rad = ob
         except (TypeError, ValueError):
-            raise InputError(f"obstacle {i} must be (centre(3), radius), got {ob!r}") \
-                from None
+            raise InputError(f"obstacle {i} must be {what()}, got {ob!r}") from None
+        if np.ndim(c) != 1 or len(c) != 3:
+            raise InputError(f"obstacle {i}: its centre takes 3 values, {where()}, got "
+                             f"{c!r}")
         check_vec(f"obstacle {i} centre", c, 3, batch=False)
         if not _real(f"obstacle {i} radius", rad) > 0:
             raise InputError(f"obstacle {i} radius must be > 0, got {rad!r}")
     return obstacles
 
 
-def _checked_line(line):
+def _checked_line(line, robot):
     """None or (point(3), direction(3) not zero), refused by name if not."""
     if line is None:
         return None
+    def where():                # (said when refused: the check runs before every run)
+        return (f"in world coordinates, m{world_hint(robot)} (the prompt's 'line' takes x's "
+                f"coordinates)")
     try:
         lp, ld = line
     except (TypeError, ValueError):
-        raise InputError(f"line must be None or (point(3), direction(3)), got {line!r}") \
-            from None
+        raise InputError(f"line must be None or (point(3), direction(3)), {where()}, got "
+                         f"{line!r}") from None
+    for name, v in (("point", lp), ("direction", ld)):
+        if np.ndim(v) != 1 or len(v) != 3:
+            raise InputError(f"the line's {name} takes 3 values, {where()}, got {v!r}")
     p = check_vec("line point", lp, 3, batch=False)[0][0]
     d = check_vec("line direction", ld, 3, batch=False)[0][0]
     if not np.linalg.norm(d) > 0:
@@ -499,6 +606,20 @@ _HELPER_MODULES = {}
 def _helpers_of(folder):
     """The names of the modules that loading law files of ``folder`` imported, sorted."""
     return sorted(k for k, f in _HELPER_MODULES.items() if f == folder)
+
+
+def law_files(path):
+    """A law file as the Dask workers get it: (its name, its text, ((path relative to its
+    folder, text), ...) of the modules beside it that loading it imported), read after it
+    was loaded here (``from mylib import pd`` works there as here)."""
+    p = Path(path)
+    folder = str(p.resolve().parent)
+    helpers = []
+    for name in _helpers_of(folder):
+        f = _module_file(name, folder)
+        if f is not None:
+            helpers.append((f.relative_to(folder).as_posix(), f.read_text(encoding="utf-8")))
+    return p.name, p.read_text(encoding="utf-8"), tuple(sorted(set(helpers)))
 
 
 def _module_file(name, folder):
@@ -653,11 +774,26 @@ class Simulator:
         self._pieces = [] if rec is None else [rec]
 
     obstacles = property(lambda self: self._obstacles,
-                         lambda self, v: setattr(self, "_obstacles", _checked_obstacles(v)),
+                         lambda self, v: setattr(self, "_obstacles",
+                                                           _checked_obstacles(v, self.robot)),
                          doc="pfmove's spheres: a list of (centre(3), radius), world, m")
     line = property(lambda self: self._line,
-                    lambda self, v: setattr(self, "_line", _checked_line(v)),
+                    lambda self, v: setattr(self, "_line", _checked_line(v, self.robot)),
                     doc="line's line: None or (point(3), direction(3)), world, m")
+    @property
+    def gains(self):
+        """{mode: (kp, kv)}: a :class:`GainTable`, which checks each pair as it is set;
+        ``sim.gains = {mode: (kp, kv), ...}`` sets those over the robot's defaults."""
+        return self._gains
+
+    @gains.setter
+    def gains(self, value):
+        if not isinstance(value, dict):
+            raise InputError(f"sim.gains must be a dict {{mode: (kp, kv)}}, got {value!r}")
+        table = GainTable(self.robot, default_gains(self.robot.name))
+        table.update(value)             # (over the defaults, checked whole before it is kept)
+        self._gains = table
+
     # the settings of the original's Settings tab (pumasim.settings: one table, one validator)
     dq_max = setting_property("dqmax")
     ddq_max = setting_property("ddqmax")
@@ -668,6 +804,8 @@ class Simulator:
     eta = setting_property("eta")
     sbound = setting_property("sbound")
     kv_null = setting_property("kvnull")
+    kp_null = setting_property("kpnull")
+    q_null = setting_property("qnull")
     jl_q0 = setting_property("q0")
     jl_kj = setting_property("kj")
     joint_limit_potential = setting_property("jlimit")
@@ -756,30 +894,23 @@ class Simulator:
         self.dx_max, self.ddx_max, self.w_max = lim["dx_max"], lim["ddx_max"], lim["w_max"]
         self.sbound = lim["sbound"]
         self.rho0, self.eta = 0.1, 0.01
-        self.kv_null = 10.0
+        self.kv_null, self.kp_null = 10.0, 0.0
         self.joint_limit_potential = False
         self.jl_q0, self.jl_kj = 0.1, 0.01
         self.viscous, self.coulomb, self.static = md.viscous, md.coulomb, md.static
         self.q_min, self.q_max = md.q_min, md.q_max
+        self.q_null = (np.asarray(md.q_min) + np.asarray(md.q_max)) / 2
         self.motor_inertia = True
         self.spring = None            # (body, point(3), dest(3), springk)
         self.obstacles = []           # spheres (centre(3), radius)
         self.line = None              # (point(3), direction(3))
-        self.gains = default_gains(r.name)
         if gains is not None:         # {mode: (kp, kv)} over the defaults, checked now
             if not isinstance(gains, dict):
                 raise InputError(f"gains must be a dict {{mode: (kp, kv)}}, got {gains!r}")
-            for mode, pair in gains.items():
+            for mode in gains:
                 if mode not in MODE_TABLE:
                     raise InputError(f"gains: unknown mode {mode!r}")
-                try:
-                    kp, kv = pair
-                except (TypeError, ValueError):
-                    raise InputError(f"gains[{mode!r}] must be a pair (kp, kv), got "
-                                     f"{pair!r}") from None
-                size = gain_size(mode, r)
-                self.gains[mode] = (check_gains("kp", kp, size, mode),
-                                    check_gains("kv", kv, size, mode))
+        self.gains = gains or {}
         self.user_laws, self.user_inits = {}, {}
         self.compiled_laws = {}       # mode -> CompiledLaw (pumasim.servostate)
         self._py_layouts, self._law_siblings = {}, {}
@@ -788,7 +919,10 @@ class Simulator:
         self.law_cancel = threading.Event()   # set: stop the compiled law running (see
                                               # _run_watched; LiveSim.interrupt_law sets it)
         self.warn = True              # also issue reported problems as RuntimeWarnings
-        self._user_data = {}
+        self._user_data = LawData()
+        self._entry = 0               # mode entries so far (a compiled law's state is per entry)
+        self.report_deg = False       # angles in reports in degrees: the user typed degrees
+                                      # (the prompt's 'units deg', pumasim run --deg)
         self._law_failures = (0, None)    # (count, last message) of user laws that failed
         self.recording = None
         self.reset()
@@ -890,7 +1024,7 @@ class Simulator:
 
     def __repr__(self):
         return (f"<pumasim.Simulator {self.robot.name!r}: mode {self.mode}, t = {self.t:.3f} s, "
-                f"{self.robot.dof} joints>")
+                f"{self.robot.dof} joint{'s' * (self.robot.dof != 1)}>")
 
     @property
     def modes(self):
@@ -927,15 +1061,18 @@ class Simulator:
             goal = []
         new_gains = None
         if kp is not None or kv is not None:
-            size = gain_size(name, r) if name in MODE_TABLE else r.dof
-            okp, okv = self.gains.get(name, (np.full(size, 400.0), np.full(size, 40.0)))
-
-            def gain(label, v, old):
-                return old if v is None else check_gains(label, v, size, name)
-            new_gains = (gain("kp", kp, okp), gain("kv", kv, okv))
+            okp, okv = self.gains.of(name)
+            new_gains = self.gains._checked(name, (okp if kp is None else kp,
+                                                   okv if kv is None else kv))
+        elif name in self.gains:            # (arrays edited in place: checked, kept as they are)
+            self.gains._checked(name, self.gains[name])
         if name in MODE_TABLE and MODE_TABLE[name].line and self.line is None:
-            raise InputError(f"mode {name} needs a line: set sim.line = (point, direction) "
-                             f"first (world, m; at the prompt: line X Y Z DX DY DZ)")
+            k = r.model.position_axes
+            names = r.x_names[:len(k)]
+            raise InputError(f"mode {name} needs a line: set sim.line = (point(3), "
+                             f"direction(3)) first, in world coordinates, m{world_hint(r)}; "
+                             f"at the prompt: line {' '.join(names)} "
+                             f"{' '.join('d' + nm for nm in names)}, in x's coordinates")
         if duration is not None:
             duration = check_duration(duration)
             if 0 < duration < self.dt:      # (1e-300 gave infinite accelerations: NaN)
@@ -956,13 +1093,51 @@ class Simulator:
         self._plan = plan
         self.mode = name
         self._mode_t0 = self.t
+        self._entry += 1                    # (a re-entry at the same t is another entry)
         self._note_units(name, typed)
-        if name in self.user_inits:
+        if name in self.compiled_laws:      # (the compiled law starts from what init wrote)
+            self._data_seed = ((name, self._entry), self._init_data(name))
+        elif name in self.user_inits:
             self._call_user(self.user_inits[name], init=True)
+
+    def _init_data(self, mode, fresh=False):
+        """Run ``init_<mode>`` (in Python, on the ``data`` dict) for a compiled law's entry:
+        the numbers it wrote at data[0] .. data[63], as the compiled state's first ``data``
+        (64 floats, the rest zero). A key or value the compiled law cannot read is reported.
+        ``fresh``: on a dict of its own (a batch's run: the runs are independent)."""
+        seed = np.zeros(DATA_SIZE)
+        fn = self.user_inits.get(mode)
+        if fn is None:
+            return seed
+        kept = self._user_data
+        d = LawData() if fresh else kept
+        d.written.clear()
+        self._user_data = d
+        try:
+            self._call_user(fn, init=True)
+        finally:
+            self._user_data = kept
+        bad = []
+        for k in sorted(d.written, key=repr):
+            v = d.get(k)
+            if isinstance(k, (int, np.integer)) and not isinstance(k, bool) and \
+                    0 <= k < DATA_SIZE and isinstance(v, (int, float, np.integer, np.floating)) \
+                    and not isinstance(v, (bool, np.bool_)) and math.isfinite(float(v)):
+                seed[int(k)] = float(v)
+            else:
+                bad.append(f"data[{k!r}] = {v!r}")
+        if bad:
+            self._report(f"init_{mode} wrote {', '.join(bad)}, which the compiled law {mode} "
+                         f"does not see: compiled, state.data is {DATA_SIZE} floats, data[0] "
+                         f".. data[{DATA_SIZE - 1}] (numbers init writes there are its "
+                         f"first values)")
+        return seed
 
     def _want(self, name, goal, size):
         if len(goal) != size:
-            raise InputError(f"mode {name} takes {size} goal values, got {len(goal)}: {goal}")
+            some = "no goal or " if MODE_TABLE[name].goal == "optional" else ""
+            raise InputError(f"mode {name} takes {some}{size} goal values, got {len(goal)}: "
+                             f"{np.round(np.asarray(goal, float), 6).tolist()}")
         return np.array(goal)
 
     def _make_plan(self, name, goal, duration, elbow):
@@ -1060,22 +1235,28 @@ class Simulator:
         if mode is None or not len(goal):
             return
         g = np.asarray(goal, float)
-        hint = ("degrees meant? (angles are radians: np.radians(...), pumasim run --deg, "
+        deg = self.report_deg                   # (the user typed degrees: no such slip)
+        hint = ("the arm stops at the limit" if deg else
+                "degrees meant? (angles are radians: np.radians(...), pumasim run --deg, "
                 "'units deg' at the prompt)")
+        u, f = ("deg", np.degrees) if deg else ("rad", np.asarray)
         if mode.goal in ("joint", "optional") and len(g) == self.robot.dof:
             bad = np.flatnonzero((g < self.q_min) | (g > self.q_max))
             if len(bad):
-                self._report(f"{name}: goal q = {np.round(g, 4).tolist()} rad lies outside the "
-                             f"joint limits on joint(s) {', '.join(str(j + 1) for j in bad)} "
-                             f"([{', '.join(f'{v:.3g}' for v in self.q_min)}] .. "
-                             f"[{', '.join(f'{v:.3g}' for v in self.q_max)}] rad): {hint}")
+                self._report(f"{name}: goal q = {np.round(f(g), 4).tolist()} {u} lies outside "
+                             f"the joint limits on joint(s) "
+                             f"{', '.join(str(j + 1) for j in bad)} "
+                             f"([{', '.join(f'{v:.3g}' for v in f(self.q_min))}] .. "
+                             f"[{', '.join(f'{v:.3g}' for v in f(self.q_max))}] {u}): {hint}")
         elif mode.goal == "op" and len(g) == self.op_robot.m:
             ang = goal_angles(self.op_robot, name)
             big = [n for n, v, a in zip(self.op_robot.x_names, g, ang)
                    if a and abs(v) > 2 * math.pi]
             if big:
-                self._report(f"{name}: goal {x_text(self.op_robot, g)} turns {', '.join(big)} "
-                             f"more than a full turn (2 pi rad): {hint}")
+                self._report(f"{name}: goal {x_text(self.op_robot, g, deg)} turns "
+                             f"{', '.join(big)} more than a full turn "
+                             f"({'360 deg' if deg else '2 pi rad'}): "
+                             f"{'the law turns the tip that many times round' if deg else hint}")
 
     def _note_reach(self, name, xg, what="goal", limits=True):
         """Report an op-space goal that no joint angles reach, or (``limits``) only angles
@@ -1096,7 +1277,7 @@ class Simulator:
             why = None if np.any(np.all(np.isfinite(sols), axis=-1)) else \
                 "only joint angles outside the joint limits reach it"
         if why:
-            self._report(f"{name}: {what} {x_text(r, xg)} is out of reach "
+            self._report(f"{name}: {what} {x_text(r, xg, self.report_deg)} is out of reach "
                          f"({why}); the tip will stop short of it")
         return bool(why)
 
@@ -1119,7 +1300,9 @@ class Simulator:
     def load_controller(self, path, compile="auto"):
         """Load control laws from a Python file: functions named after modes (``def
         proj2(state): return tau``) replace or add modes; ``init_<mode>(state)`` runs when the
-        mode is entered. Returns the names of the laws loaded.
+        mode is entered. Returns the names of this file's laws and inits. A second file adds
+        its laws to those loaded before and replaces those of the same name (with their
+        ``init_``: an old file's init does not run before a new file's law).
 
         ``compile``: "auto" (default) compiles each law numba accepts, to run inside the
         compiled servo loop (pumasim.servostate), and runs the others in Python with one line
@@ -1140,8 +1323,8 @@ class Simulator:
         added = folder not in sys.path          # script's would): on the path while it runs
         if added:
             sys.path.insert(0, folder)
-        for name in _helpers_of(folder):
-            sys.modules.pop(name, None)         # imported afresh: the student edited mylib.py
+        for name in list(_HELPER_MODULES):      # imported afresh: the student edited mylib.py
+            sys.modules.pop(name, None)         # (or another folder has a mylib.py of its own)
         importlib.invalidate_caches()           # (or has just written it)
         before = set(sys.modules)
         try:
@@ -1193,6 +1376,9 @@ class Simulator:
                         raise InputError(f"{path}: {e}") from None
                     why[nm] = str(e)
         # nothing above changed the simulator: a refusal leaves it as it was
+        for nm in laws:                 # (a law replaced: an init of the old file's goes too)
+            if nm not in inits:
+                self.user_inits.pop(nm, None)
         self.user_inits.update(inits)
         for nm in laws:
             self._law_siblings[nm] = siblings
@@ -1206,7 +1392,7 @@ class Simulator:
             if self.warn:
                 warnings.warn(f"law {nm} runs in Python: {first}", LawInPythonWarning,
                               stacklevel=2)
-        return sorted(laws) + sorted(f"init_{k}" for k in self.user_inits)
+        return sorted(laws) + sorted(f"init_{k}" for k in inits)
 
     def _report(self, msg):
         self.events.append((self.t, msg))
@@ -1233,8 +1419,7 @@ class Simulator:
         if sp is None:
             sp = self._plan.setpoints(np.array([self.t - self._mode_t0]))
             sp = tuple(a[0] for a in sp)
-        g = self.gains.get(self.mode)
-        kp, kv = g if g is not None else (np.full(r.dof, 400.0), np.full(r.dof, 40.0))
+        kp, kv = self.gains.of(self.mode)
         st = ServoState(self, *sp, kp, kv, buf=buf, layout=layout, constants=constants)
         self._last_state = st
         try:
@@ -1288,23 +1473,19 @@ class Simulator:
     def _checked_gains(self, mode):
         """kp, kv of a built-in mode as the compiled loop needs them (sim.gains may have been
         edited by hand): float64 (size,), finite, >= 0."""
-        r = self.robot
-        size = gain_size(mode, r) if mode in MODE_TABLE else r.dof
-        try:
-            kp, kv = self.gains[mode]
-        except (KeyError, TypeError, ValueError):
-            raise InputError(f"sim.gains[{mode!r}] must be a pair (kp, kv)") from None
-        return [check_gains(label, g, size, mode) for label, g in (("kp", kp), ("kv", kv))]
+        if mode not in self.gains:
+            raise InputError(f"sim.gains[{mode!r}] must be a pair (kp, kv)")
+        return list(self.gains._checked(mode, self.gains[mode]))
 
     def _arrays(self):
         r = self.robot
         md = r.model
-        _checked_obstacles(self.obstacles)         # (the list may have been appended to)
-        _checked_line(self.line)
+        _checked_obstacles(self.obstacles, r)      # (the list may have been appended to)
+        _checked_line(self.line, r)
         obst = np.array([list(c) + [rad] for c, rad in self.obstacles], float).reshape(-1, 4)
         line = np.zeros(6) if self.line is None else np.r_[self.line[0], self.line[1]].astype(float)
         lim = np.array([self.dx_max, self.w_max, self.sbound, self.rho0, self.eta,
-                        self.kv_null])
+                        self.kv_null, self.kp_null])
         return obst, line, lim
 
     def physics_record(self):
@@ -1327,24 +1508,29 @@ class Simulator:
         """The compiled loop's Law record: a built-in mode, or a compiled user law."""
         obst, line, lim = self._arrays()
         kp, kv = np.array(kp, float), np.array(kv, float)    # writable, contiguous: one type
+        qn = np.array(self.q_null, float)
         n_off = len(sk.STATE_FIELDS)
         if compiled is None:
-            return sk.Law(law_flags(mode), kp, kv, lim, np.array(self.dq_max, float), obst,
+            return sk.Law(law_flags(mode), kp, kv, lim, np.array(self.dq_max, float), qn, obst,
                           line, 0, np.zeros(3, np.int64), np.zeros(1), np.zeros(n_off, np.int64),
                           float(mode_time0))
         S = self._state_buffer(compiled, mode, kp, kv)
-        return sk.Law(np.zeros(8, np.int64), kp, kv, lim, np.array(self.dq_max, float), obst,
+        return sk.Law(np.zeros(8, np.int64), kp, kv, lim, np.array(self.dq_max, float), qn, obst,
                       line, 1, compiled.need, S, compiled.off, float(mode_time0))
 
     def _state_buffer(self, compiled, mode, kp, kv):
         """The compiled law's state buffer of this mode entry: its static fields written
-        now, ``data`` kept from tick to tick (zero when the mode was entered)."""
-        key = (mode, self._mode_t0, id(compiled))
+        now, ``data`` kept from tick to tick (what init_<mode> wrote when the mode was
+        entered, else zero)."""
+        key = (mode, self._entry, id(compiled))
+        off = dict(zip(sk.STATE_FIELDS, compiled.off))
         if getattr(self, "_state_key", None) != key:
             self._state_key = key
             self._state_buf = np.zeros(compiled.size)
+            seed = getattr(self, "_data_seed", None)
+            if seed is not None and seed[0] == key[:2]:     # (what init_<mode> wrote)
+                self._state_buf[off["data"]:off["data"] + DATA_SIZE] = seed[1]
         S = self._state_buf
-        off = dict(zip(sk.STATE_FIELDS, compiled.off))
         S[off["dt"]] = self.dt
         for name, v in (("kp", kp), ("kv", kv), ("qmin", self.q_min), ("qmax", self.q_max),
                         ("dqmax", self.dq_max), ("ddqmax", self.ddq_max),
@@ -1595,10 +1781,7 @@ class Simulator:
             compiled = self.compiled_laws.get(mode)
             if compiled is None:
                 return P, None, None
-            size = compiled.shapes["kp"][0]
-            kp, kv = self.gains.get(mode, (np.full(size, 400.0), np.full(size, 40.0)))
-            kp = check_gains("kp", kp, size, mode)
-            kv = check_gains("kv", kv, size, mode)
+            kp, kv = self.gains._checked(mode, self.gains.of(mode))   # (edited in place?)
         else:
             kp, kv = self._checked_gains(mode)                      # one compiled signature
         return P, self.law_record(mode, kp, kv, compiled, self.t - self._mode_t0), compiled
@@ -1644,7 +1827,10 @@ class Simulator:
             # the compiled law failed at tick `done`: run it in Python there for the real
             # error (reported, the mode becomes float), then the rest of the chunk in float
             spk = tuple(a[done] for a in sp)
-            if self._call_user(compiled.python, sp=spk) is not None:
+            off = compiled.off[sk.F_DATA]
+            const = dict(self.state_constants(),     # (the compiled law's data, as a dict)
+                         data=LawData(enumerate(self._state_buf[off:off + DATA_SIZE].tolist())))
+            if self._call_user(compiled.python, sp=spk, constants=const) is not None:
                 code = status - sk.LAW_FAILED
                 why = FAILURES.get(code, f"failed ({code})")
                 if code == FAIL_RAISED:     # (the same law in Python did not raise)
@@ -1702,12 +1888,7 @@ class Simulator:
                 pass
         except BaseException as e:          # (raised by a signal handler, in Python here)
             stop = e
-        deadline = time.monotonic() + self.LAW_GRACE_S
-        while not ended.is_set() and time.monotonic() < deadline:
-            try:
-                ended.wait(max(deadline - time.monotonic(), 0.0))
-            except BaseException as e:      # (another Ctrl-C: it goes on; the grace stands)
-                stop = e
+        stop = _wait_grace([ended], self.LAW_GRACE_S, stop)
         out = None
         try:
             with signals_held():            # (done whole: a signal waits, then goes on)
@@ -1786,9 +1967,8 @@ class Simulator:
         lay = self._python_layout(mode)
         size = lay.shapes["kp"][0]
         try:          # the buffer's copy (the law reads sim.gains through its state)
-            kp, kv = (check_gains(g, self.gains[mode][i], size, mode)
-                      for i, g in enumerate(("kp", "kv")))
-        except (InputError, KeyError, TypeError, IndexError):
+            kp, kv = self.gains._checked(mode, self.gains.of(mode))
+        except InputError:
             kp = kv = np.zeros(size)
         L = self.law_record(mode, kp, kv, lay, self.t - self._mode_t0)
         SP = _setpoints(sp, nt + 1)
@@ -1882,11 +2062,21 @@ def _apply_settings(sim, settings):
     if not isinstance(settings, dict) or not all(isinstance(k, str) for k in settings):
         raise InputError(f"settings must be a dict of setting names to values (such as "
                          f"{{'kvnull': 5.0}}), got {settings!r}")
-    for name, value in settings.items():
-        try:
-            sim.settings.set(name, value)
-        except AttributeError as e:         # (unknown, or a live session's own)
-            raise InputError(str(e)) from None
+    todo = list(settings.items())
+    while todo:                 # (in any order: a rule between two of them, kpnull <= kvnull /
+        later = []              # dt or qmin < qmax, is tried again after the others)
+        for name, value in todo:
+            try:
+                sim.settings.set(name, value)
+            except AttributeError as e:     # (unknown, or a live session's own)
+                raise InputError(str(e)) from None
+            except InputError as e:
+                if getattr(e, "rule", None) is None:
+                    raise
+                later.append((name, value, e))
+        if len(later) == len(todo):
+            raise later[0][2]
+        todo = [(name, value) for name, value, _ in later]
 
 
 def batch_runs(mode, q0=None, dq0=None, kp=None, kv=None, controller=None):
@@ -1914,7 +2104,12 @@ def batch_runs(mode, q0=None, dq0=None, kp=None, kv=None, controller=None):
                          f"(sizes {sizes})")
     if any(s not in (1, N) for s in sizes):
         raise InputError(f"batch sizes disagree: {sizes}")
-    if sizes[0] > 1 and (mode not in MODE_TABLE or MODE_TABLE[mode].uses_start):
+    if sizes[0] > 1 and mode not in MODE_TABLE:
+        raise InputError(f"mode {mode} (a law of your own) has its setpoints qd, xd from the "
+                         f"state it starts in (its x, or a goal's q and the start's x): one "
+                         f"for the whole batch, so give one q0 (a per-run start: a law named "
+                         f"after a built-in mode whose plan does not use it, such as proj2)")
+    if sizes[0] > 1 and MODE_TABLE[mode].uses_start:
         raise InputError(f"mode {mode} plans from the initial state: give one q0 for the "
                          f"whole batch")
     return N
@@ -1933,9 +2128,16 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
 
     ``kp``, ``kv``: (N, size) or (size,); ``q0``, ``dq0``: (n,) or (N, n). Returns a dict of
     arrays with a leading run axis: t (T,), q, dq, tau, qd (N, T, n), x, dx, xd (N, T, m),
-    status (N,) and ticks (N,) completed. A status is 0 (ok), 1 (diverged) or, for a
-    compiled law that failed (the run stops there), 16 + the failure's code: 17 it raised,
-    18 it returned the wrong shape, 19 a non-finite torque (``pumasim.servostate.FAILURES``).
+    status (N,) and ticks (N,) completed. A status is 0 (ok), 1 (diverged), 2 (NOT_RUN: not
+    run, the batch was interrupted first) or, for a compiled law that failed (the run stops
+    there), 16 + the failure's code: 17 it raised, 18 it returned the wrong shape, 19 a
+    non-finite torque (``pumasim.servostate.FAILURES``).
+
+    Ctrl-C (or a signal the CLI turns into an exception) stops the batch at once: no run
+    starts after it, the runs under way get ``Simulator.LAW_GRACE_S`` to end, and the
+    exception carries ``.result``, this dict of what was run (the rest NaN, status 2, 0
+    ticks); a compiled law that never returns is left running in its thread, and a note
+    on the exception says so. With ``client``, the chunks back so far.
 
     ``client``: a ``dask.distributed.Client``: the runs go in chunks to its workers, each
     chunk one call of this function there; the result is the same, in the same order
@@ -1962,25 +2164,18 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     sim = Simulator(robot, dt=dt, friction=friction, torque_limits=torque_limits,
                     joint_stops=joint_stops, substeps=substeps, dq_bound=dq_bound)
     _apply_settings(sim, settings)          # (refused here, before any worker is asked)
-    if client is not None:
-        if not callable(getattr(client, "submit", None)):
-            raise InputError(f"client must be a dask.distributed.Client, got {client!r}")
-        kw = {k: v for k, v in locals().items()
-              if k not in ("robot", "mode", "goal", "client", "N", "sim")}
-        kw["threads"] = 1                   # a chunk a worker thread
-        from ._dask import simulate_batch_dask
-        return simulate_batch_dask(client, robot, mode, goal, kw, N, run=simulate_batch)
     r = sim.robot
     compiled = None
-    if controller is not None:
-        sim.warn = False
+    if controller is not None:              # (here too with client=: a law that does not
+        sim.warn = False                    # compile is refused at once, not per chunk)
         sim.load_controller(controller)
         compiled = sim.compiled_laws.get(mode)
         if compiled is None:
             why = [m for _, m in sim.events if m.startswith(f"law {mode} runs in Python")]
             raise InputError(f"{controller}: a batch runs compiled laws only: " +
                              (why[0].split(": ", 1)[1] if why else
-                              f"no law {mode!r}; its laws: {', '.join(sorted(sim.user_laws))}"))
+                              f"the file has no law {mode!r}; its laws: "
+                              f"{', '.join(sorted(sim.user_laws))}"))
     size = gain_size(mode, r) if mode in MODE_TABLE else r.dof
 
     def rows(a, default, width, name):
@@ -1994,18 +2189,38 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     Q0 = rows(q0, np.zeros(r.dof), r.dof, "q0")
     DQ0 = rows(dq0, np.zeros(r.dof), r.dof, "dq0")
     sim.reset(Q0[0])
-    sim.set_mode(mode, *goal)
-    dkp, dkv = sim.gains.get(mode, (np.full(size, 400.0), np.full(size, 40.0)))
+    dkp, dkv = sim.gains.of(mode)
 
     def gain_rows(a, default, label):
         if a is None:
             return np.array(np.broadcast_to(default, (N, size)))
+        if np.ndim(a) > 2 or np.size(a) == 0:
+            raise InputError(f"{label} must have shape ({size},) or ({N}, {size}) (one row a "
+                             f"run), got shape {np.shape(a)}")
         a = np.asarray(a, dtype=object) if not isinstance(a, np.ndarray) else a
         per_run = a.reshape(-1, a.shape[-1]) if np.ndim(a) == 2 else [a]
         checked = [check_gains(label, g, size, mode) for g in per_run]
         return np.array(np.broadcast_to(np.array(checked), (N, size)))
 
     KP, KV = gain_rows(kp, dkp, "kp"), gain_rows(kv, dkv, "kv")
+    sim.set_mode(mode, *goal)               # (the goal checked here too with client=)
+    if client is not None:
+        if not callable(getattr(client, "submit", None)):
+            raise InputError(f"client must be a dask.distributed.Client, got {client!r}")
+        kw = {k: v for k, v in locals().items() if k in _BATCH_KW}
+        kw["threads"] = 1                   # a chunk a worker thread
+        from ._dask import simulate_batch_dask
+        kw.pop("controller")
+        law = None if controller is None else law_files(controller)
+        return simulate_batch_dask(client, robot, mode, goal, kw, N, law=law,
+                                   run=simulate_batch)
+    seeds = None
+    if compiled is not None and mode in sim.user_inits:
+        seeds = []                          # (init_<mode> of each run, in Python, here: its
+        for k in range(N):                  # start, gains and a data dict of its own)
+            sim.q, sim.dq = Q0[k], DQ0[k]
+            sim.gains[mode] = (KP[k], KV[k])
+            seeds.append(sim._init_data(mode, fresh=True))
     nt = _tick_count(duration, dt)
     nrec = len(range(0, nt, record_every))
     n, m = r.dof, r.m
@@ -2023,35 +2238,123 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     width = {"joint": n, "op": m}
     out = {f: np.full((N, nrec, width[kind]) if kind else (N, nrec), np.nan)   # NaN after a stop
            for f, kind in RECORD_LAYOUT}
-    status = np.zeros(N, np.int64)
+    status = np.full(N, NOT_RUN, np.int64)
     done = np.zeros(N, np.int64)
     K, P = r.kernel_model, sim.physics_record()
     SP = _setpoints(sp, sp_end)
     law = loop_functions(None if compiled is None else compiled.fn)
 
-    def block(lo, hi):
-        # the compiled loop releases the GIL: blocks of runs go in parallel on threads
-        W = sk.work(n, m)
-        for k in range(lo, hi):
-            q, dq = Q0[k].copy(), DQ0[k].copy()
-            L = sim.law_record(mode, KP[k], KV[k], compiled)
-            if compiled is not None:                # each run its own state buffer
-                L = L._replace(state=L.state.copy())
-            status[k], done[k], _ = run_loop(
-                K, P, L, law, SP, q, dq, 0.0, record_every,
+    def args_of(k, W):
+        q, dq = Q0[k].copy(), DQ0[k].copy()
+        L = sim.law_record(mode, KP[k], KV[k], compiled)
+        if compiled is not None:                    # each run its own state buffer
+            L = L._replace(state=L.state.copy())
+            if seeds is not None:
+                o = compiled.off[sk.F_DATA]
+                L.state[o:o + DATA_SIZE] = seeds[k]
+        return (K, P, L, law, SP, q, dq, 0.0, record_every,
                 sk.Record(*(out[a][k] for a in RECORD_FIELDS)), W)
-    block(0, 1)                  # the first run in this thread: the loop is ready after it
-    workers = max(1, min(int(threads) if threads is not None else os.cpu_count() or 1,
-                         N - 1))
-    edges = np.linspace(1, N, workers + 1).astype(int)
-    if workers == 1 or N <= 2:
-        block(1, N)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-        with ThreadPoolExecutor(workers) as ex:
-            for f in [ex.submit(block, a, b) for a, b in zip(edges[:-1], edges[1:])]:
-                f.result()
-    out["t"] = out["t"][0]
-    out = sim._user_x(out)            # x, dx, xd in the robot's orientation, as a recording
+
+    def run(k, W):
+        status[k], done[k], _ = run_loop(*args_of(k, W))
+
+    prepare_loop(*args_of(0, sk.work(n, m)))    # a first compile here (Ctrl-C stays prompt)
+    workers = max(1, min(int(threads) if threads is not None else os.cpu_count() or 1, N))
+    trec = np.arange(0, nt, record_every) * dt      # (as the loop computes each row's t)
+
+    def finish(o):              # x, dx, xd in the robot's orientation, as a recording
+        return sim._user_x(dict(o, t=trec))
+    _run_batch(run, n, m, N, workers, out, status, done, finish)
+    out = finish(out)
     out["status"], out["ticks"] = status, done
     return out
+
+
+_BATCH_KW = ("duration", "kp", "kv", "q0", "dq0", "dt", "substeps", "friction",
+             "torque_limits", "joint_stops", "record_every", "dq_bound", "controller",
+             "threads", "settings")                 # (simulate_batch's, for its Dask chunks)
+NOT_RUN = sk.NOT_RUN     # simulate_batch's status of a run it did not start (interrupted)
+
+
+def _wait_grace(events, seconds, stop):
+    """After the interrupt ``stop``: wait up to ``seconds`` in all for each of ``events``
+    (threads that end). Another interrupt meanwhile takes its place (it goes on; the grace
+    stands). Returns the interrupt to raise."""
+    deadline = time.monotonic() + seconds
+    for ev in events:
+        while not ev.is_set() and time.monotonic() < deadline:
+            try:
+                ev.wait(max(deadline - time.monotonic(), 0.0))
+            except BaseException as e:
+                stop = e
+    return stop
+
+
+def _run_batch(run, n, m, N, workers, out, status, done, finish):
+    """simulate_batch's runs, ``run(k, W)`` for k < N, on ``workers`` threads (the compiled
+    loop releases the GIL), each taking its runs in order from a shared counter with scratch
+    arrays W of its own. The caller's thread waits in Python, so Ctrl-C (or the CLI's
+    SIGTERM / SIGHUP) is seen at once: no run starts after it, the runs under way get
+    Simulator.LAW_GRACE_S to end (a compiled law that never returns is left running in its
+    thread, which is a daemon), and the interrupt goes on carrying ``.result``: simulate_batch's
+    dict of what was run, the other runs NaN with status NOT_RUN and 0 ticks."""
+    cancel, lock, nxt, errors = threading.Event(), threading.Lock(), [0], []
+    ended = [threading.Event() for _ in range(workers)]
+
+    def work(i):
+        try:
+            W = sk.work(n, m)
+            while not cancel.is_set():
+                with lock:
+                    k = nxt[0]
+                    nxt[0] += 1
+                if k >= N:
+                    break
+                run(k, W)
+        except BaseException as e:      # (raised in the caller's thread, below)
+            errors.append(e)
+            cancel.set()
+        finally:
+            ended[i].set()
+    stop = None
+    try:
+        with signals_held():            # (a signal meanwhile: raised just after, caught below)
+            for i in range(workers):
+                threading.Thread(target=work, args=(i,), daemon=True,
+                                 name=f"pumasim batch {i}").start()
+        for ev in ended:                # (Events: a Thread.join cut by Ctrl-C marks it ended)
+            while not ev.wait(0.05):
+                pass
+    except BaseException as e:          # Ctrl-C, a signal's exception
+        stop = e
+    if stop is None:
+        if errors:
+            raise errors[0]
+        return
+    cancel.set()
+    stop = _wait_grace(ended, Simulator.LAW_GRACE_S, stop)
+    part = None
+    try:
+        with signals_held():            # (a signal meanwhile: raised at the end, below)
+            stuck = sum(not ev.is_set() for ev in ended)
+            st = status.copy()          # (a run left running writes into the originals)
+            part = {k: v.copy() for k, v in out.items()}
+            for a in part.values():
+                if a.ndim > 1:
+                    a[st == NOT_RUN] = np.nan
+            part = finish(part)
+            part["status"], part["ticks"] = st, np.where(st == NOT_RUN, 0, done)
+            note = (f"simulate_batch: {stuck} run(s) did not end within "
+                    f"{Simulator.LAW_GRACE_S:g} s of the interrupt (a long run, or a compiled "
+                    f"law that never returns?); their threads run on, a core busy each, "
+                    f"until the run ends (a law's endless loop: until Python exits)")
+            with contextlib.suppress(AttributeError):
+                stop.result = part
+                if stuck:
+                    stop.add_note(note)
+    except BaseException as e:          # (a second Ctrl-C: it goes on, with the result)
+        if part is not None:
+            with contextlib.suppress(AttributeError):
+                e.result = part
+        raise
+    raise stop

@@ -348,7 +348,9 @@ class Derivation:
         return out
 
     def numeric(self, what):
-        """``what`` as a NumPy function f(q) (f(q, dq) for C and B), parameters substituted."""
+        """``what`` as a NumPy function f(q) (f(q, dq) for C and B), parameters substituted,
+        shaped as the Robot's functions give it: a column (x as F, G, B) as a vector (m,), a
+        matrix as a matrix; q of shape (..., n) gives (..., shape) (a batch, row by row)."""
         key = canonical(what, self)
         cache = self.__dict__.setdefault("_numeric", {})
         if key not in cache:
@@ -360,13 +362,34 @@ class Derivation:
         if isinstance(expr, list):
             raise ValueError("numeric() takes one matrix; ask for T01, T12, ...")
         expr = expr.subs(self.params)
-        args = self.q + self.dq if canonical(what, self) in ("C", "B") else self.q
-        f = sp.lambdify(args, expr, "numpy")
-        shape = expr.shape
+        key = canonical(what, self)
+        rates = key in ("C", "B")
+        f = sp.lambdify(self.q + self.dq if rates else self.q, expr, "numpy")
+        column = key in ("F", "G", "B")         # (vectors, as the Robot's give them)
+        shape = expr.shape[:1] if column else expr.shape
+        n = len(self.q)
+
+        def vec(name, v):
+            a = np.asarray(v, float)
+            if a.ndim == 0 or a.shape[-1] != n:
+                raise ValueError(f"numeric({what!r}): {name} must have shape (..., {n}) (one "
+                                 f"value a joint), got shape {a.shape}")
+            return a
 
         def fn(q, dq=None):
-            vals = list(np.asarray(q, float)) + ([] if dq is None else list(np.asarray(dq, float)))
-            return np.asarray(f(*vals), float).reshape(shape)
+            Q = vec("q", q)
+            if rates and dq is None:
+                raise ValueError(f"numeric({what!r}) is a function of q and dq: give both")
+            D = vec("dq", dq) if rates else np.zeros(Q.shape)
+            if rates and D.shape != Q.shape:
+                raise ValueError(f"numeric({what!r}): q and dq must have the same shape, got "
+                                 f"{Q.shape} and {D.shape}")
+            Q2, D2 = Q.reshape(-1, n), D.reshape(-1, n)
+            out = [np.asarray(f(*(list(a) + (list(b) if rates else []))), float).reshape(shape)
+                   for a, b in zip(Q2, D2)]
+            if not out:                         # (an empty batch)
+                return np.empty(Q.shape[:-1] + shape)
+            return np.stack(out).reshape(Q.shape[:-1] + shape)
         return fn
 
     def _items(self, what):

@@ -86,9 +86,14 @@ def to_urdf(robot, name=None, z_up=True) -> str:
     name = md.name if name is None else str(name)
     R = down_rotation(md.gravity) if z_up else np.eye(3)
     comment = f"pumasim model {md.name}".replace("--", "- -")     # (no "--" in a comment)
+    g = float(np.linalg.norm(md.gravity))
+    # (URDF has no gravity: its consumers take 9.81 m/s^2, so another magnitude is said)
+    other = "" if abs(g - 9.81) < 1e-9 else \
+        (f"; URDF has no gravity field and its consumers take 9.81 m/s^2: set theirs to "
+         f"{g!r} m/s^2 (Pinocchio: model.gravity.linear)")
     out = ['<?xml version="1.0"?>',
            f'<!-- {comment}: modified-DH chain exported by pumasim; gravity in the base '
-           f'frame = {md.gravity.tolist()} m/s^2 -->',
+           f'frame = {md.gravity.tolist()} m/s^2{other} -->',
            f'<robot name={quoteattr(name)}>']
     if not np.array_equal(R, np.eye(3)):
         T = np.eye(4)
