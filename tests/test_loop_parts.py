@@ -35,7 +35,7 @@ def test_the_loop_looks_its_parts_up_once():
     sim = Simulator("puma3")
     sim.set_mode("proj2")
     sim.run(0.01)
-    fns = servostate.loop_functions()
+    fns = servostate.loop_functions(None, sim.closed_form())
     got = servostate._PARTS[fns]
     assert [p.fn for p in got] == list(fns) and all(p.address > 0 for p in got)
     q0, dq0, t0 = sim.q.copy(), sim.dq.copy(), sim.t

@@ -114,7 +114,8 @@ def test_a_start_announces_only_what_it_compiles(monkeypatch, tmp_path):
     sim.load_controller(law, compile=True)
     sim.set_mode("proj2")
     sim.run(0.004)
-    parts = servostate._PARTS[servostate.loop_functions(sim.compiled_laws["proj2"].fn)]
+    parts = servostate._PARTS[servostate.loop_functions(sim.compiled_laws["proj2"].fn,
+                                                        sim.closed_form())]
     assert parts[1].fn is sk.state_part and parts[2].fn is not sk.control
     r = pumasim.robot("puma3")
     buf = _fresh(monkeypatch, {sk.run_ticks, sk.physics_tick, kn.b_xj})

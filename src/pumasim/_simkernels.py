@@ -89,10 +89,15 @@ def work(n, m):
 
 
 @njit(**_INL)
-def _dyn(K, q, dq, W, kin):
+def _dyn(K, q, dq, W, kin, dyn, closed):
     """A and h = B + G at (q, dq) into W's A and h. kin: compute the kinematics at q (T, S6,
-    Iw of W) first; False when W holds them already."""
+    Iw of W) first; False when W holds them already. closed: call the model's closed-form
+    dynamics ``dyn`` (pumasim._closedform) instead, which needs no kinematics (and leaves
+    W's untouched)."""
     T, S6, Iw, Ic, A, h, f = W[0], W[1], W[2], W[3], W[4], W[5], W[8]
+    if closed:
+        dyn(q, dq, A, h, W[10])     # (G into rhs, which _accel then overwrites)
+        return
     n = q.shape[0]
     if kin:
         chain(K, q, T)
@@ -102,11 +107,12 @@ def _dyn(K, q, dq, W, kin):
 
 
 @njit(**_INL)
-def _accel(K, q, dq, tau, fr, friction, locked, pushdir, W, kin, out):
-    """ddq for the tick's dynamics, with locked joints held at ddq = 0 (kin: as _dyn)."""
+def _accel(K, q, dq, tau, fr, friction, locked, pushdir, W, kin, out, dyn, closed):
+    """ddq for the tick's dynamics, with locked joints held at ddq = 0 (kin, dyn, closed:
+    as _dyn)."""
     A, h, rhs, L = W[4], W[5], W[10], W[11]
     n = q.shape[0]
-    _dyn(K, q, dq, W, kin)
+    _dyn(K, q, dq, W, kin, dyn, closed)
     visc, coul = fr[0], fr[1]
     for j in range(n):
         f = 0.0
@@ -130,15 +136,18 @@ def _accel(K, q, dq, tau, fr, friction, locked, pushdir, W, kin, out):
 
 
 @njit(**_PART)
-def physics_tick(Kp, Pp, q, dq, tau, fresh, Wp):
+def physics_tick(Kp, Pp, q, dq, tau, fresh, Wp, dyn):
     """Advance (q, dq) in place by one tick (torque tau) of the physics record P (Physics);
     Kp, Pp, Wp point (:func:`_ref`) to the model, P and W = work(n, m). fresh: W's T, S6
     and Iw hold the kinematics at q already (the built-in law computed them this tick), so
     the first evaluation at q skips them (one of the tick's five: about a tenth of it).
+    dyn: the model's closed-form dynamics (pumasim._closedform), called in place of the
+    kinematics, CRBA and RNEA when P.flags[5] (a stand-in, never called, without).
     Returns OK or DIVERGED."""
     K, P, W = _deref(Kp), _deref(Pp), _deref(Wp)
     fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
     dt, nsub, dq_bound, friction, stops = P.dt, P.nsub, P.dq_bound, P.flags[0], P.flags[2]
+    closed = P.flags[5]
     n = q.shape[0]
     A, h = W[4], W[5]
     locked, pushdir, V = W[12], W[13], W[14]
@@ -160,10 +169,10 @@ def physics_tick(Kp, Pp, q, dq, tau, fresh, Wp):
                 break
             for j in range(n):
                 dql[j] = 0.0 if locked[j] else dq[j]
-            _accel(K, q, dql, tau, fr, True, locked, pushdir, W, not fresh, dd)
+            _accel(K, q, dql, tau, fr, True, locked, pushdir, W, not fresh, dd, dyn, closed)
             fresh = True                  # (the kinematics at q are in W now)
             # _accel overwrote A's locked rows: rebuild A and h for the holding torques
-            _dyn(K, q, dql, W, False)
+            _dyn(K, q, dql, W, False, dyn, closed)
             worst = -1
             wval = 1.0
             for j in range(n):
@@ -203,7 +212,7 @@ def physics_tick(Kp, Pp, q, dq, tau, fresh, Wp):
             for j in range(n):
                 kq[st, j] = vt[j]
             _accel(K, qt, vt, tau, fr, friction, locked, pushdir, W,
-                   not (fresh and sub == 0 and st == 0), kv[st])
+                   not (fresh and sub == 0 and st == 0), kv[st], dyn, closed)
         for j in range(n):
             q[j] += h_ / 6.0 * (kq[0, j] + 2 * kq[1, j] + 2 * kq[2, j] + kq[3, j])
             dq[j] += h_ / 6.0 * (kv[0, j] + 2 * kv[1, j] + 2 * kv[2, j] + kv[3, j])
@@ -545,7 +554,8 @@ class Physics(NamedTuple):
     tau_max: np.ndarray         # (n,) N m
     jl: np.ndarray              # (2,) joint-limit potential q0, kj
     spring: np.ndarray          # (8,) body, point (3), dest (3), springk
-    flags: np.ndarray           # (5,) bool: friction, torque limits, stops, jlimit, spring
+    flags: np.ndarray           # (6,) bool: friction, torque limits, stops, jlimit, spring,
+    #                             closed-form dynamics (fns' "dyn", pumasim._closedform)
     dt: float
     nsub: int
     dq_bound: float
@@ -608,13 +618,14 @@ def run_ticks(K, P, L, fns, SP, q, dq, t0, every, R, W):
     (status, ticks done, records written); status LAW_FAILED + the law's code when a compiled
     user law failed at the tick returned.
 
-    fns = (the user's law, state_part, control, physics_tick) as first-class functions
+    fns = (the user's law, state_part, control, physics_tick, the model's closed-form
+    dynamics (P.flags[5]; a stand-in without)) as first-class functions
     (pumasim.servostate.loop_functions), given the records by pointers (:func:`_ref`):
     called through their addresses, they are compiled (and cached) on their own, and this
     loop does not carry a copy of them. Compiled with them as ordinary calls, it
     re-optimised and re-emitted all their code (2.3 of its 3.2 CPU-s to compile), and a run
     with a built-in law had to compile the servo state too."""
-    law_fn, state_fn, control_fn, physics_fn = fns
+    law_fn, state_fn, control_fn, physics_fn, dyn_fn = fns
     Kp, Pp, Lp, SPp, Wp = _ref(K), _ref(P), _ref(L), _ref(SP), _ref(W)
     n = q.shape[0]
     nt = SP.q.shape[0]
@@ -648,7 +659,7 @@ def run_ticks(K, P, L, fns, SP, q, dq, t0, every, R, W):
             ext[j] = tau[j]
         if spr:
             spring_torque(K, q, int(P.spring[0]), P.spring, ext, W[0])
-        st = physics_fn(Kp, Pp, q, dq, ext, fresh, Wp)
+        st = physics_fn(Kp, Pp, q, dq, ext, fresh, Wp, dyn_fn)
         if st != OK:
             return DIVERGED, k + 1, rec
     return OK, nt, rec
@@ -733,11 +744,12 @@ def state_part(Kp, Lp, q, dq, t, mode_time, SPp, k, Wp):
 
 
 @njit(**_RAW)
-def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
+def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W, dyn):
     """The rest of tick k after a Python law returned ``tau`` for the state in L.state: the
     joint-limit potential and torque limits, row k of the recording, the drag spring and the
     physics, then the state of tick k + 1 into L.state (one compiled call a tick). Returns OK,
-    TAU_NONFINITE (row k recorded, no physics) or DIVERGED (after the physics)."""
+    TAU_NONFINITE (row k recorded, no physics) or DIVERGED (after the physics). dyn: the
+    closed-form dynamics (as run_ticks' fns)."""
     n = q.shape[0]
     m = R.x.shape[1]
     fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
@@ -753,7 +765,7 @@ def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
         ext[j] = tau[j]
     if flags[4]:
         spring_torque(K, q, int(P.spring[0]), P.spring, ext, W[0])
-    st = physics_tick(_ref(K), _ref(P), q, dq, ext, False, _ref(W))
+    st = physics_tick(_ref(K), _ref(P), q, dq, ext, False, _ref(W), dyn)
     if st != OK:
         return DIVERGED
     if k + 1 < SP.q.shape[0]:

@@ -135,8 +135,13 @@ def announce(parallel=1, stream=None, groups=None, kernels=None):
         if not share:                  # a kernel of no group: count its groups whole
             share = dict.fromkeys(groups, 1.0)
     n = max(1.0, estimate(list(share), parallel, share))
-    line = (f"pumasim: compiling pumasim's kernels once, about {n:.0f} s "
-            f"(numba, cached in {cache_dir()})")
+    return say(f"compiling pumasim's kernels once, about {n:.0f} s "
+               f"(numba, cached in {cache_dir()})", stream)
+
+
+def say(text, stream=None):
+    """Print "pumasim: ``text``" on one line of stderr (or ``stream``); returns the line."""
+    line = f"pumasim: {text}"
     stream = sys.stderr if stream is None else stream
     try:                    # (tqdm's write: a progress bar on the stream is cleared first)
         from tqdm import tqdm

@@ -85,7 +85,7 @@ def loop():
     sim, args, sigs = _setup()
     fns = servostate.loop_functions()
     for name, fn in zip(servostate.LOOP_FUNCTIONS, fns):
-        if name in ("law", "state"):
+        if name in ("law", "state", "dyn"):
             fn.get_compile_result(sigs[name])
     servostate.compile_loop(args)
 

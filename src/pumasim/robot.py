@@ -569,3 +569,18 @@ def robot(name: str = "puma3", orientation: str = "quaternion") -> Robot:
         if name in _user_robots:
             return _user_robots[name]
         raise
+
+
+def axis_signs(r):
+    """For a planar arm (every joint axis parallel; :class:`Robot` ``r``): per body j the
+    signs s_i (i <= j) with z_i = s_i z_j; else None. Tested numerically at 4 postures."""
+    rng = np.random.default_rng(7)
+    Z = None
+    for q in [np.zeros(r.dof)] + list(rng.uniform(-3, 3, (3, r.dof))):
+        F = r.joint_frames(q)[:-1, :3, 2]
+        z = F[0]
+        if not np.allclose(np.abs(F @ z), 1.0, atol=1e-9):
+            return None
+        Z = F if Z is None else Z
+    dots = np.rint(Z @ Z.T)
+    return [[int(dots[i, j]) for i in range(r.dof)] for j in range(r.dof)]

@@ -317,6 +317,10 @@ def _no_control(Kp, Lp, SPp, k, q, dq, tau, xout, dxout, smin_out, Wp):
     return None
 
 
+def _no_dyn(q, dq, A, h, G):
+    return None
+
+
 _PLACEHOLDERS = {}
 
 
@@ -337,14 +341,24 @@ def builtin_law():
     return _placeholder(_no_law, LAW_SIG)
 
 
-def loop_functions(law=None):
+def loop_functions(law=None, dyn=None):
     """run_ticks' first-class functions (its ``fns``, in the order of LOOP_FUNCTIONS): the
-    user's compiled law, the servo state, the built-in control, the physics. ``law=None``:
-    a built-in law runs (the user law and the servo state are stand-ins); otherwise ``law``
-    runs (the control is)."""
+    user's compiled law, the servo state, the built-in control, the physics, the model's
+    closed-form dynamics. ``law=None``: a built-in law runs (the user law and the servo
+    state are stand-ins); otherwise ``law`` runs (the control is). ``dyn``: the robot's
+    closed-form dynamics (pumasim._closedform.closed_form; the physics record's flags[5]
+    says whether it is called), None: a stand-in."""
+    dyn = closed_form_part(dyn)
     if law is None:
-        return (builtin_law(), _placeholder(_no_state), sk.control, sk.physics_tick)
-    return (law, sk.state_part, _placeholder(_no_control), sk.physics_tick)
+        return (builtin_law(), _placeholder(_no_state), sk.control, sk.physics_tick, dyn)
+    return (law, sk.state_part, _placeholder(_no_control), sk.physics_tick, dyn)
+
+
+def closed_form_part(dyn):
+    """``dyn`` (a robot's closed-form dynamics, or None for its stand-in) as the loop's
+    "dyn" function."""
+    from ._closedform import signature
+    return _placeholder(_no_dyn, signature()) if dyn is None else dyn
 
 
 def loop_signatures(K, P, L, SP, q, W):
@@ -358,11 +372,14 @@ def loop_signatures(K, P, L, SP, q, W):
     b1, f8, i8 = types.boolean, types.float64, types.int64
     pK, pP, pL, pSP, pW = (types.CPointer(typeof(r)) for r in (K, P, L, SP, W))
     tq = typeof(q)
+    from ._closedform import signature
+    dyn = signature()
     return {"law": LAW_SIG,
             "state": b1(pK, pL, tq, tq, f8, f8, pSP, i8, pW),
             "control": types.none(pK, pL, pSP, i8, tq, tq, row(W[22]), row(W[23]),
                                   row(W[23]), typeof(W[24]), pW),
-            "physics": i8(pK, pP, tq, tq, row(W[22]), b1, pW)}
+            "physics": i8(pK, pP, tq, tq, row(W[22]), b1, pW, types.FunctionType(dyn)),
+            "dyn": dyn}
 
 
 def loop_type(K, P, L, SP, q, W):
@@ -373,7 +390,7 @@ def loop_type(K, P, L, SP, q, W):
         return types.Tuple(tuple(types.FunctionType(sigs[f]) for f in LOOP_FUNCTIONS))
 
 
-LOOP_FUNCTIONS = ("law", "state", "control", "physics")       # the order of ``fns``
+LOOP_FUNCTIONS = ("law", "state", "control", "physics", "dyn")    # the order of ``fns``
 
 
 _ENTRIES = {}
@@ -513,9 +530,22 @@ def fill_state(K, L, q, dq, t, mode_time, SP, k, W):
     return entry(sk.servo_state, (K, L, q, dq, t, mode_time, SP, k, W))
 
 
-def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
-    """``_simkernels.python_tick``: the rest of a Python law's tick (one compiled call)."""
-    return entry(sk.python_tick, (K, P, L, SP, k, q, dq, t, tau, R, W))
+def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W, dyn=None):
+    """``_simkernels.python_tick``: the rest of a Python law's tick (one compiled call).
+    ``dyn``: the robot's closed-form dynamics, or None (as :func:`loop_functions`)."""
+    part = _PARTS.get(dyn)
+    if part is None:
+        from ._closedform import signature
+        with interrupts_when_safe():
+            part = _PARTS[dyn] = _Part(closed_form_part(dyn), signature())
+    return entry(sk.python_tick, (K, P, L, SP, k, q, dq, t, tau, R, W, part), 11, _dyn_type)
+
+
+def _dyn_type():
+    from numba import types
+
+    from ._closedform import signature
+    return types.FunctionType(signature())
 
 
 class PythonLawLayout:

@@ -41,7 +41,7 @@ from .recording import (RECORD_FIELDS, RECORD_LAYOUT, Recording, SaveError, is_n
                         row_width)
 from .ik import UnreachableError
 from .robot import InputError, Robot, check_vec, robot as get_robot
-from .checks import VALUE_MAX, as_float, unwrap_scalar
+from .checks import VALUE_MAX, InputTypeError, as_float, short_repr as _short, unwrap_scalar
 from .trajectory import LSPB, TIME_MAX, Circle, ConstantRate, Cubic, min_duration
 from ._signals import first_call_safe, signals_held
 
@@ -1310,6 +1310,9 @@ class Simulator:
         every law in Python."""
         if compile not in ("auto", True, False):
             raise InputError(f"compile must be 'auto', True or False, got {compile!r}")
+        if not isinstance(path, (str, os.PathLike)):
+            raise InputTypeError(f"load_controller takes the path of a Python file of laws "
+                                 f"(def MODE(state): return tau), got {_short(path)}")
         path = Path(path)
         if not path.exists():
             raise InputError(f"no controller file {str(path)!r}")
@@ -1488,6 +1491,12 @@ class Simulator:
                         self.kv_null, self.kp_null])
         return obst, line, lim
 
+    def closed_form(self):
+        """The robot's closed-form dynamics, which the physics calls in place of the general
+        kernels (pumasim._closedform: planar arms), or None."""
+        from ._closedform import closed_form
+        return closed_form(self.robot)
+
     def physics_record(self):
         """The compiled loop's Physics record, from the (validated) settings."""
         spring = np.zeros(8)
@@ -1495,7 +1504,8 @@ class Simulator:
             b, pt, dest, k = self.spring
             spring = np.r_[b, pt, dest, k].astype(float)
         flags = np.array([self.friction, self.torque_limits, self.joint_stops,
-                          self.joint_limit_potential, self.spring is not None], np.bool_)
+                          self.joint_limit_potential, self.spring is not None,
+                          self.closed_form() is not None], np.bool_)
         def f(a, dtype):          # one type for the compiled loop: writable, contiguous
             return np.array(a, dtype)
         return sk.Physics(f(self.viscous, float), f(self.coulomb, float), f(self.static, float),
@@ -1607,7 +1617,8 @@ class Simulator:
             announce(groups=("python",), kernels=(sk.python_tick, sk.servo_state,
                                                   sk.physics_tick))
         else:
-            announce_loop(loop_functions(compiled.fn if compiled else None))
+            announce_loop(loop_functions(compiled.fn if compiled else None,
+                                         self.closed_form()))
         chunks, err, stop, stream = [], None, None, None
         bar = None
         done = 0
@@ -1804,7 +1815,8 @@ class Simulator:
             return self._run_python(nt, sp, every, k0, P, commit)
         q, dq = self.q.copy(), self.dq.copy()
         # record indexes are aligned to the global tick count
-        args = (r.kernel_model, P, L, loop_functions(compiled.fn if compiled else None),
+        args = (r.kernel_model, P, L, loop_functions(compiled.fn if compiled else None,
+                                                     self.closed_form()),
                 _setpoints(sp, sp_end), q, dq, float(self.t), 1,
                 sk.Record(*self._scratch_rec(nt)), self.work_arrays())
         prepare_loop(*args)         # a first compile (outside the hold: Ctrl-C stays prompt)
@@ -1975,6 +1987,7 @@ class Simulator:
         S = self._empty_rec(nt)
         R = sk.Record(*(S[f] for f in RECORD_FIELDS))
         K, W = r.kernel_model, self.work_arrays()
+        dyn = self.closed_form()
         t0, dt = self.t, self.dt
         fill_state(K, L, self._q, self._dq, float(t0), float(t0 - self._mode_t0), SP, 0, W)
         constants = self.state_constants()
@@ -2003,7 +2016,7 @@ class Simulator:
                     keep(part(k), k)
                     return self._run_chunk(nt - k, commit)
                 code = python_tick(K, P, L, SP, k, self._q, self._dq, float(self._t),
-                                   np.ascontiguousarray(tau), R, W)
+                                   np.ascontiguousarray(tau), R, W, dyn)
                 if code == sk.TAU_NONFINITE:       # (refused before its row, as compiled)
                     keep(part(k), k)
                     return sk.DIVERGED
@@ -2242,7 +2255,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     done = np.zeros(N, np.int64)
     K, P = r.kernel_model, sim.physics_record()
     SP = _setpoints(sp, sp_end)
-    law = loop_functions(None if compiled is None else compiled.fn)
+    law = loop_functions(None if compiled is None else compiled.fn, sim.closed_form())
 
     def args_of(k, W):
         q, dq = Q0[k].copy(), DQ0[k].copy()

@@ -464,18 +464,8 @@ def _latex_label(k):
 
 def _axis_signs(model):
     """For a planar arm: per body j the signs s_i (i <= j) with z_i = s_i z_j; else None."""
-    from .robot import Robot
-    r = Robot(model)
-    rng = np.random.default_rng(7)
-    Z = None
-    for q in [np.zeros(model.dof)] + list(rng.uniform(-3, 3, (3, model.dof))):
-        F = r.joint_frames(q)[:-1, :3, 2]
-        z = F[0]
-        if not np.allclose(np.abs(F @ z), 1.0, atol=1e-9):
-            return None
-        Z = F if Z is None else Z
-    dots = np.rint(Z @ Z.T)
-    return [[int(dots[i, j]) for i in range(model.dof)] for j in range(model.dof)]
+    from .robot import Robot, axis_signs
+    return axis_signs(Robot(model))
 
 
 @functools.lru_cache(maxsize=32)

@@ -1,0 +1,185 @@
+"""The closed-form dynamics of planar arms (pumasim._closedform): generated from the symbolic
+derivation, checked against the general kernels, used by the servo loop's physics."""
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import pumasim
+from pumasim import _closedform as cf
+from pumasim.model import Model
+from pumasim.robot import Robot, robot
+
+def planar_arm():
+    """A planar arm with what the course's lacks: joint offsets, d offsets, a flipped axis
+    (alpha = pi), COMs off the link axes, motor inertia and gravity with a part along the
+    joint axes."""
+    L = [dict(alpha=0, a=0, d=0, theta=0.3, mass=2.0, com=[0.2, 0.03, 0.01],
+              inertia=[0.03, 0.04, 0.05], motor_inertia=0.4),
+         dict(alpha=0, a=0.5, d=0.1, theta=-0.2, mass=1.5, com=[0.25, -0.02, 0.0],
+              inertia=[0.02, 0.02, 0.03], motor_inertia=0.2),
+         dict(alpha=np.pi, a=0.4, d=0, theta=0, mass=0.7, com=[0.1, 0.0, 0.05],
+              inertia=[0.002, 0.003, 0.004])]
+    return Robot(Model.from_dh(L, name="planar_offsets", gravity=(0.0, -9.81, -2.0),
+                               opspace="position", position_axes=["x", "y"]))
+
+
+def _states(n, k=20, seed=3):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-np.pi, np.pi, (k, n)), rng.uniform(-4, 4, (k, n))
+
+
+def _eval(fn, q, dq):
+    n = q.shape[0]
+    A, h, G = np.full((n, n), np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    fn(q, dq, A, h, G)
+    return A, h, G
+
+
+@pytest.mark.parametrize("name", ["puma3", "rrr", "planar_arm"])
+def test_closed_form_equals_general_kernels(name):
+    r = planar_arm() if name == "planar_arm" else robot(name)
+    fn = cf.closed_form(r)
+    assert fn is not None, cf.why_not(r)
+    Q, DQ = _states(r.dof)
+    for q, dq in zip(Q, DQ):
+        A, h, G = _eval(fn, q, dq)
+        np.testing.assert_allclose(A, r.mass_matrix(q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(G, r.gravity(q), rtol=0, atol=1e-11)
+        np.testing.assert_allclose(h, r.bias(q, dq) + r.gravity(q), rtol=0, atol=1e-11)
+        assert np.array_equal(A, A.T)
+
+
+def test_not_planar_runs_the_general_kernels():
+    r = robot("puma560")
+    assert cf.closed_form(r) is None
+    assert "planar" in cf.why_not(r)
+
+
+def _runs(monkeypatch, tmp_path, on, name="puma3", **kw):
+    """proj2 (friction, torque limits, joint stops: the stiction and stop paths), a Python
+    law and a batch, with the closed form on or off."""
+    monkeypatch.setenv("PUMASIM_CLOSED_FORM", "1" if on else "0")
+    out = {}
+    sim = pumasim.Simulator(name, friction=True, torque_limits=True, **kw)
+    assert (sim.closed_form() is not None) == on
+    assert bool(sim.physics_record().flags[5]) == on
+    sim.set_mode("proj2")
+    out["proj2"] = sim.run(2.0).q
+    sim.set_mode("float")
+    out["float"] = sim.run(1.0).q                     # falls, sticks, hits the stops
+    law = tmp_path / "pd.py"
+    law.write_text("def jhold(s):\n    return s.G - 20.0 * (s.q - s.qd) - 4.0 * s.dq\n")
+    sim = pumasim.Simulator(name, friction=True)
+    sim.load_controller(law, compile=False)
+    sim.set_mode("jhold")
+    out["python"] = sim.run(0.5).q
+    rng = np.random.default_rng(1)
+    kp = np.array([400.0, 400.0, 40.0]) * rng.uniform(0.5, 1.5, (6, 3))
+    out["batch"] = pumasim.simulate_batch(name, "proj2", duration=1.0, kp=kp,
+                                          kv=np.sqrt(kp), friction=True,
+                                          torque_limits=True)["q"]
+    return out
+
+
+def test_the_physics_with_the_closed_form_equals_the_general_kernels(monkeypatch, tmp_path):
+    """The servo loop's physics (compiled loop, Python-law tick, batch) calls the closed form
+    for puma3: the same motion as the general kernels, to rounding."""
+    on, off = _runs(monkeypatch, tmp_path, True), _runs(monkeypatch, tmp_path, False)
+    for k in on:
+        assert on[k].shape == off[k].shape
+        np.testing.assert_allclose(on[k], off[k], rtol=0, atol=1e-9, err_msg=k)
+
+
+def test_not_planar_runs_the_general_kernels_without_sympy(tmp_path):
+    """puma560 has no closed form (and does not import sympy to find out); a second process
+    loads puma3's from the cache (no sympy either) and gets the same numbers."""
+    code = textwrap.dedent("""
+        import sys, numpy as np, pumasim
+        from pumasim import _closedform as cf
+        r6 = pumasim.robot("puma560")
+        sim = pumasim.Simulator("puma560")
+        sim.set_mode("float"); sim.run(0.01)
+        assert cf.closed_form(r6) is None and "planar" in cf.why_not(r6)
+        fn = cf.closed_form(pumasim.robot("puma3"))
+        A, h, G = np.empty((3, 3)), np.empty(3), np.empty(3)
+        fn(np.array([0.1, 0.2, 0.3]), np.array([1.0, -1.0, 0.5]), A, h, G)
+        print("sympy" in sys.modules, repr(float(A[0, 1])), repr(float(h[2])))
+    """)
+    r = robot("puma3")
+    fn = cf.closed_form(r)
+    A, h, G = _eval(fn, np.array([0.1, 0.2, 0.3]), np.array([1.0, -1.0, 0.5]))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, env=dict(os.environ))
+    assert out.returncode == 0, out.stderr
+    imported, a01, h2 = out.stdout.split()
+    assert imported == "False"
+    assert float(a01) == A[0, 1] and float(h2) == h[2]
+    assert "deriving" not in out.stderr
+
+
+@pytest.fixture
+def fresh_cache(monkeypatch, tmp_path):
+    """closed_form with an empty cache folder and nothing loaded in this process."""
+    monkeypatch.setattr(cf, "_LOADED", {})
+    monkeypatch.setattr(cf, "_WHY", {})
+    monkeypatch.setattr(cf, "cache_dir", lambda: tmp_path / "cf")
+    return tmp_path / "cf"
+
+
+def test_generated_once_and_kept(fresh_cache, capsys):
+    r = planar_arm()
+    fn = cf.closed_form(r)
+    assert fn is not None
+    assert "deriving the closed-form dynamics of planar_offsets once" in capsys.readouterr().err
+    files = list(fresh_cache.glob("dyn_*.py"))
+    assert len(files) == 1 and "def dynamics(q, dq, A, h, G):" in files[0].read_text()
+    assert cf.closed_form(r) is fn                    # (in this process: kept)
+
+
+def test_a_wrong_closed_form_is_refused(fresh_cache, monkeypatch):
+    """Code that disagrees with the general kernels is never used: a run gets the general
+    kernels, and why_not says by how much it differed."""
+    r = robot("puma3")
+    good = cf.source(r.model)
+    bad = good.replace("    A[0, 0] = ", "    A[0, 0] = 1e-6 + ", 1)
+    assert bad != good
+    monkeypatch.setattr(cf, "source", lambda model: bad)
+    assert cf.closed_form(r) is None
+    why = cf.why_not(r)
+    assert "differs from the general kernels by" in why
+    # kept as refused: the next process does not derive it again
+    monkeypatch.setattr(cf, "_LOADED", {})
+    monkeypatch.setattr(cf, "source", lambda model: pytest.fail("derived again"))
+    assert cf.closed_form(r) is None and cf.why_not(r) == why
+    sim = pumasim.Simulator("puma3")
+    assert sim.closed_form() is None and not sim.physics_record().flags[5]
+    sim.set_mode("proj2")
+    assert sim.run(0.1).status == "ok"
+
+
+def test_a_damaged_cached_source_is_generated_again(fresh_cache):
+    r = robot("puma3")
+    k = cf.key(r.kernel_model)
+    fresh_cache.mkdir(parents=True)
+    (fresh_cache / f"dyn_{k}.py").write_text("def dynamics(q, dq, A, h, G):\n    A[0, 0] = ")
+    fn = cf.closed_form(r)
+    assert fn is not None, cf.why_not(r)
+    assert "A[2, 2]" in (fresh_cache / f"dyn_{k}.py").read_text()
+
+
+def test_an_unwritable_cache_still_runs_the_closed_form(fresh_cache, monkeypatch, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setattr(cf, "cache_dir", lambda: blocker / "cf")
+    r = robot("rrr")
+    assert cf.closed_form(r) is not None, cf.why_not(r)
+
+
+def test_switched_off(monkeypatch):
+    monkeypatch.setenv("PUMASIM_CLOSED_FORM", "0")
+    r = robot("puma3")
+    assert cf.closed_form(r) is None and cf.why_not(r) == "PUMASIM_CLOSED_FORM=0"
