@@ -462,11 +462,13 @@ def case_sweep(B):
 
 # the machine's limit for a servo run-tick (puma3, proj2, RK4, one step per tick), counted:
 # the law (chain, geometric Jacobian, gravity RNEA, J^T F) about 350 floating-point
-# operations; each of the 4 RK4 stages chain + spatial inertias + CRBA + RNEA + a 3x3
-# Cholesky solve about 850; friction, limits and the update about 50: about 3,800 in all,
-# with sin/cos counted as 20. At 2 scalar operations a cycle (one FMA port busy, no SIMD
-# across runs) and this machine's 2 to 3 GHz: about 0.7 us a run-tick a core.
-LIMIT_FLOPS = 3800
+# operations; each of the 4 RK4 stages the closed-form dynamics of a planar arm
+# (pumasim._closedform: about 130 operations and 6 sines and cosines) + friction + a 3x3
+# Cholesky solve, about 330; friction, limits and the update about 50: about 1,700 in all,
+# with sin/cos, sqrt and a division counted as 20, 10 and 10. At 2 scalar operations a cycle
+# (one FMA port busy, no SIMD across runs) and this machine's 2 to 3 GHz: about 0.34 us a
+# run-tick a core. (With the general kernels in the stages, 850 each: about 3,800.)
+LIMIT_FLOPS = 1700
 LIMIT_FLOPS_PER_S = 2 * 2.5e9
 
 

@@ -590,3 +590,12 @@ def test_simulate_batch_settings_in_any_order():
     with pytest.raises(pumasim.InputError, match="raise kvnull first"):
         pumasim.simulate_batch("puma3", "njmove", 0.5, 0.2, 0.1,
                                settings={"kpnull": 60000, "kvnull": 20}, **kw)
+
+
+@pytest.mark.parametrize("bad", [{"jhold": print}, print, 3, None])
+def test_load_controller_takes_a_path(bad):
+    """Anything but a path is refused by name (a dict of laws gave pathlib's TypeError)."""
+    sim = pumasim.Simulator("puma3")
+    with pytest.raises(pumasim.InputError, match="path of a Python file of laws"):
+        sim.load_controller(bad)
+    assert sim.user_laws == {}
