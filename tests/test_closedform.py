@@ -3,7 +3,11 @@ derivation, checked against the general kernels, used by the servo loop's physic
 import os
 import subprocess
 import sys
+import tempfile
 import textwrap
+import threading
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -161,25 +165,93 @@ def test_a_wrong_closed_form_is_refused(fresh_cache, monkeypatch):
     assert sim.run(0.1).status == "ok"
 
 
-def test_a_damaged_cached_source_is_generated_again(fresh_cache):
-    r = robot("puma3")
+@pytest.mark.parametrize("damage", ["cut", "line", "garbage"])
+def test_a_damaged_kept_file_is_generated_again(fresh_cache, damage):
+    """A kept file that is not whole (cut anywhere, a line lost, garbage) is never trusted:
+    its seal (the sha256 of the rest) does not match, and the code is generated again."""
+    r = robot("rrr")
+    assert cf.closed_form(r) is not None
     k = cf.key(r.kernel_model)
-    fresh_cache.mkdir(parents=True)
-    (fresh_cache / f"dyn_{k}.py").write_text("def dynamics(q, dq, A, h, G):\n    A[0, 0] = ")
+    f = fresh_cache / f"dyn_{k}.py"
+    text = f.read_text()
+    lines = text.splitlines(keepends=True)
+    if damage == "cut":
+        f.write_text(text[:len(text) // 2])
+    elif damage == "line":                     # the last h[...] line gone, the seal kept
+        i = max(j for j, ln in enumerate(lines) if ln.lstrip().startswith("h["))
+        f.write_text("".join(lines[:i] + lines[i + 1:]))
+    else:
+        f.write_bytes(b"\xff\xfe garbage")
+    cf._LOADED.clear()
     fn = cf.closed_form(r)
     assert fn is not None, cf.why_not(r)
-    assert "A[2, 2]" in (fresh_cache / f"dyn_{k}.py").read_text()
+    assert f.read_text() == text                    # generated again, the same text
+    q, dq = np.array([0.3, -0.4, 0.5]), np.array([1.0, 2.0, -1.0])
+    A, h, G = _eval(fn, q, dq)
+    np.testing.assert_allclose(h, r.bias(q, dq) + r.gravity(q), rtol=0, atol=1e-11)
 
 
-def test_an_unwritable_cache_still_runs_the_closed_form(fresh_cache, monkeypatch, tmp_path):
+def test_an_unwritable_cache_still_runs_the_closed_form(fresh_cache, monkeypatch, tmp_path,
+                                                        capsys):
+    """A cache folder that cannot be written: the code is compiled in memory for this
+    process (said once), and nothing is left behind in the temporary folder."""
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     monkeypatch.setattr(cf, "cache_dir", lambda: blocker / "cf")
+    before = set(Path(tempfile.gettempdir()).glob("pumasim-closed-form-*"))
     r = robot("rrr")
     assert cf.closed_form(r) is not None, cf.why_not(r)
+    assert "this process only" in capsys.readouterr().err
+    assert set(Path(tempfile.gettempdir()).glob("pumasim-closed-form-*")) == before
 
 
-def test_switched_off(monkeypatch):
-    monkeypatch.setenv("PUMASIM_CLOSED_FORM", "0")
+def test_another_process_generating_is_waited_for(fresh_cache, monkeypatch):
+    """While another process holds the lock of a key, this one waits for its file instead
+    of deriving the same code at the same time."""
+    r = robot("rrr")
+    k = cf.key(r.kernel_model)
+    text = cf.source(r.model)
+    fresh_cache.mkdir(parents=True)
+    lock = fresh_cache / f"dyn_{k}.lock"
+    lock.write_text("")
+
+    def other():
+        time.sleep(0.3)
+        cf._write(fresh_cache / f"dyn_{k}.py", cf._sealed(text))
+        lock.unlink()
+    th = threading.Thread(target=other)
+    th.start()
+    monkeypatch.setattr(cf, "source", lambda model: pytest.fail("derived twice"))
+    try:
+        assert cf.closed_form(r) is not None, cf.why_not(r)
+    finally:
+        th.join()
+
+
+def test_nearly_parallel_axes_of_a_small_arm_are_refused(fresh_cache):
+    """alpha = 3.14159 (not pi) on a 4 cm arm: close enough to parallel for the planar
+    derivation, which then drops the tilt; the check (relative to the entries' size, however
+    small) refuses it, and the general kernels run."""
+    def link(**kw):
+        return dict(dict(alpha=0.0, a=0.04, d=0.0, theta=0.0, mass=0.0032,
+                         com=[0.02, 0.0, 0.012], inertia=[4e-7] * 3), **kw)
+    r = Robot(Model.from_dh([link(a=0.0), link(alpha=3.14159), link()], name="mini",
+                            opspace="position", position_axes=["x", "y"]))
+    assert cf.closed_form(r) is None
+    assert "differs from the general kernels" in cf.why_not(r)
+
+
+def test_more_joints_than_max_dof_run_the_general_kernels(monkeypatch):
+    links = [dict(alpha=0, a=0.0 if j == 0 else 0.3, d=0, theta=0, mass=1.0,
+                  com=[0.15, 0, 0], inertia=[0.001, 0.002, 0.002])
+             for j in range(cf.MAX_DOF + 1)]
+    r = Robot(Model.from_dh(links, name="long", opspace="position", position_axes=["x", "y"]))
+    monkeypatch.setattr(cf, "source", lambda model: pytest.fail("derived"))
+    assert cf.closed_form(r) is None and "derived for at most" in cf.why_not(r)
+
+
+@pytest.mark.parametrize("value", ["0", "off", "OFF", "False", " no "])
+def test_switched_off(monkeypatch, value):
+    monkeypatch.setenv("PUMASIM_CLOSED_FORM", value)
     r = robot("puma3")
     assert cf.closed_form(r) is None and cf.why_not(r) == "PUMASIM_CLOSED_FORM=0"

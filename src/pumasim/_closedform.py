@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 VERSION = 1               # of the generated code: part of the key
-TOLERANCE = 1e-10         # relative to the largest entry (A, B, G), at the checked states
+TOLERANCE = 1e-10         # relative to the entries' size (check), at the checked states
+MAX_DOF = 4               # sympy takes 21 s for 5 planar joints, 50 s for 6: no gain left
 _LOADED = {}              # key -> the compiled function, or None (not planar / refused)
 _WHY = {}                 # key -> why there is none
 _LOCK = threading.Lock()
@@ -47,7 +48,9 @@ def signature():
 
 
 def enabled():
-    return os.environ.get("PUMASIM_CLOSED_FORM", "1").strip() not in ("0", "false", "no", "off")
+    """False when ``PUMASIM_CLOSED_FORM`` is 0, false, no or off (any case)."""
+    v = os.environ.get("PUMASIM_CLOSED_FORM", "1").strip().lower()
+    return v not in ("0", "false", "no", "off")
 
 
 def key(K):
@@ -139,6 +142,8 @@ def _write(path, text):
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -149,50 +154,119 @@ def _write(path, text):
 
 
 REFUSED = "# refused: "     # the first line of a kept file whose code is not used
+_END = "# end "             # the last line of a kept file: the sha256 of the lines above
 
 
-def _generate(robot, path):
-    """Generate the code of ``robot`` into ``path`` (whole or not at all), checked against the
-    general kernels first: code that is refused is kept as one line saying why (so that sympy
-    runs once a model)."""
-    from ._warm import say
-    say(f"deriving the closed-form dynamics of {robot.model.name} once (sympy, a few seconds)")
-    text = source(robot.model)
-    if text is None:
-        text = REFUSED + "the symbolic derivation gives no dynamics for it\n"
-    else:
-        ns = {}
-        exec(compile(text, str(path), "exec"), ns)          # checked as plain Python
-        err = check(ns["dynamics"], robot)
-        if not err <= TOLERANCE:
-            text = (REFUSED + f"it differs from the general kernels by {err:.1e} (relative to "
-                    f"the largest entry), over {TOLERANCE:g}\n")
+def _sealed(text):
+    return f"{text}{_END}{hashlib.sha256(text.encode()).hexdigest()}\n"
+
+
+def _read_kept(path):
+    """The text of the kept file ``path`` without its seal, or None: no file, or one that is
+    not whole (its last line is not the sha256 of the rest)."""
     try:
-        _write(path, text)
-    except OSError:                  # no writable cache: a private folder, this process only
-        path = Path(tempfile.mkdtemp(prefix="pumasim-closed-form-")) / path.name
-        _write(path, text)
-    return path
+        data = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
+    body, sep, last = data.rstrip("\n").rpartition("\n" + _END)
+    if not sep or hashlib.sha256((body + "\n").encode()).hexdigest() != last.strip():
+        return None
+    return body + "\n"
 
 
-def _load(path, k):
-    """The compiled function of the kept file ``path``, or the reason it has none (a str)."""
+_SECONDS = {1: 1, 2: 1, 3: 4, 4: 8}         # sympy's time by joint count (2 cores, measured)
+
+
+def _generate(robot):
+    """The code of ``robot``, checked against the general kernels as plain Python; refused
+    code (or a derivation that failed) is one line saying why."""
+    from ._warm import say
+    say(f"deriving the closed-form dynamics of {robot.model.name} once (sympy, about "
+        f"{_SECONDS.get(robot.dof, 10)} s)")
+    try:
+        text = source(robot.model)
+    except Exception as e:                      # (kept: the next process does not retry)
+        return REFUSED + f"its derivation failed ({type(e).__name__}: {e})\n"
+    if text is None:
+        return REFUSED + "the symbolic derivation gives no dynamics for it\n"
+    ns = {}
+    exec(compile(text, "<pumasim closed form>", "exec"), ns)
+    err = check(ns["dynamics"], robot)
+    if not err <= TOLERANCE:
+        return (REFUSED + f"it differs from the general kernels by {err:.1e} (relative to the "
+                f"entries' size), over {TOLERANCE:g}\n")
+    return text
+
+
+def _kept(robot, path):
+    """The kept text for ``robot`` at ``path``: read, or generated and kept (one process at a
+    time: another one that is generating it is waited for, up to a minute). Returns (text,
+    path), path None when the text could not be kept (it is then compiled in memory)."""
+    text = _read_kept(path)
+    if text is not None:
+        return text, path
+    lock = path.with_suffix(".lock")
+    mine = False
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        os.close(os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        mine = True
+    except FileExistsError:
+        import time
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 60.0 and lock.exists():
+            try:
+                if time.time() - lock.stat().st_mtime > 120.0:     # (left by a dead process)
+                    break
+            except OSError:
+                break
+            time.sleep(0.05)
+        text = _read_kept(path)
+        if text is not None:
+            return text, path
+    except OSError:
+        pass
+    try:
+        text = _generate(robot)
+        try:
+            _write(path, _sealed(text))
+            return text, path
+        except OSError as e:
+            from ._warm import say
+            say(f"could not keep the closed-form dynamics in {path.parent} "
+                f"({type(e).__name__}: {e}): this process only")
+            return text, None
+    finally:
+        if mine:
+            try:
+                os.unlink(lock)
+            except OSError:
+                pass
+
+
+def _compile(text, path, k):
+    """numba's compilation of the kept code ``text`` (from ``path``, cached beside it; in
+    memory when path is None)."""
     from numba import njit
-    text = path.read_text(encoding="utf-8")
-    if text.startswith(REFUSED):
-        return text[len(REFUSED):].strip()
     name = f"pumasim_closed_form_{k}"
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    sys.modules[name] = mod
-    return njit(signature(), cache=True, nogil=True, error_model="numpy",   # (compiled, or
-                fastmath={"contract"})(mod.dynamics)                       # loaded, here)
+    if path is None:
+        ns = {}
+        exec(compile(text, f"<{name}>", "exec"), ns)
+        fn, cache = ns["dynamics"], False
+    else:
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        sys.modules[name] = mod
+        fn, cache = mod.dynamics, True
+    return njit(signature(), cache=cache, nogil=True, error_model="numpy",   # (compiled, or
+                fastmath={"contract"})(fn)                                  # loaded, here)
 
 
 def check(fn, robot, states=4, seed=0):
     """The largest difference of ``fn``'s A, B + G and G from the general kernels' at random
-    states, relative to the largest entry (``states`` states in the joint range)."""
+    states: A's relative to A's largest entry, h's and G's to the largest of theirs and A's
+    (``states`` states in the joint range)."""
     rng = np.random.default_rng(seed)
     n = robot.dof
     worst = 0.0
@@ -201,16 +275,18 @@ def check(fn, robot, states=4, seed=0):
         q = rng.uniform(-np.pi, np.pi, n)
         dq = rng.uniform(-3.0, 3.0, n)
         fn(q, dq, A, h, G)
-        ref = (robot.mass_matrix(q), robot.bias(q, dq) + robot.gravity(q), robot.gravity(q))
-        scale = max(1.0, max(float(np.abs(r).max()) for r in ref))
-        worst = max(worst, max(float(np.abs(a - r).max()) for a, r in zip((A, h, G), ref))
-                    / scale)
+        rA, rG = robot.mass_matrix(q), robot.gravity(q)
+        rh = robot.bias(q, dq) + rG
+        sA = max(float(np.abs(rA).max()), 1e-300)
+        sh = max(sA, float(np.abs(rh).max()), float(np.abs(rG).max()))
+        worst = max(worst, float(np.abs(A - rA).max()) / sA,
+                    max(float(np.abs(h - rh).max()), float(np.abs(G - rG).max())) / sh)
     return worst
 
 
 def closed_form(robot):
     """The compiled closed-form dynamics of ``robot`` (:func:`signature`), or None: not a
-    planar arm, ``PUMASIM_CLOSED_FORM=0``, or the check against the general kernels failed
+    planar arm of at most MAX_DOF joints, ``PUMASIM_CLOSED_FORM=0``, or refused
     (:func:`why_not` says which)."""
     if not enabled():
         return None
@@ -225,35 +301,40 @@ def closed_form(robot):
 
 
 def _key_of(robot):
-    k = robot.__dict__.get("_closed_form_key")     # (a string: the Robot still pickles)
-    if k is None:
-        k = robot.__dict__["_closed_form_key"] = key(robot.kernel_model)
-    return k
+    code = _code_hash()           # (kept with the key: a Robot pickled by another version)
+    got = robot.__dict__.get("_closed_form_key")
+    if got is None or got[0] != code:
+        got = robot.__dict__["_closed_form_key"] = (code, key(robot.kernel_model))
+    return got[1]
+
 
 
 def _build(robot, k):
-    """Load the kept code of ``robot`` (generated and checked on first use); a kept file
-    that does not load is generated again, once. None (and _WHY[k]) when there is none."""
+    """Load the kept code of ``robot`` (generated and checked on first use). None (and
+    _WHY[k]) when there is none."""
     from .robot import axis_signs
     if axis_signs(robot) is None:              # (no sympy for the others)
         _WHY[k] = "not a planar arm (its joint axes are not all parallel)"
         return None
-    path = cache_dir() / f"dyn_{k}.py"
-    why = None
-    for attempt in range(2):
-        try:
-            if attempt or not path.is_file():
-                path = _generate(robot, path)
-            got = _load(path, k)
-        except Exception as e:                  # the general kernels run: nothing is lost
-            why = f"its code could not be generated ({type(e).__name__}: {e})"
-            continue
-        if not isinstance(got, str):
-            return got
-        why = got
-        break
-    _WHY[k] = why
-    return None
+    if robot.dof > MAX_DOF:
+        _WHY[k] = (f"{robot.dof} joints: derived for at most {MAX_DOF} (sympy's time grows "
+                   f"fast, and the general kernels are as fast beyond)")
+        return None
+    text, path = _kept(robot, cache_dir() / f"dyn_{k}.py")
+    if text.startswith(REFUSED):
+        _WHY[k] = text[len(REFUSED):].strip()
+        return None
+    try:
+        return _compile(text, path, k)
+    except Exception as e:            # (checked as Python, refused by numba: kept so)
+        why = f"numba does not compile its code ({type(e).__name__}: {str(e)[:200]})"
+        if path is not None:
+            try:
+                _write(path, _sealed(REFUSED + why + "\n"))
+            except OSError:
+                pass
+        _WHY[k] = why
+        return None
 
 
 def why_not(robot):
