@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, types
 from numba.core import cgutils
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
 from . import _warm
 from .recording import RECORD_FIELDS
@@ -65,6 +65,24 @@ def _deref(typingctx, ptr):
 
 V_STICK = 1e-3          # rad/s: below this a joint may stick
 
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)
+def no_dyn(q, dq, A, h, G):
+    """The closed-form dynamics' stand-in in the loop's ``fns``, never called (P.flags[5]
+    False); compiled for pumasim._closedform.signature() when first given to the loop."""
+    return None
+
+
+def _call_dyn(dyn, q, dq, A, h, G):
+    """dyn(q, dq, A, h, G); nothing when dyn is None (python_tick's physics)."""
+
+
+@overload(_call_dyn, inline="always")
+def _call_dyn_impl(dyn, q, dq, A, h, G):
+    if isinstance(dyn, types.NoneType):
+        return lambda dyn, q, dq, A, h, G: None
+    return lambda dyn, q, dq, A, h, G: dyn(q, dq, A, h, G)
+
 # the compiled user law's state: field order of its offsets array (pumasim.servostate reads it)
 STATE_FIELDS = ("t", "dt", "mode_time", "q", "dq", "qd", "dqd", "ddqd", "x", "dx", "xd",
                 "dxd", "ddxd", "J", "Jx", "A", "B", "G", "Lambda", "mu", "p", "kp", "kv",
@@ -96,7 +114,7 @@ def _dyn(K, q, dq, W, kin, dyn, closed):
     W's untouched)."""
     T, S6, Iw, Ic, A, h, f = W[0], W[1], W[2], W[3], W[4], W[5], W[8]
     if closed:
-        dyn(q, dq, A, h, W[10])     # (G into rhs, which _accel then overwrites)
+        _call_dyn(dyn, q, dq, A, h, W[10])      # (G into rhs, which _accel then overwrites)
         return
     n = q.shape[0]
     if kin:
@@ -744,12 +762,14 @@ def state_part(Kp, Lp, q, dq, t, mode_time, SPp, k, Wp):
 
 
 @njit(**_RAW)
-def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W, dyn):
+def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
     """The rest of tick k after a Python law returned ``tau`` for the state in L.state: the
     joint-limit potential and torque limits, row k of the recording, the drag spring and the
     physics, then the state of tick k + 1 into L.state (one compiled call a tick). Returns OK,
-    TAU_NONFINITE (row k recorded, no physics) or DIVERGED (after the physics). dyn: the
-    closed-form dynamics (as run_ticks' fns)."""
+    TAU_NONFINITE (row k recorded, no physics) or DIVERGED (after the physics). Its physics
+    runs the general kernels (P.flags[5] False: Simulator._run_python): handing it the
+    closed-form dynamics as a first-class function cost 10 us a tick in Python (the
+    function unboxed, signals held), against 0.9 us it saves."""
     n = q.shape[0]
     m = R.x.shape[1]
     fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
@@ -765,7 +785,7 @@ def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W, dyn):
         ext[j] = tau[j]
     if flags[4]:
         spring_torque(K, q, int(P.spring[0]), P.spring, ext, W[0])
-    st = physics_tick(_ref(K), _ref(P), q, dq, ext, False, _ref(W), dyn)
+    st = physics_tick(_ref(K), _ref(P), q, dq, ext, False, _ref(W), None)
     if st != OK:
         return DIVERGED
     if k + 1 < SP.q.shape[0]:

@@ -317,10 +317,6 @@ def _no_control(Kp, Lp, SPp, k, q, dq, tau, xout, dxout, smin_out, Wp):
     return None
 
 
-def _no_dyn(q, dq, A, h, G):
-    return None
-
-
 _PLACEHOLDERS = {}
 
 
@@ -357,8 +353,7 @@ def loop_functions(law=None, dyn=None):
 def closed_form_part(dyn):
     """``dyn`` (a robot's closed-form dynamics, or None for its stand-in) as the loop's
     "dyn" function."""
-    from ._closedform import signature
-    return _placeholder(_no_dyn, signature()) if dyn is None else dyn
+    return sk.no_dyn if dyn is None else dyn
 
 
 def loop_signatures(K, P, L, SP, q, W):
@@ -530,22 +525,10 @@ def fill_state(K, L, q, dq, t, mode_time, SP, k, W):
     return entry(sk.servo_state, (K, L, q, dq, t, mode_time, SP, k, W))
 
 
-def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W, dyn=None):
-    """``_simkernels.python_tick``: the rest of a Python law's tick (one compiled call).
-    ``dyn``: the robot's closed-form dynamics, or None (as :func:`loop_functions`)."""
-    part = _PARTS.get(dyn)
-    if part is None:
-        from ._closedform import signature
-        with interrupts_when_safe():
-            part = _PARTS[dyn] = _Part(closed_form_part(dyn), signature())
-    return entry(sk.python_tick, (K, P, L, SP, k, q, dq, t, tau, R, W, part), 11, _dyn_type)
-
-
-def _dyn_type():
-    from numba import types
-
-    from ._closedform import signature
-    return types.FunctionType(signature())
+def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
+    """``_simkernels.python_tick``: the rest of a Python law's tick (one compiled call; its
+    physics runs the general kernels, P.flags[5] False)."""
+    return entry(sk.python_tick, (K, P, L, SP, k, q, dq, t, tau, R, W))
 
 
 class PythonLawLayout:

@@ -1987,7 +1987,8 @@ class Simulator:
         S = self._empty_rec(nt)
         R = sk.Record(*(S[f] for f in RECORD_FIELDS))
         K, W = r.kernel_model, self.work_arrays()
-        dyn = self.closed_form()
+        if P.flags[5]:          # the general kernels (see _simkernels.python_tick)
+            P = P._replace(flags=np.where(np.arange(P.flags.size) == 5, False, P.flags))
         t0, dt = self.t, self.dt
         fill_state(K, L, self._q, self._dq, float(t0), float(t0 - self._mode_t0), SP, 0, W)
         constants = self.state_constants()
@@ -2016,7 +2017,7 @@ class Simulator:
                     keep(part(k), k)
                     return self._run_chunk(nt - k, commit)
                 code = python_tick(K, P, L, SP, k, self._q, self._dq, float(self._t),
-                                   np.ascontiguousarray(tau), R, W, dyn)
+                                   np.ascontiguousarray(tau), R, W)
                 if code == sk.TAU_NONFINITE:       # (refused before its row, as compiled)
                     keep(part(k), k)
                     return sk.DIVERGED
