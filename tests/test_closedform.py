@@ -14,8 +14,9 @@ import pytest
 
 import pumasim
 from pumasim import _closedform as cf
+from pumasim import _simkernels as sk
 from pumasim.model import Model
-from pumasim.robot import Robot, robot
+from pumasim.robot import Robot, register_robot, robot
 
 def planar_arm():
     """A planar arm with what the course's lacks: joint offsets, d offsets, a flipped axis
@@ -70,7 +71,7 @@ def _runs(monkeypatch, tmp_path, on, name="puma3", **kw):
     out = {}
     sim = pumasim.Simulator(name, friction=True, torque_limits=True, **kw)
     assert (sim.closed_form() is not None) == on
-    assert bool(sim.physics_record().flags[5]) == on
+    assert bool(sim.physics_record().flags[sk.FLAG_CLOSED_FORM]) == on
     sim.set_mode("proj2")
     out["proj2"] = sim.run(2.0).q
     sim.set_mode("float")
@@ -160,7 +161,7 @@ def test_a_wrong_closed_form_is_refused(fresh_cache, monkeypatch):
     monkeypatch.setattr(cf, "source", lambda model: pytest.fail("derived again"))
     assert cf.closed_form(r) is None and cf.why_not(r) == why
     sim = pumasim.Simulator("puma3")
-    assert sim.closed_form() is None and not sim.physics_record().flags[5]
+    assert sim.closed_form() is None and not sim.physics_record().flags[sk.FLAG_CLOSED_FORM]
     sim.set_mode("proj2")
     assert sim.run(0.1).status == "ok"
 
@@ -194,15 +195,15 @@ def test_a_damaged_kept_file_is_generated_again(fresh_cache, damage):
 def test_an_unwritable_cache_still_runs_the_closed_form(fresh_cache, monkeypatch, tmp_path,
                                                         capsys):
     """A cache folder that cannot be written: the code is compiled in memory for this
-    process (said once), and nothing is left behind in the temporary folder."""
+    process (said once), and no file is left anywhere."""
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     monkeypatch.setattr(cf, "cache_dir", lambda: blocker / "cf")
-    before = set(Path(tempfile.gettempdir()).glob("pumasim-closed-form-*"))
     r = robot("rrr")
     assert cf.closed_form(r) is not None, cf.why_not(r)
-    assert "this process only" in capsys.readouterr().err
-    assert set(Path(tempfile.gettempdir()).glob("pumasim-closed-form-*")) == before
+    assert cf.closed_form(r) is not None
+    assert capsys.readouterr().err.count("this process only") == 1
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["file"]
 
 
 def test_another_process_generating_is_waited_for(fresh_cache, monkeypatch):
@@ -254,4 +255,70 @@ def test_more_joints_than_max_dof_run_the_general_kernels(monkeypatch):
 def test_switched_off(monkeypatch, value):
     monkeypatch.setenv("PUMASIM_CLOSED_FORM", value)
     r = robot("puma3")
-    assert cf.closed_form(r) is None and cf.why_not(r) == "PUMASIM_CLOSED_FORM=0"
+    assert cf.closed_form(r) is None
+    assert cf.why_not(r) == f"PUMASIM_CLOSED_FORM={value.strip()}"
+
+
+def test_a_python_law_does_not_derive(fresh_cache, tmp_path, capsys):
+    """A Python law's tick runs the general kernels: its run derives nothing."""
+    law = tmp_path / "pd.py"
+    law.write_text("def jhold(s):\n    return s.G - 20.0 * (s.q - s.qd) - 4.0 * s.dq\n")
+    sim = pumasim.Simulator(register_robot(planar_arm()), friction=False)
+    sim.load_controller(law, compile=False)
+    sim.set_mode("jhold")
+    assert sim.run(0.05).status == "ok"
+    assert "deriving" not in capsys.readouterr().err and not fresh_cache.exists()
+
+
+def test_code_numba_refuses_is_kept_as_refused(fresh_cache, monkeypatch):
+    r = robot("rrr")
+    good = cf.source(r.model)
+    bad = good.replace("math.sin(", 'getattr(math, "sin")(')      # Python: fine; numba: no
+    assert bad != good
+    monkeypatch.setattr(cf, "source", lambda model: bad)
+    assert cf.closed_form(r) is None
+    why = cf.why_not(r)
+    assert "numba does not compile its code" in why
+    monkeypatch.setattr(cf, "_LOADED", {})
+    monkeypatch.setattr(cf, "source", lambda model: pytest.fail("derived again"))
+    assert cf.closed_form(r) is None and cf.why_not(r) == why
+
+
+def test_a_failure_of_this_process_is_not_kept(fresh_cache, monkeypatch):
+    """Out of memory (or a missing module) while deriving: the general kernels run, and the
+    next process derives again (nothing kept, the lock released)."""
+    r = robot("rrr")
+    calls = []
+
+    def oom(model):
+        calls.append(1)
+        raise MemoryError("test")
+    monkeypatch.setattr(cf, "source", oom)
+    assert cf.closed_form(r) is None and "MemoryError" in cf.why_not(r)
+    assert not list(fresh_cache.glob("dyn_*"))
+    monkeypatch.setattr(cf, "_LOADED", {})
+    assert cf.closed_form(r) is None and len(calls) == 2
+
+
+def test_ctrl_c_while_deriving_leaves_no_lock(fresh_cache, monkeypatch):
+    r = robot("rrr")
+
+    def interrupted(model):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(cf, "source", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        cf.closed_form(r)
+    assert not list(fresh_cache.glob("*"))
+    monkeypatch.undo()
+
+
+def test_a_lock_left_by_a_dead_process_is_taken_over(fresh_cache):
+    r = robot("rrr")
+    k = cf.key(r.kernel_model)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    fresh_cache.mkdir(parents=True)
+    (fresh_cache / f"dyn_{k}.lock").write_text(dead)
+    t0 = time.monotonic()
+    assert cf.closed_form(r) is not None, cf.why_not(r)
+    assert time.monotonic() - t0 < 30.0 and not (fresh_cache / f"dyn_{k}.lock").exists()

@@ -7,16 +7,17 @@ numbers substituted, into straight-line code (common subexpressions shared, sine
 of single joint angles only) that numba compiles: for puma3 about 130 operations and 6 sines
 and cosines, against the 4x4 chain, the spatial inertias, the CRBA and the RNEA of the
 general kernels (:func:`pumasim._kernels.crba`, :func:`~pumasim._kernels.rnea`), which is
-about 6 times the time. The servo loop's physics calls it 4 times a tick (every RK4 stage).
+about 6 times the time. The servo loop's physics calls it in each evaluation of the
+dynamics: the 4 RK4 stages of a tick, and the stiction test's.
 
 Nothing here is a second implementation of the dynamics: the code is printed from the
 derivation, and before it is kept it is checked against the general kernels at random
 states (:func:`check`; code that differs by more than :data:`TOLERANCE` of the entries' size
 is refused, and the general kernels run). Generating takes sympy a few seconds, once per
 model and machine: the generated source is kept in a cache folder (:func:`cache_dir`) under a
-key of the model's numbers and of this code (:func:`key`), and numba caches its compilation
-beside it; a refused model is kept as one line saying why. ``PUMASIM_CLOSED_FORM=0`` turns it
-off (every robot runs the general kernels).
+key of the model's numbers, of this code and of numba's and sympy's versions (:func:`key`),
+and numba caches its compilation (in its own cache); a refused model is kept as one line
+saying why. ``PUMASIM_CLOSED_FORM=0`` turns it off (every robot runs the general kernels).
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ import os
 import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +60,7 @@ def key(K):
     the code that generates and checks it (a changed derivation or kernel is a new key)."""
     h = hashlib.sha256(f"pumasim closed form {VERSION}".encode())
     h.update(_code_hash())
+    h.update(_versions().encode())
     for a in K:
         a = np.asarray(a)
         h.update(repr((a.shape, str(a.dtype))).encode())
@@ -66,10 +69,23 @@ def key(K):
 
 
 @functools.cache
+def _versions():
+    """numba's and sympy's versions (without importing sympy): a new one derives again."""
+    from importlib import metadata
+    out = []
+    for name in ("numba", "sympy"):
+        try:
+            out.append(f"{name} {metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            out.append(f"{name} -")
+    return ", ".join(out)
+
+
+@functools.cache
 def _code_hash():
     here = Path(__file__).parent
     h = hashlib.sha256()
-    for name in ("_closedform.py", "symbolic.py", "_kernels.py", "model.py"):
+    for name in ("_closedform.py", "symbolic.py", "_kernels.py", "model.py", "robot.py"):
         try:
             h.update((here / name).read_bytes())
         except OSError:
@@ -136,7 +152,8 @@ def cache_dir():
 
 
 def _write(path, text):
-    """Write ``text`` to ``path`` whole or not at all (another process may write it too)."""
+    """Write ``text`` to ``path`` whole or not at all (another process may write it too):
+    a temporary file, flushed, made readable by all (a shared cache folder), renamed."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".tmp")
     try:
@@ -144,7 +161,15 @@ def _write(path, text):
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        os.chmod(tmp, 0o644)
+        for attempt in range(20):
+            try:
+                os.replace(tmp, path)
+                break
+            except PermissionError:      # Windows: another process has the file open
+                if attempt == 19:
+                    raise
+                time.sleep(0.05)
     except BaseException:
         try:
             os.unlink(tmp)
@@ -174,7 +199,12 @@ def _read_kept(path):
     return body + "\n"
 
 
-_SECONDS = {1: 1, 2: 1, 3: 4, 4: 8}         # sympy's time by joint count (2 cores, measured)
+_SECONDS = {1: 1, 2: 1, 3: 4, 4: 7}         # sympy's time by joint count (2 cores, measured)
+
+
+class _Transient(Exception):
+    """A derivation that failed for a reason of this process (memory, a missing module): not
+    kept, so that the next process tries again."""
 
 
 def _generate(robot):
@@ -185,23 +215,67 @@ def _generate(robot):
         f"{_SECONDS.get(robot.dof, 10)} s)")
     try:
         text = source(robot.model)
+        if text is None:
+            return REFUSED + "the symbolic derivation gives no dynamics for it\n"
+        ns = {}
+        exec(compile(text, "<pumasim closed form>", "exec"), ns)
+        err = check(ns["dynamics"], robot)
+    except (ImportError, MemoryError, RecursionError) as e:
+        raise _Transient(f"its derivation failed ({type(e).__name__}: {e})") from e
     except Exception as e:                      # (kept: the next process does not retry)
         return REFUSED + f"its derivation failed ({type(e).__name__}: {e})\n"
-    if text is None:
-        return REFUSED + "the symbolic derivation gives no dynamics for it\n"
-    ns = {}
-    exec(compile(text, "<pumasim closed form>", "exec"), ns)
-    err = check(ns["dynamics"], robot)
     if not err <= TOLERANCE:
         return (REFUSED + f"it differs from the general kernels by {err:.1e} (relative to the "
                 f"entries' size), over {TOLERANCE:g}\n")
     return text
 
 
+def _take(lock):
+    """Take the cross-process ``lock`` (a file holding the taker's process id): True, or
+    False when another live process holds it. A lock whose process is gone, or that is
+    older than two minutes, is taken over."""
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            if not _stale(lock):
+                return False
+            try:
+                os.unlink(lock)
+            except OSError:
+                return False
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        return True
+    return False
+
+
+def _stale(lock):
+    try:
+        if time.time() - lock.stat().st_mtime > 120.0:
+            return True
+        pid = int(lock.read_text() or 0)
+    except (OSError, ValueError):
+        return False               # (being written: not stale)
+    if not pid or pid == os.getpid():
+        return pid == os.getpid()
+    if sys.platform == "win32":
+        return False               # (no cheap test there: the age alone)
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:
+        pass
+    return False
+
+
 def _kept(robot, path):
     """The kept text for ``robot`` at ``path``: read, or generated and kept (one process at a
-    time: another one that is generating it is waited for, up to a minute). Returns (text,
-    path), path None when the text could not be kept (it is then compiled in memory)."""
+    time: while another live process generates it, this one waits for its file, up to a
+    minute, and says so). Returns (text, path), path None when the text could not be kept
+    (it is then compiled in memory)."""
     text = _read_kept(path)
     if text is not None:
         return text, path
@@ -209,19 +283,16 @@ def _kept(robot, path):
     mine = False
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        os.close(os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
-        mine = True
-    except FileExistsError:
-        import time
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 60.0 and lock.exists():
-            try:
-                if time.time() - lock.stat().st_mtime > 120.0:     # (left by a dead process)
-                    break
-            except OSError:
-                break
-            time.sleep(0.05)
-        text = _read_kept(path)
+        mine = _take(lock)
+        if not mine:
+            from ._warm import say
+            say(f"waiting for another process that derives the closed-form dynamics of "
+                f"{robot.model.name}")
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 60.0 and lock.exists() and not _stale(lock):
+                time.sleep(0.05)
+            mine = _take(lock)
+        text = _read_kept(path)         # (another process may have kept it meanwhile)
         if text is not None:
             return text, path
     except OSError:
@@ -245,7 +316,7 @@ def _kept(robot, path):
 
 
 def _compile(text, path, k):
-    """numba's compilation of the kept code ``text`` (from ``path``, cached beside it; in
+    """numba's compilation of the kept code ``text`` (from ``path``, in numba's cache; in
     memory when path is None)."""
     from numba import njit
     name = f"pumasim_closed_form_{k}"
@@ -320,7 +391,11 @@ def _build(robot, k):
         _WHY[k] = (f"{robot.dof} joints: derived for at most {MAX_DOF} (sympy's time grows "
                    f"fast, and the general kernels are as fast beyond)")
         return None
-    text, path = _kept(robot, cache_dir() / f"dyn_{k}.py")
+    try:
+        text, path = _kept(robot, cache_dir() / f"dyn_{k}.py")
+    except _Transient as e:
+        _WHY[k] = str(e)
+        return None
     if text.startswith(REFUSED):
         _WHY[k] = text[len(REFUSED):].strip()
         return None
@@ -340,7 +415,7 @@ def _build(robot, k):
 def why_not(robot):
     """Why ``robot`` runs the general kernels (None when it has closed-form dynamics)."""
     if not enabled():
-        return "PUMASIM_CLOSED_FORM=0"
+        return f"PUMASIM_CLOSED_FORM={os.environ.get('PUMASIM_CLOSED_FORM', '').strip()}"
     if closed_form(robot) is not None:
         return None
     return _WHY.get(_key_of(robot))

@@ -68,8 +68,9 @@ V_STICK = 1e-3          # rad/s: below this a joint may stick
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)
 def no_dyn(q, dq, A, h, G):
-    """The closed-form dynamics' stand-in in the loop's ``fns``, never called (P.flags[5]
-    False); compiled for pumasim._closedform.signature() when first given to the loop."""
+    """The closed-form dynamics' stand-in in the loop's ``fns``, never called (the physics
+    record's closed-form flag off); compiled for pumasim._closedform.signature() when first
+    given to the loop."""
     return None
 
 
@@ -82,6 +83,16 @@ def _call_dyn_impl(dyn, q, dq, A, h, G):
     if isinstance(dyn, types.NoneType):
         return lambda dyn, q, dq, A, h, G: None
     return lambda dyn, q, dq, A, h, G: dyn(q, dq, A, h, G)
+
+
+def _is_function(dyn):
+    """False for None (compiled away), True for a function."""
+
+
+@overload(_is_function, inline="always")
+def _is_function_impl(dyn):
+    flag = not isinstance(dyn, types.NoneType)
+    return lambda dyn: flag
 
 # the compiled user law's state: field order of its offsets array (pumasim.servostate reads it)
 STATE_FIELDS = ("t", "dt", "mode_time", "q", "dq", "qd", "dqd", "ddqd", "x", "dx", "xd",
@@ -160,12 +171,12 @@ def physics_tick(Kp, Pp, q, dq, tau, fresh, Wp, dyn):
     and Iw hold the kinematics at q already (the built-in law computed them this tick), so
     the first evaluation at q skips them (one of the tick's five: about a tenth of it).
     dyn: the model's closed-form dynamics (pumasim._closedform), called in place of the
-    kinematics, CRBA and RNEA when P.flags[5] (a stand-in, never called, without).
+    kinematics, CRBA and RNEA when P's FLAG_CLOSED_FORM is set and dyn is not None.
     Returns OK or DIVERGED."""
     K, P, W = _deref(Kp), _deref(Pp), _deref(Wp)
     fr = (P.viscous, P.coulomb, P.static, P.q_min, P.q_max)
     dt, nsub, dq_bound, friction, stops = P.dt, P.nsub, P.dq_bound, P.flags[0], P.flags[2]
-    closed = P.flags[5]
+    closed = P.flags[FLAG_CLOSED_FORM] and _is_function(dyn)
     n = q.shape[0]
     A, h = W[4], W[5]
     locked, pushdir, V = W[12], W[13], W[14]
@@ -562,6 +573,13 @@ def finish_torque(q, tau, fr, taumax, jl, jlp, tlim):
     return True
 
 
+# Physics.flags, by index: the settings, then whether the physics calls the closed-form
+# dynamics given it (fns' "dyn", pumasim._closedform; python_tick gives none)
+PHYSICS_FLAGS = ("friction", "torque_limits", "joint_stops", "joint_limit_potential",
+                 "spring", "closed_form")
+FLAG_CLOSED_FORM = PHYSICS_FLAGS.index("closed_form")
+
+
 class Physics(NamedTuple):
     """What the physics of a tick needs (built by ``Simulator``; see its settings)."""
     viscous: np.ndarray         # (n,) N m s / rad
@@ -572,8 +590,7 @@ class Physics(NamedTuple):
     tau_max: np.ndarray         # (n,) N m
     jl: np.ndarray              # (2,) joint-limit potential q0, kj
     spring: np.ndarray          # (8,) body, point (3), dest (3), springk
-    flags: np.ndarray           # (6,) bool: friction, torque limits, stops, jlimit, spring,
-    #                             closed-form dynamics (fns' "dyn", pumasim._closedform)
+    flags: np.ndarray           # (6,) bool: PHYSICS_FLAGS
     dt: float
     nsub: int
     dq_bound: float
@@ -637,7 +654,7 @@ def run_ticks(K, P, L, fns, SP, q, dq, t0, every, R, W):
     user law failed at the tick returned.
 
     fns = (the user's law, state_part, control, physics_tick, the model's closed-form
-    dynamics (P.flags[5]; a stand-in without)) as first-class functions
+    dynamics (P's FLAG_CLOSED_FORM; a stand-in without)) as first-class functions
     (pumasim.servostate.loop_functions), given the records by pointers (:func:`_ref`):
     called through their addresses, they are compiled (and cached) on their own, and this
     loop does not carry a copy of them. Compiled with them as ordinary calls, it
@@ -767,7 +784,7 @@ def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
     joint-limit potential and torque limits, row k of the recording, the drag spring and the
     physics, then the state of tick k + 1 into L.state (one compiled call a tick). Returns OK,
     TAU_NONFINITE (row k recorded, no physics) or DIVERGED (after the physics). Its physics
-    runs the general kernels (P.flags[5] False: Simulator._run_python): handing it the
+    runs the general kernels (it gives physics_tick no closed form): handing it the
     closed-form dynamics as a first-class function cost 10 us a tick in Python (the
     function unboxed, signals held), against 0.9 us it saves."""
     n = q.shape[0]

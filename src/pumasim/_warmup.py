@@ -34,7 +34,10 @@ def _setup():
     sim.set_mode("proj2")
     sp = sim.plan_setpoints(sim.dt * np.arange(2))
     kp, kv = (np.array(g, float) for g in sim.gains["proj2"])
-    K, P, L, W = sim.robot.kernel_model, sim.physics_record(), sim.law_record("proj2", kp, kv), \
+    # (no closed form: its derivation checks it with the Robot's kernels, which the report's
+    # process compiles; the loop's types are the same)
+    K, P, L, W = sim.robot.kernel_model, sim.physics_record(closed_form=False), \
+        sim.law_record("proj2", kp, kv), \
         sim.work_arrays()
     SP = sk.Setpoints(*sp, 3)
     args = (K, P, L, None, SP, sim.q.copy(), sim.dq.copy(), 0.0, 1,

@@ -342,8 +342,8 @@ def loop_functions(law=None, dyn=None):
     user's compiled law, the servo state, the built-in control, the physics, the model's
     closed-form dynamics. ``law=None``: a built-in law runs (the user law and the servo
     state are stand-ins); otherwise ``law`` runs (the control is). ``dyn``: the robot's
-    closed-form dynamics (pumasim._closedform.closed_form; the physics record's flags[5]
-    says whether it is called), None: a stand-in."""
+    closed-form dynamics (pumasim._closedform.closed_form; the physics record's
+    FLAG_CLOSED_FORM says whether it is called), None: a stand-in."""
     dyn = closed_form_part(dyn)
     if law is None:
         return (builtin_law(), _placeholder(_no_state), sk.control, sk.physics_tick, dyn)
@@ -527,7 +527,7 @@ def fill_state(K, L, q, dq, t, mode_time, SP, k, W):
 
 def python_tick(K, P, L, SP, k, q, dq, t, tau, R, W):
     """``_simkernels.python_tick``: the rest of a Python law's tick (one compiled call; its
-    physics runs the general kernels, P.flags[5] False)."""
+    physics runs the general kernels)."""
     return entry(sk.python_tick, (K, P, L, SP, k, q, dq, t, tau, R, W))
 
 

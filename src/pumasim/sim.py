@@ -1497,15 +1497,21 @@ class Simulator:
         from ._closedform import closed_form
         return closed_form(self.robot)
 
-    def physics_record(self):
-        """The compiled loop's Physics record, from the (validated) settings."""
+    def _closed_for(self, P):
+        """The closed-form dynamics the loop is given with the Physics record P (its flag)."""
+        return self.closed_form() if P.flags[sk.FLAG_CLOSED_FORM] else None
+
+    def physics_record(self, closed_form=True):
+        """The compiled loop's Physics record, from the (validated) settings. ``closed_form``:
+        whether the physics calls the robot's closed-form dynamics when it has one
+        (:meth:`closed_form`; derived on first use): the loop must then be given it."""
         spring = np.zeros(8)
         if self.spring is not None:
             b, pt, dest, k = self.spring
             spring = np.r_[b, pt, dest, k].astype(float)
         flags = np.array([self.friction, self.torque_limits, self.joint_stops,
                           self.joint_limit_potential, self.spring is not None,
-                          self.closed_form() is not None], np.bool_)
+                          closed_form and self.closed_form() is not None], np.bool_)
         def f(a, dtype):          # one type for the compiled loop: writable, contiguous
             return np.array(a, dtype)
         return sk.Physics(f(self.viscous, float), f(self.coulomb, float), f(self.static, float),
@@ -1785,16 +1791,16 @@ class Simulator:
         records (Simulator.physics_record, law_record) and its compiled user law (or None);
         L is None for a Python law. Building them checks the settings, gains and the law's
         arrays: :meth:`run` does so before it opens its file (a refusal changes nothing)."""
-        P = self.physics_record()
         mode = self.mode
         compiled = None
         if mode in self.user_laws:
             compiled = self.compiled_laws.get(mode)
-            if compiled is None:
-                return P, None, None
+            if compiled is None:        # a Python law: its tick keeps the general kernels
+                return self.physics_record(closed_form=False), None, None
             kp, kv = self.gains._checked(mode, self.gains.of(mode))   # (edited in place?)
         else:
             kp, kv = self._checked_gains(mode)                      # one compiled signature
+        P = self.physics_record()
         return P, self.law_record(mode, kp, kv, compiled, self.t - self._mode_t0), compiled
 
     def _run_chunk(self, nt, commit, records=None):
@@ -1816,7 +1822,7 @@ class Simulator:
         q, dq = self.q.copy(), self.dq.copy()
         # record indexes are aligned to the global tick count
         args = (r.kernel_model, P, L, loop_functions(compiled.fn if compiled else None,
-                                                     self.closed_form()),
+                                                     self._closed_for(P)),
                 _setpoints(sp, sp_end), q, dq, float(self.t), 1,
                 sk.Record(*self._scratch_rec(nt)), self.work_arrays())
         prepare_loop(*args)         # a first compile (outside the hold: Ctrl-C stays prompt)
@@ -1987,8 +1993,6 @@ class Simulator:
         S = self._empty_rec(nt)
         R = sk.Record(*(S[f] for f in RECORD_FIELDS))
         K, W = r.kernel_model, self.work_arrays()
-        if P.flags[5]:          # the general kernels (see _simkernels.python_tick)
-            P = P._replace(flags=np.where(np.arange(P.flags.size) == 5, False, P.flags))
         t0, dt = self.t, self.dt
         fill_state(K, L, self._q, self._dq, float(t0), float(t0 - self._mode_t0), SP, 0, W)
         constants = self.state_constants()
@@ -2256,7 +2260,7 @@ def simulate_batch(robot, mode, *goal, duration=5.0, kp=None, kv=None, q0=None, 
     done = np.zeros(N, np.int64)
     K, P = r.kernel_model, sim.physics_record()
     SP = _setpoints(sp, sp_end)
-    law = loop_functions(None if compiled is None else compiled.fn, sim.closed_form())
+    law = loop_functions(None if compiled is None else compiled.fn, sim._closed_for(P))
 
     def args_of(k, W):
         q, dq = Q0[k].copy(), DQ0[k].copy()
