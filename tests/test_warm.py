@@ -153,7 +153,7 @@ def test_finish_compiles_the_parts_no_warm_up_process_took(monkeypatch):
         def wait(self, timeout):
             ran.append("waited")
     _warmup.finish([Done()])
-    assert ran == ["physics", "waited"]
+    assert ran == ["closed_form", "physics", "waited"]
     ran.clear()
     _warmup.finish([])                  # nothing started (a warm cache): nothing compiles here
     assert ran == []
@@ -162,13 +162,13 @@ def test_finish_compiles_the_parts_no_warm_up_process_took(monkeypatch):
 def test_a_warm_up_process_compiles_the_parts_it_is_given(monkeypatch):
     from pumasim import _warmup
     ran = []
-    for name in ("control", "physics", "loop"):
+    for name in ("closed_form", "control", "physics", "loop"):
         monkeypatch.setattr(_warmup, name, lambda name=name: ran.append(name))
     _warmup.main("loop,physics")
     assert ran == ["physics", "loop"]           # in the order of _warm.PARTS
     ran.clear()
     _warmup.main()
-    assert ran == ["control", "physics", "loop"]
+    assert ran == ["closed_form", "control", "physics", "loop"]
 
 
 def test_warm_up_process_and_a_placeholder_state_buffer_exit_cleanly():

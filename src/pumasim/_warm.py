@@ -25,8 +25,11 @@ import sys
 import threading
 
 # the servo loop's parts that a run with a built-in law compiles (pumasim._warmup has a
-# function for each); a compiled user law's state compiles on its first run
-PARTS = ("control", "physics", "loop")
+# function for each); a compiled user law's state compiles on its first run. First the
+# closed-form dynamics of the report's arm (pumasim._closedform, sympy): derived in the
+# report's own process, it made a cold report 6 to 11 s longer, in the warm-up process
+# about 1 s
+PARTS = ("closed_form", "control", "physics", "loop")
 REPORT = ("robot", "loop", "control")      # the kernel groups a report compiles
 
 # CPU seconds each kernel group takes to compile, measured cold on the 2-core machine of

@@ -59,6 +59,13 @@ def _helpers_first(sim, args):
         fn.compile(tuple(types.none if v is None else typeof(v) for v in values))
 
 
+def closed_form():
+    """The closed-form dynamics of the report's arm (derived with sympy, then kept: the
+    report's process finds it, or waits for it, when its first run needs it)."""
+    from .sim import Simulator
+    Simulator("puma3").closed_form()
+
+
 def control():
     from . import _simkernels as sk
     sim, args, sigs = _setup()
