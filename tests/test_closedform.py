@@ -148,18 +148,8 @@ def test_generated_once_and_kept(fresh_cache, capsys):
 def test_a_wrong_closed_form_is_refused(fresh_cache, monkeypatch):
     """Code that disagrees with the general kernels is never used: a run gets the general
     kernels, and why_not says by how much it differed."""
-    r = robot("puma3")
-    good = cf.source(r.model)
-    bad = good.replace("    A[0, 0] = ", "    A[0, 0] = 1e-6 + ", 1)
-    assert bad != good
-    monkeypatch.setattr(cf, "source", lambda model: bad)
-    assert cf.closed_form(r) is None
-    why = cf.why_not(r)
-    assert "differs from the general kernels by" in why
-    # kept as refused: the next process does not derive it again
-    monkeypatch.setattr(cf, "_LOADED", {})
-    monkeypatch.setattr(cf, "source", lambda model: pytest.fail("derived again"))
-    assert cf.closed_form(r) is None and cf.why_not(r) == why
+    _refused_and_kept(monkeypatch, robot("puma3"), ("    A[0, 0] = ", "    A[0, 0] = 1e-6 + "),
+                      "differs from the general kernels by")
     sim = pumasim.Simulator("puma3")
     assert sim.closed_form() is None and not sim.physics_record().flags[sk.FLAG_CLOSED_FORM]
     sim.set_mode("proj2")
@@ -271,14 +261,20 @@ def test_a_python_law_does_not_derive(fresh_cache, tmp_path, capsys):
 
 
 def test_code_numba_refuses_is_kept_as_refused(fresh_cache, monkeypatch):
-    r = robot("rrr")
+    _refused_and_kept(monkeypatch, robot("rrr"), ("math.sin(", 'getattr(math, "sin")('),
+                      "numba does not compile its code")      # (Python: fine; numba: no)
+
+
+def _refused_and_kept(monkeypatch, r, edit, expect):
+    """Generated code with ``edit`` (old, new) made to it is refused saying ``expect``, and
+    kept so: the next process does not derive it again."""
     good = cf.source(r.model)
-    bad = good.replace("math.sin(", 'getattr(math, "sin")(')      # Python: fine; numba: no
+    bad = good.replace(*edit, 1)
     assert bad != good
     monkeypatch.setattr(cf, "source", lambda model: bad)
     assert cf.closed_form(r) is None
     why = cf.why_not(r)
-    assert "numba does not compile its code" in why
+    assert expect in why
     monkeypatch.setattr(cf, "_LOADED", {})
     monkeypatch.setattr(cf, "source", lambda model: pytest.fail("derived again"))
     assert cf.closed_form(r) is None and cf.why_not(r) == why

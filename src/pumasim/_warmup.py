@@ -34,8 +34,8 @@ def _setup():
     sim.set_mode("proj2")
     sp = sim.plan_setpoints(sim.dt * np.arange(2))
     kp, kv = (np.array(g, float) for g in sim.gains["proj2"])
-    # (no closed form: its derivation checks it with the Robot's kernels, which the report's
-    # process compiles; the loop's types are the same)
+    # (no closed form here: it is a part of its own, closed_form(), and the loop's types are
+    # the same either way)
     K, P, L, W = sim.robot.kernel_model, sim.physics_record(closed_form=False), \
         sim.law_record("proj2", kp, kv), \
         sim.work_arrays()
