@@ -318,3 +318,77 @@ def test_a_lock_left_by_a_dead_process_is_taken_over(fresh_cache):
     t0 = time.monotonic()
     assert cf.closed_form(r) is not None, cf.why_not(r)
     assert time.monotonic() - t0 < 30.0 and not (fresh_cache / f"dyn_{k}.lock").exists()
+
+
+@pytest.mark.parametrize("edit", [("    h[0] = ", "    h[0] = 1e-6 + "),
+                                  ("    G[2] = ", "    G[2] = 1e-6 + "),
+                                  ("    A[0, 0] = ", "    A[0, 0] = math.nan + ")])
+def test_wrong_h_g_or_nan_is_refused(fresh_cache, monkeypatch, edit):
+    _refused_and_kept(monkeypatch, robot("rrr"), edit, "differs from the general kernels by")
+
+
+def test_a_numba_refusal_is_kept_in_the_file(fresh_cache, monkeypatch):
+    r = robot("rrr")
+    good = cf.source(r.model)
+    monkeypatch.setattr(cf, "source", lambda model: good.replace("math.sin(",
+                                                                 'getattr(math, "sin")(', 1))
+    assert cf.closed_form(r) is None
+    kept = cf._read_kept(fresh_cache / f"dyn_{cf.key(r.kernel_model)}.py")
+    assert kept.startswith(cf.REFUSED) and "numba does not compile" in kept
+
+
+def test_five_planar_joints_are_not_derived(monkeypatch):
+    links = [dict(alpha=0, a=0.0 if j == 0 else 0.3, d=0, theta=0, mass=1.0,
+                  com=[0.15, 0, 0], inertia=[0.001, 0.002, 0.002]) for j in range(5)]
+    r = Robot(Model.from_dh(links, name="five", opspace="position", position_axes=["x", "y"]))
+    monkeypatch.setattr(cf, "source", lambda model: pytest.fail("derived"))
+    assert cf.closed_form(r) is None and "derived for at most 4" in cf.why_not(r)
+
+
+def test_the_key_follows_the_code(monkeypatch):
+    K = robot("puma3").kernel_model
+    k = cf.key(K)
+    monkeypatch.setattr(cf, "_code_hash", lambda: b"another derivation")
+    assert cf.key(K) != k
+
+
+def test_the_physics_runs_the_closed_form_it_is_given(fresh_cache, monkeypatch):
+    """A closed form that is off by a constant torque (and let through the check): the run
+    moves differently, so the physics does call it; with it off the run is the general
+    kernels' again."""
+    r = robot("puma3")
+    good = cf.source(r.model)
+    monkeypatch.setattr(cf, "source", lambda model: good.replace("    h[0] = ", "    h[0] = 5.0 + ", 1))
+    monkeypatch.setattr(cf, "check", lambda fn, robot: 0.0)
+
+    def run():
+        sim = pumasim.Simulator("puma3", friction=False)
+        sim.set_mode("float")
+        return sim.run(0.2).q
+    planted = run()
+    monkeypatch.setenv("PUMASIM_CLOSED_FORM", "0")
+    general = run()
+    assert np.abs(planted - general).max() > 1e-3
+
+
+def test_a_python_tick_given_a_closed_form_record_still_runs_the_general_kernels(
+        monkeypatch, tmp_path):
+    """python_tick gives the physics no closed form: even with the record's flag set (a
+    caller that forgot to clear it), its physics is the general kernels'."""
+    law = tmp_path / "pd.py"
+    law.write_text("def jhold(s):\n    return s.G - 20.0 * (s.q - s.qd) - 4.0 * s.dq\n")
+
+    def run():
+        sim = pumasim.Simulator("puma3", friction=False)
+        sim.load_controller(law, compile=False)
+        sim.reset([0.3, -0.5, 0.4], [1.0, -1.0, 2.0])
+        sim.set_mode("jhold")
+        rec = sim.run(0.2)
+        assert sim.mode == "jhold" and rec.status == "ok"
+        return rec.q
+    ref = run()
+    real = pumasim.Simulator.physics_record
+    monkeypatch.setattr(pumasim.Simulator, "physics_record",
+                        lambda self, closed_form=True: real(self, True))
+    forced = run()
+    np.testing.assert_allclose(forced, ref, rtol=0, atol=1e-12)

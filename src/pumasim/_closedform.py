@@ -346,6 +346,8 @@ def check(fn, robot, states=4, seed=0):
         q = rng.uniform(-np.pi, np.pi, n)
         dq = rng.uniform(-3.0, 3.0, n)
         fn(q, dq, A, h, G)
+        if not (np.isfinite(A).all() and np.isfinite(h).all() and np.isfinite(G).all()):
+            return np.inf                       # (max() would pass a NaN over)
         rA, rG = robot.mass_matrix(q), robot.gravity(q)
         rh = robot.bias(q, dq) + rG
         sA = max(float(np.abs(rA).max()), 1e-300)
