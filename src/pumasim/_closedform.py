@@ -26,7 +26,6 @@ import hashlib
 import importlib.util
 import os
 import sys
-import tempfile
 import threading
 import time
 from pathlib import Path
@@ -152,30 +151,11 @@ def cache_dir():
 
 
 def _write(path, text):
-    """Write ``text`` to ``path`` whole or not at all (another process may write it too):
-    a temporary file, flushed, made readable by all (a shared cache folder), renamed."""
+    """Keep ``text`` at ``path``, whole or not at all (pumasim.recording's atomic write:
+    another process may write it too); the folder is made first."""
+    from .recording import write_text
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        for attempt in range(20):
-            try:
-                os.replace(tmp, path)
-                break
-            except PermissionError:      # Windows: another process has the file open
-                if attempt == 19:
-                    raise
-                time.sleep(0.05)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    write_text(path, text)
 
 
 REFUSED = "# refused: "     # the first line of a kept file whose code is not used

@@ -28,7 +28,7 @@ import threading
 # function for each); a compiled user law's state compiles on its first run. First the
 # closed-form dynamics of the report's arm (pumasim._closedform, sympy): derived in the
 # report's own process, it made a cold report 6 to 11 s longer, in the warm-up process
-# about 1 s
+# about 3 s (interleaved cold reports: 29.6 and 30.7 s against 26.8 without it)
 PARTS = ("closed_form", "control", "physics", "loop")
 REPORT = ("robot", "loop", "control")      # the kernel groups a report compiles
 

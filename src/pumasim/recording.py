@@ -334,7 +334,7 @@ def atomic_write(path, mode="w", encoding=None):
         if path.exists():
             with contextlib.suppress(OSError):
                 os.chmod(tmp, path.stat().st_mode & 0o7777)
-        os.replace(tmp, path)
+        _replace(tmp, path)
     except OSError as e:
         with contextlib.suppress(OSError):
             tmp.unlink()
@@ -347,6 +347,19 @@ def atomic_write(path, mode="w", encoding=None):
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
+
+
+def _replace(tmp, path, tries=20):
+    """``os.replace``, tried again for up to a second while it fails with PermissionError:
+    on Windows while another process (a reader, a virus scanner) has ``path`` open."""
+    for attempt in range(tries):
+        try:
+            os.replace(tmp, path)
+            return
+        except PermissionError:
+            if attempt == tries - 1:
+                raise
+            time.sleep(0.05)
 
 
 def write_text(path, text):

@@ -344,16 +344,10 @@ def loop_functions(law=None, dyn=None):
     state are stand-ins); otherwise ``law`` runs (the control is). ``dyn``: the robot's
     closed-form dynamics (pumasim._closedform.closed_form; the physics record's
     FLAG_CLOSED_FORM says whether it is called), None: a stand-in."""
-    dyn = closed_form_part(dyn)
+    dyn = sk.no_dyn if dyn is None else dyn
     if law is None:
         return (builtin_law(), _placeholder(_no_state), sk.control, sk.physics_tick, dyn)
     return (law, sk.state_part, _placeholder(_no_control), sk.physics_tick, dyn)
-
-
-def closed_form_part(dyn):
-    """``dyn`` (a robot's closed-form dynamics, or None for its stand-in) as the loop's
-    "dyn" function."""
-    return sk.no_dyn if dyn is None else dyn
 
 
 def loop_signatures(K, P, L, SP, q, W):

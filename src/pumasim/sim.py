@@ -1509,9 +1509,12 @@ class Simulator:
         if self.spring is not None:
             b, pt, dest, k = self.spring
             spring = np.r_[b, pt, dest, k].astype(float)
-        flags = np.array([self.friction, self.torque_limits, self.joint_stops,
-                          self.joint_limit_potential, self.spring is not None,
-                          closed_form and self.closed_form() is not None], np.bool_)
+        on = {"friction": self.friction, "torque_limits": self.torque_limits,
+              "joint_stops": self.joint_stops,
+              "joint_limit_potential": self.joint_limit_potential,
+              "spring": self.spring is not None,
+              "closed_form": closed_form and self.closed_form() is not None}
+        flags = np.array([on[name] for name in sk.PHYSICS_FLAGS], np.bool_)
         def f(a, dtype):          # one type for the compiled loop: writable, contiguous
             return np.array(a, dtype)
         return sk.Physics(f(self.viscous, float), f(self.coulomb, float), f(self.static, float),
